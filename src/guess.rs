@@ -1,0 +1,1 @@
+//! Initial guess from a collision-free configuration-space path (placeholder).
