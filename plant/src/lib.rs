@@ -1,1 +1,351 @@
-//! placeholder
+//! The plant FMU `two_link_arm`: the arm of `arm_model` behind the FMI 2.0 Co-Simulation interface.
+//! Inputs are held over each communication step (zero-order hold) and integrated with fixed RK4
+//! substeps; `clearance` is the minimum over the step, found densely in time.
+#![forbid(unsafe_code)]
+
+pub mod variables;
+
+use arm_model::{ArmParams, Circle, Convention, Input, State};
+use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, ValueRef};
+use nalgebra::Vector2;
+use variables::*;
+
+/// GUID of `modelDescription/two_link_arm.xml`.
+pub const GUID: &str = "{f05b4fb5-3742-410c-96a0-68c666556ca2}";
+
+/// The plant's parameters as set by the importer (validated at `fmi2ExitInitializationMode`).
+#[derive(Debug, Clone, PartialEq)]
+struct Parameters {
+    arm: ArmParams,
+    convention: i32,
+    x0: [f64; 4],
+    max_substep: f64,
+    saturation: [f64; 2],
+    obstacle_count: i32,
+    obstacles: [[f64; 3]; MAX_OBSTACLES],
+}
+
+impl Default for Parameters {
+    fn default() -> Self {
+        let mut obstacles = [[0.0; 3]; MAX_OBSTACLES];
+        for (i, o) in obstacles.iter_mut().enumerate() {
+            for (c, v) in o.iter_mut().enumerate() {
+                *v = obstacle_start(i, c);
+            }
+        }
+        Parameters {
+            arm: ArmParams::default(),
+            convention: 0,
+            x0: [std::f64::consts::FRAC_PI_2, 0.0, std::f64::consts::FRAC_PI_2, 0.0],
+            max_substep: 1e-3,
+            saturation: [1e6, 1e6],
+            obstacle_count: 1,
+            obstacles,
+        }
+    }
+}
+
+impl Parameters {
+    /// Check every parameter; the error names the FMU variable and its value.
+    fn validate(&self) -> Result<(Vec<Circle>, ArmParams), String> {
+        let mut arm = self.arm;
+        arm.convention = Convention::from_index(self.convention)
+            .ok_or_else(|| format!("convention must be 0 (absolute) or 1 (relative), was {}", self.convention))?;
+        arm.validate().map_err(|e| {
+            let name = match e.field {
+                "l1" => "L1",
+                "l2" => "L2",
+                "m1" => "M1",
+                "m2" => "M2",
+                other => other,
+            };
+            format!("{name} {}, was {}", e.reason, e.value)
+        })?;
+        for (name, v) in ["theta1_0", "omega1_0", "theta2_0", "omega2_0"].iter().zip(self.x0) {
+            if !v.is_finite() {
+                return Err(format!("{name} must be finite, was {v}"));
+            }
+        }
+        if !(self.max_substep.is_finite() && self.max_substep > 0.0) {
+            return Err(format!("max_substep must be > 0, was {}", self.max_substep));
+        }
+        for (name, v) in ["u1_saturation", "u2_saturation"].iter().zip(self.saturation) {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be finite and >= 0, was {v}"));
+            }
+        }
+        if !(0..=MAX_OBSTACLES as i32).contains(&self.obstacle_count) {
+            return Err(format!(
+                "obstacle_count must be between 0 and {MAX_OBSTACLES}, was {}",
+                self.obstacle_count
+            ));
+        }
+        let mut circles = Vec::with_capacity(self.obstacle_count as usize);
+        for i in 0..self.obstacle_count as usize {
+            let names = obstacle_names(i);
+            let [x, y, r] = self.obstacles[i];
+            for (name, v) in names.iter().zip([x, y, r]) {
+                if !v.is_finite() {
+                    return Err(format!("{name} must be finite, was {v}"));
+                }
+            }
+            if r <= 0.0 {
+                return Err(format!("{} must be > 0, was {r}", names[2]));
+            }
+            circles.push(Circle { center: Vector2::new(x, y), r });
+        }
+        Ok((circles, arm))
+    }
+}
+
+/// One plant instance.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    params: Parameters,
+    /// the validated model, built at `fmi2ExitInitializationMode`
+    arm: ArmParams,
+    circles: Vec<Circle>,
+    x: State,
+    u: Input,
+    clearance: f64,
+    time: f64,
+}
+
+impl Plant {
+    fn fresh() -> Self {
+        let params = Parameters::default();
+        let x = State::from(params.x0);
+        Plant {
+            arm: params.arm,
+            circles: Vec::new(),
+            params,
+            x,
+            u: Input::zeros(),
+            clearance: f64::INFINITY,
+            time: 0.0,
+        }
+    }
+
+    /// The input actually applied: the commanded one clipped to the actuator saturation.
+    fn applied_input(&self) -> Input {
+        let s = self.params.saturation;
+        Input::new(self.u[0].clamp(-s[0], s[0]), self.u[1].clamp(-s[1], s[1]))
+    }
+
+}
+
+/// The Real parameter behind `vr` with its FMU name (one table for get and set).
+fn real_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, &mut f64)> {
+        Some(match vr {
+            VR_L1 => ("L1", &mut p.arm.l1),
+            VR_L2 => ("L2", &mut p.arm.l2),
+            VR_M1 => ("M1", &mut p.arm.m1),
+            VR_M2 => ("M2", &mut p.arm.m2),
+            VR_G => ("g", &mut p.arm.g),
+            VR_DAMPING1 => ("damping1", &mut p.arm.damping1),
+            VR_DAMPING2 => ("damping2", &mut p.arm.damping2),
+            VR_THETA1_0 => ("theta1_0", &mut p.x0[0]),
+            VR_OMEGA1_0 => ("omega1_0", &mut p.x0[1]),
+            VR_THETA2_0 => ("theta2_0", &mut p.x0[2]),
+            VR_OMEGA2_0 => ("omega2_0", &mut p.x0[3]),
+            VR_MAX_SUBSTEP => ("max_substep", &mut p.max_substep),
+            VR_U1_SATURATION => ("u1_saturation", &mut p.saturation[0]),
+            VR_U2_SATURATION => ("u2_saturation", &mut p.saturation[1]),
+            _ => {
+                let (i, c) = obstacle_component(vr)?;
+                return Some((obstacle_name_static(i, c), &mut p.obstacles[i][c]));
+            }
+        })
+}
+
+/// Static names of the obstacle variables (log messages need `&'static str`).
+fn obstacle_name_static(i: usize, c: usize) -> &'static str {
+    const NAMES: [[&str; 3]; MAX_OBSTACLES] = [
+        ["obstacle_x", "obstacle_y", "obstacle_r"],
+        ["obstacle2_x", "obstacle2_y", "obstacle2_r"],
+        ["obstacle3_x", "obstacle3_y", "obstacle3_r"],
+        ["obstacle4_x", "obstacle4_y", "obstacle4_r"],
+        ["obstacle5_x", "obstacle5_y", "obstacle5_r"],
+        ["obstacle6_x", "obstacle6_y", "obstacle6_r"],
+        ["obstacle7_x", "obstacle7_y", "obstacle7_r"],
+        ["obstacle8_x", "obstacle8_y", "obstacle8_r"],
+    ];
+    NAMES[i][c]
+}
+
+fn unknown(kind: &str, vr: ValueRef) -> FmuError {
+    FmuError::Error(format!("unknown {kind} value reference {vr}"))
+}
+
+fn parameter_phase_check(name: &str, phase: Phase) -> Result<(), FmuError> {
+    match phase {
+        Phase::Instantiated | Phase::InitializationMode => Ok(()),
+        _ => Err(FmuError::Error(format!(
+            "{name} is a fixed parameter and cannot change after initialisation"
+        ))),
+    }
+}
+
+impl Model for Plant {
+    const GUID: &'static str = GUID;
+    const LOG_CATEGORIES: &'static [&'static str] =
+        &["logEvents", "logStatusWarning", "logStatusError", "logAll"];
+
+    fn instantiate(_instance_name: &str, _resource_location: &str) -> Result<Self, FmuError> {
+        Ok(Plant::fresh())
+    }
+
+    fn reset(&mut self) -> Result<(), FmuError> {
+        *self = Plant::fresh();
+        Ok(())
+    }
+
+    fn get_real(&self, vr: ValueRef) -> Result<f64, FmuError> {
+        let x = &self.x;
+        Ok(match vr {
+            VR_U1 => self.u[0],
+            VR_U2 => self.u[1],
+            VR_THETA1 => x[0],
+            VR_OMEGA1 => x[1],
+            VR_THETA2 => x[2],
+            VR_OMEGA2 => x[3],
+            VR_ELBOW_X => self.arm.elbow(x)[0],
+            VR_ELBOW_Y => self.arm.elbow(x)[1],
+            VR_TIP_X => self.arm.tip(x)[0],
+            VR_TIP_Y => self.arm.tip(x)[1],
+            VR_CLEARANCE => self.clearance,
+            VR_ENERGY => self.arm.energy(x),
+            _ => {
+                // parameters: read through the table the setter uses
+                let mut p = self.params.clone();
+                real_param(&mut p, vr).map(|(_, v)| *v).ok_or_else(|| unknown("Real", vr))?
+            }
+        })
+    }
+
+    fn get_integer(&self, vr: ValueRef) -> Result<i32, FmuError> {
+        match vr {
+            VR_CONVENTION => Ok(self.params.convention),
+            VR_OBSTACLE_COUNT => Ok(self.params.obstacle_count),
+            _ => Err(unknown("Integer", vr)),
+        }
+    }
+
+    fn get_boolean(&self, vr: ValueRef) -> Result<bool, FmuError> {
+        Err(unknown("Boolean", vr))
+    }
+
+    fn get_string(&self, vr: ValueRef) -> Result<&str, FmuError> {
+        Err(unknown("String", vr))
+    }
+
+    fn set_real(&mut self, vr: ValueRef, value: f64, phase: Phase) -> Result<(), FmuError> {
+        match vr {
+            VR_U1 | VR_U2 => {
+                let name = if vr == VR_U1 { "u1" } else { "u2" };
+                if !value.is_finite() {
+                    return Err(FmuError::Error(format!("{name} must be finite, was {value}")));
+                }
+                self.u[(vr - VR_U1) as usize] = value;
+                Ok(())
+            }
+            VR_THETA1 | VR_OMEGA1 | VR_THETA2 | VR_OMEGA2 | VR_ELBOW_X | VR_ELBOW_Y | VR_TIP_X
+            | VR_TIP_Y | VR_CLEARANCE | VR_ENERGY => Err(FmuError::Error(format!(
+                "value reference {vr} is an output and cannot be set"
+            ))),
+            _ => {
+                let (name, slot) = real_param(&mut self.params, vr).ok_or_else(|| unknown("Real", vr))?;
+                parameter_phase_check(name, phase)?;
+                if value.is_nan() {
+                    return Err(FmuError::Error(format!("{name} must not be NaN")));
+                }
+                *slot = value;
+                Ok(())
+            }
+        }
+    }
+
+    fn set_integer(&mut self, vr: ValueRef, value: i32, phase: Phase) -> Result<(), FmuError> {
+        let (name, slot) = match vr {
+            VR_CONVENTION => ("convention", &mut self.params.convention),
+            VR_OBSTACLE_COUNT => ("obstacle_count", &mut self.params.obstacle_count),
+            _ => return Err(unknown("Integer", vr)),
+        };
+        parameter_phase_check(name, phase)?;
+        *slot = value;
+        Ok(())
+    }
+
+    fn set_boolean(&mut self, vr: ValueRef, _value: bool, _phase: Phase) -> Result<(), FmuError> {
+        Err(unknown("Boolean", vr))
+    }
+
+    fn set_string(&mut self, vr: ValueRef, _value: &str, _phase: Phase) -> Result<(), FmuError> {
+        Err(unknown("String", vr))
+    }
+
+    fn setup_experiment(
+        &mut self,
+        start_time: f64,
+        _stop_time: Option<f64>,
+        _tolerance: Option<f64>,
+    ) -> Result<(), FmuError> {
+        if !start_time.is_finite() {
+            return Err(FmuError::Error(format!("startTime must be finite, was {start_time}")));
+        }
+        self.time = start_time;
+        Ok(())
+    }
+
+    fn enter_initialization(&mut self, _log: &mut dyn Log) -> Result<(), FmuError> {
+        Ok(())
+    }
+
+    fn exit_initialization(&mut self, log: &mut dyn Log) -> Result<(), FmuError> {
+        let (circles, arm) = self.params.validate().map_err(FmuError::Error)?;
+        self.arm = arm;
+        self.circles = circles;
+        self.x = State::from(self.params.x0);
+        self.clearance = arm_model::clearance(&self.arm, &self.x, &self.circles);
+        log.log(
+            LogStatus::Ok,
+            "logEvents",
+            &format!(
+                "initialised: convention {}, {} obstacle(s), x0 = {:?}, initial clearance {:.6} m",
+                self.params.convention,
+                self.circles.len(),
+                self.params.x0,
+                self.clearance
+            ),
+        );
+        Ok(())
+    }
+
+    fn do_step(&mut self, t: f64, h: f64, _log: &mut dyn Log) -> Result<(), FmuError> {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(FmuError::Error(format!("communicationStepSize must be > 0, was {h}")));
+        }
+        if !t.is_finite() {
+            return Err(FmuError::Error(format!("currentCommunicationPoint must be finite, was {t}")));
+        }
+        let u = self.applied_input();
+        let r = arm_model::integrate_interval(&self.arm, &self.x, &u, h, &self.circles, self.params.max_substep);
+        if !r.x.iter().all(|v| v.is_finite()) {
+            return Err(FmuError::Discard(format!(
+                "integration from t = {t} over h = {h} produced a non-finite state; state kept"
+            )));
+        }
+        self.x = r.x;
+        self.clearance = r.min_clearance;
+        self.time = t + h;
+        Ok(())
+    }
+
+    fn save_state(&self) -> Vec<u8> {
+        todo!()
+    }
+
+    fn restore_state(&mut self, _bytes: &[u8]) -> Result<(), FmuError> {
+        todo!()
+    }
+}

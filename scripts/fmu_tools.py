@@ -1,0 +1,120 @@
+"""Load the project's FMUs through fmpy the way an FMI master does, with their log captured.
+
+``Slave`` wraps ``fmpy.fmi2.FMU2Slave``: variables by name, typed get/set, and every log line the FMU
+sends kept in ``Slave.log`` as ``(status, category, message)``. Scripts and tests share it.
+"""
+
+import shutil
+import tempfile
+from ctypes import byref
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    defaultCallbacks,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+FMU_DIR = ROOT / "target" / "fmu"
+STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+def fmu_path(model_id):
+    """Path of target/fmu/<model_id>.fmu; raise when it has not been built."""
+    path = FMU_DIR / f"{model_id}.fmu"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} is missing: run scripts/build_fmus.py first")
+    return path
+
+
+class Slave:
+    """One instance of a co-simulation FMU, addressed by variable name."""
+
+    def __init__(self, model_id, instance_name=None, logging_on=False, path=None):
+        self.path = Path(path) if path else fmu_path(model_id)
+        self.md = read_model_description(str(self.path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.unzip_dir = extract(str(self.path), unzipdir=tempfile.mkdtemp(prefix=f"{model_id}_"))
+        self.log = []
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        self._callbacks.freeMemory = defaultCallbacks.freeMemory
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(self._callbacks))
+        except ImportError:  # older fmpy: the logger gets the unformatted "%s" format
+            pass
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.unzip_dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance_name or model_id,
+        )
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+
+    def _on_log(self, _env, _name, status, category, message):
+        self.log.append((STATUS[status], category.decode(), message.decode()))
+
+    def messages(self):
+        """All log messages as one string (for assertions)."""
+        return "\n".join(f"[{s}] {c}: {m}" for s, c, m in self.log)
+
+    def _var(self, name):
+        try:
+            return self.vars[name]
+        except KeyError:
+            raise KeyError(f"{self.md.modelName} has no variable {name!r}") from None
+
+    def set(self, **values):
+        """Set variables by name; the type comes from the model description."""
+        for name, value in values.items():
+            v = self._var(name)
+            if v.type == "Real":
+                self.fmu.setReal([v.valueReference], [float(value)])
+            elif v.type == "Integer":
+                self.fmu.setInteger([v.valueReference], [int(value)])
+            elif v.type == "Boolean":
+                self.fmu.setBoolean([v.valueReference], [bool(value)])
+            else:
+                self.fmu.setString([v.valueReference], [str(value)])
+
+    def get(self, *names):
+        """Values of the named variables (a scalar for one name, a list otherwise)."""
+        out = []
+        for name in names:
+            v = self._var(name)
+            getter = {
+                "Real": self.fmu.getReal,
+                "Integer": self.fmu.getInteger,
+                "Boolean": self.fmu.getBoolean,
+                "String": self.fmu.getString,
+            }[v.type]
+            out.append(getter([v.valueReference])[0])
+        return out[0] if len(out) == 1 else out
+
+    def initialize(self, start_time=0.0, stop_time=None, **params):
+        """setupExperiment, set parameters, enter and exit initialisation mode."""
+        self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+        self.set(**params)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def close(self):
+        """Terminate (when possible) and free the instance, then remove the unzipped files."""
+        try:
+            self.fmu.terminate()
+        except Exception:  # noqa: BLE001 - terminate is illegal after an error; free anyway
+            pass
+        self.fmu.freeInstance()
+        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
