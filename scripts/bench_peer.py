@@ -118,33 +118,42 @@ def ours_steps(args, name):
     return None
 
 
+def _num(v, scale):
+    return "-" if v is None else f"{v * scale:.4g}"
+
+
 def _fmt_conv(s):
     return f"yes, t = {s['converged_at']:.1f} s" if s["converged"] else f"no (final |e| {s['final_error']:.3f})"
 
 
 def report(name, peer, ours=None):
     """Text table of one scenario: peer, ours, peer/ours."""
+    # (label, key, scale, show the ratio peer/ours)
     rows = [
-        ("solve time median [ms]", "solve_time_median", 1e3),
-        ("solve time p95 [ms]", "solve_time_p95", 1e3),
-        ("solve time max [ms]", "solve_time_max", 1e3),
-        ("solve time total [s]", "solve_time_total", 1.0),
-        ("iterations median", "iterations_median", 1.0),
-        ("iterations max", "iterations_max", 1.0),
-        ("closed-loop cost", "closed_loop_cost", 1.0),
-        ("min clearance [m]", "min_clearance", 1.0),
-        ("failed solves (status != 0)", "failed", 1.0),
+        ("solve time median [ms]", "solve_time_median", 1e3, True),
+        ("solve time p95 [ms]", "solve_time_p95", 1e3, True),
+        ("solve time max [ms]", "solve_time_max", 1e3, True),
+        ("solve time total [s]", "solve_time_total", 1.0, True),
+        ("swing t<5s median [ms]", "solve_time_median_swing", 1e3, True),
+        ("swing t<5s p95 [ms]", "solve_time_p95_swing", 1e3, True),
+        ("status != 0: median [ms]", "solve_time_not_solved_median", 1e3, True),
+        ("status != 0: max [ms]", "solve_time_not_solved_max", 1e3, True),
+        ("iterations median", "iterations_median", 1.0, False),
+        ("iterations max", "iterations_max", 1.0, False),
+        ("closed-loop cost", "closed_loop_cost", 1.0, True),
+        ("min clearance [m]", "min_clearance", 1.0, False),
+        ("failed solves (status != 0)", "failed", 1.0, False),
     ]
     head = f"{'':30}{'peer (CasADi+IPOPT)':>22}"
     if ours:
         head += f"{'ours':>22}{'peer/ours':>12}"
     lines = [f"== {name}: {SCENARIOS[name]} ({peer['steps']} steps)", head]
-    for label, key, scale in rows:
-        line = f"{label:30}{peer[key] * scale:>22.4g}"
+    for label, key, scale, with_ratio in rows:
+        line = f"{label:30}{_num(peer[key], scale):>22}"
         if ours:
-            o = ours[key] * scale
-            ratio = f"{peer[key] / ours[key]:.3g}" if ours[key] else "-"
-            line += f"{o:>22.4g}{ratio:>12}"
+            ok = with_ratio and peer[key] is not None and ours[key]
+            ratio = f"{peer[key] / ours[key]:.3g}" if ok else ""
+            line += f"{_num(ours[key], scale):>22}{ratio:>12}"
         lines.append(line)
     line = f"{'converged (|e| < 0.05)':30}{_fmt_conv(peer):>22}"
     if ours:
@@ -175,10 +184,17 @@ def main(argv=None):
     if args.ours_json and args.ours_cmd:
         ap.error("give --ours-json or --ours-cmd, not both")
     dump = {}
+    print(f"load average before the run: {os.getloadavg()[0]:.2f} (2-core machine; timings are wall time)")
     for name in names:
-        setup, run, peer = run_peer(name, args.stop_time, not args.no_warm_duals, args.integrator)
+        # ours first: a bad JSON fails before the peer's run, and the two never share the CPU
         steps = ours_steps(args, name)
-        ours = pc.summarize(steps, setup) if steps else None
+        setup, run, peer = run_peer(name, args.stop_time, not args.no_warm_duals, args.integrator)
+        ours = None
+        if steps:
+            kept = [s for s in steps if s["t"] < args.stop_time - 1e-9]
+            if len(kept) != len(run["steps"]):
+                print(f"   note: ours has {len(kept)} steps before {args.stop_time} s, peer {len(run['steps'])}")
+            ours = pc.summarize(kept, setup)
         print(report(name, peer, ours), flush=True)
         bad = [s for s in run["steps"] if s["status"] != pc.STATUS_SOLVED]
         for s in bad[:10]:

@@ -45,6 +45,9 @@ PAPER_OMEGA_MAX = 5.0
 PAPER_X0 = (math.pi / 2, 0.0, math.pi / 2, 0.0)
 PAPER_TARGET = (-math.pi / 2, -math.pi / 2)
 CONVERGENCE_TOL = 0.05
+# The swing down and its overshoot happen in the first seconds; after it most solves are 3-iteration
+# re-solves near the target, which would dominate a whole-run median.
+TRANSIENT_WINDOW = 5.0
 TWO_PI = 2.0 * math.pi
 
 # Exact Hessian and MUMPS are IPOPT's defaults, set explicitly so the benchmark says what it ran.
@@ -607,7 +610,8 @@ def replay(steps, dt, params=PAPER_PARAMS, convention="absolute", obstacles=PAPE
 def summarize(steps, setup, x_final=None, replay_plant=True):
     """Metrics of one closed-loop run (ours or the peer's), as a dict.
 
-    solve_time median / p95 / max [s]; converged_at: earliest step time from which the wrapped error
+    solve_time median / p95 / max [s], also over the swing (t < TRANSIENT_WINDOW) and over the steps
+    whose status != 0; converged_at: earliest step time from which the wrapped error
     norm stays < 0.05 through the end (None if not converged at the end); closed_loop_cost:
     sum over steps of e'Qe + u'Ru (wrapped e); min_clearance [m] (dense, from replay); failed
     solves (status != 0) with a per-status breakdown.
@@ -636,9 +640,16 @@ def summarize(steps, setup, x_final=None, replay_plant=True):
         first = 0 if bad.size == 0 else bad[-1] + 1
         if first < len(steps):
             conv_at = float(steps[first]["t"])
+    ts = np.array([s["t"] for s in steps], dtype=float)
+    swing = times[ts < TRANSIENT_WINDOW - 1e-9]
+    not_solved = times[status != STATUS_SOLVED]
     return {
         "steps": len(steps),
         "solve_time_median": float(np.median(times)),
+        "solve_time_median_swing": float(np.median(swing)),
+        "solve_time_p95_swing": float(np.percentile(swing, 95)),
+        "solve_time_not_solved_median": float(np.median(not_solved)) if not_solved.size else None,
+        "solve_time_not_solved_max": float(np.max(not_solved)) if not_solved.size else None,
         "solve_time_p95": float(np.percentile(times, 95)),
         "solve_time_max": float(np.max(times)),
         "solve_time_total": float(np.sum(times)),
