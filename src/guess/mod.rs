@@ -1,1 +1,276 @@
-//! Initial guess from a collision-free configuration-space path (placeholder).
+//! Automatic initial guess for the multiple-shooting NMPC: a collision-free configuration-space path
+//! from the measured state to the cheapest lift of the target, timed within speed and acceleration
+//! limits, sampled at the OCP's step and completed with inverse-dynamics inputs.
+//!
+//! Pipeline: [`ConfigGrid`] (occupancy of the torus, certified along grid edges) -> Dijkstra with
+//! winding tracking and time edge costs `max(|d1|/w1, |d2|/w2)` (`search`) -> shortcut with
+//! certified-clear straight segments -> trapezoidal timing along the path ([`TimedPath`]) ->
+//! states `x_k` at `k dt` and inputs `u_k = ID(x_k, (omega_{k+1} - omega_k)/dt)` clipped to `u_max`.
+//! The planned path keeps the grid's margin along its whole length (not only at the samples);
+//! the inputs are plausible, not dynamically exact (the OCP fixes the defects).
+
+mod grid;
+mod search;
+mod timing;
+
+use std::fmt;
+
+use arm_model::{ArmParams, Circle, Input, State};
+use nalgebra::Vector2;
+
+pub use grid::{ConfigGrid, DEFAULT_MARGIN, DEFAULT_RESOLUTION};
+pub use timing::TimedPath;
+
+/// One planning request.
+#[derive(Debug, Clone, Copy)]
+pub struct GuessProblem<'a> {
+    pub arm: &'a ArmParams,
+    pub obstacles: &'a [Circle],
+    /// measured state `[theta1, omega1, theta2, omega2]`, angles unwrapped
+    pub x0: State,
+    /// target `(theta1, theta2)` [rad], any representative
+    pub target: [f64; 2],
+    /// joint speed limits [rad/s], > 0
+    pub omega_max: [f64; 2],
+    /// input limits [N m], > 0
+    pub u_max: [f64; 2],
+    /// OCP step [s], > 0
+    pub dt: f64,
+    /// horizon N, >= 1
+    pub steps: usize,
+}
+
+/// The initial trajectory for the OCP.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Guess {
+    /// `x_0..x_N` at `k dt`; `x_0` is the measurement
+    pub states: Vec<State>,
+    /// `u_0..u_{N-1}`, clipped to `u_max`
+    pub inputs: Vec<Input>,
+    /// the lift of the target the path ends at (unwrapped)
+    pub target: [f64; 2],
+    /// false: no collision-free path exists on the grid; the guess is the straight line to the
+    /// nearest lift of the target and ignores the obstacles
+    pub path_found: bool,
+    /// the start violates the margin (or no free node is in straight reach); the path first
+    /// moves straight to the nearest free grid node
+    pub start_in_collision: bool,
+    /// time [s] the whole timed path takes to reach rest on the target (may exceed `N dt`)
+    pub duration: f64,
+    /// the whole timed path, for sampling beyond the horizon
+    pub path: TimedPath,
+}
+
+/// Bad planning input: which field, and why (with its value).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GuessError {
+    pub field: String,
+    pub reason: String,
+}
+
+impl GuessError {
+    fn new(field: impl Into<String>, reason: impl Into<String>) -> GuessError {
+        GuessError {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+impl fmt::Display for GuessError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} {}", self.field, self.reason)
+    }
+}
+
+impl std::error::Error for GuessError {}
+
+/// Timing limits as fractions of the hard limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanSettings {
+    /// planned joint speed as a fraction of `omega_max`, in (0, 1]
+    pub speed_fraction: f64,
+    /// planned joint acceleration as a fraction of the gravity-free estimate from `u_max` and the
+    /// largest mass-matrix entries, in (0, 1]; the rest is headroom for gravity and Coriolis
+    pub accel_fraction: f64,
+}
+
+impl Default for PlanSettings {
+    fn default() -> Self {
+        PlanSettings {
+            speed_fraction: 0.8,
+            accel_fraction: 0.5,
+        }
+    }
+}
+
+/// Plan with a grid built on the fly ([`DEFAULT_RESOLUTION`], [`DEFAULT_MARGIN`]).
+pub fn plan(p: &GuessProblem) -> Result<Guess, GuessError> {
+    validate(p)?;
+    let grid = ConfigGrid::new(p.arm, p.obstacles, DEFAULT_RESOLUTION, DEFAULT_MARGIN)?;
+    plan_with_grid(&grid, p)
+}
+
+/// Plan on a cached grid, which must have been built for the same arm geometry and obstacles.
+pub fn plan_with_grid(grid: &ConfigGrid, p: &GuessProblem) -> Result<Guess, GuessError> {
+    plan_with_settings(grid, p, &PlanSettings::default())
+}
+
+/// [`plan_with_grid`] with explicit timing settings.
+pub fn plan_with_settings(
+    grid: &ConfigGrid,
+    p: &GuessProblem,
+    settings: &PlanSettings,
+) -> Result<Guess, GuessError> {
+    validate(p)?;
+    for (name, v) in [
+        ("settings.speed_fraction", settings.speed_fraction),
+        ("settings.accel_fraction", settings.accel_fraction),
+    ] {
+        if !(v > 0.0 && v <= 1.0) {
+            return Err(GuessError::new(name, format!("must be in (0, 1], was {v}")));
+        }
+    }
+    if !grid.matches(p.arm, p.obstacles) {
+        return Err(GuessError::new(
+            "grid",
+            "was built for a different arm geometry or obstacle set than the problem",
+        ));
+    }
+
+    let start = [p.x0[0], p.x0[2]];
+    let w = [
+        p.omega_max[0] * settings.speed_fraction,
+        p.omega_max[1] * settings.speed_fraction,
+    ];
+    let found = search::search(grid, start, p.target, w);
+    let vertices = if found.found {
+        timing::shortcut(grid, &found.vertices, grid.margin())
+    } else {
+        found.vertices.clone()
+    };
+    let alpha = accel_limits(p.arm, p.u_max, settings.accel_fraction);
+    let path = TimedPath::new(&vertices, w, alpha, p.dt, [p.x0[1], p.x0[3]]);
+
+    let mut states = Vec::with_capacity(p.steps + 1);
+    states.push(p.x0);
+    for k in 1..=p.steps {
+        states.push(path.state(k as f64 * p.dt));
+    }
+    let inputs = states
+        .windows(2)
+        .map(|xs| {
+            let qdd = Vector2::new((xs[1][1] - xs[0][1]) / p.dt, (xs[1][3] - xs[0][3]) / p.dt);
+            let u = p.arm.inverse_dynamics(&xs[0], &qdd);
+            Input::new(
+                u[0].clamp(-p.u_max[0], p.u_max[0]),
+                u[1].clamp(-p.u_max[1], p.u_max[1]),
+            )
+        })
+        .collect();
+    Ok(Guess {
+        states,
+        inputs,
+        target: found.target,
+        path_found: found.found,
+        start_in_collision: found.start_in_collision,
+        duration: path.duration(),
+        path,
+    })
+}
+
+/// Joint acceleration limits [rad/s^2] that the inputs can produce without gravity: the largest
+/// box `alpha` with `sum_k max|M_jk| alpha_k <= u_max_j` shaped like `u_max_j / max M_jj`, scaled
+/// by `fraction`. The maxima are taken over a grid of configurations, so any convention works.
+fn accel_limits(arm: &ArmParams, u_max: [f64; 2], fraction: f64) -> [f64; 2] {
+    let mut mmax = [[0.0f64; 2]; 2];
+    let k = 24;
+    for a in 0..k {
+        for b in 0..k {
+            let th = |i: usize| i as f64 * std::f64::consts::TAU / k as f64;
+            let m = arm.mass_matrix(&State::new(th(a), 0.0, th(b), 0.0));
+            for r in 0..2 {
+                for c in 0..2 {
+                    mmax[r][c] = mmax[r][c].max(m[(r, c)].abs());
+                }
+            }
+        }
+    }
+    let shape = [u_max[0] / mmax[0][0], u_max[1] / mmax[1][1]];
+    let kappa = (0..2)
+        .map(|r| u_max[r] / (mmax[r][0] * shape[0] + mmax[r][1] * shape[1]))
+        .fold(f64::INFINITY, f64::min);
+    [fraction * kappa * shape[0], fraction * kappa * shape[1]]
+}
+
+fn validate(p: &GuessProblem) -> Result<(), GuessError> {
+    p.arm.validate().map_err(|e| {
+        GuessError::new(
+            format!("arm.{}", e.field),
+            format!("{}, was {}", e.reason, e.value),
+        )
+    })?;
+    grid::validate_obstacles(p.obstacles)?;
+    for (k, name) in ["x0.theta1", "x0.omega1", "x0.theta2", "x0.omega2"]
+        .iter()
+        .enumerate()
+    {
+        if !p.x0[k].is_finite() {
+            return Err(GuessError::new(
+                *name,
+                format!("must be finite, was {}", p.x0[k]),
+            ));
+        }
+    }
+    for (j, name) in ["target.theta1", "target.theta2"].iter().enumerate() {
+        if !p.target[j].is_finite() {
+            return Err(GuessError::new(
+                *name,
+                format!("must be finite, was {}", p.target[j]),
+            ));
+        }
+    }
+    for (j, name) in ["omega_max[0]", "omega_max[1]"].iter().enumerate() {
+        let v = p.omega_max[j];
+        if !(v.is_finite() && v > 0.0) {
+            return Err(GuessError::new(
+                *name,
+                format!("must be finite and > 0, was {v}"),
+            ));
+        }
+    }
+    for (j, name) in ["u_max[0]", "u_max[1]"].iter().enumerate() {
+        let v = p.u_max[j];
+        if !(v.is_finite() && v > 0.0) {
+            return Err(GuessError::new(
+                *name,
+                format!("must be finite and > 0, was {v}"),
+            ));
+        }
+    }
+    if !(p.dt.is_finite() && p.dt > 0.0) {
+        return Err(GuessError::new(
+            "dt",
+            format!("must be finite and > 0, was {}", p.dt),
+        ));
+    }
+    if p.steps == 0 {
+        return Err(GuessError::new("steps", "must be >= 1, was 0"));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_accel_limits() {
+        // M = [[2, c], [c, 1]], u_max = 10: shape (5, 10), rows 20 kappa, 15 kappa <= 10.
+        let a = accel_limits(&ArmParams::default(), [10.0, 10.0], 1.0);
+        assert!(
+            (a[0] - 2.5).abs() < 1e-12 && (a[1] - 5.0).abs() < 1e-12,
+            "{a:?}"
+        );
+    }
+}
