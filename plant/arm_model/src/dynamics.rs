@@ -189,7 +189,7 @@ impl ArmParams {
         self.bias(&State::new(x[0], 0.0, x[2], 0.0))
     }
 
-    /// Kinetic + potential energy [J] (potential zero at y = 0).
+    /// Kinetic + potential energy \[J\] (potential zero at y = 0).
     pub fn energy(&self, x: &State) -> f64 {
         let qd = Vector2::new(x[1], x[3]);
         let kinetic = 0.5 * qd.dot(&(self.mass_only(x) * qd));

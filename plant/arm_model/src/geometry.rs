@@ -15,9 +15,9 @@ use crate::{ArmParams, Convention, State};
 /// A circular obstacle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Circle {
-    /// centre [m]
+    /// centre \[m\]
     pub center: Vector2<f64>,
-    /// radius [m], > 0
+    /// radius \[m\], > 0
     pub r: f64,
 }
 
@@ -35,11 +35,11 @@ pub struct ClearanceConstraint {
     pub link: Link,
     /// index of the circle in the slice passed in
     pub circle: usize,
-    /// `d^2 - r^2` [m^2]
+    /// `d^2 - r^2` \[m^2\]
     pub value: f64,
     /// d value / d x
     pub gradient: Vector4<f64>,
-    /// `d - r` [m]
+    /// `d - r` \[m\]
     pub clearance: f64,
 }
 
@@ -87,7 +87,7 @@ impl Circle {
 }
 
 impl ArmParams {
-    /// Absolute directions (phi1, phi2) of link 1 and link 2 [rad].
+    /// Absolute directions (phi1, phi2) of link 1 and link 2 \[rad\].
     pub fn link_angles(&self, x: &State) -> (f64, f64) {
         match self.convention {
             Convention::Absolute => (x[0], x[2]),
@@ -95,12 +95,12 @@ impl ArmParams {
         }
     }
 
-    /// Elbow position [m].
+    /// Elbow position \[m\].
     pub fn elbow(&self, x: &State) -> Vector2<f64> {
         unit(x[0]) * self.l1
     }
 
-    /// Tip (end effector) position [m].
+    /// Tip (end effector) position \[m\].
     pub fn tip(&self, x: &State) -> Vector2<f64> {
         let (phi1, phi2) = self.link_angles(x);
         unit(phi1) * self.l1 + unit(phi2) * self.l2
@@ -113,7 +113,7 @@ pub fn segment_clearance(p: &Vector2<f64>, e: &Vector2<f64>, len: f64, circle: &
     w.norm() - circle.r
 }
 
-/// Minimum clearance `d - r` [m] of the whole arm (both links) to all circles; +inf with no circles.
+/// Minimum clearance `d - r` \[m\] of the whole arm (both links) to all circles; +inf with no circles.
 pub fn clearance(params: &ArmParams, x: &State, circles: &[Circle]) -> f64 {
     let (phi1, phi2) = params.link_angles(x);
     let e1 = unit(phi1);
@@ -233,82 +233,113 @@ mod tests {
 
     #[test]
     fn link_clearances_in_both_conventions() {
+        // In a frame where link 1 lies along +x and link 2 along +y from (1, 0); the whole picture
+        // is turned by alpha so the two conventions see different theta2 for the same arm.
+        let alpha = 0.4f64;
+        let turn = |x: f64, y: f64| {
+            let (s, c) = alpha.sin_cos();
+            Vector2::new(c * x - s * y, s * x + c * y)
+        };
+        let cases = [
+            // (circle in the link frame, link 1 clearance, link 2 clearance)
+            // below link 1: interior closest point on link 1, link 2 clamped at the elbow
+            (
+                (0.5, -0.3, 0.2),
+                0.1,
+                (0.5f64 * 0.5 + 0.3 * 0.3).sqrt() - 0.2,
+            ),
+            (
+                (0.5, -0.3, 0.3),
+                0.0,
+                (0.5f64 * 0.5 + 0.3 * 0.3).sqrt() - 0.3,
+            ),
+            (
+                (0.5, -0.3, 0.35),
+                -0.05,
+                (0.5f64 * 0.5 + 0.3 * 0.3).sqrt() - 0.35,
+            ),
+            // beside link 2: interior closest point on link 2, link 1 clamped at the elbow
+            (
+                (1.5, 0.5, 0.3),
+                (0.5f64 * 0.5 + 0.5 * 0.5).sqrt() - 0.3,
+                0.2,
+            ),
+            (
+                (1.3, 0.5, 0.3),
+                (0.3f64 * 0.3 + 0.5 * 0.5).sqrt() - 0.3,
+                0.0,
+            ),
+            (
+                (1.2, 0.5, 0.3),
+                (0.2f64 * 0.2 + 0.5 * 0.5).sqrt() - 0.3,
+                -0.1,
+            ),
+            // above the tip: link 2 clamped at its end
+            ((1.0, 1.6, 0.4), 1.6 - 0.4, 0.2),
+            ((1.0, 1.4, 0.4), 1.4 - 0.4, 0.0),
+            ((1.0, 1.3, 0.4), 1.3 - 0.4, -0.1),
+            // behind the shoulder: link 1 clamped at the origin, link 2 at the elbow
+            (
+                (-0.6, -0.8, 0.5),
+                0.5,
+                (1.6f64 * 1.6 + 0.8 * 0.8).sqrt() - 0.5,
+            ),
+            (
+                (-0.3, -0.4, 0.5),
+                0.0,
+                (1.3f64 * 1.3 + 0.4 * 0.4).sqrt() - 0.5,
+            ),
+            (
+                (-0.3, -0.4, 0.6),
+                -0.1,
+                (1.3f64 * 1.3 + 0.4 * 0.4).sqrt() - 0.6,
+            ),
+        ];
         for conv in [Convention::Absolute, Convention::Relative] {
             let p = ArmParams {
                 convention: conv,
                 ..ArmParams::default()
             };
-            // link 1 along +x, link 2 along +y from (1, 0)
             let x = match conv {
-                Convention::Absolute => State::new(0.0, 0.0, PI / 2.0, 0.0),
-                Convention::Relative => State::new(0.0, 0.0, PI / 2.0, 0.0),
+                Convention::Absolute => State::new(alpha, 0.0, alpha + PI / 2.0, 0.0),
+                Convention::Relative => State::new(alpha, 0.0, PI / 2.0, 0.0),
             };
-            let x_tip_left = match conv {
-                Convention::Absolute => State::new(0.0, 0.0, PI, 0.0),
-                Convention::Relative => State::new(0.0, 0.0, PI, 0.0),
-            };
-            let cases = [
-                // (circle, link 1 clearance, link 2 clearance)
-                (
-                    circle(0.5, -0.3, 0.2),
-                    0.1,
-                    (0.5f64 * 0.5 + 0.3 * 0.3).sqrt() - 0.2,
-                ),
-                (
-                    circle(0.5, -0.3, 0.3),
-                    0.0,
-                    (0.5f64 * 0.5 + 0.3 * 0.3).sqrt() - 0.3,
-                ),
-                (
-                    circle(0.5, -0.3, 0.35),
-                    -0.05,
-                    (0.5f64 * 0.5 + 0.3 * 0.3).sqrt() - 0.35,
-                ),
-                // beside link 2: interior point of link 2, link 1 clamped at the elbow
-                (
-                    circle(1.5, 0.5, 0.3),
-                    (0.5f64 * 0.5 + 0.5 * 0.5).sqrt() - 0.3,
-                    0.2,
-                ),
-                (
-                    circle(1.2, 0.5, 0.3),
-                    (0.2f64 * 0.2 + 0.5 * 0.5).sqrt() - 0.3,
-                    -0.1,
-                ),
-                // above the tip: link 2 clamped at its end
-                (circle(1.0, 1.6, 0.4), 1.6 - 0.4, 0.2),
-                (circle(1.0, 1.4, 0.4), 1.4 - 0.4, 0.0),
-                // behind the shoulder: link 1 clamped at the origin, link 2 at the elbow
-                (
-                    circle(-0.6, -0.8, 0.5),
-                    0.5,
-                    (1.6f64 * 1.6 + 0.8 * 0.8).sqrt() - 0.5,
-                ),
-            ];
             let mut cons = Vec::new();
-            for (c, h1, h2) in cases {
+            for ((cx, cy, r), h1, h2) in cases {
+                let c = Circle {
+                    center: turn(cx, cy),
+                    r,
+                };
                 clearance_constraints(&p, &x, &[c], &mut cons);
                 assert_eq!(cons.len(), 2);
                 assert_eq!(cons[0].link, Link::Link1);
                 assert_eq!(cons[1].link, Link::Link2);
+                let what = format!("{conv:?} circle ({cx}, {cy}, {r})");
                 assert!(
                     (cons[0].clearance - h1).abs() < 1e-12,
-                    "{conv:?} {c:?} link1 {}",
+                    "{what}: link 1 {}",
                     cons[0].clearance
                 );
                 assert!(
                     (cons[1].clearance - h2).abs() < 1e-12,
-                    "{conv:?} {c:?} link2 {}",
+                    "{what}: link 2 {}",
                     cons[1].clearance
+                );
+                assert!(
+                    (cons[0].value - ((h1 + r).powi(2) - r * r)).abs() < 1e-12,
+                    "{what}"
+                );
+                assert!(
+                    (cons[1].value - ((h2 + r).powi(2) - r * r)).abs() < 1e-12,
+                    "{what}"
                 );
                 assert!((link_clearance(&p, &x, Link::Link1, &c) - h1).abs() < 1e-12);
                 assert!((link_clearance(&p, &x, Link::Link2, &c) - h2).abs() < 1e-12);
-                assert!((clearance(&p, &x, &[c]) - h1.min(h2)).abs() < 1e-12);
+                assert!(
+                    (clearance(&p, &x, &[c]) - h1.min(h2)).abs() < 1e-12,
+                    "{what}"
+                );
             }
-            // link 2 folded back onto link 1: the circle at the elbow's left side touches link 2 only
-            let c = circle(0.5, 0.3, 0.3);
-            let h = clearance(&p, &x_tip_left, &[c]);
-            assert!(h.abs() < 1e-12, "{conv:?}: {h}");
         }
     }
 

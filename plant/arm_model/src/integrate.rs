@@ -28,7 +28,7 @@ pub fn euler_step(params: &ArmParams, x: &State, u: &Input, h: f64) -> State {
 pub struct IntervalResult {
     /// state at the end of the interval
     pub x: State,
-    /// minimum of [`crate::clearance`] over the interval [m]; +inf with no circles
+    /// minimum of [`crate::clearance`] over the interval \[m\]; +inf with no circles
     pub min_clearance: f64,
 }
 
@@ -39,7 +39,7 @@ const GOLDEN_ITERATIONS: usize = 12;
 /// Plant integrator: fixed RK4 substeps (count = ceil(h / max_substep)), clearance checked densely.
 ///
 /// Clearance is evaluated at the start and at every substep end; where one (link, circle) distance
-/// is falling at the start of a substep and rising at its end, the minimum inside is located by a
+/// is not rising at the start of a substep and rising at its end, the minimum inside is located by a
 /// golden-section search on the cubic Hermite interpolant of the angles (exact to O(dt^4)).
 /// `h <= 0` or non-finite returns the start state; `max_substep` that is not > 0 gives one substep.
 pub fn integrate_interval(
@@ -76,7 +76,7 @@ pub fn integrate_interval(
             for (j, c) in cons.iter().enumerate() {
                 min_clearance = min_clearance.min(c.clearance);
                 let rate_b = rate(c, &xb);
-                if rates[j] < 0.0 && rate_b > 0.0 {
+                if rates[j] <= 0.0 && rate_b > 0.0 {
                     let inner = refine(params, &xa, &xb, dt, c, &circles[c.circle]);
                     min_clearance = min_clearance.min(inner);
                 }
@@ -186,6 +186,7 @@ mod tests {
             let e0 = p.energy(&x0);
             let r = integrate_interval(&p, &x0, &Input::zeros(), 20.0, &[], 1e-3);
             let drift = (p.energy(&r.x) - e0).abs();
+            println!("{conv:?}: energy drift over 20 s {drift:e} J");
             assert!(drift < 1e-6, "{conv:?}: energy drift {drift} J");
             // the swing really moved (chaotic motion, far from the start)
             assert!((r.x - x0).norm() > 0.1);
@@ -276,5 +277,86 @@ mod tests {
             .fold(f64::INFINITY, f64::min);
         assert!(sampled > -0.1 + 0.02, "sampled {sampled}");
         assert!(t_star > 0.2 && t_star < 0.3);
+    }
+
+    #[test]
+    fn min_clearance_matches_brute_force_sampling() {
+        // A free swing passing near several circles; truth = clearance at every 10 us RK4 step.
+        let circles = [
+            Circle {
+                center: Vector2::new(0.75, 0.0),
+                r: 0.4,
+            },
+            Circle {
+                center: Vector2::new(-1.2, -0.9),
+                r: 0.3,
+            },
+            Circle {
+                center: Vector2::new(0.9, -1.5),
+                r: 0.2,
+            },
+        ];
+        for conv in [Convention::Absolute, Convention::Relative] {
+            let p = ArmParams {
+                convention: conv,
+                ..ArmParams::default()
+            };
+            let mut x = p.from_absolute(&free_swing());
+            let u = Input::new(0.5, -0.3);
+            let mut worst: f64 = 0.0;
+            let mut kinked = 0;
+            let mut worst_coarse: f64 = 0.0;
+            let mut worst_end: f64 = 0.0;
+            for _ in 0..20 {
+                let mut truths: Vec<f64> =
+                    circles.iter().map(|c| clearance(&p, &x, &[*c])).collect();
+                let mut xf = x;
+                for _ in 0..10_000 {
+                    xf = rk4_step(&p, &xf, &u, 1e-5);
+                    for (t, c) in truths.iter_mut().zip(&circles) {
+                        *t = t.min(clearance(&p, &xf, &[*c]));
+                    }
+                }
+                for (c, &truth) in circles.iter().map(std::slice::from_ref).zip(&truths) {
+                    let dense = integrate_interval(&p, &x, &u, 0.1, c, 1e-3);
+                    let coarse = integrate_interval(&p, &x, &u, 0.1, c, 1e-2);
+                    let end = clearance(&p, &dense.x, c);
+                    assert!(dense.min_clearance <= end && dense.min_clearance <= truth + 1e-9);
+                    let (dense, coarse) = (dense.min_clearance, coarse.min_clearance);
+                    // Samples can only overestimate a minimum.
+                    assert!(
+                        dense <= truth + 1e-9,
+                        "{conv:?}: dense {dense} truth {truth}"
+                    );
+                    if truth > -c[0].r + 0.05 {
+                        worst = worst.max((dense - truth).abs());
+                        assert!((dense - truth).abs() < 1e-8, "{conv:?}: {dense} vs {truth}");
+                        // 10 ms substeps: this also holds the RK4 trajectory error at 10 ms
+                        let end_err =
+                            (integrate_interval(&p, &x, &u, 0.1, &[], 1e-2).x - xf).amax();
+                        worst_coarse = worst_coarse.max((coarse - truth).abs());
+                        worst_end = worst_end.max(end_err);
+                        assert!(
+                            (coarse - truth).abs() < 1e-5,
+                            "{conv:?}: {coarse} vs {truth}"
+                        );
+                    } else {
+                        // The link sweeps through or near the centre: d is sharp (a kink at
+                        // d = 0), so the 10 us samples miss the minimum by up to speed * 5 us.
+                        kinked += 1;
+                        assert!(truth - dense < 1e-4, "{conv:?}: {dense} vs {truth}");
+                    }
+                }
+                x = integrate_interval(&p, &x, &u, 0.1, &[], 1e-3).x;
+            }
+            assert!(
+                kinked > 0 && kinked < 40,
+                "{conv:?}: {kinked} sweeps through a centre"
+            );
+            println!(
+                "{conv:?}: worst clearance error {worst:e} m (1 ms), {worst_coarse:e} m (10 ms, \
+                 state error {worst_end:e}), {kinked} kinked minima"
+            );
+        }
     }
 }

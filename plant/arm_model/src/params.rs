@@ -34,15 +34,15 @@ impl Convention {
 /// Physical parameters. `Default` is the paper's setup (L = 1 m, M = 1 kg, g = 9.81, no damping).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmParams {
-    /// link 1 length [m]
+    /// link 1 length \[m\]
     pub l1: f64,
-    /// link 2 length [m]
+    /// link 2 length \[m\]
     pub l2: f64,
-    /// point mass at the end of link 1 (the elbow) [kg]
+    /// point mass at the end of link 1 (the elbow) \[kg\]
     pub m1: f64,
-    /// point mass at the end of link 2 (the tip) [kg]
+    /// point mass at the end of link 2 (the tip) \[kg\]
     pub m2: f64,
-    /// gravitational acceleration [m/s^2]
+    /// gravitational acceleration \[m/s^2\]
     pub g: f64,
     /// viscous damping on generalised coordinate 1 [N m s/rad], force `-damping1 * omega1`
     pub damping1: f64,
@@ -147,5 +147,104 @@ impl ArmParams {
     /// [`ArmParams::relative_input_to_absolute`].
     pub fn absolute_input_to_relative(u: &Input) -> Input {
         Input::new(u[0] + u[1], u[1])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn convention_index_round_trips() {
+        for c in [Convention::Absolute, Convention::Relative] {
+            assert_eq!(Convention::from_index(c.index()), Some(c));
+        }
+        assert_eq!(Convention::from_index(0), Some(Convention::Absolute));
+        assert_eq!(Convention::from_index(2), None);
+        assert_eq!(Convention::from_index(-1), None);
+        assert_eq!(Convention::default(), Convention::Absolute);
+    }
+
+    #[test]
+    fn default_is_paper_setup_and_valid() {
+        let p = ArmParams::default();
+        assert_eq!((p.l1, p.l2, p.m1, p.m2, p.g), (1.0, 1.0, 1.0, 1.0, 9.81));
+        assert_eq!((p.damping1, p.damping2), (0.0, 0.0));
+        assert_eq!(p.validate(), Ok(()));
+        assert_eq!(ArmParams { g: 0.0, ..p }.validate(), Ok(()));
+    }
+
+    #[test]
+    fn validate_names_field_and_value() {
+        let p = ArmParams::default();
+        let e = ArmParams { l2: 0.0, ..p }.validate().unwrap_err();
+        assert_eq!((e.field, e.value), ("L2", 0.0));
+        assert_eq!(e.to_string(), "L2 must be finite and > 0, was 0");
+        assert_eq!(
+            ArmParams { m1: -1.0, ..p }.validate().unwrap_err().field,
+            "M1"
+        );
+        assert_eq!(
+            ArmParams { m2: f64::NAN, ..p }
+                .validate()
+                .unwrap_err()
+                .field,
+            "M2"
+        );
+        assert_eq!(
+            ArmParams {
+                l1: f64::INFINITY,
+                ..p
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "L1"
+        );
+        let e = ArmParams { g: -9.81, ..p }.validate().unwrap_err();
+        assert_eq!(e.to_string(), "g must be finite and >= 0, was -9.81");
+        assert_eq!(
+            ArmParams {
+                damping1: -0.1,
+                ..p
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "damping1"
+        );
+        assert_eq!(
+            ArmParams {
+                damping2: f64::NAN,
+                ..p
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "damping2"
+        );
+    }
+
+    #[test]
+    fn state_and_input_maps_invert() {
+        let rel = ArmParams {
+            convention: Convention::Relative,
+            ..ArmParams::default()
+        };
+        let x = State::new(0.3, -1.0, 0.5, 2.0);
+        assert_eq!(rel.to_absolute(&x), State::new(0.3, -1.0, 0.8, 1.0));
+        assert!((rel.from_absolute(&rel.to_absolute(&x)) - x).norm() < 1e-15);
+        let abs = ArmParams::default();
+        assert_eq!(abs.to_absolute(&x), x);
+        assert_eq!(abs.from_absolute(&x), x);
+        let u = Input::new(3.0, 1.0);
+        assert_eq!(
+            ArmParams::relative_input_to_absolute(&u),
+            Input::new(2.0, 1.0)
+        );
+        assert_eq!(
+            ArmParams::absolute_input_to_relative(&Input::new(2.0, 1.0)),
+            u
+        );
     }
 }
