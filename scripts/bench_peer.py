@@ -18,6 +18,10 @@ obstacle (0.75, 0) r = 0.4, |u| <= 10 N m, |omega| <= 5 rad/s, dt = 0.1 s, forwa
     A20Q1       approach A, N = 20, Q = diag(1, 0, 1, 0)  (paper's weights; does not converge)
     B20eps001Q1 approach B, N = 20, eps = 0.01, Q = diag(1, 0, 1, 0)  (paper's weights)
 
+`--integrator rk4` and `--no-warm-duals` change only the peer; give ours the same settings. The peer's
+status is IPOPT's return_status mapped to ours: Solve_Succeeded 0; Solved_To_Acceptable_Level and
+Maximum_Iterations_Exceeded 1; Infeasible_Problem_Detected and Restoration_Failed 2; anything else 3.
+
 The default run is the first three. B20eps001 uses Q15 like the A scenarios, so that A and B differ only
 in the terminal constraint; B20eps001Q1 is the paper's weights.
 
