@@ -6,7 +6,7 @@
   <UnitDefinitions>
     <Unit name="N.m"><BaseUnit kg="1" m="2" s="-2"/></Unit>
     <Unit name="rad"><BaseUnit rad="1"/></Unit>
-    <Unit name="rad/s"><BaseUnit rad="1" s="-1"/></Unit>
+    <Unit name="rad/s"><BaseUnit s="-1" rad="1"/></Unit>
     <Unit name="m"><BaseUnit m="1"/></Unit>
     <Unit name="J"><BaseUnit kg="1" m="2" s="-2"/></Unit>
     <Unit name="kg"><BaseUnit kg="1"/></Unit>
@@ -15,17 +15,17 @@
     <Unit name="s"><BaseUnit s="1"/></Unit>
   </UnitDefinitions>
   <LogCategories>
-    <Category name="logEvents" description="parameter changes and initialisation"/>
+    <Category name="logEvents" description="initialisation and parameter changes"/>
     <Category name="logStatusWarning" description="warnings"/>
     <Category name="logStatusError" description="errors and refused calls"/>
     <Category name="logAll" description="everything"/>
   </LogCategories>
-  <DefaultExperiment startTime="0" stopTime="30" stepSize="0.1"/>
+  <DefaultExperiment startTime="0.0" stopTime="30.0" stepSize="0.1"/>
   <ModelVariables>
-    <ScalarVariable name="u1" valueReference="1" causality="input" variability="continuous" description="generalised force on theta1 (held over the step)">
+    <ScalarVariable name="u1" valueReference="1" causality="input" variability="continuous" description="generalised force on theta1, held over the step">
       <Real unit="N.m" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="u2" valueReference="2" causality="input" variability="continuous" description="generalised force on theta2 (held over the step)">
+    <ScalarVariable name="u2" valueReference="2" causality="input" variability="continuous" description="generalised force on theta2, held over the step">
       <Real unit="N.m" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="theta1" valueReference="10" causality="output" variability="continuous" initial="calculated" description="angle of link 1 from the x axis (unwrapped)">
@@ -34,7 +34,7 @@
     <ScalarVariable name="omega1" valueReference="11" causality="output" variability="continuous" initial="calculated" description="angular rate of theta1">
       <Real unit="rad/s"/>
     </ScalarVariable>
-    <ScalarVariable name="theta2" valueReference="12" causality="output" variability="continuous" initial="calculated" description="absolute angle of link 2 (absolute convention) or elbow angle (relative), unwrapped">
+    <ScalarVariable name="theta2" valueReference="12" causality="output" variability="continuous" initial="calculated" description="absolute angle of link 2 (convention 0) or elbow angle (convention 1), unwrapped">
       <Real unit="rad"/>
     </ScalarVariable>
     <ScalarVariable name="omega2" valueReference="13" causality="output" variability="continuous" initial="calculated" description="angular rate of theta2">
@@ -52,7 +52,7 @@
     <ScalarVariable name="tip_y" valueReference="23" causality="output" variability="continuous" initial="calculated" description="tip position y">
       <Real unit="m"/>
     </ScalarVariable>
-    <ScalarVariable name="clearance" valueReference="24" causality="output" variability="continuous" initial="calculated" description="minimum distance of any point of either link to any obstacle, minus its radius, over the last communication step (dense in time); +inf without obstacles">
+    <ScalarVariable name="clearance" valueReference="24" causality="output" variability="continuous" initial="calculated" description="minimum distance of any point of either link to any obstacle minus its radius, over the last communication step (dense in time); +inf without obstacles">
       <Real unit="m"/>
     </ScalarVariable>
     <ScalarVariable name="energy" valueReference="25" causality="output" variability="continuous" initial="calculated" description="kinetic plus potential energy">
@@ -92,12 +92,12 @@
       <Real unit="rad/s" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="max_substep" valueReference="114" causality="parameter" variability="fixed" description="largest internal RK4 substep">
-      <Real unit="s" start="0.001"/>
+      <Real unit="s" start="0.0005"/>
     </ScalarVariable>
-    <ScalarVariable name="u1_saturation" valueReference="115" causality="parameter" variability="fixed" description="actuator saturation on u1 (the plant clips |u1| to this)">
+    <ScalarVariable name="u1_saturation" valueReference="115" causality="parameter" variability="fixed" description="actuator saturation: the plant clips |u1| to this">
       <Real unit="N.m" start="1000000.0"/>
     </ScalarVariable>
-    <ScalarVariable name="u2_saturation" valueReference="116" causality="parameter" variability="fixed" description="actuator saturation on u2 (the plant clips |u2| to this)">
+    <ScalarVariable name="u2_saturation" valueReference="116" causality="parameter" variability="fixed" description="actuator saturation: the plant clips |u2| to this">
       <Real unit="N.m" start="1000000.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle_x" valueReference="200" causality="parameter" variability="fixed" description="obstacle 1 centre x">

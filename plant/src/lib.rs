@@ -6,12 +6,14 @@
 pub mod variables;
 
 use arm_model::{ArmParams, Circle, Convention, Input, State};
-use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, ValueRef};
+use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
 use nalgebra::Vector2;
 use variables::*;
 
-/// GUID of `modelDescription/two_link_arm.xml`.
-pub const GUID: &str = "{f05b4fb5-3742-410c-96a0-68c666556ca2}";
+pub use variables::GUID;
+
+/// Leading bytes of a saved plant state (format version 1).
+const STATE_TAG: &[u8] = b"two_link_arm/1";
 
 /// The plant's parameters as set by the importer (validated at `fmi2ExitInitializationMode`).
 #[derive(Debug, Clone, PartialEq)]
@@ -37,7 +39,7 @@ impl Default for Parameters {
             arm: ArmParams::default(),
             convention: 0,
             x0: [std::f64::consts::FRAC_PI_2, 0.0, std::f64::consts::FRAC_PI_2, 0.0],
-            max_substep: 1e-3,
+            max_substep: 5e-4,
             saturation: [1e6, 1e6],
             obstacle_count: 1,
             obstacles,
@@ -190,6 +192,7 @@ impl Model for Plant {
     const GUID: &'static str = GUID;
     const LOG_CATEGORIES: &'static [&'static str] =
         &["logEvents", "logStatusWarning", "logStatusError", "logAll"];
+    // (kept equal to variables::LOG_CATEGORIES by the model-description test)
 
     fn instantiate(_instance_name: &str, _resource_location: &str) -> Result<Self, FmuError> {
         Ok(Plant::fresh())
@@ -342,10 +345,47 @@ impl Model for Plant {
     }
 
     fn save_state(&self) -> Vec<u8> {
-        todo!()
+        let p = &self.params;
+        let mut w = StateWriter::new();
+        w.put_bytes(STATE_TAG);
+        let a = &p.arm;
+        w.put_f64_slice(&[a.l1, a.l2, a.m1, a.m2, a.g, a.damping1, a.damping2]);
+        w.put_i32(p.convention).put_f64_slice(&p.x0).put_f64(p.max_substep);
+        w.put_f64_slice(&p.saturation).put_i32(p.obstacle_count);
+        for o in &p.obstacles {
+            w.put_f64_slice(o);
+        }
+        w.put_f64_slice(self.x.as_slice()).put_f64_slice(self.u.as_slice());
+        w.put_f64(self.clearance).put_f64(self.time);
+        w.finish()
     }
 
-    fn restore_state(&mut self, _bytes: &[u8]) -> Result<(), FmuError> {
-        todo!()
+    fn restore_state(&mut self, bytes: &[u8]) -> Result<(), FmuError> {
+        let mut r = StateReader::new(bytes);
+        r.expect_bytes(STATE_TAG)?;
+        let mut p = Parameters::default();
+        let mut arm = [0.0; 7];
+        r.get_f64_into(&mut arm)?;
+        [p.arm.l1, p.arm.l2, p.arm.m1, p.arm.m2, p.arm.g, p.arm.damping1, p.arm.damping2] = arm;
+        p.convention = r.get_i32()?;
+        r.get_f64_into(&mut p.x0)?;
+        p.max_substep = r.get_f64()?;
+        r.get_f64_into(&mut p.saturation)?;
+        p.obstacle_count = r.get_i32()?;
+        for o in p.obstacles.iter_mut() {
+            r.get_f64_into(o)?;
+        }
+        let mut x = [0.0; 4];
+        let mut u = [0.0; 2];
+        r.get_f64_into(&mut x)?;
+        r.get_f64_into(&mut u)?;
+        let clearance = r.get_f64()?;
+        let time = r.get_f64()?;
+        r.finish()?;
+        // a state saved before initialisation may hold parameters that do not validate yet
+        let (circles, arm) = p.validate().unwrap_or((Vec::new(), p.arm));
+        *self = Plant { params: p, arm, circles, x: State::from(x), u: Input::from(u), clearance, time };
+        Ok(())
     }
 }
+fmi2_cs::export_fmu!(Plant);

@@ -1,45 +1,11 @@
-//! The plant's variable table: the single Rust-side source of every value reference, name, type,
-//! causality, variability, unit, start value and description. `modelDescription/two_link_arm.xml` is
-//! checked against it by a test, and the FMU's get/set dispatch uses the same constants.
+//! The plant's variable table: the single source of every value reference, name, type, causality,
+//! variability, unit, start value and description. `modelDescription/two_link_arm.xml` is generated
+//! from it (a test checks the committed file), and the get/set dispatch uses the same constants.
+
+use fmi2_cs::description::{Causality, ModelInfo, Start, Variability, Variable};
 
 /// Maximum number of circular obstacles (`obstacle_count` <= this).
 pub const MAX_OBSTACLES: usize = 8;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Causality {
-    Parameter,
-    Input,
-    Output,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Variability {
-    Fixed,
-    Tunable,
-    Continuous,
-    Discrete,
-}
-
-/// A start value of the variable's type.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Start {
-    Real(f64),
-    Integer(i32),
-    /// Outputs: `initial="calculated"`, no start value.
-    None,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Variable {
-    pub name: &'static str,
-    pub vr: u32,
-    pub causality: Causality,
-    pub variability: Variability,
-    pub start: Start,
-    /// unit name as declared in `UnitDefinitions`, "" for none
-    pub unit: &'static str,
-    pub description: &'static str,
-}
 
 // Value references. Reals and Integers have separate vr spaces in FMI 2.0.
 pub const VR_U1: u32 = 1;
@@ -77,62 +43,15 @@ pub const VR_OBSTACLE_COUNT: u32 = 2;
 /// Default obstacle: the paper's circle.
 pub const PAPER_OBSTACLE: (f64, f64, f64) = (0.75, 0.0, 0.4);
 
-const fn real(
-    name: &'static str,
-    vr: u32,
-    causality: Causality,
-    variability: Variability,
-    start: Option<f64>,
-    unit: &'static str,
-    description: &'static str,
-) -> Variable {
-    Variable {
-        name,
-        vr,
-        causality,
-        variability,
-        start: match start {
-            Some(v) => Start::Real(v),
-            None => Start::None,
-        },
-        unit,
-        description,
-    }
-}
+/// GUID of the model description.
+pub const GUID: &str = "{f05b4fb5-3742-410c-96a0-68c666556ca2}";
 
-use Causality::{Input, Output, Parameter};
-use Variability::{Continuous, Fixed};
-
-const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
-
-/// Real variables except the obstacle circles (see [`obstacle_variables`]).
-pub const REALS: &[Variable] = &[
-    real("u1", VR_U1, Input, Continuous, Some(0.0), "N.m", "generalised force on theta1 (held over the step)"),
-    real("u2", VR_U2, Input, Continuous, Some(0.0), "N.m", "generalised force on theta2 (held over the step)"),
-    real("theta1", VR_THETA1, Output, Continuous, None, "rad", "angle of link 1 from the x axis (unwrapped)"),
-    real("omega1", VR_OMEGA1, Output, Continuous, None, "rad/s", "angular rate of theta1"),
-    real("theta2", VR_THETA2, Output, Continuous, None, "rad", "absolute angle of link 2 (absolute convention) or elbow angle (relative), unwrapped"),
-    real("omega2", VR_OMEGA2, Output, Continuous, None, "rad/s", "angular rate of theta2"),
-    real("elbow_x", VR_ELBOW_X, Output, Continuous, None, "m", "elbow position x"),
-    real("elbow_y", VR_ELBOW_Y, Output, Continuous, None, "m", "elbow position y"),
-    real("tip_x", VR_TIP_X, Output, Continuous, None, "m", "tip position x"),
-    real("tip_y", VR_TIP_Y, Output, Continuous, None, "m", "tip position y"),
-    real("clearance", VR_CLEARANCE, Output, Continuous, None, "m", "minimum distance of any point of either link to any obstacle, minus its radius, over the last communication step (dense in time); +inf without obstacles"),
-    real("energy", VR_ENERGY, Output, Continuous, None, "J", "kinetic plus potential energy"),
-    real("L1", VR_L1, Parameter, Fixed, Some(1.0), "m", "length of link 1"),
-    real("L2", VR_L2, Parameter, Fixed, Some(1.0), "m", "length of link 2"),
-    real("M1", VR_M1, Parameter, Fixed, Some(1.0), "kg", "point mass at the elbow"),
-    real("M2", VR_M2, Parameter, Fixed, Some(1.0), "kg", "point mass at the tip"),
-    real("g", VR_G, Parameter, Fixed, Some(9.81), "m/s2", "gravitational acceleration"),
-    real("damping1", VR_DAMPING1, Parameter, Fixed, Some(0.0), "N.m.s/rad", "viscous damping on theta1"),
-    real("damping2", VR_DAMPING2, Parameter, Fixed, Some(0.0), "N.m.s/rad", "viscous damping on theta2"),
-    real("theta1_0", VR_THETA1_0, Parameter, Fixed, Some(HALF_PI), "rad", "initial theta1"),
-    real("omega1_0", VR_OMEGA1_0, Parameter, Fixed, Some(0.0), "rad/s", "initial omega1"),
-    real("theta2_0", VR_THETA2_0, Parameter, Fixed, Some(HALF_PI), "rad", "initial theta2"),
-    real("omega2_0", VR_OMEGA2_0, Parameter, Fixed, Some(0.0), "rad/s", "initial omega2"),
-    real("max_substep", VR_MAX_SUBSTEP, Parameter, Fixed, Some(1e-3), "s", "largest internal RK4 substep"),
-    real("u1_saturation", VR_U1_SATURATION, Parameter, Fixed, Some(1e6), "N.m", "actuator saturation on u1 (the plant clips |u1| to this)"),
-    real("u2_saturation", VR_U2_SATURATION, Parameter, Fixed, Some(1e6), "N.m", "actuator saturation on u2 (the plant clips |u2| to this)"),
+/// Log categories, as declared in the model description.
+pub const LOG_CATEGORIES: &[(&str, &str)] = &[
+    ("logEvents", "initialisation and parameter changes"),
+    ("logStatusWarning", "warnings"),
+    ("logStatusError", "errors and refused calls"),
+    ("logAll", "everything"),
 ];
 
 /// Names of obstacle i's variables: `obstacle_x` for i = 0, `obstacle2_x` for i = 1, ...
@@ -154,5 +73,66 @@ pub fn obstacle_start(i: usize, component: usize) -> f64 {
         [PAPER_OBSTACLE.0, PAPER_OBSTACLE.1, PAPER_OBSTACLE.2][component]
     } else {
         0.0
+    }
+}
+
+/// The whole model description.
+pub fn model_info() -> ModelInfo {
+    use Causality::{Input, Output, Parameter};
+    use Variability::{Continuous, Fixed};
+    let half_pi = std::f64::consts::FRAC_PI_2;
+    let out = |name: &str, vr, unit, d: &str| {
+        Variable::new(name, vr, Output, Continuous, Start::Real(None), unit, d)
+    };
+    let par = |name: &str, vr, start, unit, d: &str| {
+        Variable::new(name, vr, Parameter, Fixed, Start::Real(Some(start)), unit, d)
+    };
+    let mut v = vec![
+        Variable::new("u1", VR_U1, Input, Continuous, Start::Real(Some(0.0)), "N.m", "generalised force on theta1, held over the step"),
+        Variable::new("u2", VR_U2, Input, Continuous, Start::Real(Some(0.0)), "N.m", "generalised force on theta2, held over the step"),
+        out("theta1", VR_THETA1, "rad", "angle of link 1 from the x axis (unwrapped)"),
+        out("omega1", VR_OMEGA1, "rad/s", "angular rate of theta1"),
+        out("theta2", VR_THETA2, "rad", "absolute angle of link 2 (convention 0) or elbow angle (convention 1), unwrapped"),
+        out("omega2", VR_OMEGA2, "rad/s", "angular rate of theta2"),
+        out("elbow_x", VR_ELBOW_X, "m", "elbow position x"),
+        out("elbow_y", VR_ELBOW_Y, "m", "elbow position y"),
+        out("tip_x", VR_TIP_X, "m", "tip position x"),
+        out("tip_y", VR_TIP_Y, "m", "tip position y"),
+        out("clearance", VR_CLEARANCE, "m", "minimum distance of any point of either link to any obstacle minus its radius, over the last communication step (dense in time); +inf without obstacles"),
+        out("energy", VR_ENERGY, "J", "kinetic plus potential energy"),
+        par("L1", VR_L1, 1.0, "m", "length of link 1"),
+        par("L2", VR_L2, 1.0, "m", "length of link 2"),
+        par("M1", VR_M1, 1.0, "kg", "point mass at the elbow"),
+        par("M2", VR_M2, 1.0, "kg", "point mass at the tip"),
+        par("g", VR_G, 9.81, "m/s2", "gravitational acceleration"),
+        par("damping1", VR_DAMPING1, 0.0, "N.m.s/rad", "viscous damping on theta1"),
+        par("damping2", VR_DAMPING2, 0.0, "N.m.s/rad", "viscous damping on theta2"),
+        par("theta1_0", VR_THETA1_0, half_pi, "rad", "initial theta1"),
+        par("omega1_0", VR_OMEGA1_0, 0.0, "rad/s", "initial omega1"),
+        par("theta2_0", VR_THETA2_0, half_pi, "rad", "initial theta2"),
+        par("omega2_0", VR_OMEGA2_0, 0.0, "rad/s", "initial omega2"),
+        par("max_substep", VR_MAX_SUBSTEP, 5e-4, "s", "largest internal RK4 substep"),
+        par("u1_saturation", VR_U1_SATURATION, 1e6, "N.m", "actuator saturation: the plant clips |u1| to this"),
+        par("u2_saturation", VR_U2_SATURATION, 1e6, "N.m", "actuator saturation: the plant clips |u2| to this"),
+    ];
+    for i in 0..MAX_OBSTACLES {
+        let what = ["centre x", "centre y", "radius (> 0 when active)"];
+        for (c, name) in obstacle_names(i).into_iter().enumerate() {
+            let vr = VR_OBSTACLE0 + (3 * i + c) as u32;
+            let d = format!("obstacle {} {}", i + 1, what[c]);
+            v.push(Variable::new(name, vr, Parameter, Fixed, Start::Real(Some(obstacle_start(i, c))), "m", d));
+        }
+    }
+    v.push(Variable::new("convention", VR_CONVENTION, Parameter, Fixed, Start::Integer(Some(0)), "", "angle convention: 0 = absolute (paper), 1 = relative (joint angles and joint torques)"));
+    v.push(Variable::new("obstacle_count", VR_OBSTACLE_COUNT, Parameter, Fixed, Start::Integer(Some(1)), "", format!("number of active obstacles, 0 to {MAX_OBSTACLES}")));
+    ModelInfo {
+        model_identifier: "two_link_arm",
+        guid: GUID,
+        description: "Two-link planar robot arm: point masses at the link ends, Lagrangian dynamics, exact whole-body clearance to circular obstacles",
+        version: env!("CARGO_PKG_VERSION"),
+        log_categories: LOG_CATEGORIES,
+        default_experiment: (0.0, 30.0, 0.1),
+        can_handle_variable_step: true,
+        variables: v,
     }
 }

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
-from fmpy.fmi2 import FMICallException
+from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_tools import ROOT, Slave, fmu_path
 
@@ -92,6 +92,9 @@ def test_clearance_catches_a_dip_between_communication_points():
 
 def test_start_values_of_the_binary_match_the_model_description():
     with Slave("two_link_arm") as p:
+        # getters are legal from initialisation mode on (FMI 2.0 section 4.2.4)
+        p.fmu.setupExperiment(startTime=0.0)
+        p.fmu.enterInitializationMode()
         checked = 0
         for v in p.md.modelVariables:
             if v.causality in ("parameter", "input") and v.start is not None:

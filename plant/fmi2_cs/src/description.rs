@@ -1,0 +1,274 @@
+//! The model description of an FMU as Rust data, and its `modelDescription.xml` text. Each FMU keeps
+//! its variables in one table of [`Variable`]s that both its get/set dispatch and this writer use; a
+//! test of each FMU compares the committed `modelDescription/<id>.xml` with [`ModelInfo::to_xml`], so
+//! the XML and the binary cannot drift apart.
+#![forbid(unsafe_code)]
+
+use std::fmt::Write;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Causality {
+    Parameter,
+    Input,
+    Output,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variability {
+    Fixed,
+    Tunable,
+    Continuous,
+    Discrete,
+}
+
+/// Type and start value. Outputs carry `None` starts (`initial="calculated"`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    Real(Option<f64>),
+    Integer(Option<i32>),
+    Boolean(Option<bool>),
+}
+
+impl Start {
+    fn type_name(&self) -> &'static str {
+        match self {
+            Start::Real(_) => "Real",
+            Start::Integer(_) => "Integer",
+            Start::Boolean(_) => "Boolean",
+        }
+    }
+}
+
+/// One scalar variable.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variable {
+    pub name: String,
+    pub vr: u32,
+    pub causality: Causality,
+    pub variability: Variability,
+    pub start: Start,
+    /// unit name declared in [`ModelInfo::units`], "" for none
+    pub unit: &'static str,
+    pub description: String,
+}
+
+impl Variable {
+    /// A variable with a description; `start` carries the type.
+    pub fn new(
+        name: impl Into<String>,
+        vr: u32,
+        causality: Causality,
+        variability: Variability,
+        start: Start,
+        unit: &'static str,
+        description: impl Into<String>,
+    ) -> Variable {
+        Variable {
+            name: name.into(),
+            vr,
+            causality,
+            variability,
+            start,
+            unit,
+            description: description.into(),
+        }
+    }
+}
+
+/// A unit and its SI base-unit exponents (kg, m, s, rad).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Unit {
+    pub name: &'static str,
+    pub kg: i32,
+    pub m: i32,
+    pub s: i32,
+    pub rad: i32,
+}
+
+/// Units of this project, with their base units.
+pub const UNITS: &[Unit] = &[
+    Unit { name: "N.m", kg: 1, m: 2, s: -2, rad: 0 },
+    Unit { name: "rad", kg: 0, m: 0, s: 0, rad: 1 },
+    Unit { name: "rad/s", kg: 0, m: 0, s: -1, rad: 1 },
+    Unit { name: "m", kg: 0, m: 1, s: 0, rad: 0 },
+    Unit { name: "m2", kg: 0, m: 2, s: 0, rad: 0 },
+    Unit { name: "J", kg: 1, m: 2, s: -2, rad: 0 },
+    Unit { name: "kg", kg: 1, m: 0, s: 0, rad: 0 },
+    Unit { name: "m/s2", kg: 0, m: 1, s: -2, rad: 0 },
+    Unit { name: "N.m.s/rad", kg: 1, m: 2, s: -1, rad: -1 },
+    Unit { name: "s", kg: 0, m: 0, s: 1, rad: 0 },
+    Unit { name: "1/rad2", kg: 0, m: 0, s: 0, rad: -2 },
+    Unit { name: "1/(N.m)2", kg: -2, m: -4, s: 4, rad: 0 },
+];
+
+/// What the `<fmiModelDescription>` says besides its variables.
+#[derive(Debug, Clone)]
+pub struct ModelInfo {
+    pub model_identifier: &'static str,
+    pub guid: &'static str,
+    pub description: &'static str,
+    pub version: &'static str,
+    /// (name, description)
+    pub log_categories: &'static [(&'static str, &'static str)],
+    /// (start, stop, step) of `DefaultExperiment`
+    pub default_experiment: (f64, f64, f64),
+    pub can_handle_variable_step: bool,
+    pub variables: Vec<Variable>,
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Shortest text that parses back to the same f64 (Rust's `{:?}` for floats).
+fn real(v: f64) -> String {
+    format!("{v:?}")
+}
+
+impl ModelInfo {
+    /// The model description XML: outputs depend on no input at the same instant (`dependencies=""`),
+    /// since every output is computed in `fmi2DoStep` (DESIGN.md section 6).
+    pub fn to_xml(&self) -> String {
+        let mut x = String::new();
+        let w = &mut x;
+        let b = |v: bool| if v { "true" } else { "false" };
+        let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+        let _ = writeln!(
+            w,
+            r#"<fmiModelDescription fmiVersion="2.0" modelName="{id}" guid="{guid}"
+  description="{d}"
+  generationTool="arm_nmpc" version="{v}" variableNamingConvention="flat" numberOfEventIndicators="0">"#,
+            id = self.model_identifier,
+            guid = self.guid,
+            d = escape(self.description),
+            v = self.version
+        );
+        let _ = writeln!(
+            w,
+            r#"  <CoSimulation modelIdentifier="{}" canHandleVariableCommunicationStepSize="{}" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>"#,
+            self.model_identifier,
+            b(self.can_handle_variable_step)
+        );
+        let used: Vec<&Unit> = UNITS
+            .iter()
+            .filter(|u| self.variables.iter().any(|v| v.unit == u.name))
+            .collect();
+        if !used.is_empty() {
+            let _ = writeln!(w, "  <UnitDefinitions>");
+            for u in used {
+                let mut base = String::new();
+                for (k, e) in [("kg", u.kg), ("m", u.m), ("s", u.s), ("rad", u.rad)] {
+                    if e != 0 {
+                        let _ = write!(base, r#" {k}="{e}""#);
+                    }
+                }
+                let _ = writeln!(w, r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#, escape(u.name));
+            }
+            let _ = writeln!(w, "  </UnitDefinitions>");
+        }
+        let _ = writeln!(w, "  <LogCategories>");
+        for (name, d) in self.log_categories {
+            let _ = writeln!(w, r#"    <Category name="{name}" description="{}"/>"#, escape(d));
+        }
+        let _ = writeln!(w, "  </LogCategories>");
+        let (t0, t1, h) = self.default_experiment;
+        let _ = writeln!(
+            w,
+            r#"  <DefaultExperiment startTime="{}" stopTime="{}" stepSize="{}"/>"#,
+            real(t0),
+            real(t1),
+            real(h)
+        );
+        let _ = writeln!(w, "  <ModelVariables>");
+        let mut outputs = Vec::new();
+        for (i, v) in self.variables.iter().enumerate() {
+            let causality = match v.causality {
+                Causality::Parameter => "parameter",
+                Causality::Input => "input",
+                Causality::Output => "output",
+            };
+            let variability = match v.variability {
+                Variability::Fixed => "fixed",
+                Variability::Tunable => "tunable",
+                Variability::Continuous => "continuous",
+                Variability::Discrete => "discrete",
+            };
+            let initial = if v.causality == Causality::Output {
+                outputs.push(i + 1);
+                r#" initial="calculated""#
+            } else {
+                ""
+            };
+            let _ = writeln!(
+                w,
+                r#"    <ScalarVariable name="{}" valueReference="{}" causality="{causality}" variability="{variability}"{initial} description="{}">"#,
+                escape(&v.name),
+                v.vr,
+                escape(&v.description)
+            );
+            let start = match v.start {
+                Start::Real(Some(s)) => format!(r#" start="{}""#, real(s)),
+                Start::Integer(Some(s)) => format!(r#" start="{s}""#),
+                Start::Boolean(Some(s)) => format!(r#" start="{}""#, b(s)),
+                _ => String::new(),
+            };
+            let unit = if v.unit.is_empty() {
+                String::new()
+            } else {
+                format!(r#" unit="{}""#, escape(v.unit))
+            };
+            let _ = writeln!(w, "      <{}{unit}{start}/>", v.start.type_name());
+            let _ = writeln!(w, "    </ScalarVariable>");
+        }
+        let _ = writeln!(w, "  </ModelVariables>");
+        let _ = writeln!(w, "  <ModelStructure>");
+        let _ = writeln!(w, "    <Outputs>");
+        for i in &outputs {
+            let _ = writeln!(w, r#"      <Unknown index="{i}" dependencies=""/>"#);
+        }
+        let _ = writeln!(w, "    </Outputs>");
+        let _ = writeln!(w, "    <InitialUnknowns>");
+        for i in &outputs {
+            let _ = writeln!(w, r#"      <Unknown index="{i}"/>"#);
+        }
+        let _ = writeln!(w, "    </InitialUnknowns>");
+        let _ = writeln!(w, "  </ModelStructure>");
+        let _ = writeln!(w, "</fmiModelDescription>");
+        x
+    }
+
+    /// The variable named `name`.
+    pub fn variable(&self, name: &str) -> Option<&Variable> {
+        self.variables.iter().find(|v| v.name == name)
+    }
+
+    /// Compare `committed` (the text of `modelDescription/<id>.xml`) with [`ModelInfo::to_xml`]. With
+    /// the environment variable `UPDATE_MODEL_DESCRIPTION=1` the file at `path` is rewritten instead.
+    pub fn check_committed(&self, path: &std::path::Path) -> Result<(), String> {
+        let generated = self.to_xml();
+        if std::env::var("UPDATE_MODEL_DESCRIPTION").as_deref() == Ok("1") {
+            return std::fs::write(path, &generated).map_err(|e| format!("{}: {e}", path.display()));
+        }
+        let committed =
+            std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        if committed == generated {
+            return Ok(());
+        }
+        let line = committed
+            .lines()
+            .zip(generated.lines())
+            .position(|(a, b)| a != b)
+            .unwrap_or_else(|| committed.lines().count().min(generated.lines().count()));
+        Err(format!(
+            "{} differs from the binary's variable table at line {}:\n  file:   {}\n  binary: {}\n\
+             (regenerate with UPDATE_MODEL_DESCRIPTION=1 cargo test)",
+            path.display(),
+            line + 1,
+            committed.lines().nth(line).unwrap_or("<end of file>"),
+            generated.lines().nth(line).unwrap_or("<end of file>")
+        ))
+    }
+}
