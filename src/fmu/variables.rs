@@ -1,0 +1,185 @@
+//! The controller's variable table: the single source of every value reference, name, type,
+//! causality, variability, unit, start value and description of `arm_nmpc`.
+//! `modelDescription/arm_nmpc.xml` is generated from it (a test checks the committed file), and the
+//! FMU's get/set dispatch uses the same constants.
+
+use fmi2_cs::description::{Causality, ModelInfo, Start, Variability, Variable};
+
+/// Maximum number of circular obstacles (`obstacle_count` <= this).
+pub const MAX_OBSTACLES: usize = 8;
+
+/// GUID of the model description.
+pub const GUID: &str = "{e715afb5-23b7-4e26-8e1b-13e3a8715d48}";
+
+/// Category of warnings when the OCP becomes infeasible or a fallback is applied (once per change).
+pub const LOG_NMPC_STATUS: &str = "logNmpcStatus";
+/// Category of one line per solve (off by default).
+pub const LOG_SOLVER: &str = "logSolver";
+/// Initialisation and parameter changes.
+pub const LOG_EVENTS: &str = "logEvents";
+
+/// Log categories, as declared in the model description.
+pub const LOG_CATEGORIES: &[(&str, &str)] = &[
+    (LOG_EVENTS, "initialisation and parameter changes"),
+    (LOG_NMPC_STATUS, "the OCP became infeasible, the solver failed or a fallback was applied (once per change of status)"),
+    (LOG_SOLVER, "one line per solve: status, cost, iterations, time"),
+    ("logStatusWarning", "warnings"),
+    ("logStatusError", "errors and refused calls"),
+    ("logAll", "everything"),
+];
+
+// Real value references
+pub const VR_THETA1: u32 = 1;
+pub const VR_OMEGA1: u32 = 2;
+pub const VR_THETA2: u32 = 3;
+pub const VR_OMEGA2: u32 = 4;
+pub const VR_U1: u32 = 10;
+pub const VR_U2: u32 = 11;
+pub const VR_COST: u32 = 12;
+pub const VR_SOLVE_TIME: u32 = 13;
+pub const VR_PREDICTED_CLEARANCE: u32 = 14;
+pub const VR_TERMINAL_ERROR: u32 = 15;
+pub const VR_KKT_RESIDUAL: u32 = 16;
+pub const VR_MAX_SLACK: u32 = 17;
+pub const VR_EPSILON: u32 = 100;
+/// q1..q4 are `VR_Q1 + i`.
+pub const VR_Q1: u32 = 101;
+pub const VR_R1: u32 = 105;
+pub const VR_R2: u32 = 106;
+pub const VR_U1_MAX: u32 = 107;
+pub const VR_U2_MAX: u32 = 108;
+pub const VR_OMEGA1_MAX: u32 = 109;
+pub const VR_OMEGA2_MAX: u32 = 110;
+pub const VR_DT: u32 = 111;
+pub const VR_TARGET_THETA1: u32 = 112;
+pub const VR_TARGET_THETA2: u32 = 113;
+pub const VR_L1: u32 = 114;
+pub const VR_L2: u32 = 115;
+pub const VR_M1: u32 = 116;
+pub const VR_M2: u32 = 117;
+pub const VR_G: u32 = 118;
+pub const VR_TIME_LIMIT: u32 = 119;
+/// Obstacle i (0-based) uses `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
+pub const VR_OBSTACLE0: u32 = 200;
+// Integer value references
+pub const VR_STATUS: u32 = 10;
+pub const VR_ITERATIONS: u32 = 11;
+pub const VR_APPROACH: u32 = 1;
+pub const VR_HORIZON: u32 = 2;
+pub const VR_INTEGRATOR: u32 = 3;
+pub const VR_CONVENTION: u32 = 4;
+pub const VR_OBSTACLE_COUNT: u32 = 5;
+pub const VR_MODE: u32 = 6;
+pub const VR_MAX_ITERATIONS: u32 = 7;
+// Boolean value references
+pub const VR_DELAY_COMPENSATION: u32 = 1;
+pub const VR_STATE_CONSTRAINTS: u32 = 2;
+
+/// Names of obstacle i's variables: `obstacle_x` for i = 0, `obstacle2_x` for i = 1, ...
+pub fn obstacle_names(i: usize) -> [String; 3] {
+    let prefix = if i == 0 { "obstacle".to_string() } else { format!("obstacle{}", i + 1) };
+    [format!("{prefix}_x"), format!("{prefix}_y"), format!("{prefix}_r")]
+}
+
+/// (obstacle index, component 0 = x, 1 = y, 2 = r) of an obstacle value reference.
+pub fn obstacle_component(vr: u32) -> Option<(usize, usize)> {
+    let offset = vr.checked_sub(VR_OBSTACLE0)? as usize;
+    let i = offset / 3;
+    (i < MAX_OBSTACLES).then_some((i, offset % 3))
+}
+
+/// The whole model description. Start values are the paper's setup (approach A, N = 20).
+pub fn model_info() -> ModelInfo {
+    use Causality::{Input, Output, Parameter};
+    use Variability::{Continuous, Discrete, Fixed, Tunable};
+    let half_pi = std::f64::consts::FRAC_PI_2;
+    let input = |name: &str, vr, start, unit, d: &str| {
+        Variable::new(name, vr, Input, Continuous, Start::Real(Some(start)), unit, d)
+    };
+    let out = |name: &str, vr, unit, d: &str| {
+        Variable::new(name, vr, Output, Discrete, Start::Real(None), unit, d)
+    };
+    let fixed = |name: &str, vr, start, unit, d: &str| {
+        Variable::new(name, vr, Parameter, Fixed, Start::Real(Some(start)), unit, d)
+    };
+    let tunable = |name: &str, vr, start, unit, d: &str| {
+        Variable::new(name, vr, Parameter, Tunable, Start::Real(Some(start)), unit, d)
+    };
+    let mut v = vec![
+        input("theta1", VR_THETA1, half_pi, "rad", "measured theta1 (unwrapped)"),
+        input("omega1", VR_OMEGA1, 0.0, "rad/s", "measured omega1"),
+        input("theta2", VR_THETA2, half_pi, "rad", "measured theta2 (unwrapped; absolute or elbow angle per convention)"),
+        input("omega2", VR_OMEGA2, 0.0, "rad/s", "measured omega2"),
+        out("u1", VR_U1, "N.m", "command for theta1, held until the next step"),
+        out("u2", VR_U2, "N.m", "command for theta2, held until the next step"),
+        Variable::new("status", VR_STATUS, Output, Discrete, Start::Integer(None), "", "0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied"),
+        Variable::new("iterations", VR_ITERATIONS, Output, Discrete, Start::Integer(None), "", "SQP iterations of this step's solve"),
+        out("cost", VR_COST, "", "J of the current OCP at its solution (DESIGN.md section 4 sums)"),
+        out("solve_time", VR_SOLVE_TIME, "s", "wall time of this step's solve"),
+        out("predicted_clearance", VR_PREDICTED_CLEARANCE, "m", "minimum clearance over the predicted nodes 1..N; +inf without obstacles"),
+        out("terminal_error", VR_TERMINAL_ERROR, "", "|x_N - x_target| of the plan, angles wrapped"),
+        out("kkt_residual", VR_KKT_RESIDUAL, "", "KKT residual of the returned solution"),
+        out("max_slack", VR_MAX_SLACK, "", "largest constraint slack of the returned solution (> 0: the OCP was infeasible)"),
+        tunable("epsilon", VR_EPSILON, 0.1, "", "approach B terminal region: |x_N - x_target|^2 <= epsilon"),
+    ];
+    for (i, start) in [1.0, 0.0, 1.0, 0.0].into_iter().enumerate() {
+        let units = ["1/rad2", "", "1/rad2", ""];
+        let d = format!("state weight Q[{i},{i}]", i = i + 1);
+        v.push(tunable(&format!("q{}", i + 1), VR_Q1 + i as u32, start, units[i], &d));
+    }
+    v.extend([
+        tunable("r1", VR_R1, 2.0, "1/(N.m)2", "input weight R[1,1]"),
+        tunable("r2", VR_R2, 1.0, "1/(N.m)2", "input weight R[2,2]"),
+        tunable("u1_max", VR_U1_MAX, 10.0, "N.m", "limit |u1| <= u1_max"),
+        tunable("u2_max", VR_U2_MAX, 10.0, "N.m", "limit |u2| <= u2_max"),
+        tunable("omega1_max", VR_OMEGA1_MAX, 5.0, "rad/s", "limit |omega1| <= omega1_max at nodes 1..N"),
+        tunable("omega2_max", VR_OMEGA2_MAX, 5.0, "rad/s", "limit |omega2| <= omega2_max at nodes 1..N"),
+        fixed("dt", VR_DT, 0.1, "s", "sampling time of the OCP; fmi2DoStep must use this step"),
+        tunable("target_theta1", VR_TARGET_THETA1, -half_pi, "rad", "target theta1 (any representative: the controller picks the equivalent one)"),
+        tunable("target_theta2", VR_TARGET_THETA2, -half_pi, "rad", "target theta2 (any representative)"),
+        fixed("L1", VR_L1, 1.0, "m", "model: length of link 1"),
+        fixed("L2", VR_L2, 1.0, "m", "model: length of link 2"),
+        fixed("M1", VR_M1, 1.0, "kg", "model: point mass at the elbow"),
+        fixed("M2", VR_M2, 1.0, "kg", "model: point mass at the tip"),
+        fixed("g", VR_G, 9.81, "m/s2", "model: gravitational acceleration"),
+        tunable("time_limit", VR_TIME_LIMIT, 1.0, "s", "wall-time limit of one solve (status 1 when hit)"),
+    ]);
+    for i in 0..MAX_OBSTACLES {
+        let what = ["centre x", "centre y", "radius (> 0 when active)"];
+        let start = if i == 0 { [0.75, 0.0, 0.4] } else { [0.0; 3] };
+        for (c, name) in obstacle_names(i).into_iter().enumerate() {
+            let vr = VR_OBSTACLE0 + (3 * i + c) as u32;
+            let d = format!("obstacle {} {}", i + 1, what[c]);
+            v.push(tunable(&name, vr, start[c], "m", &d));
+        }
+    }
+    let int = |name: &str, vr, var, start, d: &str| {
+        Variable::new(name, vr, Parameter, var, Start::Integer(Some(start)), "", d)
+    };
+    v.extend([
+        int("approach", VR_APPROACH, Fixed, 0, "0 = A (long horizon), 1 = B (terminal region |e_N|^2 <= epsilon)"),
+        int("horizon", VR_HORIZON, Fixed, 20, "prediction horizon N >= 1"),
+        int("integrator", VR_INTEGRATOR, Fixed, 0, "prediction model: 0 = forward Euler (paper), 1 = RK4"),
+        int("convention", VR_CONVENTION, Fixed, 0, "angle convention: 0 = absolute (paper), 1 = relative (joint)"),
+        int("obstacle_count", VR_OBSTACLE_COUNT, Fixed, 1, &format!("number of active obstacles, 0 to {MAX_OBSTACLES}")),
+        int("mode", VR_MODE, Fixed, 0, "0 = SQP to tolerance, 1 = real-time iteration (one QP per step)"),
+        int("max_iterations", VR_MAX_ITERATIONS, Tunable, 50, "SQP iteration limit per step (status 1 when hit)"),
+    ]);
+    let boolean = |name: &str, vr, start, d: &str| {
+        Variable::new(name, vr, Parameter, Fixed, Start::Boolean(Some(start)), "", d)
+    };
+    v.extend([
+        boolean("delay_compensation", VR_DELAY_COMPENSATION, false, "plan from the state predicted one step ahead with the command in flight (for Jacobi masters)"),
+        boolean("state_constraints", VR_STATE_CONSTRAINTS, true, "false drops the obstacle and speed constraints (the paper's failure case 1)"),
+    ]);
+    ModelInfo {
+        model_identifier: "arm_nmpc",
+        guid: GUID,
+        description: "Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over the Clarabel interior-point solver",
+        version: env!("CARGO_PKG_VERSION"),
+        log_categories: LOG_CATEGORIES,
+        default_experiment: (0.0, 30.0, 0.1),
+        can_handle_variable_step: false,
+        variables: v,
+    }
+}
