@@ -275,39 +275,105 @@ fn no_path_when_the_target_is_enclosed() {
 }
 
 #[test]
-fn two_obstacles_force_a_path_around_both() {
-    let a = arm(Convention::Absolute);
-    // The paper obstacle blocks the clockwise swing of link 1; the second sits in the way of the
-    // straight arm swinging counter-clockwise (at 180 deg, radius 1.5), so link 2 must fold.
+fn two_obstacles_force_a_bent_path() {
+    // The paper obstacle blocks the clockwise swing of link 1; the second, up and to the left,
+    // blocks both straight lines to the two lifts of theta2, so the path must bend.
     let obs = vec![
         Circle {
             center: Vector2::new(0.75, 0.0),
             r: 0.4,
         },
         Circle {
-            center: Vector2::new(-1.6, 0.0),
+            center: Vector2::new(-0.6, 1.2),
             r: 0.3,
         },
     ];
-    let grid = ConfigGrid::new(&a, &obs, DEFAULT_RESOLUTION, DEFAULT_MARGIN).unwrap();
-    let p = paper_problem(&a, &obs, 100);
-    // The straight-arm swing is blocked.
-    assert!(!grid.segment_clear([FRAC_PI_2, FRAC_PI_2], [1.5 * PI, 1.5 * PI], 0.0));
-    let g = plan_with_grid(&grid, &p).unwrap();
+    for conv in [Convention::Absolute, Convention::Relative] {
+        let a = arm(conv);
+        let grid = ConfigGrid::new(&a, &obs, DEFAULT_RESOLUTION, DEFAULT_MARGIN).unwrap();
+        let p = paper_problem(&a, &obs, 100);
+        let start = [p.x0[0], p.x0[2]];
+        // The lifts of theta2 within half a turn of the start (both, in the absolute case).
+        for k2 in -1..=1 {
+            let lift = [1.5 * PI, p.target[1] + k2 as f64 * TAU];
+            if (lift[1] - start[1]).abs() > PI + 1e-9 {
+                continue;
+            }
+            assert!(
+                !grid.segment_clear(start, lift, 0.0),
+                "{conv:?}: straight line to {lift:?}"
+            );
+        }
+        let g = plan_with_grid(&grid, &p).unwrap();
+        assert!(g.path_found, "{conv:?}");
+        assert!(
+            g.path.vertices().len() >= 3,
+            "{conv:?}: {:?}",
+            g.path.vertices()
+        );
+        assert!(
+            (g.target[0] - 1.5 * PI).abs() < 1e-12,
+            "{conv:?}: theta1 lift {}",
+            g.target[0]
+        );
+        let (path_min, chord_min) = dense_min_clearance(&g, &a, &obs);
+        assert!(
+            path_min >= DEFAULT_MARGIN,
+            "{conv:?}: path clearance {path_min}"
+        );
+        assert!(
+            chord_min >= DEFAULT_MARGIN / 2.0,
+            "{conv:?}: chord clearance {chord_min}"
+        );
+        assert_limits(&g, 100);
+        assert_ends_at_rest_on(&g, g.target);
+    }
+}
+
+#[test]
+fn narrow_passage_above_the_margin_is_used() {
+    // Link 1 passes this obstacle with 0.045 m clearance at 132 deg: more than the 0.02 m margin,
+    // less than margin plus half a grid cell, so only per-edge certification finds the way.
+    let a = arm(Convention::Absolute);
+    let obs = vec![
+        Circle {
+            center: Vector2::new(0.75, 0.0),
+            r: 0.4,
+        },
+        Circle {
+            center: Vector2::new(-0.9, 1.0),
+            r: 0.3,
+        },
+    ];
+    let g = plan(&paper_problem(&a, &obs, 100)).unwrap();
     assert!(g.path_found);
+    assert!((g.target[0] - 1.5 * PI).abs() < 1e-12);
+    let (path_min, _) = dense_min_clearance(&g, &a, &obs);
     assert!(
-        (g.target[0] - 1.5 * PI).abs() < 1e-12,
-        "theta1 lift {}",
-        g.target[0]
+        (DEFAULT_MARGIN..0.05).contains(&path_min),
+        "path clearance {path_min}"
     );
-    let (path_min, chord_min) = dense_min_clearance(&g, &a, &obs);
-    assert!(path_min >= DEFAULT_MARGIN, "path clearance {path_min}");
+}
+
+#[test]
+fn start_at_the_target_holds_still() {
+    let a = arm(Convention::Absolute);
+    let obs = paper_obstacle();
+    let x = State::new(-FRAC_PI_2, 0.0, -FRAC_PI_2, 0.0);
+    let p = GuessProblem {
+        x0: x,
+        ..paper_problem(&a, &obs, 10)
+    };
+    let g = plan(&p).unwrap();
+    assert!(g.path_found);
+    assert_eq!(g.duration, 0.0);
+    assert_eq!(g.target, [-FRAC_PI_2, -FRAC_PI_2]);
+    assert!(g.states.iter().all(|s| *s == x));
     assert!(
-        chord_min >= DEFAULT_MARGIN / 2.0,
-        "chord clearance {chord_min}"
+        g.inputs
+            .iter()
+            .all(|u| (u - a.holding_input(&x)).norm() < 1e-12)
     );
-    assert_limits(&g, 100);
-    assert_ends_at_rest_on(&g, g.target);
 }
 
 #[test]

@@ -4,9 +4,10 @@
 //! Node `(i, j)` is the configuration `(theta1, theta2) = (i h, j h)`, `h = 2 pi / n`, in the arm's
 //! own convention. Clearance is Lipschitz in the configuration: moving `(theta1, theta2)` by
 //! `(d1, d2)` moves no point of the arm by more than `lip[0] |d1| + lip[1] |d2|` metres (chord <= arc).
-//! A node is free when its clearance exceeds the margin by the Lipschitz bound of half a diagonal
-//! cell, so every 8-connected edge between two free nodes is collision-free (clearance >= margin)
-//! along its whole length, not only at the nodes.
+//! A node is free when its clearance is at least the margin; an 8-connected edge is allowed when
+//! the whole straight segment keeps the margin, certified by the end values alone when they are
+//! large enough (`(c_a + c_b - lip_length) / 2 >= margin`) and by [`ConfigGrid::segment_clear`]
+//! otherwise (only edges near obstacles). So grid paths keep the margin along their whole length.
 
 use std::f64::consts::TAU;
 
@@ -18,6 +19,18 @@ use super::GuessError;
 pub const DEFAULT_RESOLUTION: usize = 180;
 /// Default safety margin [m] between any point of the arm and any obstacle.
 pub const DEFAULT_MARGIN: f64 = 0.02;
+
+/// The 8 grid moves; move `d` and move `7 - d` are opposite.
+pub(crate) const MOVES: [[i64; 2]; 8] = [
+    [-1, -1],
+    [-1, 0],
+    [-1, 1],
+    [0, -1],
+    [0, 1],
+    [1, -1],
+    [1, 0],
+    [1, 1],
+];
 
 /// Smallest step [m, in the Lipschitz measure] of the segment test; a sample closer than this to
 /// the threshold makes the test fail (conservatively), which bounds the work near tangencies.
@@ -35,11 +48,13 @@ pub struct ConfigGrid {
     /// clearance [m] of node `i * n + j`
     clearance: Vec<f64>,
     free: Vec<bool>,
+    /// bit `d` of node `idx`: move `MOVES[d]` from it is allowed
+    edges: Vec<u8>,
 }
 
 impl ConfigGrid {
-    /// Evaluate the clearance at `resolution^2` nodes (one allocation of that size for clearance
-    /// and one for the free flags). `resolution` is the node count per axis (>= 8), `margin` [m]
+    /// Evaluate the clearance at `resolution^2` nodes and certify their edges (allocates one
+    /// clearance, one flag and one edge byte per node). `resolution` is the node count per axis (>= 8), `margin` [m]
     /// the clearance every planned path keeps (finite, >= 0).
     pub fn new(
         arm: &ArmParams,
@@ -69,8 +84,6 @@ impl ConfigGrid {
         let n = resolution;
         let h = TAU / n as f64;
         let lip = lipschitz(arm);
-        // Half a diagonal edge: every point of an edge is this close to one of its end nodes.
-        let inflation = 0.5 * (lip[0] + lip[1]) * h;
         let mut clear = Vec::with_capacity(n * n);
         let mut x = State::zeros();
         for i in 0..n {
@@ -80,8 +93,8 @@ impl ConfigGrid {
                 clear.push(clearance(arm, &x, obstacles));
             }
         }
-        let free = clear.iter().map(|&c| c >= margin + inflation).collect();
-        Ok(ConfigGrid {
+        let free: Vec<bool> = clear.iter().map(|&c| c >= margin).collect();
+        let mut grid = ConfigGrid {
             arm: *arm,
             obstacles: obstacles.to_vec(),
             n,
@@ -90,7 +103,33 @@ impl ConfigGrid {
             lip,
             clearance: clear,
             free,
-        })
+            edges: vec![0; n * n],
+        };
+        // Each undirected edge once, through the four forward moves.
+        for i in 0..n as i64 {
+            for j in 0..n as i64 {
+                let a = grid.index(i, j);
+                if !grid.free[a] {
+                    continue;
+                }
+                for d in 4..8 {
+                    let m = MOVES[d];
+                    let b = grid.index(i + m[0], j + m[1]);
+                    if !grid.free[b] {
+                        continue;
+                    }
+                    let len = grid.lip_length([m[0] as f64 * h, m[1] as f64 * h]);
+                    let certified = 0.5 * (grid.clearance[a] + grid.clearance[b] - len) >= margin;
+                    let qa = [i as f64 * h, j as f64 * h];
+                    let qb = [(i + m[0]) as f64 * h, (j + m[1]) as f64 * h];
+                    if certified || grid.segment_clear(qa, qb, margin) {
+                        grid.edges[a] |= 1 << d;
+                        grid.edges[b] |= 1 << (7 - d);
+                    }
+                }
+            }
+        }
+        Ok(grid)
     }
 
     /// Nodes per axis.
@@ -141,6 +180,11 @@ impl ConfigGrid {
 
     pub(crate) fn free_at(&self, idx: usize) -> bool {
         self.free[idx]
+    }
+
+    /// Allowed moves from node `idx` as a bit set over [`MOVES`].
+    pub(crate) fn edges_at(&self, idx: usize) -> u8 {
+        self.edges[idx]
     }
 
     /// Whether the geometry (lengths, convention, obstacles) matches; masses do not matter here.
@@ -310,7 +354,7 @@ mod tests {
     }
 
     #[test]
-    fn grid_edges_between_free_nodes_are_clear() {
+    fn allowed_grid_edges_are_clear_and_symmetric() {
         let arm = ArmParams::default();
         let obs = vec![
             Circle {
@@ -324,28 +368,48 @@ mod tests {
         ];
         let g = ConfigGrid::new(&arm, &obs, 60, 0.02).unwrap();
         let h = g.cell();
+        let mut allowed = 0;
+        let mut refused_between_free = 0;
         for i in 0..60i64 {
             for j in 0..60i64 {
-                if !g.is_free(i, j) {
-                    continue;
-                }
-                for (di, dj) in [(1, 0), (0, 1), (1, 1), (1, -1)] {
-                    if !g.is_free(i + di, j + dj) {
+                let a = g.index(i, j);
+                for (d, m) in MOVES.iter().enumerate() {
+                    let b = g.index(i + m[0], j + m[1]);
+                    let bit = g.edges_at(a) & (1 << d) != 0;
+                    assert_eq!(bit, g.edges_at(b) & (1 << (7 - d)) != 0, "asymmetric edge");
+                    if !bit {
+                        if g.free_at(a) && g.free_at(b) {
+                            refused_between_free += 1;
+                        }
                         continue;
                     }
-                    let min = (0..=20)
+                    assert!(g.free_at(a) && g.free_at(b));
+                    allowed += 1;
+                    let min = (0..=40)
                         .map(|k| {
-                            let s = k as f64 / 20.0;
+                            let s = k as f64 / 40.0;
                             g.config_clearance([
-                                (i as f64 + s * di as f64) * h,
-                                (j as f64 + s * dj as f64) * h,
+                                (i as f64 + s * m[0] as f64) * h,
+                                (j as f64 + s * m[1] as f64) * h,
                             ])
                         })
                         .fold(f64::INFINITY, f64::min);
-                    assert!(min >= 0.02, "edge ({i},{j})+({di},{dj}) clearance {min}");
+                    assert!(min >= 0.02, "edge ({i},{j})+{m:?} clearance {min}");
                 }
             }
         }
+        // Both outcomes occur, so the test exercises the certificate and the refusal.
+        assert!(
+            allowed > 10000 && refused_between_free > 0,
+            "{allowed} {refused_between_free}"
+        );
+    }
+
+    #[test]
+    fn free_space_grid_allows_every_edge() {
+        let g = ConfigGrid::new(&ArmParams::default(), &[], 20, 0.02).unwrap();
+        assert_eq!(g.free_count(), 400);
+        assert!((0..400).all(|k| g.edges_at(k) == 0xff));
     }
 
     #[test]

@@ -11,7 +11,7 @@ use std::collections::BinaryHeap;
 
 use arm_model::nearest_equivalent;
 
-use super::grid::ConfigGrid;
+use super::grid::{ConfigGrid, MOVES};
 
 /// Nodes this many cells around the start (and the target) are tried as connections to it.
 const WINDOW: i64 = 2;
@@ -95,12 +95,13 @@ pub(crate) fn search(
     }
     let start_in_collision = seeds.is_empty();
     if start_in_collision {
-        // Escape to the nearest free node (time metric, any winding); the escape itself is not
-        // collision-free, but it is the shortest way out.
+        // Escape to the nearest connected free node (time metric, any winding); the escape itself
+        // is not collision-free, but it is the shortest way out.
         let mut best: Option<([i64; 2], f64)> = None;
         for i in 0..n as i64 {
             for j in 0..n as i64 {
-                if !grid.is_free(i, j) {
+                // An isolated free node would be a dead end.
+                if grid.edges_at(grid.index(i, j)) == 0 {
                     continue;
                 }
                 let q = [
@@ -151,16 +152,7 @@ pub(crate) fn search(
             heap.push(Entry { cost: c, idx });
         }
     }
-    let mut moves = [([0i64; 2], 0.0); 8];
-    let mut m = 0;
-    for di in -1..=1i64 {
-        for dj in -1..=1i64 {
-            if (di, dj) != (0, 0) {
-                moves[m] = ([di, dj], step_cost([di as f64 * h, dj as f64 * h], w));
-                m += 1;
-            }
-        }
-    }
+    let moves = MOVES.map(|d| step_cost([d[0] as f64 * h, d[1] as f64 * h], w));
     let mut best: Option<(usize, f64)> = None;
     while let Some(Entry { cost, idx }) = heap.pop() {
         if cost > dist[idx] {
@@ -174,13 +166,14 @@ pub(crate) fn search(
             best = Some((idx, total));
         }
         let l = lift[idx];
-        for &(d, c) in &moves {
-            let nl = [l[0] + d[0], l[1] + d[1]];
-            let nidx = grid.index(nl[0], nl[1]);
-            if !grid.free_at(nidx) {
+        let allowed = grid.edges_at(idx);
+        for (k, d) in MOVES.iter().enumerate() {
+            if allowed & (1 << k) == 0 {
                 continue;
             }
-            let nc = cost + c;
+            let nl = [l[0] + d[0], l[1] + d[1]];
+            let nidx = grid.index(nl[0], nl[1]);
+            let nc = cost + moves[k];
             if nc < dist[nidx] {
                 dist[nidx] = nc;
                 parent[nidx] = idx;
