@@ -87,18 +87,90 @@ pub struct Unit {
 
 /// Units of this project, with their base units.
 pub const UNITS: &[Unit] = &[
-    Unit { name: "N.m", kg: 1, m: 2, s: -2, rad: 0 },
-    Unit { name: "rad", kg: 0, m: 0, s: 0, rad: 1 },
-    Unit { name: "rad/s", kg: 0, m: 0, s: -1, rad: 1 },
-    Unit { name: "m", kg: 0, m: 1, s: 0, rad: 0 },
-    Unit { name: "m2", kg: 0, m: 2, s: 0, rad: 0 },
-    Unit { name: "J", kg: 1, m: 2, s: -2, rad: 0 },
-    Unit { name: "kg", kg: 1, m: 0, s: 0, rad: 0 },
-    Unit { name: "m/s2", kg: 0, m: 1, s: -2, rad: 0 },
-    Unit { name: "N.m.s/rad", kg: 1, m: 2, s: -1, rad: -1 },
-    Unit { name: "s", kg: 0, m: 0, s: 1, rad: 0 },
-    Unit { name: "1/rad2", kg: 0, m: 0, s: 0, rad: -2 },
-    Unit { name: "1/(N.m)2", kg: -2, m: -4, s: 4, rad: 0 },
+    Unit {
+        name: "N.m",
+        kg: 1,
+        m: 2,
+        s: -2,
+        rad: 0,
+    },
+    Unit {
+        name: "rad",
+        kg: 0,
+        m: 0,
+        s: 0,
+        rad: 1,
+    },
+    Unit {
+        name: "rad/s",
+        kg: 0,
+        m: 0,
+        s: -1,
+        rad: 1,
+    },
+    Unit {
+        name: "m",
+        kg: 0,
+        m: 1,
+        s: 0,
+        rad: 0,
+    },
+    Unit {
+        name: "m2",
+        kg: 0,
+        m: 2,
+        s: 0,
+        rad: 0,
+    },
+    Unit {
+        name: "J",
+        kg: 1,
+        m: 2,
+        s: -2,
+        rad: 0,
+    },
+    Unit {
+        name: "kg",
+        kg: 1,
+        m: 0,
+        s: 0,
+        rad: 0,
+    },
+    Unit {
+        name: "m/s2",
+        kg: 0,
+        m: 1,
+        s: -2,
+        rad: 0,
+    },
+    Unit {
+        name: "N.m.s/rad",
+        kg: 1,
+        m: 2,
+        s: -1,
+        rad: -1,
+    },
+    Unit {
+        name: "s",
+        kg: 0,
+        m: 0,
+        s: 1,
+        rad: 0,
+    },
+    Unit {
+        name: "1/rad2",
+        kg: 0,
+        m: 0,
+        s: 0,
+        rad: -2,
+    },
+    Unit {
+        name: "1/(N.m)2",
+        kg: -2,
+        m: -4,
+        s: 4,
+        rad: 0,
+    },
 ];
 
 /// What the `<fmiModelDescription>` says besides its variables.
@@ -165,13 +237,21 @@ impl ModelInfo {
                         let _ = write!(base, r#" {k}="{e}""#);
                     }
                 }
-                let _ = writeln!(w, r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#, escape(u.name));
+                let _ = writeln!(
+                    w,
+                    r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#,
+                    escape(u.name)
+                );
             }
             let _ = writeln!(w, "  </UnitDefinitions>");
         }
         let _ = writeln!(w, "  <LogCategories>");
         for (name, d) in self.log_categories {
-            let _ = writeln!(w, r#"    <Category name="{name}" description="{}"/>"#, escape(d));
+            let _ = writeln!(
+                w,
+                r#"    <Category name="{name}" description="{}"/>"#,
+                escape(d)
+            );
         }
         let _ = writeln!(w, "  </LogCategories>");
         let (t0, t1, h) = self.default_experiment;
@@ -250,7 +330,8 @@ impl ModelInfo {
     pub fn check_committed(&self, path: &std::path::Path) -> Result<(), String> {
         let generated = self.to_xml();
         if std::env::var("UPDATE_MODEL_DESCRIPTION").as_deref() == Ok("1") {
-            return std::fs::write(path, &generated).map_err(|e| format!("{}: {e}", path.display()));
+            return std::fs::write(path, &generated)
+                .map_err(|e| format!("{}: {e}", path.display()));
         }
         let committed =
             std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;

@@ -1,6 +1,32 @@
 //! Safe FMI 2.0 Co-Simulation export layer shared by both FMUs. It owns the C types, the call-order
 //! state machine, the logger, instance bookkeeping, FMU-state snapshots and the `export_fmu!` macro
 //! that each FMU crate expands to export the 34 CS functions. It exports no C symbols itself.
+//!
+//! Layout: `ffi` (raw C types), `glue` (the unsafe pointer side of each exported function),
+//! `logger` (the variadic logger call), `export` (the macro); everything else is safe code that
+//! forbids `unsafe`: `sequence` (which call is legal in which phase), `instance` (the state machine
+//! and the frame around every model call), `snapshot` (FMU state and its serialized form),
+//! `state_codec` (`StateWriter` / `StateReader` for models), `vec_log` (`VecLog` for tests).
+//!
+//! FMU crates must build with `panic = "unwind"` (the workspace profiles set it): model panics are
+//! caught and become fmi2Error only when they unwind.
+
+pub mod description;
+mod export;
+pub mod ffi;
+pub mod glue;
+mod instance;
+mod logger;
+mod sequence;
+mod snapshot;
+mod state_codec;
+mod vec_log;
+
+pub use logger::{
+    LOG_FMI_CALLS, LOG_STATUS_DISCARD, LOG_STATUS_ERROR, LOG_STATUS_FATAL, LOG_STATUS_WARNING,
+};
+pub use state_codec::{StateReader, StateWriter};
+pub use vec_log::{LogLine, VecLog};
 
 // API CONTRACT (the model side; fixed so that both FMU crates can code against it).
 
@@ -41,6 +67,18 @@ pub enum Phase {
 pub trait Log {
     /// Log under `category` (only delivered when logging is on and the category enabled).
     fn log(&mut self, status: LogStatus, category: &'static str, message: &str);
+
+    /// Whether an OK line under `category` would be delivered now; lets a model skip formatting
+    /// a trace it would throw away. Errors and warnings are delivered regardless.
+    fn enabled(&self, category: &str) -> bool {
+        let _ = category;
+        true
+    }
+
+    /// Log a `Warning` (status fmi2Warning; the call then returns fmi2Warning if it succeeds).
+    fn warning(&mut self, warning: &Warning) {
+        self.log(LogStatus::Warning, warning.category, &warning.message);
+    }
 }
 
 /// Status attached to a log line.
@@ -79,7 +117,12 @@ pub trait Model: Sized + Send + 'static {
     fn set_string(&mut self, vr: ValueRef, value: &str, phase: Phase) -> Result<(), FmuError>;
 
     /// `fmi2SetupExperiment`.
-    fn setup_experiment(&mut self, start_time: f64, stop_time: Option<f64>, tolerance: Option<f64>) -> Result<(), FmuError> {
+    fn setup_experiment(
+        &mut self,
+        start_time: f64,
+        stop_time: Option<f64>,
+        tolerance: Option<f64>,
+    ) -> Result<(), FmuError> {
         let _ = (start_time, stop_time, tolerance);
         Ok(())
     }

@@ -1,0 +1,673 @@
+//! One FMU instance (what an `fmi2Component` points to) and the safe half of every exported
+//! function. Each one runs inside `Instance::call`: check the call is legal in the current phase,
+//! run the model inside `catch_unwind`, map `Ok` / `Err` / panic to an fmi2Status, log, and move
+//! the phase.
+//!
+//! Phase policy on failure (the standard lets an importer treat any fmi2Error as the end of the
+//! instance; this layer is only as strict as it has to be):
+//! - illegal call sequence, panic, `FmuError::Fatal`, and `FmuError::Error` from a transition
+//!   (initialization, DoStep, Terminate, Reset, SetFMUstate) -> phase `Error`;
+//! - `FmuError::Error` / `Discard` from a call that changes nothing when refused (Get/Set of
+//!   values, SetDebugLogging, SetupExperiment, FMU-state bookkeeping, status queries, the
+//!   unsupported derivative functions) -> phase unchanged;
+//! - `FmuError::Discard` from DoStep -> phase `StepFailed`.
+//!
+//! Arguments arrive already converted by the glue as `Arg<T>`: `Err` carries a message about a bad
+//! pointer, reported only after the call-sequence check so that an illegal call is named as such.
+#![forbid(unsafe_code)]
+// The FMI constants keep their C names, also where they are matched as patterns.
+#![allow(non_upper_case_globals)]
+
+use std::any::Any;
+use std::ffi::CString;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+use crate::ffi::{
+    fmi2Boolean, fmi2CallbackFunctions, fmi2CoSimulation, fmi2DoStepStatus, fmi2Error, fmi2False,
+    fmi2LastSuccessfulTime, fmi2ModelExchange, fmi2OK, fmi2PendingStatus, fmi2Status,
+    fmi2StatusKind, fmi2String, fmi2Terminated, fmi2True, fmi2Type, fmi2Warning,
+};
+use crate::logger::{
+    LOG_FMI_CALLS, LOG_STATUS_DISCARD, LOG_STATUS_ERROR, LOG_STATUS_FATAL, Sink, c_string, rank,
+    to_fmi2,
+};
+use crate::sequence::Call;
+use crate::snapshot::{LayerState, Snapshot, fnv1a64};
+use crate::{FmuError, LogStatus, Model, Phase, ValueRef};
+
+/// A converted C argument, or why it could not be converted.
+pub(crate) type Arg<T> = Result<T, String>;
+
+/// Why a call failed.
+#[derive(Debug)]
+pub(crate) enum Failure {
+    Model(FmuError),
+    /// A panic, already worded ("panic in model: ...").
+    Panic(String),
+}
+
+impl From<FmuError> for Failure {
+    fn from(e: FmuError) -> Failure {
+        Failure::Model(e)
+    }
+}
+
+impl Failure {
+    /// Prefix the message, e.g. with "vr 7".
+    fn context(self, ctx: &str) -> Failure {
+        let pre = |m: String| format!("{ctx}: {m}");
+        match self {
+            Failure::Model(FmuError::Error(m)) => Failure::Model(FmuError::Error(pre(m))),
+            Failure::Model(FmuError::Discard(m)) => Failure::Model(FmuError::Discard(pre(m))),
+            Failure::Model(FmuError::Fatal(m)) => Failure::Model(FmuError::Fatal(pre(m))),
+            Failure::Panic(m) => Failure::Panic(pre(m)),
+        }
+    }
+}
+
+fn refuse(message: impl Into<String>) -> Failure {
+    Failure::Model(FmuError::Error(message.into()))
+}
+
+fn discard(message: impl Into<String>) -> Failure {
+    Failure::Model(FmuError::Discard(message.into()))
+}
+
+pub(crate) fn panic_message(payload: &(dyn Any + Send)) -> String {
+    let text = if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_owned()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "(non-string panic payload)".to_owned()
+    };
+    format!("panic in model: {text}")
+}
+
+/// Run one model call; a panic becomes `Failure::Panic` and never leaves this function.
+fn guard<T>(f: impl FnOnce() -> Result<T, FmuError>) -> Result<T, Failure> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(r) => r.map_err(Failure::Model),
+        Err(p) => Err(Failure::Panic(panic_message(&*p))),
+    }
+}
+
+fn kind_name(kind: fmi2StatusKind) -> Option<&'static str> {
+    match kind {
+        fmi2DoStepStatus => Some("fmi2DoStepStatus"),
+        fmi2PendingStatus => Some("fmi2PendingStatus"),
+        fmi2LastSuccessfulTime => Some("fmi2LastSuccessfulTime"),
+        fmi2Terminated => Some("fmi2Terminated"),
+        _ => None,
+    }
+}
+
+/// fmi2Discard for a status kind the query does not answer (standard 4.2.3), fmi2Error for an
+/// integer that is no fmi2StatusKind at all.
+fn wrong_kind(kind: fmi2StatusKind, answers: &str) -> Failure {
+    match kind_name(kind) {
+        Some(name) => discard(format!("{name} is not answered here (only {answers})")),
+        None => refuse(format!("status kind must be 0..=3, was {kind}")),
+    }
+}
+
+/// One FMU instance behind an `fmi2Component`.
+#[derive(Debug)]
+pub(crate) struct Instance<M: Model> {
+    model: M,
+    sink: Sink,
+    layer: LayerState,
+    /// Keeps the strings handed out by fmi2GetString alive until the next fmi2GetString.
+    strings: Vec<CString>,
+}
+
+impl<M: Model> Instance<M> {
+    /// `fmi2Instantiate`: `None` (after logging why, if a logger was given) when refused.
+    pub(crate) fn instantiate(
+        callbacks: &fmi2CallbackFunctions,
+        instance_name: Arg<&str>,
+        fmu_type: fmi2Type,
+        guid: Arg<&str>,
+        resource_location: &str,
+        logging_on: bool,
+    ) -> Option<Box<Instance<M>>> {
+        let shown_name = instance_name.as_deref().unwrap_or("");
+        let sink = Sink::new(callbacks, shown_name, M::LOG_CATEGORIES, logging_on)?;
+        let fail = |why: String| {
+            sink.emit(
+                LogStatus::Error,
+                LOG_STATUS_ERROR,
+                &format!("{}: {why}", Call::Instantiate.name()),
+            );
+            None
+        };
+        let name = match instance_name {
+            Ok("") => return fail("instanceName must not be empty".into()),
+            Ok(n) => n.to_owned(),
+            Err(why) => return fail(format!("instanceName {why}")),
+        };
+        if fmu_type != fmi2CoSimulation {
+            let shown = if fmu_type == fmi2ModelExchange {
+                " (fmi2ModelExchange)"
+            } else {
+                ""
+            };
+            return fail(format!(
+                "fmuType must be fmi2CoSimulation ({fmi2CoSimulation}), was {fmu_type}{shown}: \
+                 this FMU implements Co-Simulation only"
+            ));
+        }
+        match guid {
+            Ok(g) if g == M::GUID => {}
+            Ok(g) => return fail(format!("GUID mismatch: expected {}, got {g}", M::GUID)),
+            Err(why) => return fail(format!("GUID {why}; expected {}", M::GUID)),
+        }
+        match guard(|| M::instantiate(&name, resource_location)) {
+            Ok(model) => Some(Box::new(Instance {
+                model,
+                sink,
+                layer: LayerState::new(),
+                strings: Vec::new(),
+            })),
+            Err(Failure::Model(e)) => {
+                let (FmuError::Error(m) | FmuError::Discard(m) | FmuError::Fatal(m)) = e;
+                fail(m)
+            }
+            Err(Failure::Panic(m)) => fail(m),
+        }
+    }
+
+    /// `fmi2FreeInstance` (legal in every phase this layer has).
+    pub(crate) fn free(self) {
+        let Instance { model, sink, .. } = self;
+        if sink.declared_and_on(LOG_FMI_CALLS) {
+            sink.emit(LogStatus::Ok, LOG_FMI_CALLS, Call::FreeInstance.name());
+        }
+        if let Err(p) = catch_unwind(AssertUnwindSafe(move || drop(model))) {
+            sink.emit(
+                LogStatus::Error,
+                LOG_STATUS_ERROR,
+                &format!("fmi2FreeInstance: {}", panic_message(&*p)),
+            );
+        }
+    }
+
+    pub(crate) fn phase(&self) -> Phase {
+        self.layer.phase
+    }
+
+    /// The frame of every call with a component.
+    fn call(
+        &mut self,
+        call: Call,
+        body: impl FnOnce(&mut Self) -> Result<(), Failure>,
+    ) -> fmi2Status {
+        if !call.allowed_in(self.layer.phase) {
+            return self.illegal(call);
+        }
+        self.sink.begin_call();
+        if self.sink.declared_and_on(LOG_FMI_CALLS) {
+            self.sink.emit(LogStatus::Ok, LOG_FMI_CALLS, call.name());
+        }
+        let outcome = match catch_unwind(AssertUnwindSafe(|| body(self))) {
+            Ok(r) => r,
+            Err(p) => Err(Failure::Panic(panic_message(&*p))),
+        };
+        match outcome {
+            Ok(()) if rank(self.sink.worst()) >= rank(LogStatus::Warning) => fmi2Warning,
+            Ok(()) => fmi2OK,
+            Err(f) => self.fail(call, f),
+        }
+    }
+
+    fn illegal(&mut self, call: Call) -> fmi2Status {
+        let why = if call == Call::CancelStep {
+            " (fmi2DoStep is synchronous and never returns fmi2Pending, so nothing can be canceled)"
+        } else {
+            ""
+        };
+        self.sink.emit(
+            LogStatus::Error,
+            LOG_STATUS_ERROR,
+            &format!(
+                "Illegal call sequence: {} is not allowed in phase {:?}{why}",
+                call.name(),
+                self.layer.phase
+            ),
+        );
+        self.layer.phase = Phase::Error;
+        fmi2Error
+    }
+
+    fn fail(&mut self, call: Call, failure: Failure) -> fmi2Status {
+        let transition = matches!(
+            call,
+            Call::EnterInitializationMode
+                | Call::ExitInitializationMode
+                | Call::DoStep
+                | Call::Terminate
+                | Call::Reset
+                | Call::SetFMUstate
+        );
+        let (status, message, to_error) = match failure {
+            Failure::Panic(m) => (LogStatus::Error, m, true),
+            Failure::Model(FmuError::Fatal(m)) => (LogStatus::Fatal, m, true),
+            Failure::Model(FmuError::Error(m)) => (LogStatus::Error, m, transition),
+            Failure::Model(FmuError::Discard(m)) => {
+                if call == Call::DoStep {
+                    self.layer.phase = Phase::StepFailed;
+                }
+                (LogStatus::Discard, m, false)
+            }
+        };
+        let category = match status {
+            LogStatus::Fatal => LOG_STATUS_FATAL,
+            LogStatus::Discard => LOG_STATUS_DISCARD,
+            _ => LOG_STATUS_ERROR,
+        };
+        self.sink
+            .emit(status, category, &format!("{}: {message}", call.name()));
+        if to_error {
+            self.layer.phase = Phase::Error;
+        }
+        to_fmi2(status)
+    }
+
+    pub(crate) fn set_debug_logging(&mut self, on: bool, categories: Arg<Vec<&str>>) -> fmi2Status {
+        self.call(Call::SetDebugLogging, |me| {
+            let categories = categories.map_err(refuse)?;
+            me.sink.set_debug_logging(on, &categories).map_err(refuse)
+        })
+    }
+
+    pub(crate) fn setup_experiment(
+        &mut self,
+        tolerance: Option<f64>,
+        start_time: f64,
+        stop_time: Option<f64>,
+    ) -> fmi2Status {
+        self.call(Call::SetupExperiment, |me| {
+            if !start_time.is_finite() {
+                return Err(refuse(format!(
+                    "startTime must be finite, was {start_time}"
+                )));
+            }
+            if let Some(stop) = stop_time
+                && (stop.is_nan() || stop < start_time)
+            {
+                return Err(refuse(format!(
+                    "stopTime must be >= startTime ({start_time}), was {stop}"
+                )));
+            }
+            guard(|| me.model.setup_experiment(start_time, stop_time, tolerance))?;
+            me.layer.start_time = start_time;
+            me.layer.stop_time = stop_time;
+            me.layer.last_successful_time = start_time;
+            Ok(())
+        })
+    }
+
+    pub(crate) fn enter_initialization_mode(&mut self) -> fmi2Status {
+        self.call(Call::EnterInitializationMode, |me| {
+            guard(|| me.model.enter_initialization(&mut me.sink))?;
+            me.layer.phase = Phase::InitializationMode;
+            Ok(())
+        })
+    }
+
+    pub(crate) fn exit_initialization_mode(&mut self) -> fmi2Status {
+        self.call(Call::ExitInitializationMode, |me| {
+            guard(|| me.model.exit_initialization(&mut me.sink))?;
+            me.layer.phase = Phase::StepComplete;
+            Ok(())
+        })
+    }
+
+    pub(crate) fn terminate(&mut self) -> fmi2Status {
+        self.call(Call::Terminate, |me| {
+            guard(|| me.model.terminate())?;
+            me.layer.phase = Phase::Terminated;
+            Ok(())
+        })
+    }
+
+    pub(crate) fn reset(&mut self) -> fmi2Status {
+        self.call(Call::Reset, |me| {
+            guard(|| me.model.reset())?;
+            me.layer = LayerState::new();
+            me.strings.clear();
+            Ok(())
+        })
+    }
+
+    fn get_values<T>(
+        &mut self,
+        call: Call,
+        vrs: Arg<&[ValueRef]>,
+        values: Arg<&mut [T]>,
+        get: impl Fn(&M, ValueRef) -> Result<T, FmuError>,
+    ) -> fmi2Status {
+        self.call(call, |me| {
+            let vrs = vrs.map_err(refuse)?;
+            let values = values.map_err(refuse)?;
+            for (vr, out) in vrs.iter().zip(values.iter_mut()) {
+                *out = guard(|| get(&me.model, *vr)).map_err(|f| f.context(&format!("vr {vr}")))?;
+            }
+            Ok(())
+        })
+    }
+
+    fn set_values<T>(
+        &mut self,
+        call: Call,
+        vrs: Arg<&[ValueRef]>,
+        values: Arg<&[T]>,
+        set: impl Fn(&mut M, ValueRef, &T, Phase) -> Result<(), FmuError>,
+    ) -> fmi2Status {
+        self.call(call, |me| {
+            let vrs = vrs.map_err(refuse)?;
+            let values = values.map_err(refuse)?;
+            let phase = me.layer.phase;
+            for (vr, v) in vrs.iter().zip(values.iter()) {
+                guard(|| set(&mut me.model, *vr, v, phase))
+                    .map_err(|f| f.context(&format!("vr {vr}")))?;
+            }
+            Ok(())
+        })
+    }
+
+    pub(crate) fn get_real(
+        &mut self,
+        vrs: Arg<&[ValueRef]>,
+        values: Arg<&mut [f64]>,
+    ) -> fmi2Status {
+        self.get_values(Call::GetReal, vrs, values, |m, vr| m.get_real(vr))
+    }
+
+    pub(crate) fn get_integer(
+        &mut self,
+        vrs: Arg<&[ValueRef]>,
+        values: Arg<&mut [i32]>,
+    ) -> fmi2Status {
+        self.get_values(Call::GetInteger, vrs, values, |m, vr| m.get_integer(vr))
+    }
+
+    pub(crate) fn get_boolean(
+        &mut self,
+        vrs: Arg<&[ValueRef]>,
+        values: Arg<&mut [fmi2Boolean]>,
+    ) -> fmi2Status {
+        self.get_values(Call::GetBoolean, vrs, values, |m, vr| {
+            m.get_boolean(vr)
+                .map(|b| if b { fmi2True } else { fmi2False })
+        })
+    }
+
+    /// The returned pointers stay valid until the next fmi2GetString on this instance (or
+    /// fmi2Reset / fmi2FreeInstance), which is longer than the standard requires.
+    pub(crate) fn get_string(
+        &mut self,
+        vrs: Arg<&[ValueRef]>,
+        values: Arg<&mut [fmi2String]>,
+    ) -> fmi2Status {
+        self.call(Call::GetString, |me| {
+            let vrs = vrs.map_err(refuse)?;
+            let values = values.map_err(refuse)?;
+            me.strings.clear();
+            for (vr, out) in vrs.iter().zip(values.iter_mut()) {
+                let s = guard(|| me.model.get_string(*vr).map(c_string))
+                    .map_err(|f| f.context(&format!("vr {vr}")))?;
+                *out = s.as_ptr();
+                // Moving the CString moves only its handle; the bytes `out` points to stay put.
+                me.strings.push(s);
+            }
+            Ok(())
+        })
+    }
+
+    pub(crate) fn set_real(&mut self, vrs: Arg<&[ValueRef]>, values: Arg<&[f64]>) -> fmi2Status {
+        self.set_values(Call::SetReal, vrs, values, |m, vr, v, p| {
+            m.set_real(vr, *v, p)
+        })
+    }
+
+    pub(crate) fn set_integer(&mut self, vrs: Arg<&[ValueRef]>, values: Arg<&[i32]>) -> fmi2Status {
+        self.set_values(Call::SetInteger, vrs, values, |m, vr, v, p| {
+            m.set_integer(vr, *v, p)
+        })
+    }
+
+    /// Any nonzero fmi2Boolean counts as true, as in C.
+    pub(crate) fn set_boolean(
+        &mut self,
+        vrs: Arg<&[ValueRef]>,
+        values: Arg<&[fmi2Boolean]>,
+    ) -> fmi2Status {
+        self.set_values(Call::SetBoolean, vrs, values, |m, vr, v, p| {
+            m.set_boolean(vr, *v != fmi2False, p)
+        })
+    }
+
+    /// Each value was converted by the glue; a NULL or non-UTF-8 entry is refused with its vr.
+    pub(crate) fn set_string(
+        &mut self,
+        vrs: Arg<&[ValueRef]>,
+        values: Arg<&[Arg<&str>]>,
+    ) -> fmi2Status {
+        self.set_values(Call::SetString, vrs, values, |m, vr, v, p| {
+            let s = v
+                .as_deref()
+                .map_err(|why| FmuError::Error(format!("value {why}")))?;
+            m.set_string(vr, s, p)
+        })
+    }
+
+    fn own_snapshot<'s>(&self, state: Option<&'s Snapshot>) -> Result<&'s Snapshot, Failure> {
+        let snap = state.ok_or_else(|| refuse("FMUstate is NULL"))?;
+        if snap.guid_hash != fnv1a64(M::GUID.as_bytes()) {
+            return Err(refuse("FMUstate was not made by this FMU"));
+        }
+        Ok(snap)
+    }
+
+    /// `slot` is `*FMUstate`: an existing snapshot is overwritten in place (its pointer kept).
+    pub(crate) fn get_fmu_state(&mut self, slot: Arg<&mut Option<Box<Snapshot>>>) -> fmi2Status {
+        self.call(Call::GetFMUstate, |me| {
+            let slot = slot.map_err(refuse)?;
+            let model = guard(|| Ok(me.model.save_state()))?;
+            let snap = Snapshot {
+                guid_hash: fnv1a64(M::GUID.as_bytes()),
+                model,
+                layer: me.layer,
+            };
+            match slot {
+                Some(existing) => **existing = snap,
+                None => *slot = Some(Box::new(snap)),
+            }
+            Ok(())
+        })
+    }
+
+    pub(crate) fn set_fmu_state(&mut self, state: Option<&Snapshot>) -> fmi2Status {
+        self.call(Call::SetFMUstate, |me| {
+            let snap = me.own_snapshot(state)?;
+            guard(|| me.model.restore_state(&snap.model))?;
+            me.layer = snap.layer;
+            Ok(())
+        })
+    }
+
+    /// Drops the snapshot in `slot` (the glue then writes NULL back to `*FMUstate`).
+    pub(crate) fn free_fmu_state(&mut self, slot: Arg<&mut Option<Box<Snapshot>>>) -> fmi2Status {
+        self.call(Call::FreeFMUstate, |_| {
+            *slot.map_err(refuse)? = None;
+            Ok(())
+        })
+    }
+
+    pub(crate) fn serialized_fmu_state_size(
+        &mut self,
+        state: Option<&Snapshot>,
+        size: Arg<&mut usize>,
+    ) -> fmi2Status {
+        self.call(Call::SerializedFMUstateSize, |me| {
+            let size = size.map_err(refuse)?;
+            *size = me.own_snapshot(state)?.serialize(M::GUID).len();
+            Ok(())
+        })
+    }
+
+    pub(crate) fn serialize_fmu_state(
+        &mut self,
+        state: Option<&Snapshot>,
+        buffer: Arg<&mut [u8]>,
+    ) -> fmi2Status {
+        self.call(Call::SerializeFMUstate, |me| {
+            let bytes = me.own_snapshot(state)?.serialize(M::GUID);
+            let buffer = buffer.map_err(refuse)?;
+            if buffer.len() < bytes.len() {
+                return Err(refuse(format!(
+                    "size must be >= {} (fmi2SerializedFMUstateSize), was {}",
+                    bytes.len(),
+                    buffer.len()
+                )));
+            }
+            buffer[..bytes.len()].copy_from_slice(&bytes);
+            Ok(())
+        })
+    }
+
+    pub(crate) fn de_serialize_fmu_state(
+        &mut self,
+        bytes: Arg<&[u8]>,
+        slot: Arg<&mut Option<Box<Snapshot>>>,
+    ) -> fmi2Status {
+        self.call(Call::DeSerializeFMUstate, |_| {
+            let bytes = bytes.map_err(refuse)?;
+            let slot = slot.map_err(refuse)?;
+            let snap = Snapshot::deserialize(bytes, M::GUID)?;
+            match slot {
+                Some(existing) => **existing = snap,
+                None => *slot = Some(Box::new(snap)),
+            }
+            Ok(())
+        })
+    }
+
+    /// The three derivative functions: the model description declares the capabilities false.
+    pub(crate) fn unsupported(&mut self, call: Call, capability: &str) -> fmi2Status {
+        self.call(call, |_| {
+            Err(refuse(format!("not supported ({capability})")))
+        })
+    }
+
+    /// Called for fmi2DoStep; `no_set_prior` (noSetFMUStatePriorToCurrentPoint) changes nothing.
+    pub(crate) fn do_step(&mut self, t: f64, h: f64, _no_set_prior: bool) -> fmi2Status {
+        let legal = Call::DoStep.allowed_in(self.layer.phase);
+        let status = self.call(Call::DoStep, |me| {
+            if !t.is_finite() {
+                return Err(refuse(format!(
+                    "currentCommunicationPoint must be finite, was {t}"
+                )));
+            }
+            if !(h.is_finite() && h >= 0.0) {
+                return Err(refuse(format!(
+                    "communicationStepSize must be finite and >= 0, was {h}"
+                )));
+            }
+            guard(|| me.model.do_step(t, h, &mut me.sink))?;
+            me.layer.last_successful_time = t + h;
+            Ok(())
+        });
+        if legal {
+            self.layer.last_step_status = status;
+        }
+        status
+    }
+
+    pub(crate) fn cancel_step(&mut self) -> fmi2Status {
+        // Always illegal: see `Call::allowed_in`.
+        self.call(Call::CancelStep, |_| Ok(()))
+    }
+
+    pub(crate) fn get_status(
+        &mut self,
+        kind: fmi2StatusKind,
+        value: Arg<&mut fmi2Status>,
+    ) -> fmi2Status {
+        self.call(Call::GetStatus, |me| {
+            let value = value.map_err(refuse)?;
+            match kind {
+                fmi2DoStepStatus => {
+                    *value = me.layer.last_step_status;
+                    Ok(())
+                }
+                _ => Err(wrong_kind(kind, "fmi2DoStepStatus")),
+            }
+        })
+    }
+
+    pub(crate) fn get_real_status(
+        &mut self,
+        kind: fmi2StatusKind,
+        value: Arg<&mut f64>,
+    ) -> fmi2Status {
+        self.call(Call::GetRealStatus, |me| {
+            let value = value.map_err(refuse)?;
+            match kind {
+                fmi2LastSuccessfulTime => {
+                    *value = me.layer.last_successful_time;
+                    Ok(())
+                }
+                _ => Err(wrong_kind(kind, "fmi2LastSuccessfulTime")),
+            }
+        })
+    }
+
+    pub(crate) fn get_integer_status(
+        &mut self,
+        kind: fmi2StatusKind,
+        value: Arg<&mut i32>,
+    ) -> fmi2Status {
+        self.call(Call::GetIntegerStatus, |_| {
+            value.map_err(refuse)?;
+            Err(wrong_kind(kind, "none: FMI 2.0 defines no Integer status"))
+        })
+    }
+
+    pub(crate) fn get_boolean_status(
+        &mut self,
+        kind: fmi2StatusKind,
+        value: Arg<&mut fmi2Boolean>,
+    ) -> fmi2Status {
+        self.call(Call::GetBooleanStatus, |_| {
+            let value = value.map_err(refuse)?;
+            match kind {
+                // The slave never asks to end the simulation early.
+                fmi2Terminated => {
+                    *value = fmi2False;
+                    Ok(())
+                }
+                _ => Err(wrong_kind(kind, "fmi2Terminated")),
+            }
+        })
+    }
+
+    /// fmi2PendingStatus: "" with fmi2Discard, since no step is ever pending.
+    pub(crate) fn get_string_status(
+        &mut self,
+        kind: fmi2StatusKind,
+        value: Arg<&mut fmi2String>,
+    ) -> fmi2Status {
+        self.call(Call::GetStringStatus, |_| {
+            let value = value.map_err(refuse)?;
+            *value = c"".as_ptr();
+            match kind {
+                fmi2PendingStatus => Err(discard(
+                    "fmi2PendingStatus: no step is pending (fmi2DoStep is synchronous)",
+                )),
+                _ => Err(wrong_kind(kind, "fmi2PendingStatus")),
+            }
+        })
+    }
+}
