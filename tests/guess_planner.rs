@@ -492,3 +492,72 @@ fn planning_is_deterministic_bit_for_bit() {
         assert_eq!(g1, g2);
     }
 }
+
+#[test]
+fn random_scenes_keep_every_guarantee() {
+    let mut seed = 7u64;
+    let mut rnd = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut found = 0;
+    for trial in 0..40 {
+        let conv = if trial % 2 == 0 {
+            Convention::Absolute
+        } else {
+            Convention::Relative
+        };
+        let a = arm(conv);
+        let count = 1 + (rnd() * 3.0) as usize;
+        let obs: Vec<Circle> = (0..count)
+            .map(|_| {
+                let ang = rnd() * TAU;
+                let d = 0.5 + rnd() * 1.6;
+                Circle {
+                    center: Vector2::new(d * ang.cos(), d * ang.sin()),
+                    r: 0.1 + rnd() * 0.4,
+                }
+            })
+            .collect();
+        let x0 = State::new(
+            (rnd() - 0.5) * 20.0,
+            (rnd() - 0.5) * 8.0,
+            (rnd() - 0.5) * 20.0,
+            (rnd() - 0.5) * 8.0,
+        );
+        let target = [(rnd() - 0.5) * 20.0, (rnd() - 0.5) * 20.0];
+        let p = GuessProblem {
+            x0,
+            target,
+            ..paper_problem(&a, &obs, 120)
+        };
+        let g = plan(&p).unwrap();
+        assert_eq!(g.states[0], x0);
+        for j in 0..2 {
+            assert!(
+                is_integer(winding(g.target[j], target[j])),
+                "trial {trial}: {:?}",
+                g.target
+            );
+        }
+        assert_limits(&g, 120);
+        if g.duration <= 12.0 {
+            assert_ends_at_rest_on(&g, g.target);
+        }
+        if g.path_found && !g.start_in_collision {
+            found += 1;
+            let (path_min, chord_min) = dense_min_clearance(&g, &a, &obs);
+            assert!(
+                path_min >= DEFAULT_MARGIN,
+                "trial {trial}: path clearance {path_min}"
+            );
+            assert!(
+                chord_min >= DEFAULT_MARGIN / 2.0,
+                "trial {trial}: chord clearance {chord_min}"
+            );
+        }
+    }
+    assert!(found >= 15, "only {found} scenes had a path");
+}

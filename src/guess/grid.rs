@@ -3,7 +3,8 @@
 //!
 //! Node `(i, j)` is the configuration `(theta1, theta2) = (i h, j h)`, `h = 2 pi / n`, in the arm's
 //! own convention. Clearance is Lipschitz in the configuration: moving `(theta1, theta2)` by
-//! `(d1, d2)` moves no point of the arm by more than `lip[0] |d1| + lip[1] |d2|` metres (chord <= arc).
+//! `(d1, d2)` moves no point of the arm by more than `lip[0] |d1| + lip[1] |d2|` metres
+//! (chord <= arc).
 //! A node is free when its clearance is at least the margin; an 8-connected edge is allowed when
 //! the whole straight segment keeps the margin, certified by the end values alone when they are
 //! large enough (`(c_a + c_b - lip_length) / 2 >= margin`) and by [`ConfigGrid::segment_clear`]
@@ -17,7 +18,7 @@ use super::GuessError;
 
 /// Default number of grid nodes per axis (2 deg cells).
 pub const DEFAULT_RESOLUTION: usize = 180;
-/// Default safety margin [m] between any point of the arm and any obstacle.
+/// Default safety margin \[m\] between any point of the arm and any obstacle.
 pub const DEFAULT_MARGIN: f64 = 0.02;
 
 /// The 8 grid moves; move `d` and move `7 - d` are opposite.
@@ -32,7 +33,7 @@ pub(crate) const MOVES: [[i64; 2]; 8] = [
     [1, 1],
 ];
 
-/// Smallest step [m, in the Lipschitz measure] of the segment test; a sample closer than this to
+/// Smallest step \[m, in the Lipschitz measure\] of the segment test; a sample closer than this to
 /// the threshold makes the test fail (conservatively), which bounds the work near tangencies.
 const SEGMENT_TOL: f64 = 2e-3;
 
@@ -45,7 +46,7 @@ pub struct ConfigGrid {
     h: f64,
     margin: f64,
     lip: [f64; 2],
-    /// clearance [m] of node `i * n + j`
+    /// clearance \[m\] of node `i * n + j`
     clearance: Vec<f64>,
     free: Vec<bool>,
     /// bit `d` of node `idx`: move `MOVES[d]` from it is allowed
@@ -54,8 +55,8 @@ pub struct ConfigGrid {
 
 impl ConfigGrid {
     /// Evaluate the clearance at `resolution^2` nodes and certify their edges (allocates one
-    /// clearance, one flag and one edge byte per node). `resolution` is the node count per axis (>= 8), `margin` [m]
-    /// the clearance every planned path keeps (finite, >= 0).
+    /// clearance, one flag and one edge byte per node). `resolution` is the node count per axis
+    /// (>= 8), `margin` \[m\] the clearance every planned path keeps (finite, >= 0).
     pub fn new(
         arm: &ArmParams,
         obstacles: &[Circle],
@@ -137,12 +138,12 @@ impl ConfigGrid {
         self.n
     }
 
-    /// Cell size [rad].
+    /// Cell size \[rad\].
     pub fn cell(&self) -> f64 {
         self.h
     }
 
-    /// Clearance [m] every planned segment keeps.
+    /// Clearance \[m\] every planned segment keeps.
     pub fn margin(&self) -> f64 {
         self.margin
     }
@@ -167,7 +168,7 @@ impl ConfigGrid {
         self.free[self.index(i, j)]
     }
 
-    /// Clearance [m] at node `(i, j)` (indices taken mod n).
+    /// Clearance \[m\] at node `(i, j)` (indices taken mod n).
     pub fn node_clearance(&self, i: i64, j: i64) -> f64 {
         self.clearance[self.index(i, j)]
     }
@@ -195,7 +196,7 @@ impl ConfigGrid {
             && self.obstacles.as_slice() == obstacles
     }
 
-    /// Exact clearance [m] of the arm at configuration `q` (unwrapped is fine).
+    /// Exact clearance \[m\] of the arm at configuration `q` (unwrapped is fine).
     pub fn config_clearance(&self, q: [f64; 2]) -> f64 {
         clearance(
             &self.arm,
@@ -204,13 +205,13 @@ impl ConfigGrid {
         )
     }
 
-    /// Lipschitz length [m] of the configuration step `d`.
+    /// Lipschitz length \[m\] of the configuration step `d`.
     pub(crate) fn lip_length(&self, d: [f64; 2]) -> f64 {
         self.lip[0] * d[0].abs() + self.lip[1] * d[1].abs()
     }
 
     /// Certified test that every configuration on the straight segment `a -> b` has clearance of
-    /// at least `threshold` [m]. Sphere tracing: a sample with clearance `c` certifies the next
+    /// at least `threshold` \[m\]. Sphere tracing: a sample with clearance `c` certifies the next
     /// `c - threshold` metres of Lipschitz length, so free space is crossed in a few steps.
     pub fn segment_clear(&self, a: [f64; 2], b: [f64; 2], threshold: f64) -> bool {
         if self.obstacles.is_empty() {

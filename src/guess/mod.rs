@@ -1,13 +1,13 @@
-//! Automatic initial guess for the multiple-shooting NMPC: a collision-free configuration-space path
-//! from the measured state to the cheapest lift of the target, timed within speed and acceleration
-//! limits, sampled at the OCP's step and completed with inverse-dynamics inputs.
+//! Automatic initial guess for the multiple-shooting NMPC: a collision-free configuration-space
+//! path from the measured state to the cheapest lift of the target, timed within speed and
+//! acceleration limits, sampled at the OCP's step and completed with inverse-dynamics inputs.
 //!
 //! Pipeline: [`ConfigGrid`] (occupancy of the torus, certified along grid edges) -> Dijkstra with
 //! winding tracking and time edge costs `max(|d1|/w1, |d2|/w2)` (`search`) -> shortcut with
 //! certified-clear straight segments -> trapezoidal timing along the path ([`TimedPath`]) ->
-//! states `x_k` at `k dt` and inputs `u_k = ID(x_k, (omega_{k+1} - omega_k)/dt)` clipped to `u_max`.
-//! The planned path keeps the grid's margin along its whole length (not only at the samples);
-//! the inputs are plausible, not dynamically exact (the OCP fixes the defects).
+//! states `x_k` at `k dt` and inputs `u_k = ID(x_k, (omega_{k+1} - omega_k)/dt)` clipped to
+//! `u_max`. The planned path keeps the grid's margin along its whole length (not only at the
+//! samples); the inputs are plausible, not dynamically exact (the OCP fixes the defects).
 
 mod grid;
 mod search;
@@ -28,13 +28,13 @@ pub struct GuessProblem<'a> {
     pub obstacles: &'a [Circle],
     /// measured state `[theta1, omega1, theta2, omega2]`, angles unwrapped
     pub x0: State,
-    /// target `(theta1, theta2)` [rad], any representative
+    /// target `(theta1, theta2)` \[rad\], any representative
     pub target: [f64; 2],
-    /// joint speed limits [rad/s], > 0
+    /// joint speed limits \[rad/s\], > 0
     pub omega_max: [f64; 2],
-    /// input limits [N m], > 0
+    /// input limits \[N m\], > 0
     pub u_max: [f64; 2],
-    /// OCP step [s], > 0
+    /// OCP step \[s\], > 0
     pub dt: f64,
     /// horizon N, >= 1
     pub steps: usize,
@@ -55,7 +55,7 @@ pub struct Guess {
     /// the start violates the margin (or no free node is in straight reach); the path first
     /// moves straight to the nearest free grid node
     pub start_in_collision: bool,
-    /// time [s] the whole timed path takes to reach rest on the target (may exceed `N dt`)
+    /// time \[s\] the whole timed path takes to reach rest on the target (may exceed `N dt`)
     pub duration: f64,
     /// the whole timed path, for sampling beyond the horizon
     pub path: TimedPath,
@@ -179,7 +179,7 @@ pub fn plan_with_settings(
     })
 }
 
-/// Joint acceleration limits [rad/s^2] that the inputs can produce without gravity: the largest
+/// Joint acceleration limits \[rad/s^2\] that the inputs can produce without gravity: the largest
 /// box `alpha` with `sum_k max|M_jk| alpha_k <= u_max_j` shaped like `u_max_j / max M_jj`, scaled
 /// by `fraction`. The maxima are taken over a grid of configurations, so any convention works.
 fn accel_limits(arm: &ArmParams, u_max: [f64; 2], fraction: f64) -> [f64; 2] {

@@ -54,7 +54,7 @@ impl PartialOrd for Entry {
     }
 }
 
-/// Travel time [s] of the straight step `d` at joint speeds `w`, plus the tie-break.
+/// Travel time \[s\] of the straight step `d` at joint speeds `w`, plus the tie-break.
 pub(crate) fn step_cost(d: [f64; 2], w: [f64; 2]) -> f64 {
     let a = d[0].abs() / w[0];
     let b = d[1].abs() / w[1];

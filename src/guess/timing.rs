@@ -56,14 +56,14 @@ struct Segment {
     q0: [f64; 2],
     /// dq/ds
     u: [f64; 2],
-    /// length in s [s at full speed]
+    /// length in s \[s at full speed\]
     len: f64,
     /// path acceleration limit
     a: f64,
     v0: f64,
     vp: f64,
     v1: f64,
-    /// start time [s]
+    /// start time \[s\]
     t0: f64,
     t_acc: f64,
     t_cruise: f64,
@@ -82,9 +82,10 @@ pub struct TimedPath {
 }
 
 impl TimedPath {
-    /// Time `vertices` with joint speed limits `w` [rad/s], joint acceleration limits `alpha`
-    /// [rad/s^2], sample step `dt` [s] (for the vertex speed limit) and initial joint rates `qd0`,
-    /// of which the component along the first segment is kept (clamped to the speed limit).
+    /// Time `vertices` with joint speed limits `w` \[rad/s\], joint acceleration limits
+    /// `alpha` \[rad/s^2\], sample step `dt` \[s\] (for the vertex speed limit) and initial joint
+    /// rates `qd0`, of which the component along the first segment is kept (clamped to the speed
+    /// limit).
     pub(crate) fn new(
         vertices: &[[f64; 2]],
         w: [f64; 2],
@@ -188,7 +189,7 @@ impl TimedPath {
         }
     }
 
-    /// Time [s] from the start until the path is at rest on its last vertex.
+    /// Time \[s\] from the start until the path is at rest on its last vertex.
     pub fn duration(&self) -> f64 {
         self.duration
     }
@@ -198,8 +199,8 @@ impl TimedPath {
         &self.vertices
     }
 
-    /// Configuration and joint rates at time `t` [s]; before 0 the start at rest-profile speed,
-    /// after [`duration`](Self::duration) the end at rest.
+    /// Configuration and joint rates at time `t` \[s\] (clamped to 0 from below); from
+    /// [`duration`](Self::duration) on, the end at rest.
     pub fn sample(&self, t: f64) -> ([f64; 2], [f64; 2]) {
         let end = *self.vertices.last().unwrap();
         if self.segments.is_empty() || t >= self.duration {
