@@ -202,12 +202,22 @@ impl<M: Model> Instance<M> {
         call: Call,
         body: impl FnOnce(&mut Self) -> Result<(), Failure>,
     ) -> fmi2Status {
+        self.call_traced(call, || call.name().to_owned(), body)
+    }
+
+    /// `call` with a custom line for the opt-in call trace (formatted only when traced).
+    fn call_traced(
+        &mut self,
+        call: Call,
+        trace: impl FnOnce() -> String,
+        body: impl FnOnce(&mut Self) -> Result<(), Failure>,
+    ) -> fmi2Status {
         if !call.allowed_in(self.layer.phase) {
             return self.illegal(call);
         }
         self.sink.begin_call();
         if self.sink.declared_and_on(LOG_FMI_CALLS) {
-            self.sink.emit(LogStatus::Ok, LOG_FMI_CALLS, call.name());
+            self.sink.emit(LogStatus::Ok, LOG_FMI_CALLS, &trace());
         }
         let outcome = match catch_unwind(AssertUnwindSafe(|| body(self))) {
             Ok(r) => r,
@@ -564,7 +574,9 @@ impl<M: Model> Instance<M> {
     /// Called for fmi2DoStep; `no_set_prior` (noSetFMUStatePriorToCurrentPoint) changes nothing.
     pub(crate) fn do_step(&mut self, t: f64, h: f64, _no_set_prior: bool) -> fmi2Status {
         let legal = Call::DoStep.allowed_in(self.layer.phase);
-        let status = self.call(Call::DoStep, |me| {
+        let trace =
+            || format!("fmi2DoStep(currentCommunicationPoint={t}, communicationStepSize={h})");
+        let status = self.call_traced(Call::DoStep, trace, |me| {
             if !t.is_finite() {
                 return Err(refuse(format!(
                     "currentCommunicationPoint must be finite, was {t}"

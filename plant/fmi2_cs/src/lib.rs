@@ -10,6 +10,112 @@
 //!
 //! FMU crates must build with `panic = "unwind"` (the workspace profiles set it): model panics are
 //! caught and become fmi2Error only when they unwind.
+//!
+//! # Usage
+//!
+//! An FMU crate implements [`Model`] and expands [`export_fmu!`] once at its root (the crate may
+//! keep `#![forbid(unsafe_code)]`):
+//!
+//! ```
+//! use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
+//!
+//! /// x' = u, with a gain parameter k on the output y = k x.
+//! #[derive(Debug)]
+//! pub struct Integrator { k: f64, u: f64, x: f64 }
+//!
+//! const K: ValueRef = 0;
+//! const U: ValueRef = 1;
+//! const Y: ValueRef = 2;
+//!
+//! fn unknown(vr: ValueRef) -> FmuError {
+//!     FmuError::Error(format!("unknown value reference {vr}"))
+//! }
+//!
+//! impl Model for Integrator {
+//!     const GUID: &'static str = "{8c4e810f-3df3-4a00-8276-176fa3c9f000}";
+//!     const LOG_CATEGORIES: &'static [&'static str] =
+//!         &["logEvents", fmi2_cs::LOG_STATUS_WARNING, fmi2_cs::LOG_STATUS_ERROR];
+//!
+//!     fn instantiate(_name: &str, _resources: &str) -> Result<Self, FmuError> {
+//!         Ok(Integrator { k: 1.0, u: 0.0, x: 0.0 })
+//!     }
+//!     fn reset(&mut self) -> Result<(), FmuError> {
+//!         *self = Integrator { k: 1.0, u: 0.0, x: 0.0 };
+//!         Ok(())
+//!     }
+//!     fn get_real(&self, vr: ValueRef) -> Result<f64, FmuError> {
+//!         match vr {
+//!             K => Ok(self.k),
+//!             U => Ok(self.u),
+//!             Y => Ok(self.k * self.x),
+//!             _ => Err(unknown(vr)),
+//!         }
+//!     }
+//!     fn get_integer(&self, vr: ValueRef) -> Result<i32, FmuError> { Err(unknown(vr)) }
+//!     fn get_boolean(&self, vr: ValueRef) -> Result<bool, FmuError> { Err(unknown(vr)) }
+//!     fn get_string(&self, vr: ValueRef) -> Result<&str, FmuError> { Err(unknown(vr)) }
+//!     fn set_real(&mut self, vr: ValueRef, v: f64, phase: Phase) -> Result<(), FmuError> {
+//!         if !v.is_finite() {
+//!             // The layer logs "fmi2SetReal: vr 1: u must be finite, was NaN".
+//!             let name = if vr == K { "k" } else { "u" };
+//!             return Err(FmuError::Error(format!("{name} must be finite, was {v}")));
+//!         }
+//!         match (vr, phase) {
+//!             (K, Phase::Instantiated | Phase::InitializationMode) => self.k = v,
+//!             (K, _) => return Err(FmuError::Error("k is fixed after initialization".into())),
+//!             (U, _) => self.u = v,
+//!             _ => return Err(unknown(vr)),
+//!         }
+//!         Ok(())
+//!     }
+//!     fn set_integer(&mut self, vr: ValueRef, _: i32, _: Phase) -> Result<(), FmuError> {
+//!         Err(unknown(vr))
+//!     }
+//!     fn set_boolean(&mut self, vr: ValueRef, _: bool, _: Phase) -> Result<(), FmuError> {
+//!         Err(unknown(vr))
+//!     }
+//!     fn set_string(&mut self, vr: ValueRef, _: &str, _: Phase) -> Result<(), FmuError> {
+//!         Err(unknown(vr))
+//!     }
+//!     fn enter_initialization(&mut self, _log: &mut dyn Log) -> Result<(), FmuError> { Ok(()) }
+//!     fn exit_initialization(&mut self, _log: &mut dyn Log) -> Result<(), FmuError> { Ok(()) }
+//!     fn do_step(&mut self, t: f64, h: f64, log: &mut dyn Log) -> Result<(), FmuError> {
+//!         let x = self.x + h * self.u;
+//!         if !x.is_finite() {
+//!             // fmi2Discard, phase StepFailed; the state is left unchanged.
+//!             return Err(FmuError::Discard(format!("x became {x} at t = {t}")));
+//!         }
+//!         if log.enabled("logEvents") {
+//!             log.log(LogStatus::Ok, "logEvents", &format!("t = {t}: x = {x}"));
+//!         }
+//!         self.x = x;
+//!         Ok(())
+//!     }
+//!     fn save_state(&self) -> Vec<u8> {
+//!         let mut w = StateWriter::new();
+//!         w.put_bytes(b"INT1").put_f64(self.k).put_f64(self.u).put_f64(self.x);
+//!         w.finish()
+//!     }
+//!     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), FmuError> {
+//!         let mut r = StateReader::new(bytes);
+//!         r.expect_bytes(b"INT1")?;
+//!         let (k, u, x) = (r.get_f64()?, r.get_f64()?, r.get_f64()?);
+//!         r.finish()?;
+//!         *self = Integrator { k, u, x };
+//!         Ok(())
+//!     }
+//! }
+//!
+//! fmi2_cs::export_fmu!(Integrator);
+//!
+//! // A unit test of the model needs no importer: `VecLog` collects what it logs.
+//! let mut m = Integrator::instantiate("i", "").unwrap();
+//! m.set_real(U, 2.0, Phase::StepComplete).unwrap();
+//! let mut log = fmi2_cs::VecLog::new();
+//! m.do_step(0.0, 0.5, &mut log).unwrap();
+//! assert_eq!(m.get_real(Y).unwrap(), 1.0);
+//! assert!(log.contains("x = 1"));
+//! ```
 
 pub mod description;
 mod export;

@@ -586,7 +586,8 @@ fn ok_lines_only_when_logging_is_on_for_their_category() {
         assert!(
             f.lines()
                 .iter()
-                .any(|l| l.category == fmi2_cs::LOG_FMI_CALLS && l.message == "fmi2DoStep")
+                .any(|l| l.category == fmi2_cs::LOG_FMI_CALLS
+                    && l.message.starts_with("fmi2DoStep("))
         );
         f.clear_log();
         assert_eq!(fmi2SetDebugLogging(f.c, fmi2False, 0, ptr::null()), fmi2OK);
@@ -848,4 +849,117 @@ fn two_instances_on_two_threads_do_not_interfere() {
     assert_eq!(x1, reference(2.0, 1.0).to_bits());
     assert_eq!(x2, reference(-3.0, 0.5).to_bits());
     assert_eq!((n1, n2), (0, 0));
+}
+
+#[test]
+fn error_fatal_and_panic_in_do_step() {
+    use fmi2_cs::Phase;
+    let f = Fmu::ready("fail", 0.0);
+    let vm = VR_FAIL_MODE;
+    let mut st = fmi2OK;
+    unsafe {
+        assert_eq!(f.step(0.0, 0.1), fmi2OK);
+        let mut s: fmi2FMUstate = ptr::null_mut();
+        assert_eq!(fmi2GetFMUstate(f.c, &mut s), fmi2OK);
+
+        assert_eq!(fmi2SetInteger(f.c, &vm, 1, &1), fmi2OK);
+        assert_eq!(f.step(0.1, 0.1), fmi2Error);
+        assert_eq!(f.phase(), Phase::Error);
+        assert!(f.logged("fmi2DoStep: fail_mode 1: step error"));
+        assert_eq!(fmi2GetStatus(f.c, fmi2DoStepStatus, &mut st), fmi2OK);
+        assert_eq!(st, fmi2Error);
+        let mut t = 0.0;
+        assert_eq!(
+            fmi2GetRealStatus(f.c, fmi2LastSuccessfulTime, &mut t),
+            fmi2OK
+        );
+        assert_eq!(t, 0.1);
+
+        assert_eq!(fmi2SetFMUstate(f.c, s), fmi2OK);
+        assert_eq!(fmi2SetInteger(f.c, &vm, 1, &2), fmi2OK);
+        assert_eq!(f.step(0.1, 0.1), fmi2Fatal);
+        assert_eq!(f.phase(), Phase::Error);
+        let last = f.lines().last().unwrap().clone();
+        assert_eq!(
+            (last.status, last.category.as_str()),
+            (fmi2Fatal, fmi2_cs::LOG_STATUS_FATAL)
+        );
+
+        assert_eq!(fmi2SetFMUstate(f.c, s), fmi2OK);
+        assert_eq!(fmi2SetInteger(f.c, &vm, 1, &3), fmi2OK);
+        assert_eq!(f.step(0.1, 0.1), fmi2Error);
+        assert_eq!(f.phase(), Phase::Error);
+        assert!(f.logged("fmi2DoStep: panic in model: fail_mode 3: panic in do_step at t = 0.1"));
+
+        // The snapshot predates fail_mode: restoring it and stepping works again.
+        assert_eq!(fmi2SetFMUstate(f.c, s), fmi2OK);
+        assert_eq!(f.step(0.1, 0.1), fmi2OK);
+        assert_eq!(f.get_integer(VR_STEPS), 2);
+        assert_eq!(fmi2FreeFMUstate(f.c, &mut s), fmi2OK);
+        assert_eq!(fmi2SetInteger(f.c, &vm, 1, &7), fmi2Error);
+        assert!(f.logged("fmi2SetInteger: vr 4: fail_mode must be 0..=3, was 7"));
+    }
+}
+
+#[test]
+fn reset_restores_start_values_and_time() {
+    let f = Fmu::ready("reset", 2.0);
+    unsafe {
+        let mut t = 0.0;
+        assert_eq!(
+            fmi2GetRealStatus(f.c, fmi2LastSuccessfulTime, &mut t),
+            fmi2OK
+        );
+        assert_eq!(
+            t, 2.0,
+            "before any step the last successful time is the start time"
+        );
+        assert_eq!(f.set_real(VR_U, 1.0), fmi2OK);
+        assert_eq!(f.step(2.0, 0.5), fmi2OK);
+        assert_eq!(fmi2Reset(f.c), fmi2OK);
+        assert_eq!(fmi2EnterInitializationMode(f.c), fmi2OK);
+        assert_eq!((f.get_real(VR_X), f.get_integer(VR_STEPS)), (0.0, 0));
+        assert_eq!(fmi2ExitInitializationMode(f.c), fmi2OK);
+        assert_eq!(
+            fmi2GetRealStatus(f.c, fmi2LastSuccessfulTime, &mut t),
+            fmi2OK
+        );
+        assert_eq!(t, 0.0);
+    }
+}
+
+#[test]
+fn setup_experiment_and_do_step_refuse_bad_times() {
+    let f = Fmu::new("times");
+    unsafe {
+        assert_eq!(
+            fmi2SetupExperiment(f.c, 0, 0.0, 1.0, fmi2True, 0.5),
+            fmi2Error
+        );
+        assert!(f.logged("fmi2SetupExperiment: stopTime must be >= startTime (1), was 0.5"));
+        assert_eq!(
+            fmi2SetupExperiment(f.c, 0, 0.0, f64::NAN, 0, 0.0),
+            fmi2Error
+        );
+        assert_eq!(fmi2SetupExperiment(f.c, 0, 0.0, 0.0, 0, 0.0), fmi2OK);
+        assert_eq!(fmi2EnterInitializationMode(f.c), fmi2OK);
+        assert_eq!(fmi2ExitInitializationMode(f.c), fmi2OK);
+    }
+    assert_eq!(f.step(0.0, -0.1), fmi2Error);
+    assert!(f.logged("fmi2DoStep: communicationStepSize must be finite and >= 0, was -0.1"));
+}
+
+#[test]
+fn call_trace_names_do_step_arguments() {
+    let f = Fmu::ready("trace", 0.0);
+    unsafe {
+        let cats = [c"logFmiCalls".as_ptr()];
+        assert_eq!(fmi2SetDebugLogging(f.c, fmi2True, 1, cats.as_ptr()), fmi2OK);
+    }
+    assert_eq!(f.step(0.5, 0.25), fmi2OK);
+    let last = f.lines().last().unwrap().clone();
+    assert_eq!(
+        last.message,
+        "fmi2DoStep(currentCommunicationPoint=0.5, communicationStepSize=0.25)"
+    );
 }

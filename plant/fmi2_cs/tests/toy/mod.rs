@@ -13,6 +13,8 @@ pub const VR_U: ValueRef = 1;
 pub const VR_X: ValueRef = 2;
 /// Integer output: DoStep count.
 pub const VR_STEPS: ValueRef = 3;
+/// Integer input: how the next DoStep fails (0 none, 1 Error, 2 Fatal, 3 panic).
+pub const VR_FAIL_MODE: ValueRef = 4;
 /// Boolean input (tunable): the next DoStep is discarded.
 pub const VR_DISCARD_NEXT: ValueRef = 5;
 /// String parameter.
@@ -26,6 +28,7 @@ pub struct Toy {
     u: f64,
     x: f64,
     steps: i32,
+    fail_mode: i32,
     discard_next: bool,
     label: String,
 }
@@ -37,6 +40,7 @@ impl Toy {
             u: 0.0,
             x: 0.0,
             steps: 0,
+            fail_mode: 0,
             discard_next: false,
             label: "toy".into(),
         }
@@ -97,6 +101,7 @@ impl Model for Toy {
     fn get_integer(&self, vr: ValueRef) -> Result<i32, FmuError> {
         match vr {
             VR_STEPS => Ok(self.steps),
+            VR_FAIL_MODE => Ok(self.fail_mode),
             _ => Err(unknown(vr)),
         }
     }
@@ -129,11 +134,18 @@ impl Model for Toy {
         Ok(())
     }
 
-    fn set_integer(&mut self, vr: ValueRef, _value: i32, _phase: Phase) -> Result<(), FmuError> {
+    fn set_integer(&mut self, vr: ValueRef, value: i32, _phase: Phase) -> Result<(), FmuError> {
         match vr {
             VR_STEPS => Err(FmuError::Error(
                 "steps is an output and cannot be set".into(),
             )),
+            VR_FAIL_MODE if (0..=3).contains(&value) => {
+                self.fail_mode = value;
+                Ok(())
+            }
+            VR_FAIL_MODE => Err(FmuError::Error(format!(
+                "fail_mode must be 0..=3, was {value}"
+            ))),
             _ => Err(unknown(vr)),
         }
     }
@@ -175,6 +187,12 @@ impl Model for Toy {
                 "discard_next was set: step from t = {t} refused"
             )));
         }
+        match self.fail_mode {
+            1 => return Err(FmuError::Error("fail_mode 1: step error".into())),
+            2 => return Err(FmuError::Fatal("fail_mode 2: model broken".into())),
+            3 => panic!("fail_mode 3: panic in do_step at t = {t}"),
+            _ => {}
+        }
         if self.u.abs() > 100.0 {
             log.log(
                 LogStatus::Warning,
@@ -202,6 +220,7 @@ impl Model for Toy {
             .put_f64(self.u)
             .put_f64(self.x)
             .put_i32(self.steps)
+            .put_i32(self.fail_mode)
             .put_bool(self.discard_next)
             .put_str(&self.label);
         w.finish()
@@ -215,6 +234,7 @@ impl Model for Toy {
             u: r.get_f64()?,
             x: r.get_f64()?,
             steps: r.get_i32()?,
+            fail_mode: r.get_i32()?,
             discard_next: r.get_bool()?,
             label: r.get_str()?,
         };
