@@ -217,7 +217,7 @@
       <Integer start="0"/>
     </ScalarVariable>
     <ScalarVariable name="max_iterations" valueReference="7" causality="parameter" variability="tunable" description="SQP iteration limit per step (status 1 when hit)">
-      <Integer start="50"/>
+      <Integer start="100"/>
     </ScalarVariable>
     <ScalarVariable name="delay_compensation" valueReference="1" causality="parameter" variability="fixed" description="plan from the state predicted one step ahead with the command in flight (for Jacobi masters)">
       <Boolean start="false"/>
