@@ -14,6 +14,7 @@
 //! `fmi2FMUstate` is NULL or one this layer returned and did not free.
 
 use std::ffi::CStr;
+use std::mem::MaybeUninit;
 use std::ptr;
 
 use crate::Model;
@@ -61,7 +62,7 @@ unsafe fn in_slice<'a, T>(ptr: *const T, n: usize, what: &str) -> Arg<&'a [T]> {
 
 /// # Safety
 /// A non-NULL `ptr` points to `n` writable `T` that outlive `'a` and are not aliased.
-unsafe fn out_slice<'a, T>(ptr: *mut T, n: usize, what: &str) -> Arg<&'a mut [T]> {
+unsafe fn out_slice<'a, T>(ptr: *mut T, n: usize, what: &str) -> Arg<&'a mut [MaybeUninit<T>]> {
     if n == 0 {
         return Ok(&mut []);
     }
@@ -69,21 +70,20 @@ unsafe fn out_slice<'a, T>(ptr: *mut T, n: usize, what: &str) -> Arg<&'a mut [T]
         return Err(why);
     }
     // SAFETY: non-NULL, aligned, length fits isize (checked above); the importer provides `n`
-    // writable elements, distinct from every input array, for the duration of the call. The
-    // element types used here (f64, c_int, pointers) are valid for any bit pattern, so
-    // exposing not-yet-initialized output memory as `&mut [T]` reads nothing invalid.
-    Ok(unsafe { std::slice::from_raw_parts_mut(ptr, n) })
+    // writable elements, distinct from every input array, for the duration of the call.
+    // `MaybeUninit<T>` has the layout of `T` and makes no claim that the memory is initialized.
+    Ok(unsafe { std::slice::from_raw_parts_mut(ptr.cast::<MaybeUninit<T>>(), n) })
 }
 
 /// # Safety
 /// A non-NULL `ptr` is writable and aligned for `T` and outlives `'a`.
-unsafe fn out_ref<'a, T>(ptr: *mut T, what: &str) -> Arg<&'a mut T> {
+unsafe fn out_ref<'a, T>(ptr: *mut T, what: &str) -> Arg<&'a mut MaybeUninit<T>> {
     if !ptr.is_aligned() {
         return Err(format!("{what} is not aligned"));
     }
     // SAFETY: aligned (checked); a non-NULL out-pointer from the importer is writable for the
-    // duration of the call; `as_mut` maps NULL to None.
-    unsafe { ptr.as_mut() }.ok_or_else(|| format!("{what} is NULL"))
+    // duration of the call; `MaybeUninit<T>` has the layout of `T`; `as_mut` maps NULL to None.
+    unsafe { ptr.cast::<MaybeUninit<T>>().as_mut() }.ok_or_else(|| format!("{what} is NULL"))
 }
 
 /// # Safety

@@ -14,12 +14,14 @@
 //!
 //! Arguments arrive already converted by the glue as `Arg<T>`: `Err` carries a message about a bad
 //! pointer, reported only after the call-sequence check so that an illegal call is named as such.
+//! Output arrays are `MaybeUninit` because an importer may pass uninitialized memory.
 #![forbid(unsafe_code)]
 // The FMI constants keep their C names, also where they are matched as patterns.
 #![allow(non_upper_case_globals)]
 
 use std::any::Any;
 use std::ffi::CString;
+use std::mem::MaybeUninit;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use crate::ffi::{
@@ -354,14 +356,16 @@ impl<M: Model> Instance<M> {
         &mut self,
         call: Call,
         vrs: Arg<&[ValueRef]>,
-        values: Arg<&mut [T]>,
+        values: Arg<&mut [MaybeUninit<T>]>,
         get: impl Fn(&M, ValueRef) -> Result<T, FmuError>,
     ) -> fmi2Status {
         self.call(call, |me| {
             let vrs = vrs.map_err(refuse)?;
             let values = values.map_err(refuse)?;
             for (vr, out) in vrs.iter().zip(values.iter_mut()) {
-                *out = guard(|| get(&me.model, *vr)).map_err(|f| f.context(&format!("vr {vr}")))?;
+                out.write(
+                    guard(|| get(&me.model, *vr)).map_err(|f| f.context(&format!("vr {vr}")))?,
+                );
             }
             Ok(())
         })
@@ -389,7 +393,7 @@ impl<M: Model> Instance<M> {
     pub(crate) fn get_real(
         &mut self,
         vrs: Arg<&[ValueRef]>,
-        values: Arg<&mut [f64]>,
+        values: Arg<&mut [MaybeUninit<f64>]>,
     ) -> fmi2Status {
         self.get_values(Call::GetReal, vrs, values, |m, vr| m.get_real(vr))
     }
@@ -397,7 +401,7 @@ impl<M: Model> Instance<M> {
     pub(crate) fn get_integer(
         &mut self,
         vrs: Arg<&[ValueRef]>,
-        values: Arg<&mut [i32]>,
+        values: Arg<&mut [MaybeUninit<i32>]>,
     ) -> fmi2Status {
         self.get_values(Call::GetInteger, vrs, values, |m, vr| m.get_integer(vr))
     }
@@ -405,7 +409,7 @@ impl<M: Model> Instance<M> {
     pub(crate) fn get_boolean(
         &mut self,
         vrs: Arg<&[ValueRef]>,
-        values: Arg<&mut [fmi2Boolean]>,
+        values: Arg<&mut [MaybeUninit<fmi2Boolean>]>,
     ) -> fmi2Status {
         self.get_values(Call::GetBoolean, vrs, values, |m, vr| {
             m.get_boolean(vr)
@@ -418,7 +422,7 @@ impl<M: Model> Instance<M> {
     pub(crate) fn get_string(
         &mut self,
         vrs: Arg<&[ValueRef]>,
-        values: Arg<&mut [fmi2String]>,
+        values: Arg<&mut [MaybeUninit<fmi2String>]>,
     ) -> fmi2Status {
         self.call(Call::GetString, |me| {
             let vrs = vrs.map_err(refuse)?;
@@ -427,7 +431,7 @@ impl<M: Model> Instance<M> {
             for (vr, out) in vrs.iter().zip(values.iter_mut()) {
                 let s = guard(|| me.model.get_string(*vr).map(c_string))
                     .map_err(|f| f.context(&format!("vr {vr}")))?;
-                *out = s.as_ptr();
+                out.write(s.as_ptr());
                 // Moving the CString moves only its handle; the bytes `out` points to stay put.
                 me.strings.push(s);
             }
@@ -518,11 +522,11 @@ impl<M: Model> Instance<M> {
     pub(crate) fn serialized_fmu_state_size(
         &mut self,
         state: Option<&Snapshot>,
-        size: Arg<&mut usize>,
+        size: Arg<&mut MaybeUninit<usize>>,
     ) -> fmi2Status {
         self.call(Call::SerializedFMUstateSize, |me| {
             let size = size.map_err(refuse)?;
-            *size = me.own_snapshot(state)?.serialize(M::GUID).len();
+            size.write(me.own_snapshot(state)?.serialize(M::GUID).len());
             Ok(())
         })
     }
@@ -530,7 +534,7 @@ impl<M: Model> Instance<M> {
     pub(crate) fn serialize_fmu_state(
         &mut self,
         state: Option<&Snapshot>,
-        buffer: Arg<&mut [u8]>,
+        buffer: Arg<&mut [MaybeUninit<u8>]>,
     ) -> fmi2Status {
         self.call(Call::SerializeFMUstate, |me| {
             let bytes = me.own_snapshot(state)?.serialize(M::GUID);
@@ -542,7 +546,9 @@ impl<M: Model> Instance<M> {
                     buffer.len()
                 )));
             }
-            buffer[..bytes.len()].copy_from_slice(&bytes);
+            for (out, b) in buffer.iter_mut().zip(&bytes) {
+                out.write(*b);
+            }
             Ok(())
         })
     }
@@ -605,13 +611,13 @@ impl<M: Model> Instance<M> {
     pub(crate) fn get_status(
         &mut self,
         kind: fmi2StatusKind,
-        value: Arg<&mut fmi2Status>,
+        value: Arg<&mut MaybeUninit<fmi2Status>>,
     ) -> fmi2Status {
         self.call(Call::GetStatus, |me| {
             let value = value.map_err(refuse)?;
             match kind {
                 fmi2DoStepStatus => {
-                    *value = me.layer.last_step_status;
+                    value.write(me.layer.last_step_status);
                     Ok(())
                 }
                 _ => Err(wrong_kind(kind, "fmi2DoStepStatus")),
@@ -622,13 +628,13 @@ impl<M: Model> Instance<M> {
     pub(crate) fn get_real_status(
         &mut self,
         kind: fmi2StatusKind,
-        value: Arg<&mut f64>,
+        value: Arg<&mut MaybeUninit<f64>>,
     ) -> fmi2Status {
         self.call(Call::GetRealStatus, |me| {
             let value = value.map_err(refuse)?;
             match kind {
                 fmi2LastSuccessfulTime => {
-                    *value = me.layer.last_successful_time;
+                    value.write(me.layer.last_successful_time);
                     Ok(())
                 }
                 _ => Err(wrong_kind(kind, "fmi2LastSuccessfulTime")),
@@ -639,7 +645,7 @@ impl<M: Model> Instance<M> {
     pub(crate) fn get_integer_status(
         &mut self,
         kind: fmi2StatusKind,
-        value: Arg<&mut i32>,
+        value: Arg<&mut MaybeUninit<i32>>,
     ) -> fmi2Status {
         self.call(Call::GetIntegerStatus, |_| {
             value.map_err(refuse)?;
@@ -650,14 +656,14 @@ impl<M: Model> Instance<M> {
     pub(crate) fn get_boolean_status(
         &mut self,
         kind: fmi2StatusKind,
-        value: Arg<&mut fmi2Boolean>,
+        value: Arg<&mut MaybeUninit<fmi2Boolean>>,
     ) -> fmi2Status {
         self.call(Call::GetBooleanStatus, |_| {
             let value = value.map_err(refuse)?;
             match kind {
                 // The slave never asks to end the simulation early.
                 fmi2Terminated => {
-                    *value = fmi2False;
+                    value.write(fmi2False);
                     Ok(())
                 }
                 _ => Err(wrong_kind(kind, "fmi2Terminated")),
@@ -669,11 +675,11 @@ impl<M: Model> Instance<M> {
     pub(crate) fn get_string_status(
         &mut self,
         kind: fmi2StatusKind,
-        value: Arg<&mut fmi2String>,
+        value: Arg<&mut MaybeUninit<fmi2String>>,
     ) -> fmi2Status {
         self.call(Call::GetStringStatus, |_| {
             let value = value.map_err(refuse)?;
-            *value = c"".as_ptr();
+            value.write(c"".as_ptr());
             match kind {
                 fmi2PendingStatus => Err(discard(
                     "fmi2PendingStatus: no step is pending (fmi2DoStep is synchronous)",
