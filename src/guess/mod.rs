@@ -157,17 +157,7 @@ pub fn plan_with_settings(
     for k in 1..=p.steps {
         states.push(path.state(k as f64 * p.dt));
     }
-    let inputs = states
-        .windows(2)
-        .map(|xs| {
-            let qdd = Vector2::new((xs[1][1] - xs[0][1]) / p.dt, (xs[1][3] - xs[0][3]) / p.dt);
-            let u = p.arm.inverse_dynamics(&xs[0], &qdd);
-            Input::new(
-                u[0].clamp(-p.u_max[0], p.u_max[0]),
-                u[1].clamp(-p.u_max[1], p.u_max[1]),
-            )
-        })
-        .collect();
+    let inputs = inputs_from_states(p.arm, &states, p.dt, p.u_max);
     Ok(Guess {
         states,
         inputs,
@@ -177,6 +167,27 @@ pub fn plan_with_settings(
         duration: path.duration(),
         path,
     })
+}
+
+/// Inputs `u_k = ID(x_k, (omega_{k+1} - omega_k) / dt)` clipped to `+-u_max`, one per interval of
+/// `states` (for completing any state trajectory, e.g. a shifted plan, the same way as [`plan`]).
+pub fn inputs_from_states(
+    arm: &ArmParams,
+    states: &[State],
+    dt: f64,
+    u_max: [f64; 2],
+) -> Vec<Input> {
+    states
+        .windows(2)
+        .map(|xs| {
+            let qdd = Vector2::new((xs[1][1] - xs[0][1]) / dt, (xs[1][3] - xs[0][3]) / dt);
+            let u = arm.inverse_dynamics(&xs[0], &qdd);
+            Input::new(
+                u[0].clamp(-u_max[0], u_max[0]),
+                u[1].clamp(-u_max[1], u_max[1]),
+            )
+        })
+        .collect()
 }
 
 /// Joint acceleration limits \[rad/s^2\] that the inputs can produce without gravity: the largest
