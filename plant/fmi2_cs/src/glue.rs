@@ -13,6 +13,8 @@
 //! at once; arrays hold at least the stated number of elements; strings are NUL-terminated; an
 //! `fmi2FMUstate` is NULL or one this layer returned and did not free.
 
+#![allow(unsafe_code)]
+
 use std::ffi::CStr;
 use std::mem::MaybeUninit;
 use std::ptr;

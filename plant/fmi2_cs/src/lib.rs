@@ -116,6 +116,8 @@
 //! assert_eq!(m.get_real(Y).unwrap(), 1.0);
 //! assert!(log.contains("x = 1"));
 //! ```
+// Unsafe is opted into per file: only `glue` (pointers) and `logger` (the C call) allow it.
+#![deny(unsafe_code)]
 
 pub mod description;
 mod export;

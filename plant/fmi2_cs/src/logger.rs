@@ -5,6 +5,8 @@
 //!
 //! The only unsafe here is the one call through the importer's function pointer.
 
+#![allow(unsafe_code)]
+
 use std::ffi::{CStr, CString};
 
 use crate::ffi::{
