@@ -47,7 +47,7 @@ pub struct Variable {
     pub causality: Causality,
     pub variability: Variability,
     pub start: Start,
-    /// unit name declared in [`ModelInfo::units`], "" for none
+    /// unit name, one of [`UNITS`], "" for none
     pub unit: &'static str,
     pub description: String,
 }
