@@ -38,7 +38,12 @@ impl Default for Parameters {
         Parameters {
             arm: ArmParams::default(),
             convention: 0,
-            x0: [std::f64::consts::FRAC_PI_2, 0.0, std::f64::consts::FRAC_PI_2, 0.0],
+            x0: [
+                std::f64::consts::FRAC_PI_2,
+                0.0,
+                std::f64::consts::FRAC_PI_2,
+                0.0,
+            ],
             max_substep: 5e-4,
             saturation: [1e6, 1e6],
             obstacle_count: 1,
@@ -51,8 +56,12 @@ impl Parameters {
     /// Check every parameter; the error names the FMU variable and its value.
     fn validate(&self) -> Result<(Vec<Circle>, ArmParams), String> {
         let mut arm = self.arm;
-        arm.convention = Convention::from_index(self.convention)
-            .ok_or_else(|| format!("convention must be 0 (absolute) or 1 (relative), was {}", self.convention))?;
+        arm.convention = Convention::from_index(self.convention).ok_or_else(|| {
+            format!(
+                "convention must be 0 (absolute) or 1 (relative), was {}",
+                self.convention
+            )
+        })?;
         arm.validate().map_err(|e| {
             let name = match e.field {
                 "l1" => "L1",
@@ -63,7 +72,10 @@ impl Parameters {
             };
             format!("{name} {}, was {}", e.reason, e.value)
         })?;
-        for (name, v) in ["theta1_0", "omega1_0", "theta2_0", "omega2_0"].iter().zip(self.x0) {
+        for (name, v) in ["theta1_0", "omega1_0", "theta2_0", "omega2_0"]
+            .iter()
+            .zip(self.x0)
+        {
             if !v.is_finite() {
                 return Err(format!("{name} must be finite, was {v}"));
             }
@@ -71,7 +83,10 @@ impl Parameters {
         if !(self.max_substep.is_finite() && self.max_substep > 0.0) {
             return Err(format!("max_substep must be > 0, was {}", self.max_substep));
         }
-        for (name, v) in ["u1_saturation", "u2_saturation"].iter().zip(self.saturation) {
+        for (name, v) in ["u1_saturation", "u2_saturation"]
+            .iter()
+            .zip(self.saturation)
+        {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("{name} must be finite and >= 0, was {v}"));
             }
@@ -94,7 +109,10 @@ impl Parameters {
             if r <= 0.0 {
                 return Err(format!("{} must be > 0, was {r}", names[2]));
             }
-            circles.push(Circle { center: Vector2::new(x, y), r });
+            circles.push(Circle {
+                center: Vector2::new(x, y),
+                r,
+            });
         }
         Ok((circles, arm))
     }
@@ -133,31 +151,30 @@ impl Plant {
         let s = self.params.saturation;
         Input::new(self.u[0].clamp(-s[0], s[0]), self.u[1].clamp(-s[1], s[1]))
     }
-
 }
 
 /// The Real parameter behind `vr` with its FMU name (one table for get and set).
 fn real_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, &mut f64)> {
-        Some(match vr {
-            VR_L1 => ("L1", &mut p.arm.l1),
-            VR_L2 => ("L2", &mut p.arm.l2),
-            VR_M1 => ("M1", &mut p.arm.m1),
-            VR_M2 => ("M2", &mut p.arm.m2),
-            VR_G => ("g", &mut p.arm.g),
-            VR_DAMPING1 => ("damping1", &mut p.arm.damping1),
-            VR_DAMPING2 => ("damping2", &mut p.arm.damping2),
-            VR_THETA1_0 => ("theta1_0", &mut p.x0[0]),
-            VR_OMEGA1_0 => ("omega1_0", &mut p.x0[1]),
-            VR_THETA2_0 => ("theta2_0", &mut p.x0[2]),
-            VR_OMEGA2_0 => ("omega2_0", &mut p.x0[3]),
-            VR_MAX_SUBSTEP => ("max_substep", &mut p.max_substep),
-            VR_U1_SATURATION => ("u1_saturation", &mut p.saturation[0]),
-            VR_U2_SATURATION => ("u2_saturation", &mut p.saturation[1]),
-            _ => {
-                let (i, c) = obstacle_component(vr)?;
-                return Some((obstacle_name_static(i, c), &mut p.obstacles[i][c]));
-            }
-        })
+    Some(match vr {
+        VR_L1 => ("L1", &mut p.arm.l1),
+        VR_L2 => ("L2", &mut p.arm.l2),
+        VR_M1 => ("M1", &mut p.arm.m1),
+        VR_M2 => ("M2", &mut p.arm.m2),
+        VR_G => ("g", &mut p.arm.g),
+        VR_DAMPING1 => ("damping1", &mut p.arm.damping1),
+        VR_DAMPING2 => ("damping2", &mut p.arm.damping2),
+        VR_THETA1_0 => ("theta1_0", &mut p.x0[0]),
+        VR_OMEGA1_0 => ("omega1_0", &mut p.x0[1]),
+        VR_THETA2_0 => ("theta2_0", &mut p.x0[2]),
+        VR_OMEGA2_0 => ("omega2_0", &mut p.x0[3]),
+        VR_MAX_SUBSTEP => ("max_substep", &mut p.max_substep),
+        VR_U1_SATURATION => ("u1_saturation", &mut p.saturation[0]),
+        VR_U2_SATURATION => ("u2_saturation", &mut p.saturation[1]),
+        _ => {
+            let (i, c) = obstacle_component(vr)?;
+            return Some((obstacle_name_static(i, c), &mut p.obstacles[i][c]));
+        }
+    })
 }
 
 /// Static names of the obstacle variables (log messages need `&'static str`).
@@ -221,7 +238,9 @@ impl Model for Plant {
             _ => {
                 // parameters: read through the table the setter uses
                 let mut p = self.params.clone();
-                real_param(&mut p, vr).map(|(_, v)| *v).ok_or_else(|| unknown("Real", vr))?
+                real_param(&mut p, vr)
+                    .map(|(_, v)| *v)
+                    .ok_or_else(|| unknown("Real", vr))?
             }
         })
     }
@@ -247,7 +266,9 @@ impl Model for Plant {
             VR_U1 | VR_U2 => {
                 let name = if vr == VR_U1 { "u1" } else { "u2" };
                 if !value.is_finite() {
-                    return Err(FmuError::Error(format!("{name} must be finite, was {value}")));
+                    return Err(FmuError::Error(format!(
+                        "{name} must be finite, was {value}"
+                    )));
                 }
                 self.u[(vr - VR_U1) as usize] = value;
                 Ok(())
@@ -257,7 +278,8 @@ impl Model for Plant {
                 "value reference {vr} is an output and cannot be set"
             ))),
             _ => {
-                let (name, slot) = real_param(&mut self.params, vr).ok_or_else(|| unknown("Real", vr))?;
+                let (name, slot) =
+                    real_param(&mut self.params, vr).ok_or_else(|| unknown("Real", vr))?;
                 parameter_phase_check(name, phase)?;
                 if value.is_nan() {
                     return Err(FmuError::Error(format!("{name} must not be NaN")));
@@ -294,7 +316,9 @@ impl Model for Plant {
         _tolerance: Option<f64>,
     ) -> Result<(), FmuError> {
         if !start_time.is_finite() {
-            return Err(FmuError::Error(format!("startTime must be finite, was {start_time}")));
+            return Err(FmuError::Error(format!(
+                "startTime must be finite, was {start_time}"
+            )));
         }
         self.time = start_time;
         Ok(())
@@ -326,13 +350,24 @@ impl Model for Plant {
 
     fn do_step(&mut self, t: f64, h: f64, _log: &mut dyn Log) -> Result<(), FmuError> {
         if !(h.is_finite() && h > 0.0) {
-            return Err(FmuError::Error(format!("communicationStepSize must be > 0, was {h}")));
+            return Err(FmuError::Error(format!(
+                "communicationStepSize must be > 0, was {h}"
+            )));
         }
         if !t.is_finite() {
-            return Err(FmuError::Error(format!("currentCommunicationPoint must be finite, was {t}")));
+            return Err(FmuError::Error(format!(
+                "currentCommunicationPoint must be finite, was {t}"
+            )));
         }
         let u = self.applied_input();
-        let r = arm_model::integrate_interval(&self.arm, &self.x, &u, h, &self.circles, self.params.max_substep);
+        let r = arm_model::integrate_interval(
+            &self.arm,
+            &self.x,
+            &u,
+            h,
+            &self.circles,
+            self.params.max_substep,
+        );
         if !r.x.iter().all(|v| v.is_finite()) {
             return Err(FmuError::Discard(format!(
                 "integration from t = {t} over h = {h} produced a non-finite state; state kept"
@@ -350,12 +385,15 @@ impl Model for Plant {
         w.put_bytes(STATE_TAG);
         let a = &p.arm;
         w.put_f64_slice(&[a.l1, a.l2, a.m1, a.m2, a.g, a.damping1, a.damping2]);
-        w.put_i32(p.convention).put_f64_slice(&p.x0).put_f64(p.max_substep);
+        w.put_i32(p.convention)
+            .put_f64_slice(&p.x0)
+            .put_f64(p.max_substep);
         w.put_f64_slice(&p.saturation).put_i32(p.obstacle_count);
         for o in &p.obstacles {
             w.put_f64_slice(o);
         }
-        w.put_f64_slice(self.x.as_slice()).put_f64_slice(self.u.as_slice());
+        w.put_f64_slice(self.x.as_slice())
+            .put_f64_slice(self.u.as_slice());
         w.put_f64(self.clearance).put_f64(self.time);
         w.finish()
     }
@@ -366,7 +404,15 @@ impl Model for Plant {
         let mut p = Parameters::default();
         let mut arm = [0.0; 7];
         r.get_f64_into(&mut arm)?;
-        [p.arm.l1, p.arm.l2, p.arm.m1, p.arm.m2, p.arm.g, p.arm.damping1, p.arm.damping2] = arm;
+        [
+            p.arm.l1,
+            p.arm.l2,
+            p.arm.m1,
+            p.arm.m2,
+            p.arm.g,
+            p.arm.damping1,
+            p.arm.damping2,
+        ] = arm;
         p.convention = r.get_i32()?;
         r.get_f64_into(&mut p.x0)?;
         p.max_substep = r.get_f64()?;
@@ -384,7 +430,15 @@ impl Model for Plant {
         r.finish()?;
         // a state saved before initialisation may hold parameters that do not validate yet
         let (circles, arm) = p.validate().unwrap_or((Vec::new(), p.arm));
-        *self = Plant { params: p, arm, circles, x: State::from(x), u: Input::from(u), clearance, time };
+        *self = Plant {
+            params: p,
+            arm,
+            circles,
+            x: State::from(x),
+            u: Input::from(u),
+            clearance,
+            time,
+        };
         Ok(())
     }
 }

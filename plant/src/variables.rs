@@ -56,8 +56,16 @@ pub const LOG_CATEGORIES: &[(&str, &str)] = &[
 
 /// Names of obstacle i's variables: `obstacle_x` for i = 0, `obstacle2_x` for i = 1, ...
 pub fn obstacle_names(i: usize) -> [String; 3] {
-    let prefix = if i == 0 { "obstacle".to_string() } else { format!("obstacle{}", i + 1) };
-    [format!("{prefix}_x"), format!("{prefix}_y"), format!("{prefix}_r")]
+    let prefix = if i == 0 {
+        "obstacle".to_string()
+    } else {
+        format!("obstacle{}", i + 1)
+    };
+    [
+        format!("{prefix}_x"),
+        format!("{prefix}_y"),
+        format!("{prefix}_r"),
+    ]
 }
 
 /// (obstacle index, component 0 = x, 1 = y, 2 = r) of an obstacle value reference.
@@ -85,46 +93,139 @@ pub fn model_info() -> ModelInfo {
         Variable::new(name, vr, Output, Continuous, Start::Real(None), unit, d)
     };
     let par = |name: &str, vr, start, unit, d: &str| {
-        Variable::new(name, vr, Parameter, Fixed, Start::Real(Some(start)), unit, d)
+        Variable::new(
+            name,
+            vr,
+            Parameter,
+            Fixed,
+            Start::Real(Some(start)),
+            unit,
+            d,
+        )
     };
     let mut v = vec![
-        Variable::new("u1", VR_U1, Input, Continuous, Start::Real(Some(0.0)), "N.m", "generalised force on theta1, held over the step"),
-        Variable::new("u2", VR_U2, Input, Continuous, Start::Real(Some(0.0)), "N.m", "generalised force on theta2, held over the step"),
-        out("theta1", VR_THETA1, "rad", "angle of link 1 from the x axis (unwrapped)"),
+        Variable::new(
+            "u1",
+            VR_U1,
+            Input,
+            Continuous,
+            Start::Real(Some(0.0)),
+            "N.m",
+            "generalised force on theta1, held over the step",
+        ),
+        Variable::new(
+            "u2",
+            VR_U2,
+            Input,
+            Continuous,
+            Start::Real(Some(0.0)),
+            "N.m",
+            "generalised force on theta2, held over the step",
+        ),
+        out(
+            "theta1",
+            VR_THETA1,
+            "rad",
+            "angle of link 1 from the x axis (unwrapped)",
+        ),
         out("omega1", VR_OMEGA1, "rad/s", "angular rate of theta1"),
-        out("theta2", VR_THETA2, "rad", "absolute angle of link 2 (convention 0) or elbow angle (convention 1), unwrapped"),
+        out(
+            "theta2",
+            VR_THETA2,
+            "rad",
+            "absolute angle of link 2 (convention 0) or elbow angle (convention 1), unwrapped",
+        ),
         out("omega2", VR_OMEGA2, "rad/s", "angular rate of theta2"),
         out("elbow_x", VR_ELBOW_X, "m", "elbow position x"),
         out("elbow_y", VR_ELBOW_Y, "m", "elbow position y"),
         out("tip_x", VR_TIP_X, "m", "tip position x"),
         out("tip_y", VR_TIP_Y, "m", "tip position y"),
-        out("clearance", VR_CLEARANCE, "m", "minimum distance of any point of either link to any obstacle minus its radius, over the last communication step (dense in time); +inf without obstacles"),
+        out(
+            "clearance",
+            VR_CLEARANCE,
+            "m",
+            "minimum distance of any point of either link to any obstacle minus its radius, over the last communication step (dense in time); +inf without obstacles",
+        ),
         out("energy", VR_ENERGY, "J", "kinetic plus potential energy"),
         par("L1", VR_L1, 1.0, "m", "length of link 1"),
         par("L2", VR_L2, 1.0, "m", "length of link 2"),
         par("M1", VR_M1, 1.0, "kg", "point mass at the elbow"),
         par("M2", VR_M2, 1.0, "kg", "point mass at the tip"),
         par("g", VR_G, 9.81, "m/s2", "gravitational acceleration"),
-        par("damping1", VR_DAMPING1, 0.0, "N.m.s/rad", "viscous damping on theta1"),
-        par("damping2", VR_DAMPING2, 0.0, "N.m.s/rad", "viscous damping on theta2"),
+        par(
+            "damping1",
+            VR_DAMPING1,
+            0.0,
+            "N.m.s/rad",
+            "viscous damping on theta1",
+        ),
+        par(
+            "damping2",
+            VR_DAMPING2,
+            0.0,
+            "N.m.s/rad",
+            "viscous damping on theta2",
+        ),
         par("theta1_0", VR_THETA1_0, half_pi, "rad", "initial theta1"),
         par("omega1_0", VR_OMEGA1_0, 0.0, "rad/s", "initial omega1"),
         par("theta2_0", VR_THETA2_0, half_pi, "rad", "initial theta2"),
         par("omega2_0", VR_OMEGA2_0, 0.0, "rad/s", "initial omega2"),
-        par("max_substep", VR_MAX_SUBSTEP, 5e-4, "s", "largest internal RK4 substep"),
-        par("u1_saturation", VR_U1_SATURATION, 1e6, "N.m", "actuator saturation: the plant clips |u1| to this"),
-        par("u2_saturation", VR_U2_SATURATION, 1e6, "N.m", "actuator saturation: the plant clips |u2| to this"),
+        par(
+            "max_substep",
+            VR_MAX_SUBSTEP,
+            5e-4,
+            "s",
+            "largest internal RK4 substep",
+        ),
+        par(
+            "u1_saturation",
+            VR_U1_SATURATION,
+            1e6,
+            "N.m",
+            "actuator saturation: the plant clips |u1| to this",
+        ),
+        par(
+            "u2_saturation",
+            VR_U2_SATURATION,
+            1e6,
+            "N.m",
+            "actuator saturation: the plant clips |u2| to this",
+        ),
     ];
     for i in 0..MAX_OBSTACLES {
         let what = ["centre x", "centre y", "radius (> 0 when active)"];
         for (c, name) in obstacle_names(i).into_iter().enumerate() {
             let vr = VR_OBSTACLE0 + (3 * i + c) as u32;
             let d = format!("obstacle {} {}", i + 1, what[c]);
-            v.push(Variable::new(name, vr, Parameter, Fixed, Start::Real(Some(obstacle_start(i, c))), "m", d));
+            v.push(Variable::new(
+                name,
+                vr,
+                Parameter,
+                Fixed,
+                Start::Real(Some(obstacle_start(i, c))),
+                "m",
+                d,
+            ));
         }
     }
-    v.push(Variable::new("convention", VR_CONVENTION, Parameter, Fixed, Start::Integer(Some(0)), "", "angle convention: 0 = absolute (paper), 1 = relative (joint angles and joint torques)"));
-    v.push(Variable::new("obstacle_count", VR_OBSTACLE_COUNT, Parameter, Fixed, Start::Integer(Some(1)), "", format!("number of active obstacles, 0 to {MAX_OBSTACLES}")));
+    v.push(Variable::new(
+        "convention",
+        VR_CONVENTION,
+        Parameter,
+        Fixed,
+        Start::Integer(Some(0)),
+        "",
+        "angle convention: 0 = absolute (paper), 1 = relative (joint angles and joint torques)",
+    ));
+    v.push(Variable::new(
+        "obstacle_count",
+        VR_OBSTACLE_COUNT,
+        Parameter,
+        Fixed,
+        Start::Integer(Some(1)),
+        "",
+        format!("number of active obstacles, 0 to {MAX_OBSTACLES}"),
+    ));
     ModelInfo {
         model_identifier: "two_link_arm",
         guid: GUID,

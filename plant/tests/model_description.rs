@@ -8,7 +8,10 @@ use two_link_arm::variables::{LOG_CATEGORIES, model_info};
 
 #[test]
 fn committed_xml_is_generated_from_the_variable_table() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../modelDescription/two_link_arm.xml");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../modelDescription/two_link_arm.xml"
+    );
     model_info().check_committed(path.as_ref()).unwrap();
 }
 
@@ -27,7 +30,9 @@ fn every_start_value_is_what_a_fresh_instance_reports() {
     for v in model_info().variables {
         match v.start {
             Start::Real(Some(s)) => assert_eq!(plant.get_real(v.vr).unwrap(), s, "{}", v.name),
-            Start::Integer(Some(s)) => assert_eq!(plant.get_integer(v.vr).unwrap(), s, "{}", v.name),
+            Start::Integer(Some(s)) => {
+                assert_eq!(plant.get_integer(v.vr).unwrap(), s, "{}", v.name)
+            }
             Start::Real(None) => assert!(plant.get_real(v.vr).is_ok(), "{} readable", v.name),
             other => panic!("{}: unexpected {other:?}", v.name),
         }

@@ -76,7 +76,11 @@ fn mode_index(m: Mode) -> i32 {
 }
 
 fn setting_error(field: &str, requirement: &'static str, value: f64) -> NmpcError {
-    NmpcError::Setting { field: field.to_string(), requirement, value }
+    NmpcError::Setting {
+        field: field.to_string(),
+        requirement,
+        value,
+    }
 }
 
 impl Parameters {
@@ -93,7 +97,11 @@ impl Parameters {
             setting_error("integrator", "0 (Euler) or 1 (RK4)", self.integrator as f64)
         })?;
         s.arm.convention = Convention::from_index(self.convention).ok_or_else(|| {
-            setting_error("convention", "0 (absolute) or 1 (relative)", self.convention as f64)
+            setting_error(
+                "convention",
+                "0 (absolute) or 1 (relative)",
+                self.convention as f64,
+            )
         })?;
         s.mode = match self.mode {
             0 => Mode::Sqp,
@@ -101,7 +109,11 @@ impl Parameters {
             m => return Err(setting_error("mode", "0 (SQP) or 1 (RTI)", m as f64)),
         };
         if self.max_iterations < 1 {
-            return Err(setting_error("max_iterations", ">= 1", self.max_iterations as f64));
+            return Err(setting_error(
+                "max_iterations",
+                ">= 1",
+                self.max_iterations as f64,
+            ));
         }
         s.solver.max_iterations = self.max_iterations as usize;
         if !(0..=MAX_OBSTACLES as i32).contains(&self.obstacle_count) {
@@ -113,7 +125,10 @@ impl Parameters {
         }
         s.obstacles = self.obstacles[..self.obstacle_count as usize]
             .iter()
-            .map(|&[x, y, r]| Circle { center: Vector2::new(x, y), r })
+            .map(|&[x, y, r]| Circle {
+                center: Vector2::new(x, y),
+                r,
+            })
             .collect();
         s.validated()
     }
@@ -193,7 +208,9 @@ fn unknown(kind: &str, vr: ValueRef) -> FmuError {
 }
 
 fn output_error(vr: ValueRef) -> FmuError {
-    FmuError::Error(format!("value reference {vr} is an output and cannot be set"))
+    FmuError::Error(format!(
+        "value reference {vr} is an output and cannot be set"
+    ))
 }
 
 /// The status outputs of the last solve.
@@ -241,7 +258,9 @@ impl Outputs {
     }
 
     fn write(&self, w: &mut StateWriter) {
-        w.put_f64_slice(&self.u).put_i32(self.status).put_i32(self.iterations);
+        w.put_f64_slice(&self.u)
+            .put_i32(self.status)
+            .put_i32(self.iterations);
         w.put_f64_slice(&[
             self.cost,
             self.solve_time,
@@ -259,8 +278,14 @@ impl Outputs {
         o.iterations = r.get_i32()?;
         let mut v = [0.0; 6];
         r.get_f64_into(&mut v)?;
-        [o.cost, o.solve_time, o.predicted_clearance, o.terminal_error, o.kkt_residual, o.max_slack] =
-            v;
+        [
+            o.cost,
+            o.solve_time,
+            o.predicted_clearance,
+            o.terminal_error,
+            o.kkt_residual,
+            o.max_slack,
+        ] = v;
         Ok(o)
     }
 }
@@ -281,14 +306,22 @@ pub struct Controller {
 }
 
 fn describe(t: f64, r: &StepReport) -> String {
-    let mut m = format!("t = {t:.3} s: status {} ({:?}, {:?})", r.status.code(), r.status, r.stop);
+    let mut m = format!(
+        "t = {t:.3} s: status {} ({:?}, {:?})",
+        r.status.code(),
+        r.status,
+        r.stop
+    );
     if let Some(s) = r.slack {
         let family = match s.family {
             ConstraintFamily::Obstacle => "obstacle clearance",
             ConstraintFamily::Speed => "joint speed limit",
             ConstraintFamily::Terminal => "terminal region",
         };
-        m += &format!(", the {family} constraint needed slack {:.3e} at node {}", s.value, s.node);
+        m += &format!(
+            ", the {family} constraint needed slack {:.3e} at node {}",
+            s.value, s.node
+        );
     }
     if let Some(f) = r.fallback {
         m += &match f {
@@ -315,15 +348,24 @@ impl Controller {
 
     /// Solve from the current measurement and publish the outputs; log per the categories.
     fn solve(&mut self, t: f64, log: &mut dyn Log) -> Result<(), FmuError> {
-        let nmpc = self.nmpc.as_mut().ok_or_else(|| FmuError::Error("not initialised".into()))?;
+        let nmpc = self
+            .nmpc
+            .as_mut()
+            .ok_or_else(|| FmuError::Error("not initialised".into()))?;
         if self.retune {
-            let settings = self.params.settings().map_err(|e| FmuError::Error(e.to_string()))?;
-            nmpc.update_settings(settings).map_err(|e| FmuError::Error(e.to_string()))?;
+            let settings = self
+                .params
+                .settings()
+                .map_err(|e| FmuError::Error(e.to_string()))?;
+            nmpc.update_settings(settings)
+                .map_err(|e| FmuError::Error(e.to_string()))?;
             self.retune = false;
         }
         let x = State::from(self.x);
         let u_in_flight = Input::from(self.out.u);
-        let report = nmpc.step(&x, &u_in_flight).map_err(|e| FmuError::Error(e.to_string()))?;
+        let report = nmpc
+            .step(&x, &u_in_flight)
+            .map_err(|e| FmuError::Error(e.to_string()))?;
         self.out = Outputs::from_report(&report);
         log.log(
             LogStatus::Ok,
@@ -399,7 +441,9 @@ impl Model for Controller {
             VR_MAX_SLACK => o.max_slack,
             _ => {
                 let mut p = self.params.clone();
-                real_param(&mut p, vr).map(|(_, _, v)| *v).ok_or_else(|| unknown("Real", vr))?
+                real_param(&mut p, vr)
+                    .map(|(_, _, v)| *v)
+                    .ok_or_else(|| unknown("Real", vr))?
             }
         })
     }
@@ -410,14 +454,18 @@ impl Model for Controller {
             VR_ITERATIONS => Ok(self.out.iterations),
             _ => {
                 let mut p = self.params.clone();
-                integer_param(&mut p, vr).map(|(_, _, v)| *v).ok_or_else(|| unknown("Integer", vr))
+                integer_param(&mut p, vr)
+                    .map(|(_, _, v)| *v)
+                    .ok_or_else(|| unknown("Integer", vr))
             }
         }
     }
 
     fn get_boolean(&self, vr: ValueRef) -> Result<bool, FmuError> {
         let mut p = self.params.clone();
-        boolean_param(&mut p, vr).map(|(_, v)| *v).ok_or_else(|| unknown("Boolean", vr))
+        boolean_param(&mut p, vr)
+            .map(|(_, v)| *v)
+            .ok_or_else(|| unknown("Boolean", vr))
     }
 
     fn get_string(&self, vr: ValueRef) -> Result<&str, FmuError> {
@@ -446,7 +494,9 @@ impl Model for Controller {
                 *slot = value;
                 if phase == Phase::StepComplete {
                     // a tunable change during stepping is checked now and used at the next step
-                    candidate.settings().map_err(|e| FmuError::Error(e.to_string()))?;
+                    candidate
+                        .settings()
+                        .map_err(|e| FmuError::Error(e.to_string()))?;
                     self.retune = true;
                 } else if value.is_nan() {
                     return Err(FmuError::Error(format!("{name} must not be NaN")));
@@ -467,7 +517,9 @@ impl Model for Controller {
         check_phase(name, tunable, phase)?;
         *slot = value;
         if phase == Phase::StepComplete {
-            candidate.settings().map_err(|e| FmuError::Error(e.to_string()))?;
+            candidate
+                .settings()
+                .map_err(|e| FmuError::Error(e.to_string()))?;
             self.retune = true;
         }
         self.params = candidate;
@@ -491,17 +543,29 @@ impl Model for Controller {
     }
 
     fn exit_initialization(&mut self, log: &mut dyn Log) -> Result<(), FmuError> {
-        let settings = self.params.settings().map_err(|e| FmuError::Error(e.to_string()))?;
-        log.log(LogStatus::Ok, LOG_EVENTS, &format!("building the NMPC: {settings:?}"));
+        let settings = self
+            .params
+            .settings()
+            .map_err(|e| FmuError::Error(e.to_string()))?;
+        log.log(
+            LogStatus::Ok,
+            LOG_EVENTS,
+            &format!("building the NMPC: {settings:?}"),
+        );
         let nmpc = Nmpc::new(settings).map_err(|e| FmuError::Error(e.to_string()))?;
         self.nmpc = Some(nmpc);
         self.retune = false;
         // Solve once so that u1, u2 are valid before the first step, then put the controller back
         // as it was: the first fmi2DoStep plans from scratch (DESIGN.md section 6).
-        let before = self.nmpc.as_ref().map(Nmpc::snapshot_bytes).unwrap_or_default();
+        let before = self
+            .nmpc
+            .as_ref()
+            .map(Nmpc::snapshot_bytes)
+            .unwrap_or_default();
         self.solve(0.0, log)?;
         if let Some(n) = self.nmpc.as_mut() {
-            n.restore_bytes(&before).map_err(|e| FmuError::Error(e.to_string()))?;
+            n.restore_bytes(&before)
+                .map_err(|e| FmuError::Error(e.to_string()))?;
         }
         self.logged_status = 0;
         Ok(())
@@ -515,7 +579,9 @@ impl Model for Controller {
             )));
         }
         if !t.is_finite() {
-            return Err(FmuError::Error(format!("currentCommunicationPoint must be finite, was {t}")));
+            return Err(FmuError::Error(format!(
+                "currentCommunicationPoint must be finite, was {t}"
+            )));
         }
         self.solve(t, log)
     }
@@ -525,17 +591,25 @@ impl Model for Controller {
         w.put_bytes(STATE_TAG);
         let p = &self.params;
         let s = &p.settings;
-        w.put_i32(p.approach).put_i32(p.horizon).put_i32(p.integrator).put_i32(p.convention);
-        w.put_i32(p.mode).put_i32(p.max_iterations).put_i32(p.obstacle_count);
+        w.put_i32(p.approach)
+            .put_i32(p.horizon)
+            .put_i32(p.integrator)
+            .put_i32(p.convention);
+        w.put_i32(p.mode)
+            .put_i32(p.max_iterations)
+            .put_i32(p.obstacle_count);
         for o in &p.obstacles {
             w.put_f64_slice(o);
         }
         w.put_f64_slice(&[s.epsilon, s.dt, s.solver.time_limit]);
-        w.put_f64_slice(&s.q).put_f64_slice(&s.r).put_f64_slice(&s.u_max);
+        w.put_f64_slice(&s.q)
+            .put_f64_slice(&s.r)
+            .put_f64_slice(&s.u_max);
         w.put_f64_slice(&s.omega_max).put_f64_slice(&s.target);
         let a = &s.arm;
         w.put_f64_slice(&[a.l1, a.l2, a.m1, a.m2, a.g]);
-        w.put_bool(s.delay_compensation).put_bool(s.state_constraints);
+        w.put_bool(s.delay_compensation)
+            .put_bool(s.state_constraints);
         w.put_bool(self.retune).put_f64_slice(&self.x);
         self.out.write(&mut w);
         w.put_i32(self.logged_status);
@@ -549,14 +623,16 @@ impl Model for Controller {
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), FmuError> {
         let mut r = StateReader::new(bytes);
         r.expect_bytes(STATE_TAG)?;
-        let mut p = Parameters::default();
-        p.approach = r.get_i32()?;
-        p.horizon = r.get_i32()?;
-        p.integrator = r.get_i32()?;
-        p.convention = r.get_i32()?;
-        p.mode = r.get_i32()?;
-        p.max_iterations = r.get_i32()?;
-        p.obstacle_count = r.get_i32()?;
+        let mut p = Parameters {
+            approach: r.get_i32()?,
+            horizon: r.get_i32()?,
+            integrator: r.get_i32()?,
+            convention: r.get_i32()?,
+            mode: r.get_i32()?,
+            max_iterations: r.get_i32()?,
+            obstacle_count: r.get_i32()?,
+            ..Parameters::default()
+        };
         for o in p.obstacles.iter_mut() {
             r.get_f64_into(o)?;
         }
@@ -585,18 +661,27 @@ impl Model for Controller {
             // reuse the solver when the structure is unchanged (the common roll-back case)
             let mut n = match self.nmpc.take() {
                 Some(mut n) if n.settings().check_same_structure(&settings).is_ok() => {
-                    n.update_settings(settings).map_err(|e| FmuError::Error(e.to_string()))?;
+                    n.update_settings(settings)
+                        .map_err(|e| FmuError::Error(e.to_string()))?;
                     n
                 }
                 _ => Nmpc::new(settings).map_err(|e| FmuError::Error(e.to_string()))?,
             };
-            n.restore_bytes(block).map_err(|e| FmuError::Error(e.to_string()))?;
+            n.restore_bytes(block)
+                .map_err(|e| FmuError::Error(e.to_string()))?;
             Some(n)
         } else {
             None
         };
         r.finish()?;
-        *self = Controller { params: p, nmpc, retune, x, out, logged_status };
+        *self = Controller {
+            params: p,
+            nmpc,
+            retune,
+            x,
+            out,
+            logged_status,
+        };
         Ok(())
     }
 }

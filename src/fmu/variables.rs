@@ -31,8 +31,14 @@ pub const LOG_EVENTS: &str = "logEvents";
 /// Log categories, as declared in the model description.
 pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     (LOG_EVENTS, "initialisation and parameter changes"),
-    (LOG_NMPC_STATUS, "the OCP became infeasible, the solver failed or a fallback was applied (once per change of status)"),
-    (LOG_SOLVER, "one line per solve: status, cost, iterations, time"),
+    (
+        LOG_NMPC_STATUS,
+        "the OCP became infeasible, the solver failed or a fallback was applied (once per change of status)",
+    ),
+    (
+        LOG_SOLVER,
+        "one line per solve: status, cost, iterations, time",
+    ),
     ("logStatusWarning", "warnings"),
     ("logStatusError", "errors and refused calls"),
     ("logAll", "everything"),
@@ -87,8 +93,16 @@ pub const VR_STATE_CONSTRAINTS: u32 = 2;
 
 /// Names of obstacle i's variables: `obstacle_x` for i = 0, `obstacle2_x` for i = 1, ...
 pub fn obstacle_names(i: usize) -> [String; 3] {
-    let prefix = if i == 0 { "obstacle".to_string() } else { format!("obstacle{}", i + 1) };
-    [format!("{prefix}_x"), format!("{prefix}_y"), format!("{prefix}_r")]
+    let prefix = if i == 0 {
+        "obstacle".to_string()
+    } else {
+        format!("obstacle{}", i + 1)
+    };
+    [
+        format!("{prefix}_x"),
+        format!("{prefix}_y"),
+        format!("{prefix}_r"),
+    ]
 }
 
 /// (obstacle index, component 0 = x, 1 = y, 2 = r) of an obstacle value reference.
@@ -106,59 +120,226 @@ pub fn model_info() -> ModelInfo {
     let d = Settings::default();
     let x0 = MEASUREMENT_START;
     let input = |name: &str, vr, start, unit, d: &str| {
-        Variable::new(name, vr, Input, Continuous, Start::Real(Some(start)), unit, d)
+        Variable::new(
+            name,
+            vr,
+            Input,
+            Continuous,
+            Start::Real(Some(start)),
+            unit,
+            d,
+        )
     };
     let out = |name: &str, vr, unit, d: &str| {
         Variable::new(name, vr, Output, Discrete, Start::Real(None), unit, d)
     };
     let fixed = |name: &str, vr, start, unit, d: &str| {
-        Variable::new(name, vr, Parameter, Fixed, Start::Real(Some(start)), unit, d)
+        Variable::new(
+            name,
+            vr,
+            Parameter,
+            Fixed,
+            Start::Real(Some(start)),
+            unit,
+            d,
+        )
     };
     let tunable = |name: &str, vr, start, unit, d: &str| {
-        Variable::new(name, vr, Parameter, Tunable, Start::Real(Some(start)), unit, d)
+        Variable::new(
+            name,
+            vr,
+            Parameter,
+            Tunable,
+            Start::Real(Some(start)),
+            unit,
+            d,
+        )
     };
     let mut v = vec![
-        input("theta1", VR_THETA1, x0[0], "rad", "measured theta1 (unwrapped)"),
+        input(
+            "theta1",
+            VR_THETA1,
+            x0[0],
+            "rad",
+            "measured theta1 (unwrapped)",
+        ),
         input("omega1", VR_OMEGA1, x0[1], "rad/s", "measured omega1"),
-        input("theta2", VR_THETA2, x0[2], "rad", "measured theta2 (unwrapped; absolute or elbow angle per convention)"),
+        input(
+            "theta2",
+            VR_THETA2,
+            x0[2],
+            "rad",
+            "measured theta2 (unwrapped; absolute or elbow angle per convention)",
+        ),
         input("omega2", VR_OMEGA2, x0[3], "rad/s", "measured omega2"),
-        out("u1", VR_U1, "N.m", "command for theta1, held until the next step"),
-        out("u2", VR_U2, "N.m", "command for theta2, held until the next step"),
-        Variable::new("status", VR_STATUS, Output, Discrete, Start::Integer(None), "", "0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied"),
-        Variable::new("iterations", VR_ITERATIONS, Output, Discrete, Start::Integer(None), "", "SQP iterations of this step's solve"),
-        out("cost", VR_COST, "", "J of the current OCP at its solution (DESIGN.md section 4 sums)"),
-        out("solve_time", VR_SOLVE_TIME, "s", "wall time of this step's solve"),
-        out("predicted_clearance", VR_PREDICTED_CLEARANCE, "m", "minimum clearance over the predicted nodes 1..N; +inf without obstacles"),
-        out("terminal_error", VR_TERMINAL_ERROR, "", "|x_N - x_target| of the plan, angles wrapped"),
-        out("kkt_residual", VR_KKT_RESIDUAL, "", "KKT residual of the returned solution"),
-        out("max_slack", VR_MAX_SLACK, "", "largest constraint slack of the returned solution (> 0: the OCP was infeasible)"),
-        tunable("epsilon", VR_EPSILON, d.epsilon, "", "approach B terminal region: |x_N - x_target|^2 <= epsilon"),
+        out(
+            "u1",
+            VR_U1,
+            "N.m",
+            "command for theta1, held until the next step",
+        ),
+        out(
+            "u2",
+            VR_U2,
+            "N.m",
+            "command for theta2, held until the next step",
+        ),
+        Variable::new(
+            "status",
+            VR_STATUS,
+            Output,
+            Discrete,
+            Start::Integer(None),
+            "",
+            "0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied",
+        ),
+        Variable::new(
+            "iterations",
+            VR_ITERATIONS,
+            Output,
+            Discrete,
+            Start::Integer(None),
+            "",
+            "SQP iterations of this step's solve",
+        ),
+        out(
+            "cost",
+            VR_COST,
+            "",
+            "J of the current OCP at its solution (DESIGN.md section 4 sums)",
+        ),
+        out(
+            "solve_time",
+            VR_SOLVE_TIME,
+            "s",
+            "wall time of this step's solve",
+        ),
+        out(
+            "predicted_clearance",
+            VR_PREDICTED_CLEARANCE,
+            "m",
+            "minimum clearance over the predicted nodes 1..N; +inf without obstacles",
+        ),
+        out(
+            "terminal_error",
+            VR_TERMINAL_ERROR,
+            "",
+            "|x_N - x_target| of the plan, angles wrapped",
+        ),
+        out(
+            "kkt_residual",
+            VR_KKT_RESIDUAL,
+            "",
+            "KKT residual of the returned solution",
+        ),
+        out(
+            "max_slack",
+            VR_MAX_SLACK,
+            "",
+            "largest constraint slack of the returned solution (> 0: the OCP was infeasible)",
+        ),
+        tunable(
+            "epsilon",
+            VR_EPSILON,
+            d.epsilon,
+            "",
+            "approach B terminal region: |x_N - x_target|^2 <= epsilon",
+        ),
     ];
     for (i, start) in d.q.into_iter().enumerate() {
         let units = ["1/rad2", "", "1/rad2", ""];
         let d = format!("state weight Q[{i},{i}]", i = i + 1);
-        v.push(tunable(&format!("q{}", i + 1), VR_Q1 + i as u32, start, units[i], &d));
+        v.push(tunable(
+            &format!("q{}", i + 1),
+            VR_Q1 + i as u32,
+            start,
+            units[i],
+            &d,
+        ));
     }
     v.extend([
         tunable("r1", VR_R1, d.r[0], "1/(N.m)2", "input weight R[1,1]"),
         tunable("r2", VR_R2, d.r[1], "1/(N.m)2", "input weight R[2,2]"),
-        tunable("u1_max", VR_U1_MAX, d.u_max[0], "N.m", "limit |u1| <= u1_max"),
-        tunable("u2_max", VR_U2_MAX, d.u_max[1], "N.m", "limit |u2| <= u2_max"),
-        tunable("omega1_max", VR_OMEGA1_MAX, d.omega_max[0], "rad/s", "limit |omega1| <= omega1_max at nodes 1..N"),
-        tunable("omega2_max", VR_OMEGA2_MAX, d.omega_max[1], "rad/s", "limit |omega2| <= omega2_max at nodes 1..N"),
-        fixed("dt", VR_DT, d.dt, "s", "sampling time of the OCP; fmi2DoStep must use this step"),
-        tunable("target_theta1", VR_TARGET_THETA1, d.target[0], "rad", "target theta1 (any representative: the controller picks the equivalent one)"),
-        tunable("target_theta2", VR_TARGET_THETA2, d.target[1], "rad", "target theta2 (any representative)"),
+        tunable(
+            "u1_max",
+            VR_U1_MAX,
+            d.u_max[0],
+            "N.m",
+            "limit |u1| <= u1_max",
+        ),
+        tunable(
+            "u2_max",
+            VR_U2_MAX,
+            d.u_max[1],
+            "N.m",
+            "limit |u2| <= u2_max",
+        ),
+        tunable(
+            "omega1_max",
+            VR_OMEGA1_MAX,
+            d.omega_max[0],
+            "rad/s",
+            "limit |omega1| <= omega1_max at nodes 1..N",
+        ),
+        tunable(
+            "omega2_max",
+            VR_OMEGA2_MAX,
+            d.omega_max[1],
+            "rad/s",
+            "limit |omega2| <= omega2_max at nodes 1..N",
+        ),
+        fixed(
+            "dt",
+            VR_DT,
+            d.dt,
+            "s",
+            "sampling time of the OCP; fmi2DoStep must use this step",
+        ),
+        tunable(
+            "target_theta1",
+            VR_TARGET_THETA1,
+            d.target[0],
+            "rad",
+            "target theta1 (any representative: the controller picks the equivalent one)",
+        ),
+        tunable(
+            "target_theta2",
+            VR_TARGET_THETA2,
+            d.target[1],
+            "rad",
+            "target theta2 (any representative)",
+        ),
         fixed("L1", VR_L1, d.arm.l1, "m", "model: length of link 1"),
         fixed("L2", VR_L2, d.arm.l2, "m", "model: length of link 2"),
-        fixed("M1", VR_M1, d.arm.m1, "kg", "model: point mass at the elbow"),
+        fixed(
+            "M1",
+            VR_M1,
+            d.arm.m1,
+            "kg",
+            "model: point mass at the elbow",
+        ),
         fixed("M2", VR_M2, d.arm.m2, "kg", "model: point mass at the tip"),
-        fixed("g", VR_G, d.arm.g, "m/s2", "model: gravitational acceleration"),
-        tunable("time_limit", VR_TIME_LIMIT, d.solver.time_limit, "s", "wall-time limit of one solve (status 1 when hit)"),
+        fixed(
+            "g",
+            VR_G,
+            d.arm.g,
+            "m/s2",
+            "model: gravitational acceleration",
+        ),
+        tunable(
+            "time_limit",
+            VR_TIME_LIMIT,
+            d.solver.time_limit,
+            "s",
+            "wall-time limit of one solve (status 1 when hit)",
+        ),
     ]);
     for i in 0..MAX_OBSTACLES {
         let what = ["centre x", "centre y", "radius (> 0 when active)"];
-        let start = d.obstacles.get(i).map_or([0.0; 3], |c| [c.center[0], c.center[1], c.r]);
+        let start = d
+            .obstacles
+            .get(i)
+            .map_or([0.0; 3], |c| [c.center[0], c.center[1], c.r]);
         for (c, name) in obstacle_names(i).into_iter().enumerate() {
             let vr = VR_OBSTACLE0 + (3 * i + c) as u32;
             let d = format!("obstacle {} {}", i + 1, what[c]);
@@ -169,16 +350,66 @@ pub fn model_info() -> ModelInfo {
         Variable::new(name, vr, Parameter, var, Start::Integer(Some(start)), "", d)
     };
     v.extend([
-        int("approach", VR_APPROACH, Fixed, d.approach.index(), "0 = A (long horizon), 1 = B (terminal region |e_N|^2 <= epsilon)"),
-        int("horizon", VR_HORIZON, Fixed, d.horizon as i32, "prediction horizon N >= 1"),
-        int("integrator", VR_INTEGRATOR, Fixed, d.integrator.index(), "prediction model: 0 = forward Euler (paper), 1 = RK4"),
-        int("convention", VR_CONVENTION, Fixed, d.arm.convention.index(), "angle convention: 0 = absolute (paper), 1 = relative (joint)"),
-        int("obstacle_count", VR_OBSTACLE_COUNT, Fixed, d.obstacles.len() as i32, &format!("number of active obstacles, 0 to {MAX_OBSTACLES}")),
-        int("mode", VR_MODE, Fixed, 0, "0 = SQP to tolerance, 1 = real-time iteration (one QP per step)"),
-        int("max_iterations", VR_MAX_ITERATIONS, Tunable, d.solver.max_iterations as i32, "SQP iteration limit per step (status 1 when hit)"),
+        int(
+            "approach",
+            VR_APPROACH,
+            Fixed,
+            d.approach.index(),
+            "0 = A (long horizon), 1 = B (terminal region |e_N|^2 <= epsilon)",
+        ),
+        int(
+            "horizon",
+            VR_HORIZON,
+            Fixed,
+            d.horizon as i32,
+            "prediction horizon N >= 1",
+        ),
+        int(
+            "integrator",
+            VR_INTEGRATOR,
+            Fixed,
+            d.integrator.index(),
+            "prediction model: 0 = forward Euler (paper), 1 = RK4",
+        ),
+        int(
+            "convention",
+            VR_CONVENTION,
+            Fixed,
+            d.arm.convention.index(),
+            "angle convention: 0 = absolute (paper), 1 = relative (joint)",
+        ),
+        int(
+            "obstacle_count",
+            VR_OBSTACLE_COUNT,
+            Fixed,
+            d.obstacles.len() as i32,
+            &format!("number of active obstacles, 0 to {MAX_OBSTACLES}"),
+        ),
+        int(
+            "mode",
+            VR_MODE,
+            Fixed,
+            0,
+            "0 = SQP to tolerance, 1 = real-time iteration (one QP per step)",
+        ),
+        int(
+            "max_iterations",
+            VR_MAX_ITERATIONS,
+            Tunable,
+            d.solver.max_iterations as i32,
+            "SQP iteration limit per step (status 1 when hit)",
+        ),
     ]);
     let boolean = |name: &str, vr, start, d: &str| {
-        Variable::new(name, vr, Parameter, Fixed, Start::Boolean(Some(start)), "", d)
+        Variable::new(
+            name,
+            vr,
+            Parameter,
+            Fixed,
+            Start::Boolean(Some(start)),
+            "",
+            d,
+        )
     };
     v.extend([
         boolean("delay_compensation", VR_DELAY_COMPENSATION, d.delay_compensation, "plan from the state predicted one step ahead with the command in flight (for Jacobi masters)"),
