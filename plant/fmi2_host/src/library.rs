@@ -1,0 +1,119 @@
+//! The shared library of an FMU and its 34 FMI 2.0 Co-Simulation functions, resolved once at load.
+//! A library lacking any of them is refused with all the missing names, as fmpy does.
+
+use std::path::Path;
+
+use crate::error::FmiError;
+use crate::ffi;
+
+macro_rules! functions {
+    ($($field:ident: $ty:ident = $sym:literal,)*) => {
+        /// Every FMI 2.0 Co-Simulation entry point of one loaded library.
+        // All 34 are resolved so that an incomplete FMU is refused at load, as other importers
+        // would refuse it; the host calls only some of them.
+        #[allow(dead_code)]
+        #[derive(Debug, Clone, Copy)]
+        pub(crate) struct Functions {
+            $(pub(crate) $field: ffi::$ty,)*
+        }
+
+        /// The names of the 34 functions, in the order of the standard's header.
+        pub const CO_SIMULATION_FUNCTIONS: [&str; [$($sym),*].len()] = [$($sym),*];
+
+        fn resolve(lib: &libloading::Library) -> Result<Functions, Vec<&'static str>> {
+            let mut missing = Vec::new();
+            $(
+                // SAFETY: the symbol is declared by the FMI 2.0 headers with exactly this
+                // signature; the pointer is only used while `lib` stays loaded (both live in
+                // `Library`).
+                let $field = unsafe { lib.get::<ffi::$ty>($sym) }.ok().map(|s| *s);
+                if $field.is_none() {
+                    missing.push($sym);
+                }
+            )*
+            match ($($field,)*) {
+                ($(Some($field),)*) => Ok(Functions { $($field,)* }),
+                _ => Err(missing),
+            }
+        }
+    };
+}
+
+functions! {
+    get_types_platform: GetTypesPlatform = "fmi2GetTypesPlatform",
+    get_version: GetVersion = "fmi2GetVersion",
+    set_debug_logging: SetDebugLogging = "fmi2SetDebugLogging",
+    instantiate: Instantiate = "fmi2Instantiate",
+    free_instance: FreeInstance = "fmi2FreeInstance",
+    setup_experiment: SetupExperiment = "fmi2SetupExperiment",
+    enter_initialization_mode: ComponentCall = "fmi2EnterInitializationMode",
+    exit_initialization_mode: ComponentCall = "fmi2ExitInitializationMode",
+    terminate: ComponentCall = "fmi2Terminate",
+    reset: ComponentCall = "fmi2Reset",
+    get_real: GetReal = "fmi2GetReal",
+    get_integer: GetInteger = "fmi2GetInteger",
+    get_boolean: GetBoolean = "fmi2GetBoolean",
+    get_string: GetString = "fmi2GetString",
+    set_real: SetReal = "fmi2SetReal",
+    set_integer: SetInteger = "fmi2SetInteger",
+    set_boolean: SetBoolean = "fmi2SetBoolean",
+    set_string: SetString = "fmi2SetString",
+    get_fmu_state: GetFmuState = "fmi2GetFMUstate",
+    set_fmu_state: SetFmuState = "fmi2SetFMUstate",
+    free_fmu_state: FreeFmuState = "fmi2FreeFMUstate",
+    serialized_fmu_state_size: SerializedFmuStateSize = "fmi2SerializedFMUstateSize",
+    serialize_fmu_state: SerializeFmuState = "fmi2SerializeFMUstate",
+    de_serialize_fmu_state: DeSerializeFmuState = "fmi2DeSerializeFMUstate",
+    get_directional_derivative: GetDirectionalDerivative = "fmi2GetDirectionalDerivative",
+    set_real_input_derivatives: SetRealInputDerivatives = "fmi2SetRealInputDerivatives",
+    get_real_output_derivatives: GetRealOutputDerivatives = "fmi2GetRealOutputDerivatives",
+    do_step: DoStep = "fmi2DoStep",
+    cancel_step: ComponentCall = "fmi2CancelStep",
+    get_status: GetStatus = "fmi2GetStatus",
+    get_real_status: GetRealStatus = "fmi2GetRealStatus",
+    get_integer_status: GetIntegerStatus = "fmi2GetIntegerStatus",
+    get_boolean_status: GetBooleanStatus = "fmi2GetBooleanStatus",
+    get_string_status: GetStringStatus = "fmi2GetStringStatus",
+}
+
+/// A dlopen'ed FMU binary with its resolved functions. Dropping it unloads the library, so it is
+/// kept behind the `Arc` that every instance holds.
+#[derive(Debug)]
+pub(crate) struct Library {
+    pub(crate) functions: Functions,
+    // Declared after `functions` only for clarity; fn pointers have no drop glue.
+    _lib: libloading::Library,
+}
+
+impl Library {
+    pub(crate) fn load(path: &Path) -> Result<Library, FmiError> {
+        // SAFETY: loading runs the library's initialisers. An FMU binary is trusted code by the
+        // nature of FMI import; the host only loads the file named by the model description.
+        let lib = unsafe { libloading::Library::new(path) }.map_err(|e| FmiError::Library {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        let functions = resolve(&lib).map_err(|symbols| FmiError::MissingSymbols {
+            path: path.to_owned(),
+            symbols,
+        })?;
+        Ok(Library {
+            functions,
+            _lib: lib,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_standard_has_34_co_simulation_functions() {
+        assert_eq!(CO_SIMULATION_FUNCTIONS.len(), 34);
+        let mut names = CO_SIMULATION_FUNCTIONS.to_vec();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), 34);
+    }
+}

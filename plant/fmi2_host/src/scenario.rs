@@ -1,0 +1,2 @@
+//! Scenarios of scripts/scenarios.toml (placeholder until the file lands).
+#![forbid(unsafe_code)]
