@@ -1,0 +1,674 @@
+//! The controller: one NMPC step (measurement in, input and report out), the warm start, the
+//! equivalent target, delay compensation, the fallback on failure, tunable settings, and snapshots.
+//!
+//! One step:
+//! 1. Refuse a non-finite measurement (and in-flight command, with delay compensation).
+//! 2. With delay compensation, predict the state one `dt` ahead with the command in flight
+//!    (`arm_model::integrate_interval`, RK4 substeps of 1 ms) and plan from there.
+//! 3. Warm start: the previous plan shifted by one stage (last input = holding input at the old
+//!    terminal state, clipped; last state = `F` of it), `x_0` = the (predicted) measurement; the
+//!    equivalent target per joint is the lift `target + 2 pi k` nearest to the warm start's terminal
+//!    state. Without a plan (first step, after `reset`, after a failure) the initial guess planner
+//!    (`guess::plan_with_grid`) supplies the trajectory and the lift its path ends at.
+//! 4. SQP (or one real-time iteration, full SQP on a cold start), then the status.
+//! 5. On `Failed`: the fallback input, the plan is dropped (the planner runs again next step).
+//!
+//! Fallback: the next input of the last good (non-failed) plan, shifted by the number of steps since
+//! it was made, while that plan has inputs left; otherwise braking: the holding input minus
+//! `BRAKING_GAIN * omega`, clipped to the limits.
+
+use std::time::Instant;
+
+use arm_model::{Input, State, integrate_interval, nearest_equivalent, wrap_angle};
+
+use crate::error::NmpcError;
+use crate::guess::{self, ConfigGrid, GuessProblem};
+use crate::model;
+use crate::ocp::{Ocp, SlackInfo, Trajectory};
+use crate::qp::{ClarabelQp, QpSolver};
+use crate::settings::{Mode, Settings};
+use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
+
+/// Damping of the braking fallback [N m s/rad].
+pub const BRAKING_GAIN: f64 = 2.0;
+/// Substep of the delay-compensation prediction [s].
+pub const PREDICTION_SUBSTEP: f64 = 1e-3;
+
+/// Outcome of one step (FMU `status`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(i32)]
+pub enum SolveStatus {
+    /// KKT residuals within tolerance, every elastic constraint satisfied.
+    Solved = 0,
+    /// Iteration or time limit, line search stalled, or solved to reduced accuracy only.
+    Inexact = 1,
+    /// Converged, but a slack stays above the threshold: the OCP itself is infeasible (see
+    /// [`StepReport::slack`]).
+    Infeasible = 2,
+    /// QP failure or non-finite numbers: the fallback input was applied (see
+    /// [`StepReport::fallback`]).
+    Failed = 3,
+}
+
+impl SolveStatus {
+    /// FMU integer encoding.
+    pub fn code(self) -> i32 {
+        self as i32
+    }
+}
+
+/// Which fallback input was applied on `Failed`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fallback {
+    /// Input `age` of the last good plan (`age` = steps since that plan was made).
+    ShiftedPlan { age: usize },
+    /// Holding input minus `BRAKING_GAIN * omega`, clipped.
+    Braking,
+}
+
+/// Everything one step reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepReport {
+    /// Input to apply [N m].
+    pub u: Input,
+    pub status: SolveStatus,
+    /// Why the SQP stopped.
+    pub stop: StopReason,
+    /// J at the returned plan (exact sums of DESIGN.md section 4, equivalent target); NaN on
+    /// `Failed`.
+    pub cost: f64,
+    /// SQP iterations (QPs solved).
+    pub iterations: usize,
+    /// Interior-point iterations over all QPs.
+    pub qp_iterations: u32,
+    /// max(stationarity, complementarity), absolute (NaN when no QP was solved).
+    pub kkt_residual: f64,
+    /// Largest violation of any constraint of the original OCP at the plan (hard and elastic).
+    pub constraint_violation: f64,
+    /// Minimum predicted clearance d - r over nodes 1..N [m] (+inf without obstacles).
+    pub predicted_clearance: f64,
+    /// |e_N| with the angles wrapped (Euclidean over the 4 components).
+    pub terminal_error: f64,
+    /// Wall time of the whole step [s].
+    pub solve_time: f64,
+    /// Largest slack above the threshold, if any (which family, value, node).
+    pub slack: Option<SlackInfo>,
+    /// Which fallback was applied (only on `Failed`).
+    pub fallback: Option<Fallback>,
+    /// The initial-guess planner supplied the warm start.
+    pub cold_start: bool,
+    /// The equivalent target (theta1, theta2) of this solve [rad].
+    pub target: [f64; 2],
+    /// The state the plan starts from (the measurement, or its prediction with delay compensation).
+    pub planned_from: State,
+}
+
+/// The NMPC controller. Construction allocates everything; a warm step allocates nothing.
+pub struct Nmpc {
+    settings: Settings,
+    ocp: Ocp,
+    qp: Box<dyn QpSolver + Send>,
+    ws: SqpWorkspace,
+    grid: ConfigGrid,
+    /// The plan (last solution); the warm start is built from it in place.
+    traj: Trajectory,
+    plan_valid: bool,
+    target_lift: [f64; 2],
+    last_good: Vec<Input>,
+    last_good_valid: bool,
+    last_good_age: usize,
+    steps: u64,
+    last_u: Input,
+}
+
+impl std::fmt::Debug for Nmpc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Nmpc")
+            .field("settings", &self.settings)
+            .field("plan_valid", &self.plan_valid)
+            .field("steps", &self.steps)
+            .finish_non_exhaustive()
+    }
+}
+
+fn clip(u: &Input, u_max: &[f64; 2]) -> Input {
+    Input::new(
+        u[0].clamp(-u_max[0], u_max[0]),
+        u[1].clamp(-u_max[1], u_max[1]),
+    )
+}
+
+/// |x - x_target| with the angles wrapped mod 2 pi (Euclidean over the 4 components).
+pub fn wrapped_error(x: &State, target: [f64; 2]) -> f64 {
+    let e1 = wrap_angle(x[0] - target[0]);
+    let e2 = wrap_angle(x[2] - target[1]);
+    (e1 * e1 + x[1] * x[1] + e2 * e2 + x[3] * x[3]).sqrt()
+}
+
+fn build_grid(s: &Settings) -> Result<ConfigGrid, NmpcError> {
+    let obstacles: &[arm_model::Circle] = if s.state_constraints {
+        &s.obstacles
+    } else {
+        &[]
+    };
+    ConfigGrid::new(
+        &s.arm,
+        obstacles,
+        guess::DEFAULT_RESOLUTION,
+        guess::DEFAULT_MARGIN,
+    )
+    .map_err(|e| NmpcError::Setup(format!("initial-guess grid: {e}")))
+}
+
+/// Build the QP solver from a trajectory that depends on the settings only (resting at the target
+/// with the holding input), so that its internal scaling, and every later solve, is reproducible.
+fn build_qp(ocp: &mut Ocp) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+    let s = ocp.settings().clone();
+    let xt = State::new(s.target[0], 0.0, s.target[1], 0.0);
+    let uh = clip(&s.arm.holding_input(&xt), &s.u_max);
+    let n = s.horizon;
+    let traj = Trajectory {
+        xs: vec![xt; n + 1],
+        us: vec![uh; n],
+    };
+    ocp.set_problem(xt, xt);
+    ocp.linearize(&traj);
+    ocp.fill_qp(&traj, None);
+    Ok(Box::new(ClarabelQp::new(ocp.qp())?))
+}
+
+const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
+const SNAPSHOT_VERSION: f64 = 1.0;
+
+impl Nmpc {
+    /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
+    pub fn new(settings: Settings) -> Result<Nmpc, NmpcError> {
+        settings.validate()?;
+        let mut ocp = Ocp::new(&settings);
+        let qp = build_qp(&mut ocp)?;
+        let ws = SqpWorkspace::new(&ocp);
+        let grid = build_grid(&settings)?;
+        let n = settings.horizon;
+        Ok(Nmpc {
+            ocp,
+            qp,
+            ws,
+            grid,
+            traj: Trajectory::zeros(n),
+            plan_valid: false,
+            target_lift: settings.target,
+            last_good: vec![Input::zeros(); n],
+            last_good_valid: false,
+            last_good_age: 0,
+            steps: 0,
+            last_u: Input::zeros(),
+            settings,
+        })
+    }
+
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// The current plan (the last solution; meaningless before the first step or after a failure).
+    pub fn plan(&self) -> &Trajectory {
+        &self.traj
+    }
+
+    /// Whether a plan is kept for the next warm start.
+    pub fn has_plan(&self) -> bool {
+        self.plan_valid
+    }
+
+    /// Steps taken since construction or `reset`.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Forget every plan and counter (the next step plans from scratch).
+    pub fn reset(&mut self) {
+        self.plan_valid = false;
+        self.last_good_valid = false;
+        self.last_good_age = 0;
+        self.steps = 0;
+        self.last_u = Input::zeros();
+        self.target_lift = self.settings.target;
+    }
+
+    /// Change tunable settings (weights, limits, epsilon, target, obstacle geometry, dt, arm
+    /// parameters, mode, delay compensation, solver options). Refuses a structural change (horizon,
+    /// approach, integrator, convention, obstacle count, state_constraints), naming the field.
+    /// Rebuilds the QP solver (allocates) only if something changed.
+    pub fn update_settings(&mut self, settings: Settings) -> Result<(), NmpcError> {
+        settings.validate()?;
+        self.settings.check_same_structure(&settings)?;
+        if settings == self.settings {
+            return Ok(());
+        }
+        let geometry_changed =
+            settings.arm != self.settings.arm || settings.obstacles != self.settings.obstacles;
+        let mut ocp = self.ocp.clone();
+        ocp.set_settings(&settings);
+        let qp = build_qp(&mut ocp)?;
+        let grid = if geometry_changed {
+            Some(build_grid(&settings)?)
+        } else {
+            None
+        };
+        self.ocp = ocp;
+        self.qp = qp;
+        if let Some(g) = grid {
+            self.grid = g;
+        }
+        self.settings = settings;
+        Ok(())
+    }
+
+    /// One controller step from the measurement `x`. `u_in_flight` (the command being applied
+    /// during the coming interval, i.e. this controller's previous output) is used only with
+    /// delay compensation.
+    pub fn step(&mut self, x: &State, u_in_flight: &Input) -> Result<StepReport, NmpcError> {
+        let start = Instant::now();
+        for (i, name) in ["theta1", "omega1", "theta2", "omega2"].iter().enumerate() {
+            if !x[i].is_finite() {
+                return Err(NmpcError::Measurement {
+                    component: name,
+                    value: x[i],
+                });
+            }
+        }
+        let s = &self.settings;
+        let x_start = if s.delay_compensation {
+            for (i, name) in ["u1", "u2"].iter().enumerate() {
+                if !u_in_flight[i].is_finite() {
+                    return Err(NmpcError::Measurement {
+                        component: name,
+                        value: u_in_flight[i],
+                    });
+                }
+            }
+            integrate_interval(&s.arm, x, u_in_flight, s.dt, &[], PREDICTION_SUBSTEP).x
+        } else {
+            *x
+        };
+
+        let cold = !self.plan_valid;
+        if cold {
+            self.cold_guess(&x_start);
+        } else {
+            self.shift_plan(&x_start);
+        }
+        let s = &self.settings;
+        let n = s.horizon;
+        let xt = State::new(self.target_lift[0], 0.0, self.target_lift[1], 0.0);
+        self.ocp.set_problem(x_start, xt);
+        let rti = s.mode == Mode::Rti && !cold;
+        let limits = SqpLimits {
+            max_iterations: if rti { 1 } else { s.solver.max_iterations },
+            full_step: rti,
+            start,
+            time_limit: s.solver.time_limit,
+        };
+        let summary = sqp::solve(
+            &mut self.ocp,
+            self.qp.as_mut(),
+            &mut self.ws,
+            &mut self.traj,
+            &limits,
+        );
+
+        let threshold = self.settings.solver.slack_threshold;
+        let u_max = self.settings.u_max;
+        let mut report = StepReport {
+            u: Input::zeros(),
+            status: SolveStatus::Failed,
+            stop: summary.stop,
+            cost: f64::NAN,
+            iterations: summary.iterations,
+            qp_iterations: summary.qp_iterations,
+            kkt_residual: summary.stationarity.max(summary.complementarity),
+            constraint_violation: f64::NAN,
+            predicted_clearance: f64::NAN,
+            terminal_error: f64::NAN,
+            solve_time: 0.0,
+            slack: None,
+            fallback: None,
+            cold_start: cold,
+            target: self.target_lift,
+            planned_from: x_start,
+        };
+        let plan_finite = self.traj.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
+            && self.traj.us.iter().all(|u| u.iter().all(|v| v.is_finite()));
+        if summary.stop.usable() && plan_finite {
+            let worst = self.ocp.max_violation(&self.traj);
+            report.slack = worst.filter(|w| w.value > threshold);
+            let converged = matches!(
+                summary.stop,
+                StopReason::Converged | StopReason::ReducedAccuracy
+            );
+            report.status = if converged && report.slack.is_some() {
+                SolveStatus::Infeasible
+            } else if summary.stop == StopReason::Converged {
+                SolveStatus::Solved
+            } else {
+                SolveStatus::Inexact
+            };
+            report.u = clip(&self.traj.us[0], &u_max);
+            report.cost = self.ocp.cost(&self.traj);
+            report.constraint_violation = self
+                .ocp
+                .hard_violation(&self.traj)
+                .max(worst.map_or(0.0, |w| w.value))
+                .max(0.0);
+            report.predicted_clearance = self.ocp.predicted_clearance(&self.traj);
+            report.terminal_error = wrapped_error(&self.traj.xs[n], self.target_lift);
+            self.plan_valid = true;
+            self.last_good.copy_from_slice(&self.traj.us);
+            self.last_good_valid = true;
+            self.last_good_age = 0;
+        } else {
+            report.status = SolveStatus::Failed;
+            self.plan_valid = false;
+            self.last_good_age += 1;
+            if self.last_good_valid && self.last_good_age < n {
+                report.u = clip(&self.last_good[self.last_good_age], &u_max);
+                report.fallback = Some(Fallback::ShiftedPlan {
+                    age: self.last_good_age,
+                });
+            } else {
+                let hold = self.settings.arm.holding_input(x);
+                let brake = hold - Input::new(x[1], x[3]) * BRAKING_GAIN;
+                report.u = clip(&brake, &u_max);
+                report.fallback = Some(Fallback::Braking);
+            }
+        }
+        self.last_u = report.u;
+        self.steps += 1;
+        report.solve_time = start.elapsed().as_secs_f64();
+        Ok(report)
+    }
+
+    /// Warm start from the planner (allocates: only on cold starts).
+    fn cold_guess(&mut self, x0: &State) {
+        let s = &self.settings;
+        let obstacles: &[arm_model::Circle] = if s.state_constraints {
+            &s.obstacles
+        } else {
+            &[]
+        };
+        let problem = GuessProblem {
+            arm: &s.arm,
+            obstacles,
+            x0: *x0,
+            target: s.target,
+            omega_max: s.omega_max,
+            u_max: s.u_max,
+            dt: s.dt,
+            steps: s.horizon,
+        };
+        match guess::plan_with_grid(&self.grid, &problem) {
+            Ok(g) if g.states.len() == s.horizon + 1 && g.inputs.len() == s.horizon => {
+                self.traj.xs.copy_from_slice(&g.states);
+                self.traj.us.copy_from_slice(&g.inputs);
+                self.target_lift = g.target;
+            }
+            _ => {
+                // Validated settings make the planner's input valid; stay safe anyway: rest here.
+                let rest = State::new(x0[0], 0.0, x0[2], 0.0);
+                let uh = clip(&s.arm.holding_input(&rest), &s.u_max);
+                self.traj.xs.fill(rest);
+                self.traj.xs[0] = *x0;
+                self.traj.us.fill(uh);
+                self.target_lift = [
+                    nearest_equivalent(s.target[0], x0[0]),
+                    nearest_equivalent(s.target[1], x0[2]),
+                ];
+            }
+        }
+    }
+
+    /// Shift the plan one stage in place and pick the equivalent target.
+    fn shift_plan(&mut self, x0: &State) {
+        let s = &self.settings;
+        let n = s.horizon;
+        let old_terminal = self.traj.xs[n];
+        self.traj.xs.copy_within(1.., 0);
+        self.traj.us.copy_within(1.., 0);
+        let u_last = clip(&s.arm.holding_input(&old_terminal), &s.u_max);
+        self.traj.us[n - 1] = u_last;
+        self.traj.xs[n] = model::step(&s.arm, s.integrator, &old_terminal, &u_last, s.dt);
+        if !self.traj.xs[n].iter().all(|v| v.is_finite()) {
+            self.traj.xs[n] = old_terminal;
+        }
+        self.traj.xs[0] = *x0;
+        let terminal = self.traj.xs[n];
+        self.target_lift = [
+            nearest_equivalent(s.target[0], terminal[0]),
+            nearest_equivalent(s.target[1], terminal[2]),
+        ];
+    }
+
+    /// The whole controller state (plans, counters, tunable settings) as numbers. Restoring it
+    /// into a controller of the same structure and stepping reproduces the original bit for bit.
+    pub fn snapshot(&self) -> Vec<f64> {
+        let s = &self.settings;
+        let n = s.horizon;
+        let mut v = Vec::with_capacity(64 + 8 * (n + 1) + 4 * n + 3 * s.obstacles.len());
+        v.extend_from_slice(&[
+            SNAPSHOT_MAGIC,
+            SNAPSHOT_VERSION,
+            n as f64,
+            s.obstacles.len() as f64,
+            f64::from(s.approach.index()),
+            f64::from(s.integrator.index()),
+            f64::from(s.arm.convention.index()),
+            f64::from(u8::from(s.state_constraints)),
+        ]);
+        v.extend_from_slice(&[s.dt, s.epsilon]);
+        v.extend_from_slice(&s.q);
+        v.extend_from_slice(&s.r);
+        v.extend_from_slice(&s.u_max);
+        v.extend_from_slice(&s.omega_max);
+        v.extend_from_slice(&s.target);
+        for c in &s.obstacles {
+            v.extend_from_slice(&[c.center[0], c.center[1], c.r]);
+        }
+        let a = &s.arm;
+        v.extend_from_slice(&[a.l1, a.l2, a.m1, a.m2, a.g, a.damping1, a.damping2]);
+        v.push(match s.mode {
+            Mode::Sqp => 0.0,
+            Mode::Rti => 1.0,
+        });
+        v.push(f64::from(u8::from(s.delay_compensation)));
+        let o = &s.solver;
+        v.extend_from_slice(&[
+            o.max_iterations as f64,
+            o.time_limit,
+            o.kkt_tol,
+            o.feasibility_tol,
+            o.reduced_factor,
+            o.slack_penalty,
+            o.slack_threshold,
+            o.regularization,
+        ]);
+        v.push(f64::from(u8::from(self.plan_valid)));
+        v.extend_from_slice(&self.target_lift);
+        for x in &self.traj.xs {
+            v.extend_from_slice(x.as_slice());
+        }
+        for u in &self.traj.us {
+            v.extend_from_slice(u.as_slice());
+        }
+        v.push(f64::from(u8::from(self.last_good_valid)));
+        v.push(self.last_good_age as f64);
+        for u in &self.last_good {
+            v.extend_from_slice(u.as_slice());
+        }
+        v.push(self.steps as f64);
+        v.extend_from_slice(self.last_u.as_slice());
+        v
+    }
+
+    /// [`Nmpc::snapshot`] as little-endian bytes.
+    pub fn snapshot_bytes(&self) -> Vec<u8> {
+        self.snapshot()
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect()
+    }
+
+    /// Restore from [`Nmpc::snapshot_bytes`].
+    pub fn restore_bytes(&mut self, bytes: &[u8]) -> Result<(), NmpcError> {
+        if !bytes.len().is_multiple_of(8) {
+            return Err(NmpcError::Snapshot(format!(
+                "length {} is not a multiple of 8",
+                bytes.len()
+            )));
+        }
+        let v: Vec<f64> = bytes
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("chunk of 8")))
+            .collect();
+        self.restore(&v)
+    }
+
+    /// Restore from [`Nmpc::snapshot`]. The structure must match this controller's; the tunable
+    /// settings of the snapshot are applied (as by [`Nmpc::update_settings`]).
+    pub fn restore(&mut self, v: &[f64]) -> Result<(), NmpcError> {
+        let mut r = Reader { v, pos: 0 };
+        if r.take()? != SNAPSHOT_MAGIC || r.take()? != SNAPSHOT_VERSION {
+            return Err(NmpcError::Snapshot(
+                "not an arm_nmpc snapshot of this version".into(),
+            ));
+        }
+        let s0 = &self.settings;
+        let n = s0.horizon;
+        let header = [
+            ("horizon", n as f64),
+            ("obstacle_count", s0.obstacles.len() as f64),
+            ("approach", f64::from(s0.approach.index())),
+            ("integrator", f64::from(s0.integrator.index())),
+            ("convention", f64::from(s0.arm.convention.index())),
+            (
+                "state_constraints",
+                f64::from(u8::from(s0.state_constraints)),
+            ),
+        ];
+        for (name, want) in header {
+            let got = r.take()?;
+            if got != want {
+                return Err(NmpcError::Snapshot(format!(
+                    "{name} is {got} in the snapshot, {want} in this controller"
+                )));
+            }
+        }
+        let mut s = s0.clone();
+        s.dt = r.take()?;
+        s.epsilon = r.take()?;
+        r.fill(&mut s.q)?;
+        r.fill(&mut s.r)?;
+        r.fill(&mut s.u_max)?;
+        r.fill(&mut s.omega_max)?;
+        r.fill(&mut s.target)?;
+        for c in s.obstacles.iter_mut() {
+            c.center[0] = r.take()?;
+            c.center[1] = r.take()?;
+            c.r = r.take()?;
+        }
+        let a = &mut s.arm;
+        for f in [
+            &mut a.l1,
+            &mut a.l2,
+            &mut a.m1,
+            &mut a.m2,
+            &mut a.g,
+            &mut a.damping1,
+            &mut a.damping2,
+        ] {
+            *f = r.take()?;
+        }
+        s.mode = if r.take()? == 0.0 {
+            Mode::Sqp
+        } else {
+            Mode::Rti
+        };
+        s.delay_compensation = r.take()? != 0.0;
+        let o = &mut s.solver;
+        o.max_iterations = r.take_count()?;
+        o.time_limit = r.take()?;
+        o.kkt_tol = r.take()?;
+        o.feasibility_tol = r.take()?;
+        o.reduced_factor = r.take()?;
+        o.slack_penalty = r.take()?;
+        o.slack_threshold = r.take()?;
+        o.regularization = r.take()?;
+        let plan_valid = r.take()? != 0.0;
+        let mut target_lift = [0.0; 2];
+        r.fill(&mut target_lift)?;
+        let mut traj = Trajectory::zeros(n);
+        for x in traj.xs.iter_mut() {
+            r.fill(x.as_mut_slice())?;
+        }
+        for u in traj.us.iter_mut() {
+            r.fill(u.as_mut_slice())?;
+        }
+        let last_good_valid = r.take()? != 0.0;
+        let last_good_age = r.take_count()?;
+        let mut last_good = vec![Input::zeros(); n];
+        for u in last_good.iter_mut() {
+            r.fill(u.as_mut_slice())?;
+        }
+        let steps = r.take_count()? as u64;
+        let mut last_u = Input::zeros();
+        r.fill(last_u.as_mut_slice())?;
+        if r.pos != v.len() {
+            return Err(NmpcError::Snapshot(format!(
+                "{} trailing values",
+                v.len() - r.pos
+            )));
+        }
+        self.update_settings(s)?;
+        self.plan_valid = plan_valid;
+        self.target_lift = target_lift;
+        self.traj = traj;
+        self.last_good_valid = last_good_valid;
+        self.last_good_age = last_good_age;
+        self.last_good = last_good;
+        self.steps = steps;
+        self.last_u = last_u;
+        Ok(())
+    }
+}
+
+struct Reader<'a> {
+    v: &'a [f64],
+    pos: usize,
+}
+
+impl Reader<'_> {
+    fn take(&mut self) -> Result<f64, NmpcError> {
+        let x = *self
+            .v
+            .get(self.pos)
+            .ok_or_else(|| NmpcError::Snapshot(format!("truncated at value {}", self.pos)))?;
+        self.pos += 1;
+        Ok(x)
+    }
+    fn fill(&mut self, out: &mut [f64]) -> Result<(), NmpcError> {
+        for o in out.iter_mut() {
+            *o = self.take()?;
+        }
+        Ok(())
+    }
+    fn take_count(&mut self) -> Result<usize, NmpcError> {
+        let x = self.take()?;
+        if x.is_finite() && x >= 0.0 && x.fract() == 0.0 && x < 1e15 {
+            Ok(x as usize)
+        } else {
+            Err(NmpcError::Snapshot(format!(
+                "value {} should be a count, was {x}",
+                self.pos - 1
+            )))
+        }
+    }
+}

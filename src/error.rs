@@ -1,0 +1,75 @@
+//! The one error type of the controller: bad settings, bad measurements, refused changes and bad
+//! snapshots. Messages name the FMU variable and the value ("horizon must be >= 1, was 0").
+
+use std::fmt;
+
+/// Why the controller refused a call. A solve that stops short is never an error: it is a
+/// [`crate::SolveStatus`] inside `Ok`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NmpcError {
+    /// A setting is out of range. `field` is the FMU variable name (`horizon`, `q1`, `obstacle2_r`).
+    Setting {
+        field: String,
+        requirement: &'static str,
+        value: f64,
+    },
+    /// A measured (or in-flight) value is not finite. `component` is the FMU variable name.
+    Measurement { component: &'static str, value: f64 },
+    /// A change of a setting that fixes the problem structure was asked for after construction.
+    Structural {
+        field: &'static str,
+        current: String,
+        requested: String,
+    },
+    /// A snapshot does not belong to this controller or is damaged.
+    Snapshot(String),
+    /// The QP solver could not be set up (should not happen with validated settings).
+    Setup(String),
+}
+
+impl fmt::Display for NmpcError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NmpcError::Setting {
+                field,
+                requirement,
+                value,
+            } => write!(f, "{field} must be {requirement}, was {value}"),
+            NmpcError::Measurement { component, value } => {
+                write!(f, "{component} must be finite, was {value}")
+            }
+            NmpcError::Structural {
+                field,
+                current,
+                requested,
+            } => write!(
+                f,
+                "{field} is fixed at construction ({current}) and cannot change to {requested}"
+            ),
+            NmpcError::Snapshot(why) => write!(f, "snapshot rejected: {why}"),
+            NmpcError::Setup(why) => write!(f, "QP solver setup failed: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for NmpcError {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_name_the_variable_and_value() {
+        let e = NmpcError::Setting {
+            field: "horizon".into(),
+            requirement: ">= 1",
+            value: 0.0,
+        };
+        assert_eq!(e.to_string(), "horizon must be >= 1, was 0");
+        let e = NmpcError::Measurement {
+            component: "theta1",
+            value: f64::NAN,
+        };
+        assert_eq!(e.to_string(), "theta1 must be finite, was NaN");
+    }
+}

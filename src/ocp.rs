@@ -1,0 +1,901 @@
+//! The multiple-shooting OCP of DESIGN.md section 4: the layout of variables and rows, the
+//! linearisation at a trajectory, the SQP's QP subproblem (fixed sparsity, values filled in place),
+//! and the exact evaluation of cost, constraint violations, merit function and KKT residuals.
+//!
+//! ```text
+//! decision  w = (x_0..x_N, u_0..u_{N-1}),  e_k = x_k - x_target (equivalent target)
+//! J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k
+//! hard:     x_0 = x_meas,  x_{k+1} = F(x_k, u_k),  |u_k| <= u_max
+//! elastic:  |omega_k| <= omega_max + s,  d^2 - r^2 + s >= 0 (each link, circle), k = 1..N,
+//!           approach B: |e_N| <= sqrt(eps) + t;  every slack >= 0, penalised by rho * slack
+//! ```
+//! The QP is in the step `d` of the trajectory (Gauss-Newton Hessian: the exact cost Hessian, the
+//! constraint curvature dropped, plus `regularization * I`), with the slacks as absolute values:
+//! ```text
+//! min 1/2 d' (2 blkdiag(Q.., R..) + reg I) d + grad J' d + rho * sum(slacks)
+//! s.t. d_x0 = x_meas - x_0
+//!      d_x(k+1) - A_k d_xk - B_k d_uk = F(x_k, u_k) - x_(k+1)
+//!      -u_max - u_k <= d_uk <= u_max - u_k
+//!      -(omega_max + s) <= omega_k + d_omega_k <= omega_max + s,   -grad c' d_xk - s <= c
+//!      (sqrt(eps) + t, e_N + d_xN) in SOC_5,   slacks >= 0
+//! ```
+//! Rows: Zero(4 + 4N) [x_0, dynamics], Nonneg [inputs 4N, speeds 4N, obstacles N n_ob, slacks],
+//! SOC(5) for approach B. All 4x4 and 4x2 Jacobian blocks are in the pattern, zeros included.
+
+use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
+use nalgebra::{Matrix4, Matrix4x2, Matrix6};
+
+use crate::model;
+use crate::qp::{Cone, Csc, QpData};
+use crate::settings::{Approach, Hessian, Settings};
+
+/// Relative step of the central differences of the analytic first derivatives.
+const FD_STEP: f64 = 1e-5;
+
+/// Nearest positive semi-definite matrix (eigenvalues clipped at 0) of the leading m x m block.
+fn project_psd(h: &Matrix6<f64>, m: usize) -> Matrix6<f64> {
+    if m == 6 {
+        let mut e = nalgebra::SymmetricEigen::new(*h);
+        if e.eigenvalues.iter().all(|v| *v >= 0.0) {
+            return *h;
+        }
+        for v in e.eigenvalues.iter_mut() {
+            *v = v.max(0.0);
+        }
+        e.recompose()
+    } else {
+        let sub: Matrix4<f64> = h.fixed_view::<4, 4>(0, 0).into_owned();
+        let mut e = nalgebra::SymmetricEigen::new(sub);
+        let mut out = Matrix6::zeros();
+        if e.eigenvalues.iter().all(|v| *v >= 0.0) {
+            out.fixed_view_mut::<4, 4>(0, 0).copy_from(&sub);
+            return out;
+        }
+        for v in e.eigenvalues.iter_mut() {
+            *v = v.max(0.0);
+        }
+        out.fixed_view_mut::<4, 4>(0, 0).copy_from(&e.recompose());
+        out
+    }
+}
+
+/// A state and input trajectory `x_0..x_N`, `u_0..u_{N-1}`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    pub xs: Vec<State>,
+    pub us: Vec<Input>,
+}
+
+impl Trajectory {
+    /// `N + 1` zero states and `N` zero inputs.
+    pub fn zeros(horizon: usize) -> Trajectory {
+        Trajectory {
+            xs: vec![State::zeros(); horizon + 1],
+            us: vec![Input::zeros(); horizon],
+        }
+    }
+
+    pub fn horizon(&self) -> usize {
+        self.us.len()
+    }
+
+    /// Copy `other` into `self` without allocating (same horizon).
+    pub fn copy_from(&mut self, other: &Trajectory) {
+        self.xs.copy_from_slice(&other.xs);
+        self.us.copy_from_slice(&other.us);
+    }
+}
+
+/// Which family of elastic constraints a slack belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConstraintFamily {
+    Obstacle,
+    Speed,
+    Terminal,
+}
+
+/// The largest elastic violation (slack) of a trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlackInfo {
+    pub family: ConstraintFamily,
+    /// Slack value: m^2 for obstacles (of d^2 - r^2), rad/s for speeds, state norm for the
+    /// terminal cone.
+    pub value: f64,
+    /// Node k (1..N) the slack sits at (N for the terminal cone).
+    pub node: usize,
+}
+
+/// Column and row offsets of the QP.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Layout {
+    pub n: usize,
+    /// constraints per node and family: 2 * circles (link 1 first), 0 without state constraints
+    pub n_ob: usize,
+    pub sc: bool,
+    pub terminal: bool,
+    pub c_u: usize,
+    pub c_sob: usize,
+    pub c_ssp: usize,
+    pub c_t: usize,
+    pub cols: usize,
+    pub r_dyn: usize,
+    pub r_in: usize,
+    pub r_sp: usize,
+    pub r_ob: usize,
+    pub r_sl: usize,
+    pub r_soc: usize,
+    pub rows: usize,
+}
+
+impl Layout {
+    fn new(s: &Settings) -> Layout {
+        let n = s.horizon;
+        let sc = s.state_constraints;
+        let n_ob = if sc { 2 * s.obstacles.len() } else { 0 };
+        let terminal = s.approach == Approach::B;
+        let c_u = 4 * (n + 1);
+        let c_sob = c_u + 2 * n;
+        let c_ssp = c_sob + n * n_ob;
+        let c_t = c_ssp + if sc { 2 * n } else { 0 };
+        let cols = c_t + usize::from(terminal);
+        let r_dyn = 4;
+        let r_in = r_dyn + 4 * n;
+        let r_sp = r_in + 4 * n;
+        let r_ob = r_sp + if sc { 4 * n } else { 0 };
+        let r_sl = r_ob + n * n_ob;
+        let r_soc = r_sl + (cols - c_sob);
+        let rows = r_soc + if terminal { 5 } else { 0 };
+        Layout {
+            n,
+            n_ob,
+            sc,
+            terminal,
+            c_u,
+            c_sob,
+            c_ssp,
+            c_t,
+            cols,
+            r_dyn,
+            r_in,
+            r_sp,
+            r_ob,
+            r_sl,
+            r_soc,
+            rows,
+        }
+    }
+    fn cx(&self, k: usize, i: usize) -> usize {
+        4 * k + i
+    }
+    fn cu(&self, k: usize, j: usize) -> usize {
+        self.c_u + 2 * k + j
+    }
+    /// obstacle slack of node k (1..N), constraint j
+    fn cso(&self, k: usize, j: usize) -> usize {
+        self.c_sob + (k - 1) * self.n_ob + j
+    }
+    /// speed slack of node k (1..N), joint i
+    fn css(&self, k: usize, i: usize) -> usize {
+        self.c_ssp + 2 * (k - 1) + i
+    }
+    /// Number of trajectory (non-slack) columns.
+    pub fn n_w(&self) -> usize {
+        self.c_sob
+    }
+    /// Columns of stage k's Hessian block: (x_k, u_k) for k < N, x_N alone for k = N.
+    fn block_cols(&self, k: usize) -> ([usize; 6], usize) {
+        let mut c = [0; 6];
+        for i in 0..4 {
+            c[i] = self.cx(k, i);
+        }
+        if k < self.n {
+            c[4] = self.cu(k, 0);
+            c[5] = self.cu(k, 1);
+            (c, 6)
+        } else {
+            (c, 4)
+        }
+    }
+    /// Upper triangles of the stage blocks, then the slack diagonal, in the order
+    /// [`Ocp::fill_qp`] writes them. Block columns increase, so (c[a], c[b]) with a <= b is upper.
+    fn hessian_pattern(&self) -> Vec<(usize, usize)> {
+        let mut e = Vec::new();
+        for k in 0..=self.n {
+            let (c, m) = self.block_cols(k);
+            for a in 0..m {
+                for b in a..m {
+                    e.push((c[a], c[b]));
+                }
+            }
+        }
+        for c in self.c_sob..self.cols {
+            e.push((c, c));
+        }
+        e
+    }
+}
+
+/// Receives the entries of A in one fixed order (pattern building, then value filling).
+trait Sink {
+    fn put(&mut self, row: usize, col: usize, v: f64);
+}
+
+struct PatternSink(Vec<(usize, usize)>);
+impl Sink for PatternSink {
+    fn put(&mut self, row: usize, col: usize, _v: f64) {
+        self.0.push((row, col));
+    }
+}
+
+struct ValueSink<'a> {
+    nzval: &'a mut [f64],
+    slot: &'a [usize],
+    next: usize,
+}
+impl Sink for ValueSink<'_> {
+    fn put(&mut self, _row: usize, _col: usize, v: f64) {
+        self.nzval[self.slot[self.next]] = v;
+        self.next += 1;
+    }
+}
+
+/// Parts of the l1 merit function at one trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct MeritParts {
+    pub cost: f64,
+    /// sum of |hard equality residuals|
+    pub eq_l1: f64,
+    /// sum of elastic violations (the optimal slacks)
+    pub viol: f64,
+    /// all finite
+    pub finite: bool,
+}
+
+impl MeritParts {
+    pub fn merit(&self, nu: f64, rho: f64) -> f64 {
+        self.cost + nu * self.eq_l1 + rho * self.viol
+    }
+}
+
+/// KKT residuals at a trajectory with given QP multipliers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct KktResiduals {
+    /// |grad J + A' y|_inf over the trajectory columns
+    pub stationarity: f64,
+    /// max |y_i * margin_i| over inequality rows (and y' margin for the cone)
+    pub complementarity: f64,
+    /// max |hard equality residual|
+    pub equality: f64,
+    /// max(1, |grad J|_inf, |y|_inf): the scale of the two relative tests
+    pub scale: f64,
+}
+
+/// The OCP for one settings instance: layout, QP buffers, linearisation caches.
+#[derive(Debug, Clone)]
+pub struct Ocp {
+    pub(crate) s: Settings,
+    pub(crate) lay: Layout,
+    pub(crate) qp: QpData,
+    a_slot: Vec<usize>,
+    p_slot: Vec<usize>,
+    /// `F(x_k, u_k)`, `dF/dx`, `dF/du`, k = 0..N-1
+    f: Vec<State>,
+    fx: Vec<Matrix4<f64>>,
+    fu: Vec<Matrix4x2<f64>>,
+    /// clearance constraints of nodes 1..N, `n_ob` each
+    obs: Vec<ClearanceConstraint>,
+    scratch: Vec<ClearanceConstraint>,
+    grad_scratch: Vec<[f64; 2]>,
+    pub(crate) x_meas: State,
+    pub(crate) x_target: State,
+    sqrt_eps: f64,
+}
+
+const EMPTY_CONSTRAINT: ClearanceConstraint = ClearanceConstraint {
+    link: arm_model::Link::Link1,
+    circle: 0,
+    value: 0.0,
+    gradient: State::new(0.0, 0.0, 0.0, 0.0),
+    clearance: 0.0,
+};
+
+impl Ocp {
+    /// Allocates the QP pattern and every buffer a solve needs (nothing is allocated later).
+    /// `settings` must be valid.
+    pub fn new(settings: &Settings) -> Ocp {
+        let lay = Layout::new(settings);
+        let n = lay.n;
+        let mut ocp = Ocp {
+            s: settings.clone(),
+            lay,
+            qp: QpData {
+                p: Csc::from_pattern(0, 0, &[]).0,
+                q: vec![0.0; lay.cols],
+                a: Csc::from_pattern(0, 0, &[]).0,
+                b: vec![0.0; lay.rows],
+                cones: Vec::new(),
+            },
+            a_slot: Vec::new(),
+            p_slot: Vec::new(),
+            f: vec![State::zeros(); n],
+            fx: vec![Matrix4::zeros(); n],
+            fu: vec![Matrix4x2::zeros(); n],
+            obs: vec![EMPTY_CONSTRAINT; n * lay.n_ob],
+            scratch: Vec::with_capacity(2 * settings.obstacles.len()),
+            grad_scratch: vec![[0.0; 2]; 2 * settings.obstacles.len()],
+            x_meas: State::zeros(),
+            x_target: State::zeros(),
+            sqrt_eps: settings.epsilon.sqrt(),
+        };
+        let (p, p_slot) = Csc::from_pattern(lay.cols, lay.cols, &lay.hessian_pattern());
+        ocp.qp.p = p;
+        ocp.p_slot = p_slot;
+        let mut sink = PatternSink(Vec::new());
+        ocp.visit_a(&mut sink);
+        let (a, slot) = Csc::from_pattern(lay.rows, lay.cols, &sink.0);
+        ocp.qp.a = a;
+        ocp.a_slot = slot;
+        let nonneg = lay.r_soc - lay.r_in;
+        ocp.qp.cones.push(Cone::Zero(lay.r_in));
+        ocp.qp.cones.push(Cone::Nonneg(nonneg));
+        if lay.terminal {
+            ocp.qp.cones.push(Cone::Soc(5));
+        }
+        ocp
+    }
+
+    /// Replace the tunable settings (same structure, already checked and validated).
+    pub(crate) fn set_settings(&mut self, settings: &Settings) {
+        self.s.clone_from(settings);
+        self.sqrt_eps = settings.epsilon.sqrt();
+    }
+
+    pub fn settings(&self) -> &Settings {
+        &self.s
+    }
+
+    pub fn qp(&self) -> &QpData {
+        &self.qp
+    }
+
+    /// Set the measurement `x_0` must equal and the (equivalent) target state.
+    pub fn set_problem(&mut self, x_meas: State, x_target: State) {
+        self.x_meas = x_meas;
+        self.x_target = x_target;
+    }
+
+    fn visit_a<S: Sink>(&self, s: &mut S) {
+        let l = &self.lay;
+        let n = l.n;
+        for i in 0..4 {
+            s.put(i, l.cx(0, i), 1.0);
+        }
+        for k in 0..n {
+            let row = l.r_dyn + 4 * k;
+            for i in 0..4 {
+                s.put(row + i, l.cx(k + 1, i), 1.0);
+                for j in 0..4 {
+                    s.put(row + i, l.cx(k, j), -self.fx[k][(i, j)]);
+                }
+                for j in 0..2 {
+                    s.put(row + i, l.cu(k, j), -self.fu[k][(i, j)]);
+                }
+            }
+        }
+        for k in 0..n {
+            for j in 0..2 {
+                let row = l.r_in + 4 * k + 2 * j;
+                s.put(row, l.cu(k, j), 1.0);
+                s.put(row + 1, l.cu(k, j), -1.0);
+            }
+        }
+        if l.sc {
+            for k in 1..=n {
+                for i in 0..2 {
+                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
+                    let cx = l.cx(k, 2 * i + 1);
+                    let cs = l.css(k, i);
+                    s.put(row, cx, 1.0);
+                    s.put(row, cs, -1.0);
+                    s.put(row + 1, cx, -1.0);
+                    s.put(row + 1, cs, -1.0);
+                }
+            }
+            for k in 1..=n {
+                for j in 0..l.n_ob {
+                    let row = l.r_ob + (k - 1) * l.n_ob + j;
+                    let g = &self.obs[(k - 1) * l.n_ob + j].gradient;
+                    s.put(row, l.cx(k, 0), -g[0]);
+                    s.put(row, l.cx(k, 2), -g[2]);
+                    s.put(row, l.cso(k, j), -1.0);
+                }
+            }
+        }
+        for c in l.c_sob..l.cols {
+            s.put(l.r_sl + (c - l.c_sob), c, -1.0);
+        }
+        if l.terminal {
+            s.put(l.r_soc, l.c_t, -1.0);
+            for i in 0..4 {
+                s.put(l.r_soc + 1 + i, l.cx(n, i), -1.0);
+            }
+        }
+    }
+
+    /// Evaluate `F` with Jacobians and the clearance constraints with gradients along `traj`.
+    /// Returns false if anything is not finite.
+    pub fn linearize(&mut self, traj: &Trajectory) -> bool {
+        let n = self.lay.n;
+        let mut finite = true;
+        for k in 0..n {
+            let (f, fx, fu) = model::step_jacobian(
+                &self.s.arm,
+                self.s.integrator,
+                &traj.xs[k],
+                &traj.us[k],
+                self.s.dt,
+            );
+            finite &= f
+                .iter()
+                .chain(fx.iter())
+                .chain(fu.iter())
+                .all(|v| v.is_finite());
+            self.f[k] = f;
+            self.fx[k] = fx;
+            self.fu[k] = fu;
+        }
+        if self.lay.sc {
+            let n_ob = self.lay.n_ob;
+            for k in 1..=n {
+                clearance_constraints(
+                    &self.s.arm,
+                    &traj.xs[k],
+                    &self.s.obstacles,
+                    &mut self.scratch,
+                );
+                for (j, c) in self.scratch.iter().enumerate() {
+                    finite &= c.value.is_finite() && c.gradient.iter().all(|v| v.is_finite());
+                    self.obs[(k - 1) * n_ob + j] = *c;
+                }
+            }
+        }
+        finite
+    }
+
+    /// Second derivatives of the constraint terms of the Lagrangian `J + y' g(w)` in stage k's
+    /// block (x_k, u_k): `-sum_i y_i d2 F_i` of the dynamics row block k, and `-mu_j d2 c_j` of the
+    /// obstacle rows at node k, by central differences of the analytic first derivatives.
+    fn lagrangian_curvature(&mut self, traj: &Trajectory, y: &[f64], k: usize) -> Matrix6<f64> {
+        let l = self.lay;
+        let n = l.n;
+        let s = &self.s;
+        let mut h = Matrix6::<f64>::zeros();
+        let x = traj.xs[k];
+        if k < n {
+            let yk = nalgebra::Vector4::from_column_slice(&y[l.r_dyn + 4 * k..l.r_dyn + 4 * k + 4]);
+            if yk.iter().any(|v| *v != 0.0) {
+                let u = traj.us[k];
+                let grad = |x: &State, u: &Input| -> nalgebra::Vector6<f64> {
+                    let (_, fx, fu) = model::step_jacobian(&s.arm, s.integrator, x, u, s.dt);
+                    let gx = fx.transpose() * yk;
+                    let gu = fu.transpose() * yk;
+                    nalgebra::Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1])
+                };
+                for j in 0..6 {
+                    let (mut xp, mut xm, mut up, mut um) = (x, x, u, u);
+                    let step;
+                    if j < 4 {
+                        step = FD_STEP * x[j].abs().max(1.0);
+                        xp[j] += step;
+                        xm[j] -= step;
+                    } else {
+                        step = FD_STEP * u[j - 4].abs().max(1.0);
+                        up[j - 4] += step;
+                        um[j - 4] -= step;
+                    }
+                    let col = (grad(&xp, &up) - grad(&xm, &um)) / (2.0 * step);
+                    // g = x_(k+1) - F: the dynamics enter with a minus sign.
+                    h.set_column(j, &(-col));
+                }
+            }
+        }
+        if l.sc && k >= 1 && l.n_ob > 0 {
+            let base = l.r_ob + (k - 1) * l.n_ob;
+            if y[base..base + l.n_ob].iter().any(|v| *v != 0.0) {
+                for ia in [0usize, 2] {
+                    let step = FD_STEP * x[ia].abs().max(1.0);
+                    let mut xp = x;
+                    let mut xm = x;
+                    xp[ia] += step;
+                    xm[ia] -= step;
+                    clearance_constraints(&s.arm, &xp, &s.obstacles, &mut self.scratch);
+                    for (g, c) in self.grad_scratch.iter_mut().zip(&self.scratch) {
+                        *g = [c.gradient[0], c.gradient[2]];
+                    }
+                    clearance_constraints(&s.arm, &xm, &s.obstacles, &mut self.scratch);
+                    for (j, (gp, c)) in self.grad_scratch.iter().zip(&self.scratch).enumerate() {
+                        // Column ia of d2 c_j (rows theta1, theta2); g = -c - s: enters with -mu.
+                        let mu = y[base + j];
+                        h[(0, ia)] -= mu * (gp[0] - c.gradient[0]) / (2.0 * step);
+                        h[(2, ia)] -= mu * (gp[1] - c.gradient[2]) / (2.0 * step);
+                    }
+                }
+            }
+        }
+        (h + h.transpose()) * 0.5
+    }
+
+    /// Fill P, q, A, b of the QP at `traj` (after [`Ocp::linearize`] at the same `traj`). `y` are
+    /// the multipliers of the last QP, used by the exact Hessian (`None`: Gauss-Newton).
+    pub fn fill_qp(&mut self, traj: &Trajectory, y: Option<&[f64]>) {
+        let l = self.lay;
+        let n = l.n;
+        let s = &self.s;
+        let reg = s.solver.regularization;
+        let rho = s.solver.slack_penalty;
+        for k in 0..=n {
+            let e = traj.xs[k] - self.x_target;
+            for i in 0..4 {
+                self.qp.q[l.cx(k, i)] = 2.0 * s.q[i] * e[i];
+            }
+        }
+        for k in 0..n {
+            for j in 0..2 {
+                self.qp.q[l.cu(k, j)] = 2.0 * s.r[j] * traj.us[k][j];
+            }
+        }
+        for c in l.c_sob..l.cols {
+            self.qp.q[c] = rho;
+        }
+        let exact = s.solver.hessian == Hessian::Exact;
+        let (q, r) = (s.q, s.r);
+        let mut next = 0;
+        for k in 0..=n {
+            let m = if k < n { 6 } else { 4 };
+            let mut h = Matrix6::<f64>::zeros();
+            for i in 0..4 {
+                h[(i, i)] = 2.0 * q[i];
+            }
+            if k < n {
+                h[(4, 4)] = 2.0 * r[0];
+                h[(5, 5)] = 2.0 * r[1];
+            }
+            if let (true, Some(y)) = (exact, y) {
+                let curvature = self.lagrangian_curvature(traj, y, k);
+                if curvature.iter().any(|v| *v != 0.0) {
+                    h += curvature;
+                    h = project_psd(&h, m);
+                }
+            }
+            for a in 0..m {
+                h[(a, a)] += reg;
+            }
+            for a in 0..m {
+                for b in a..m {
+                    self.qp.p.nzval[self.p_slot[next]] = h[(a, b)];
+                    next += 1;
+                }
+            }
+        }
+        for _ in l.c_sob..l.cols {
+            self.qp.p.nzval[self.p_slot[next]] = 0.0;
+            next += 1;
+        }
+
+        let s = &self.s;
+        let b = &mut self.qp.b;
+        for i in 0..4 {
+            b[i] = self.x_meas[i] - traj.xs[0][i];
+        }
+        for k in 0..n {
+            for i in 0..4 {
+                b[l.r_dyn + 4 * k + i] = self.f[k][i] - traj.xs[k + 1][i];
+            }
+        }
+        for k in 0..n {
+            for j in 0..2 {
+                let row = l.r_in + 4 * k + 2 * j;
+                b[row] = s.u_max[j] - traj.us[k][j];
+                b[row + 1] = s.u_max[j] + traj.us[k][j];
+            }
+        }
+        if l.sc {
+            for k in 1..=n {
+                for i in 0..2 {
+                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
+                    let w = traj.xs[k][2 * i + 1];
+                    b[row] = s.omega_max[i] - w;
+                    b[row + 1] = s.omega_max[i] + w;
+                }
+            }
+            for r in 0..n * l.n_ob {
+                b[l.r_ob + r] = self.obs[r].value;
+            }
+        }
+        for c in l.c_sob..l.cols {
+            b[l.r_sl + (c - l.c_sob)] = 0.0;
+        }
+        if l.terminal {
+            b[l.r_soc] = self.sqrt_eps;
+            let e = traj.xs[n] - self.x_target;
+            for i in 0..4 {
+                b[l.r_soc + 1 + i] = e[i];
+            }
+        }
+
+        let mut nz = std::mem::take(&mut self.qp.a.nzval);
+        {
+            let mut sink = ValueSink {
+                nzval: &mut nz,
+                slot: &self.a_slot,
+                next: 0,
+            };
+            self.visit_a(&mut sink);
+            debug_assert_eq!(sink.next, self.a_slot.len());
+        }
+        self.qp.a.nzval = nz;
+    }
+
+    /// The exact cost J (DESIGN.md section 4) of `traj` against the current target.
+    pub fn cost(&self, traj: &Trajectory) -> f64 {
+        let s = &self.s;
+        let mut j = 0.0;
+        for x in &traj.xs {
+            let e = x - self.x_target;
+            for i in 0..4 {
+                j += s.q[i] * e[i] * e[i];
+            }
+        }
+        for u in &traj.us {
+            j += s.r[0] * u[0] * u[0] + s.r[1] * u[1] * u[1];
+        }
+        j
+    }
+
+    /// Merit parts at `traj`, evaluating the model (no Jacobians) and the clearances afresh.
+    pub(crate) fn merit_parts(&mut self, traj: &Trajectory) -> MeritParts {
+        let n = self.lay.n;
+        let cost = self.cost(traj);
+        let mut eq_l1 = (traj.xs[0] - self.x_meas).abs().sum();
+        for k in 0..n {
+            let f = model::step(
+                &self.s.arm,
+                self.s.integrator,
+                &traj.xs[k],
+                &traj.us[k],
+                self.s.dt,
+            );
+            eq_l1 += (f - traj.xs[k + 1]).abs().sum();
+        }
+        let viol = self.violation_sum(traj);
+        MeritParts {
+            cost,
+            eq_l1,
+            viol,
+            finite: cost.is_finite() && eq_l1.is_finite() && viol.is_finite(),
+        }
+    }
+
+    fn violation_sum(&mut self, traj: &Trajectory) -> f64 {
+        let mut v = 0.0;
+        self.for_each_violation(traj, |_, _, x| v += x);
+        v
+    }
+
+    /// The largest elastic violation of `traj` (None when every elastic constraint holds).
+    pub fn max_violation(&mut self, traj: &Trajectory) -> Option<SlackInfo> {
+        let mut best: Option<SlackInfo> = None;
+        self.for_each_violation(traj, |family, node, value| {
+            if value > 0.0 && best.is_none_or(|b| value > b.value) {
+                best = Some(SlackInfo {
+                    family,
+                    value,
+                    node,
+                });
+            }
+        });
+        best
+    }
+
+    fn for_each_violation(
+        &mut self,
+        traj: &Trajectory,
+        mut visit: impl FnMut(ConstraintFamily, usize, f64),
+    ) {
+        let n = self.lay.n;
+        if self.lay.sc {
+            for k in 1..=n {
+                let x = &traj.xs[k];
+                for i in 0..2 {
+                    let v = (x[2 * i + 1].abs() - self.s.omega_max[i]).max(0.0);
+                    visit(ConstraintFamily::Speed, k, v);
+                }
+                clearance_constraints(&self.s.arm, x, &self.s.obstacles, &mut self.scratch);
+                for c in &self.scratch {
+                    visit(ConstraintFamily::Obstacle, k, (-c.value).max(0.0));
+                }
+            }
+        }
+        if self.lay.terminal {
+            let e = (traj.xs[n] - self.x_target).norm();
+            visit(ConstraintFamily::Terminal, n, (e - self.sqrt_eps).max(0.0));
+        }
+    }
+
+    /// Largest hard-constraint violation: |x_0 - x_meas|, dynamics defects, input bounds.
+    pub fn hard_violation(&self, traj: &Trajectory) -> f64 {
+        let mut v = (traj.xs[0] - self.x_meas).amax();
+        for k in 0..self.lay.n {
+            let f = model::step(
+                &self.s.arm,
+                self.s.integrator,
+                &traj.xs[k],
+                &traj.us[k],
+                self.s.dt,
+            );
+            v = v.max((f - traj.xs[k + 1]).amax());
+            for j in 0..2 {
+                v = v.max(traj.us[k][j].abs() - self.s.u_max[j]);
+            }
+        }
+        v
+    }
+
+    /// Predicted change of the merit function's model for the step `d` (QP primal, trajectory
+    /// part): `-(grad J' d + 1/2 d' H d) + nu |c_eq|_1 + rho (viol - viol_linearised(d))`.
+    /// Uses the linearisation and QP data at the current trajectory.
+    pub(crate) fn predicted_reduction(
+        &self,
+        traj: &Trajectory,
+        d: &[f64],
+        eq_l1: f64,
+        viol: f64,
+        nu: f64,
+    ) -> f64 {
+        let l = &self.lay;
+        let n = l.n;
+        let mut model_cost = 0.0;
+        for c in 0..l.n_w() {
+            model_cost += self.qp.q[c] * d[c];
+            let p = &self.qp.p;
+            for e in p.colptr[c]..p.colptr[c + 1] {
+                let r = p.rowval[e];
+                let w = if r == c { 0.5 } else { 1.0 };
+                model_cost += w * p.nzval[e] * d[r] * d[c];
+            }
+        }
+        let mut lin_viol = 0.0;
+        if l.sc {
+            for k in 1..=n {
+                for i in 0..2 {
+                    let c = l.cx(k, 2 * i + 1);
+                    let w = traj.xs[k][2 * i + 1] + d[c];
+                    lin_viol += (w.abs() - self.s.omega_max[i]).max(0.0);
+                }
+                for j in 0..l.n_ob {
+                    let o = &self.obs[(k - 1) * l.n_ob + j];
+                    let lin =
+                        o.value + o.gradient[0] * d[l.cx(k, 0)] + o.gradient[2] * d[l.cx(k, 2)];
+                    lin_viol += (-lin).max(0.0);
+                }
+            }
+        }
+        if l.terminal {
+            let mut e2 = 0.0;
+            for i in 0..4 {
+                let e = traj.xs[n][i] - self.x_target[i] + d[l.cx(n, i)];
+                e2 += e * e;
+            }
+            lin_viol += (e2.sqrt() - self.sqrt_eps).max(0.0);
+        }
+        -model_cost + nu * eq_l1 + self.s.solver.slack_penalty * (viol - lin_viol)
+    }
+
+    /// KKT residuals at `traj` (after [`Ocp::linearize`] and [`Ocp::fill_qp`] at `traj`) with the
+    /// multipliers `y` of the last QP. `tmp` is scratch of length `cols`.
+    pub(crate) fn kkt(&mut self, traj: &Trajectory, y: &[f64], tmp: &mut [f64]) -> KktResiduals {
+        let l = self.lay;
+        let n = l.n;
+        tmp.fill(0.0);
+        tmp[..l.n_w()].copy_from_slice(&self.qp.q[..l.n_w()]);
+        self.qp.a.add_transpose_times(y, tmp);
+        let stationarity = tmp[..l.n_w()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let grad_inf = self.qp.q[..l.n_w()]
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        // The multipliers of the slack bounds are rho minus the constraint's multiplier: they are
+        // rho wherever a constraint is inactive and would swamp the scale, so they are left out.
+        let y_inf = y[..l.r_sl]
+            .iter()
+            .chain(&y[l.r_soc..])
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+
+        let b = &self.qp.b;
+        let mut comp = 0.0f64;
+        for r in l.r_in..l.r_sp {
+            comp = comp.max((y[r] * b[r]).abs());
+        }
+        if l.sc {
+            for k in 1..=n {
+                for i in 0..2 {
+                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
+                    let w = traj.xs[k][2 * i + 1];
+                    let slack = (w.abs() - self.s.omega_max[i]).max(0.0);
+                    comp = comp.max((y[row] * (b[row] + slack)).abs());
+                    comp = comp.max((y[row + 1] * (b[row + 1] + slack)).abs());
+                    comp = comp.max((y[l.r_sl + (l.css(k, i) - l.c_sob)] * slack).abs());
+                }
+                for j in 0..l.n_ob {
+                    let row = l.r_ob + (k - 1) * l.n_ob + j;
+                    let c = b[row];
+                    comp = comp.max((y[row] * c.max(0.0)).abs());
+                    comp = comp.max((y[l.r_sl + (l.cso(k, j) - l.c_sob)] * (-c).max(0.0)).abs());
+                }
+            }
+        }
+        if l.terminal {
+            let e = traj.xs[n] - self.x_target;
+            let t = (e.norm() - self.sqrt_eps).max(0.0);
+            let mut dot = y[l.r_soc] * (self.sqrt_eps + t);
+            for i in 0..4 {
+                dot += y[l.r_soc + 1 + i] * e[i];
+            }
+            comp = comp.max(dot.abs());
+            comp = comp.max((y[l.r_sl + (l.c_t - l.c_sob)] * t).abs());
+        }
+        let mut equality = 0.0f64;
+        for r in 0..l.r_in {
+            equality = equality.max(b[r].abs());
+        }
+        KktResiduals {
+            stationarity,
+            complementarity: comp,
+            equality,
+            scale: 1.0f64.max(grad_inf).max(y_inf),
+        }
+    }
+
+    /// Minimum predicted clearance `d - r` [m] over nodes 1..N (+inf without obstacles).
+    pub fn predicted_clearance(&self, traj: &Trajectory) -> f64 {
+        traj.xs[1..]
+            .iter()
+            .map(|x| arm_model::clearance(&self.s.arm, x, &self.s.obstacles))
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layout_counts_rows_and_columns() {
+        let mut s = Settings {
+            horizon: 3,
+            ..Settings::default()
+        };
+        let l = Layout::new(&s);
+        // x 16, u 6, obstacle slacks 3*2, speed slacks 3*2
+        assert_eq!(l.cols, 16 + 6 + 6 + 6);
+        // zero 4 + 12, inputs 12, speeds 12, obstacles 6, slack rows 12
+        assert_eq!(l.rows, 16 + 12 + 12 + 6 + 12);
+        s.approach = Approach::B;
+        s.state_constraints = false;
+        let l = Layout::new(&s);
+        assert_eq!(l.cols, 16 + 6 + 1);
+        assert_eq!(l.rows, 16 + 12 + 1 + 5);
+    }
+
+    #[test]
+    fn pattern_keeps_every_jacobian_entry() {
+        let s = Settings {
+            horizon: 2,
+            approach: Approach::B,
+            ..Settings::default()
+        };
+        let ocp = Ocp::new(&s);
+        // x0 4 + dynamics 2*4*(1+4+2) + inputs 8 + speeds 2*2*4 + obstacles 2*2*3 + slacks 9 + soc 5
+        assert_eq!(ocp.qp.a.nnz(), 4 + 56 + 8 + 16 + 12 + 9 + 5);
+        assert!(ocp.qp.check_dimensions().is_ok());
+    }
+}

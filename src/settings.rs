@@ -1,0 +1,454 @@
+//! Controller settings: the paper's defaults, validation with FMU variable names, and which settings
+//! fix the problem structure (and so cannot change after construction).
+
+use arm_model::{ArmParams, Circle, Convention};
+use nalgebra::Vector2;
+
+use crate::error::NmpcError;
+
+/// Which of the paper's two formulations is solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Approach {
+    /// Long horizon, no terminal constraint (FMU `approach = 0`).
+    #[default]
+    A,
+    /// Terminal region `|e_N|^2 <= epsilon`, as an exact second-order cone (FMU `approach = 1`).
+    B,
+}
+
+impl Approach {
+    /// FMU integer encoding: 0 = A, 1 = B.
+    pub fn from_index(i: i32) -> Option<Approach> {
+        match i {
+            0 => Some(Approach::A),
+            1 => Some(Approach::B),
+            _ => None,
+        }
+    }
+    pub fn index(self) -> i32 {
+        match self {
+            Approach::A => 0,
+            Approach::B => 1,
+        }
+    }
+}
+
+/// Discretisation `x_{k+1} = F(x_k, u_k)` of the prediction model over one `dt`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Integrator {
+    /// Forward Euler, the paper's model (FMU `integrator = 0`).
+    #[default]
+    Euler,
+    /// One classical RK4 step per `dt` (FMU `integrator = 1`).
+    Rk4,
+}
+
+impl Integrator {
+    /// FMU integer encoding: 0 = Euler, 1 = RK4.
+    pub fn from_index(i: i32) -> Option<Integrator> {
+        match i {
+            0 => Some(Integrator::Euler),
+            1 => Some(Integrator::Rk4),
+            _ => None,
+        }
+    }
+    pub fn index(self) -> i32 {
+        match self {
+            Integrator::Euler => 0,
+            Integrator::Rk4 => 1,
+        }
+    }
+}
+
+/// How much optimisation each controller step does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// Full SQP to the KKT tolerances (or a limit) every step.
+    #[default]
+    Sqp,
+    /// Real-time iteration: one QP per step at the shifted linearisation, full step (acados-style).
+    /// A cold start (first step, or after a lost plan) still runs the full SQP.
+    Rti,
+}
+
+/// Hessian of the SQP's QP subproblems.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Hessian {
+    /// The cost's Hessian (exact: the cost is quadratic); constraint curvature dropped.
+    #[default]
+    GaussNewton,
+    /// The Lagrangian's Hessian (dynamics and obstacle curvature weighted by the last QP's
+    /// multipliers, by central differences of the analytic Jacobians), each stage block projected
+    /// onto the positive semi-definite cone.
+    Exact,
+}
+
+/// Numerical options of the SQP. Not FMU variables; the defaults are what the tests and the FMU use.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverOptions {
+    /// SQP iteration (QP) limit per solve.
+    pub max_iterations: usize,
+    /// Wall-time limit per solve [s]; generous so that it never triggers in normal runs.
+    pub time_limit: f64,
+    /// Stationarity and complementarity tolerance, relative to `max(1, |grad J|_inf, |z|_inf)`.
+    pub kkt_tol: f64,
+    /// Tolerance on the hard equalities (x_0 = measurement, dynamics), absolute, state units.
+    pub feasibility_tol: f64,
+    /// Reaching `kkt_tol * reduced_factor` (but not `kkt_tol`) counts as solved to reduced accuracy.
+    pub reduced_factor: f64,
+    /// l1 penalty on each slack of the obstacle, speed and terminal constraints (per unit of slack).
+    pub slack_penalty: f64,
+    /// A slack above this at the solution makes the status `Infeasible` (m^2 for obstacles, rad/s for
+    /// speed, state-norm units for the terminal cone).
+    pub slack_threshold: f64,
+    /// Diagonal added to the Hessian of the step (does not move the solution).
+    pub regularization: f64,
+    /// Which Hessian the QPs use.
+    pub hessian: Hessian,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        SolverOptions {
+            max_iterations: 100,
+            time_limit: 1.0,
+            kkt_tol: 1e-6,
+            feasibility_tol: 1e-8,
+            reduced_factor: 1e3,
+            slack_penalty: 1e5,
+            slack_threshold: 1e-4,
+            regularization: 1e-6,
+            hessian: Hessian::GaussNewton,
+        }
+    }
+}
+
+/// Everything the controller needs. `Default` is the paper's setup (approach A, N = 20).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// Formulation (structural).
+    pub approach: Approach,
+    /// SQP to convergence or one real-time iteration per step.
+    pub mode: Mode,
+    /// Prediction horizon N >= 1 (structural).
+    pub horizon: usize,
+    /// Sampling time of the model and the controller [s].
+    pub dt: f64,
+    /// Terminal region size for approach B: `|e_N|^2 <= epsilon` [state units squared].
+    pub epsilon: f64,
+    /// State weights diag(q1..q4), >= 0.
+    pub q: [f64; 4],
+    /// Input weights diag(r1, r2), > 0.
+    pub r: [f64; 2],
+    /// Input limits |u_i| <= u_max_i [N m].
+    pub u_max: [f64; 2],
+    /// Speed limits |omega_i| <= omega_max_i [rad/s].
+    pub omega_max: [f64; 2],
+    /// Prediction model discretisation (structural).
+    pub integrator: Integrator,
+    /// Target angles (theta1, theta2) [rad], any representative mod 2 pi.
+    pub target: [f64; 2],
+    /// Circular obstacles (their count is structural).
+    pub obstacles: Vec<Circle>,
+    /// Arm model (its convention is structural).
+    pub arm: ArmParams,
+    /// Obstacle and speed constraints on; false is the paper's failure case 1 (structural).
+    pub state_constraints: bool,
+    /// Plan from the state predicted one `dt` ahead with the command in flight (Jacobi masters).
+    pub delay_compensation: bool,
+    /// Numerical options.
+    pub solver: SolverOptions,
+}
+
+/// The paper's arm: L1 = L2 = 1 m, M1 = M2 = 1 kg, g = 9.81 m/s^2, no damping, absolute angles.
+pub fn paper_arm() -> ArmParams {
+    ArmParams {
+        l1: 1.0,
+        l2: 1.0,
+        m1: 1.0,
+        m2: 1.0,
+        g: 9.81,
+        damping1: 0.0,
+        damping2: 0.0,
+        convention: Convention::Absolute,
+    }
+}
+
+/// The paper's obstacle: centre (0.75, 0) m, radius 0.4 m.
+pub fn paper_obstacle() -> Circle {
+    Circle {
+        center: Vector2::new(0.75, 0.0),
+        r: 0.4,
+    }
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            approach: Approach::A,
+            mode: Mode::Sqp,
+            horizon: 20,
+            dt: 0.1,
+            epsilon: 0.1,
+            q: [1.0, 0.0, 1.0, 0.0],
+            r: [2.0, 1.0],
+            u_max: [10.0, 10.0],
+            omega_max: [5.0, 5.0],
+            integrator: Integrator::Euler,
+            target: [-std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2],
+            obstacles: vec![paper_obstacle()],
+            arm: paper_arm(),
+            state_constraints: true,
+            delay_compensation: false,
+            solver: SolverOptions::default(),
+        }
+    }
+}
+
+fn bad(field: impl Into<String>, requirement: &'static str, value: f64) -> NmpcError {
+    NmpcError::Setting {
+        field: field.into(),
+        requirement,
+        value,
+    }
+}
+
+fn finite_positive(field: &str, v: f64) -> Result<(), NmpcError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, "finite and > 0", v))
+    }
+}
+
+fn finite_nonnegative(field: &str, v: f64) -> Result<(), NmpcError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, "finite and >= 0", v))
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<(), NmpcError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(bad(field, "finite", v))
+    }
+}
+
+/// FMU name of a coordinate of obstacle `i` (0-based): `obstacle_x`, `obstacle2_x`, ...
+pub fn obstacle_field(i: usize, coordinate: &str) -> String {
+    if i == 0 {
+        format!("obstacle_{coordinate}")
+    } else {
+        format!("obstacle{}_{coordinate}", i + 1)
+    }
+}
+
+impl Settings {
+    /// Check every field; the error names the FMU variable ("horizon must be >= 1, was 0").
+    pub fn validate(&self) -> Result<(), NmpcError> {
+        if self.horizon < 1 {
+            return Err(bad("horizon", ">= 1", self.horizon as f64));
+        }
+        finite_positive("dt", self.dt)?;
+        finite_nonnegative("epsilon", self.epsilon)?;
+        for (i, &q) in self.q.iter().enumerate() {
+            finite_nonnegative(["q1", "q2", "q3", "q4"][i], q)?;
+        }
+        for (i, &r) in self.r.iter().enumerate() {
+            finite_positive(["r1", "r2"][i], r)?;
+        }
+        finite_positive("u1_max", self.u_max[0])?;
+        finite_positive("u2_max", self.u_max[1])?;
+        finite_positive("omega1_max", self.omega_max[0])?;
+        finite_positive("omega2_max", self.omega_max[1])?;
+        finite("target_theta1", self.target[0])?;
+        finite("target_theta2", self.target[1])?;
+        for (i, c) in self.obstacles.iter().enumerate() {
+            finite(&obstacle_field(i, "x"), c.center[0])?;
+            finite(&obstacle_field(i, "y"), c.center[1])?;
+            finite_positive(&obstacle_field(i, "r"), c.r)?;
+        }
+        finite_positive("L1", self.arm.l1)?;
+        finite_positive("L2", self.arm.l2)?;
+        finite_positive("M1", self.arm.m1)?;
+        finite_positive("M2", self.arm.m2)?;
+        finite_nonnegative("g", self.arm.g)?;
+        finite_nonnegative("damping1", self.arm.damping1)?;
+        finite_nonnegative("damping2", self.arm.damping2)?;
+        let s = &self.solver;
+        if s.max_iterations < 1 {
+            return Err(bad("max_iterations", ">= 1", s.max_iterations as f64));
+        }
+        finite_positive("time_limit", s.time_limit)?;
+        finite_positive("kkt_tol", s.kkt_tol)?;
+        finite_positive("feasibility_tol", s.feasibility_tol)?;
+        if !(s.reduced_factor.is_finite() && s.reduced_factor >= 1.0) {
+            return Err(bad("reduced_factor", "finite and >= 1", s.reduced_factor));
+        }
+        finite_positive("slack_penalty", s.slack_penalty)?;
+        finite_positive("slack_threshold", s.slack_threshold)?;
+        finite_nonnegative("regularization", s.regularization)?;
+        Ok(())
+    }
+
+    /// Validate and return `self` (the validating constructor).
+    pub fn validated(self) -> Result<Settings, NmpcError> {
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// Refuse `new` if it changes a setting that fixes the problem structure: horizon, approach,
+    /// integrator, convention, obstacle count, state_constraints.
+    pub fn check_same_structure(&self, new: &Settings) -> Result<(), NmpcError> {
+        fn refuse(field: &'static str, a: impl ToString, b: impl ToString) -> NmpcError {
+            NmpcError::Structural {
+                field,
+                current: a.to_string(),
+                requested: b.to_string(),
+            }
+        }
+        if self.horizon != new.horizon {
+            return Err(refuse("horizon", self.horizon, new.horizon));
+        }
+        if self.approach != new.approach {
+            return Err(refuse(
+                "approach",
+                self.approach.index(),
+                new.approach.index(),
+            ));
+        }
+        if self.integrator != new.integrator {
+            return Err(refuse(
+                "integrator",
+                self.integrator.index(),
+                new.integrator.index(),
+            ));
+        }
+        if self.arm.convention != new.arm.convention {
+            return Err(refuse(
+                "convention",
+                self.arm.convention.index(),
+                new.arm.convention.index(),
+            ));
+        }
+        if self.obstacles.len() != new.obstacles.len() {
+            return Err(refuse(
+                "obstacle_count",
+                self.obstacles.len(),
+                new.obstacles.len(),
+            ));
+        }
+        if self.state_constraints != new.state_constraints {
+            return Err(refuse(
+                "state_constraints",
+                self.state_constraints,
+                new.state_constraints,
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_and_valid() {
+        let s = Settings::default();
+        s.validate().unwrap();
+        assert_eq!(s.horizon, 20);
+        assert_eq!(s.approach, Approach::A);
+        assert_eq!(s.q, [1.0, 0.0, 1.0, 0.0]);
+        assert_eq!(s.r, [2.0, 1.0]);
+        assert_eq!(s.obstacles.len(), 1);
+        assert_eq!(s.arm.convention, Convention::Absolute);
+        assert!(s.state_constraints && !s.delay_compensation);
+    }
+
+    #[test]
+    fn bad_values_name_the_fmu_variable() {
+        type Mutation = Box<dyn Fn(&mut Settings)>;
+        let cases: Vec<(Mutation, &str)> = vec![
+            (Box::new(|s| s.horizon = 0), "horizon must be >= 1, was 0"),
+            (Box::new(|s| s.dt = 0.0), "dt must be finite and > 0, was 0"),
+            (
+                Box::new(|s| s.epsilon = -1.0),
+                "epsilon must be finite and >= 0, was -1",
+            ),
+            (
+                Box::new(|s| s.q[2] = f64::NAN),
+                "q3 must be finite and >= 0, was NaN",
+            ),
+            (
+                Box::new(|s| s.r[1] = 0.0),
+                "r2 must be finite and > 0, was 0",
+            ),
+            (
+                Box::new(|s| s.u_max[0] = f64::INFINITY),
+                "u1_max must be finite and > 0, was inf",
+            ),
+            (
+                Box::new(|s| s.omega_max[1] = -5.0),
+                "omega2_max must be finite and > 0, was -5",
+            ),
+            (
+                Box::new(|s| s.target[0] = f64::NAN),
+                "target_theta1 must be finite, was NaN",
+            ),
+            (
+                Box::new(|s| s.obstacles[0].r = 0.0),
+                "obstacle_r must be finite and > 0, was 0",
+            ),
+            (
+                Box::new(|s| {
+                    s.obstacles.push(paper_obstacle());
+                    s.obstacles[1].center[1] = f64::NAN;
+                }),
+                "obstacle2_y must be finite, was NaN",
+            ),
+            (
+                Box::new(|s| s.arm.l2 = 0.0),
+                "L2 must be finite and > 0, was 0",
+            ),
+            (
+                Box::new(|s| s.arm.m1 = -1.0),
+                "M1 must be finite and > 0, was -1",
+            ),
+            (
+                Box::new(|s| s.arm.g = f64::NAN),
+                "g must be finite and >= 0, was NaN",
+            ),
+        ];
+        for (mutate, message) in cases {
+            let mut s = Settings::default();
+            mutate(&mut s);
+            let e = s.validated().unwrap_err();
+            assert_eq!(e.to_string(), message);
+        }
+    }
+
+    #[test]
+    fn structural_changes_are_refused_by_name() {
+        let s = Settings::default();
+        let mut t = s.clone();
+        t.q = [15.0, 0.0, 15.0, 0.0];
+        t.obstacles[0].r = 0.3;
+        t.epsilon = 0.01;
+        s.check_same_structure(&t).unwrap();
+        t.horizon = 30;
+        let e = s.check_same_structure(&t).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "horizon is fixed at construction (20) and cannot change to 30"
+        );
+        let mut t = s.clone();
+        t.obstacles.clear();
+        assert!(e.to_string().contains("horizon"));
+        let e = s.check_same_structure(&t).unwrap_err();
+        assert!(e.to_string().starts_with("obstacle_count"));
+    }
+}

@@ -1,0 +1,243 @@
+//! SQP for the OCP: Gauss-Newton QP subproblems through [`QpSolver`], globalised by a backtracking
+//! line search on the l1 merit function, stopped on KKT residuals or a limit.
+//!
+//! ```text
+//! phi(w) = J(w) + nu |c_eq(w)|_1 + rho sum_j max(0, -c_j(w))      (elastic constraints, slacks eliminated)
+//! nu     = max(nu, 1.2 |y_eq|_inf)                                 (per solve, never decreases)
+//! accept alpha in {1, 1/2, ...} once phi(w + alpha d) <= phi(w) - 1e-4 alpha pred(d)
+//! pred   = -(grad J' d + 1/2 d' H d) + nu |c_eq|_1 + rho (viol(w) - viol_linearised(w, d))
+//! stop   stationarity |grad J + A' y|_inf <= kkt_tol s,  complementarity <= kkt_tol s,
+//!        hard equalities |c_eq|_inf <= feasibility_tol,  s = max(1, |grad J|_inf, |y|_inf)
+//! ```
+//! `rho` (`slack_penalty`) is the same in the QP and in the merit, so the elastic QP's step is a
+//! descent direction of `phi` (its multipliers are bounded by `rho`). With `alpha = 1` the new
+//! multipliers are the QP's; they are also taken as-is after a shorter step.
+
+use std::time::Instant;
+
+use crate::ocp::{KktResiduals, Ocp, Trajectory};
+use crate::qp::{QpSolver, QpStatus};
+
+/// Why an SQP run stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// KKT residuals within tolerance.
+    Converged,
+    /// Within `reduced_factor` times the tolerances (at a limit or after a failed line search), or
+    /// the last QP was solved to reduced accuracy only.
+    ReducedAccuracy,
+    /// Iteration limit.
+    IterationLimit,
+    /// Wall-time limit.
+    TimeLimit,
+    /// No step length decreased the merit function enough.
+    LineSearch,
+    /// The QP solver failed.
+    QpFailed,
+    /// The model, the constraints or a QP produced a non-finite number.
+    NonFinite,
+}
+
+impl StopReason {
+    /// The plan can be used (possibly inexact).
+    pub fn usable(self) -> bool {
+        !matches!(self, StopReason::QpFailed | StopReason::NonFinite)
+    }
+}
+
+/// What one SQP run did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SqpSummary {
+    pub stop: StopReason,
+    /// QPs solved (accepted steps).
+    pub iterations: usize,
+    /// Interior-point iterations summed over the QPs.
+    pub qp_iterations: u32,
+    /// Residuals at the returned trajectory (NaN when no QP was solved).
+    pub stationarity: f64,
+    pub complementarity: f64,
+    pub equality: f64,
+    pub scale: f64,
+}
+
+/// Buffers of one SQP run, allocated once.
+#[derive(Debug, Clone)]
+pub struct SqpWorkspace {
+    trial: Trajectory,
+    d: Vec<f64>,
+    y: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+impl SqpWorkspace {
+    pub fn new(ocp: &Ocp) -> SqpWorkspace {
+        let n = ocp.lay.n;
+        SqpWorkspace {
+            trial: Trajectory::zeros(n),
+            d: vec![0.0; ocp.lay.cols],
+            y: vec![0.0; ocp.lay.rows],
+            tmp: vec![0.0; ocp.lay.cols],
+        }
+    }
+
+    /// Multipliers of the last QP.
+    pub fn multipliers(&self) -> &[f64] {
+        &self.y
+    }
+}
+
+/// Limits of one run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SqpLimits {
+    pub max_iterations: usize,
+    /// Take full steps without a line search (real-time iteration).
+    pub full_step: bool,
+    /// Start of the time budget and its length [s].
+    pub start: Instant,
+    pub time_limit: f64,
+}
+
+const ARMIJO: f64 = 1e-4;
+const MIN_STEP: f64 = 1.0 / 65536.0;
+
+fn converged(k: &KktResiduals, tol: f64, feas_tol: f64) -> bool {
+    k.stationarity <= tol * k.scale && k.complementarity <= tol * k.scale && k.equality <= feas_tol
+}
+
+/// Run the SQP from `traj` (overwritten by the result). The OCP's measurement and target must be
+/// set. Allocates nothing.
+pub fn solve(
+    ocp: &mut Ocp,
+    qp: &mut dyn QpSolver,
+    ws: &mut SqpWorkspace,
+    traj: &mut Trajectory,
+    limits: &SqpLimits,
+) -> SqpSummary {
+    let opts = ocp.s.solver;
+    let rho = opts.slack_penalty;
+    let tol = opts.kkt_tol;
+    let feas = opts.feasibility_tol;
+    let n_eq = ocp.lay.r_in;
+    let n_w = ocp.lay.n_w();
+    let n = ocp.lay.n;
+    let mut summary = SqpSummary {
+        stop: StopReason::IterationLimit,
+        iterations: 0,
+        qp_iterations: 0,
+        stationarity: f64::NAN,
+        complementarity: f64::NAN,
+        equality: f64::NAN,
+        scale: f64::NAN,
+    };
+    let record = |s: &mut SqpSummary, k: &KktResiduals| {
+        s.stationarity = k.stationarity;
+        s.complementarity = k.complementarity;
+        s.equality = k.equality;
+        s.scale = k.scale;
+    };
+    if !ocp.linearize(traj) {
+        summary.stop = StopReason::NonFinite;
+        return summary;
+    }
+    ocp.fill_qp(traj, None);
+    let mut nu = 0.0f64;
+    let mut last_qp_reduced = false;
+    loop {
+        if summary.iterations > 0 {
+            let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
+            record(&mut summary, &k);
+            if converged(&k, tol, feas) {
+                summary.stop = if last_qp_reduced {
+                    StopReason::ReducedAccuracy
+                } else {
+                    StopReason::Converged
+                };
+                return summary;
+            }
+            if summary.iterations >= limits.max_iterations {
+                summary.stop =
+                    if converged(&k, tol * opts.reduced_factor, feas * opts.reduced_factor) {
+                        StopReason::ReducedAccuracy
+                    } else {
+                        StopReason::IterationLimit
+                    };
+                return summary;
+            }
+        }
+        if limits.start.elapsed().as_secs_f64() > limits.time_limit {
+            summary.stop = StopReason::TimeLimit;
+            return summary;
+        }
+        let outcome = qp.solve(&ocp.qp);
+        summary.qp_iterations += outcome.iterations;
+        if outcome.status == QpStatus::Failed {
+            summary.stop = StopReason::QpFailed;
+            return summary;
+        }
+        last_qp_reduced = outcome.status == QpStatus::ReducedAccuracy;
+        ws.d.copy_from_slice(qp.primal());
+        ws.y.copy_from_slice(qp.dual());
+        if !ws.d.iter().chain(ws.y.iter()).all(|v| v.is_finite()) {
+            summary.stop = StopReason::NonFinite;
+            return summary;
+        }
+        let y_eq = ws.y[..n_eq].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        nu = nu.max(1.2 * y_eq);
+
+        let mut alpha = 1.0;
+        if limits.full_step {
+            step_to(&mut ws.trial, traj, &ws.d, alpha, n_w, n);
+        } else {
+            let here = ocp.merit_parts(traj);
+            let phi0 = here.merit(nu, rho);
+            let pred = ocp
+                .predicted_reduction(traj, &ws.d, here.eq_l1, here.viol, nu)
+                .max(0.0);
+            loop {
+                step_to(&mut ws.trial, traj, &ws.d, alpha, n_w, n);
+                let p = ocp.merit_parts(&ws.trial);
+                if p.finite && p.merit(nu, rho) <= phi0 - ARMIJO * alpha * pred {
+                    break;
+                }
+                alpha *= 0.5;
+                if alpha < MIN_STEP {
+                    // No acceptable step: judge the current point with the new multipliers.
+                    let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
+                    record(&mut summary, &k);
+                    summary.iterations += 1;
+                    summary.stop = if converged(&k, tol, feas) {
+                        StopReason::Converged
+                    } else if converged(&k, tol * opts.reduced_factor, feas * opts.reduced_factor) {
+                        StopReason::ReducedAccuracy
+                    } else {
+                        StopReason::LineSearch
+                    };
+                    return summary;
+                }
+            }
+        }
+        traj.copy_from(&ws.trial);
+        summary.iterations += 1;
+        if !ocp.linearize(traj) {
+            summary.stop = StopReason::NonFinite;
+            return summary;
+        }
+        ocp.fill_qp(traj, Some(&ws.y));
+    }
+}
+
+/// `out = traj + alpha d` on the trajectory columns (x first, then u).
+fn step_to(out: &mut Trajectory, traj: &Trajectory, d: &[f64], alpha: f64, n_w: usize, n: usize) {
+    debug_assert_eq!(n_w, 4 * (n + 1) + 2 * n);
+    for k in 0..=n {
+        for i in 0..4 {
+            out.xs[k][i] = traj.xs[k][i] + alpha * d[4 * k + i];
+        }
+    }
+    let c_u = 4 * (n + 1);
+    for k in 0..n {
+        for j in 0..2 {
+            out.us[k][j] = traj.us[k][j] + alpha * d[c_u + 2 * k + j];
+        }
+    }
+}
