@@ -150,7 +150,7 @@ fn run(args: &Args) -> Result<bool, String> {
             );
         }
         eprintln!(
-            "{}: {} rows, wall time {:.3} s (fmi2_host, {})",
+            "{}: {} rows, wall time {:.6} s (fmi2_host, {})",
             sc.name,
             run.rows.len(),
             run.wall_time,
