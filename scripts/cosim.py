@@ -35,11 +35,14 @@ import math
 import sys
 import time
 import tomllib
+from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmu_tools import ROOT, Slave
+from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.logging import addLoggerProxy
+from fmu_tools import ROOT, STATUS, Slave
 
 SCENARIOS = ROOT / "scripts" / "scenarios.toml"
 RESULTS = ROOT / "target" / "results"
@@ -151,6 +154,29 @@ def plant_parameters(scenario):
 
 # --------------------------------------------------------------------------------------- simulation
 
+# fmpy's native logger proxy (fmpy/logging/logging.c) formats the variadic message and forwards it to
+# ONE process-wide target, `s_logger`, which every `addLoggerProxy` call overwrites; fmu_tools.Slave
+# points it at its own bound method. So all FMUs log into the newest Slave, and once that Slave is
+# freed, an FMU on fmpy's default callbacks (simulate_ssp, simulate_fmu) calls a dangling pointer
+# (segfault). Until fmu_tools routes by instance itself, the target is this module-level function,
+# which never dies and appends each message to the log registered for its instance name.
+LOG_ROUTES = {}
+
+
+@fmi2CallbackLoggerTYPE
+def _route_log(_env, name, status, category, message):
+    log = LOG_ROUTES.get(name.decode(errors="replace") if name else "")
+    if log is not None:
+        log.append((STATUS[status], (category or b"").decode(errors="replace"), message.decode(errors="replace")))
+
+
+def own_log_proxy():
+    """Point fmpy's process-wide logger proxy at :func:`_route_log` (call after creating FMU instances)."""
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _route_log
+    addLoggerProxy(byref(callbacks))
+
+
 
 @dataclass
 class Result:
@@ -237,6 +263,8 @@ def simulate(
     log = []
     plant = Slave("two_link_arm", instance_name="plant")
     ctrl = Slave("arm_nmpc", instance_name="controller", logging_on=True)
+    LOG_ROUTES.update(plant=plant.log, controller=ctrl.log)
+    own_log_proxy()
     try:
         ctrl.fmu.setDebugLogging(True, list(LOG_CATEGORIES))
         plant.initialize(**plant_parameters(sc))
@@ -303,6 +331,8 @@ def simulate(
         bar.close()
         ctrl.close()
         plant.close()
+        LOG_ROUTES.pop("plant", None)
+        LOG_ROUTES.pop("controller", None)
     return Result(
         scenario=sc,
         ordering=ordering,
@@ -399,7 +429,7 @@ def mismatches(chk, scenario):
     for key, want in scenario.get("expect", {}).items():
         if key == "max_convergence_time":
             got = chk["convergence_time"]
-            if got is None or got > want:
+            if got is None or got > want + 1e-9:
                 out.append(f"convergence by {want} s expected, got {got}")
             continue
         got = {

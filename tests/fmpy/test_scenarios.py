@@ -1,0 +1,70 @@
+"""Every scenario of scripts/scenarios.toml through the real FMUs (Gauss-Seidel): its expected outcome
+holds, the torques stay within their limits, and no obstacle is touched unless the scenario removed
+the constraints."""
+
+import math
+
+import cosim
+import pytest
+
+SCENARIOS, DEFAULT = cosim.load_scenarios()
+
+
+@pytest.fixture(scope="module", params=list(SCENARIOS))
+def run(request):
+    sc = SCENARIOS[request.param]
+    res = cosim.simulate(sc)
+    return sc, res, cosim.checks(res, sc)
+
+
+def test_default_scenario_is_the_papers_fig7_case():
+    sc = SCENARIOS[DEFAULT]
+    assert DEFAULT == "A_N20_Q15"
+    assert (sc["controller"]["approach"], sc["controller"]["horizon"]) == (0, 20)
+    assert [sc["controller"][k] for k in ("q1", "q2", "q3", "q4", "r1", "r2")] == [15, 0, 15, 0, 2, 1]
+
+
+def test_every_scenario_states_claim_note_and_expectation():
+    for name, sc in SCENARIOS.items():
+        assert sc["paper_claim"].strip() and sc["note"].strip(), name
+        assert set(sc["expect"]) - {"u_within_limits"}, f"{name} expects nothing of its own"
+
+
+def test_outcome_matches_expectation(run):
+    sc, res, chk = run
+    assert len(res.data) == round(sc["stop_time"] / sc["controller"]["dt"]) + 1
+    bad = cosim.mismatches(chk, sc)
+    assert not bad, f"{sc['name']}: {bad}\n{cosim.table([(sc['name'], chk, bad)])}"
+
+
+def test_torques_within_limits(run):
+    sc, _, chk = run
+    for got, lim in zip(chk["max_abs_u"], chk["u_max"]):
+        assert got <= lim * (1 + 1e-9), f"{sc['name']}: |u| = {got} > {lim}"
+
+
+def test_clearance_nonnegative_unless_constraints_removed(run):
+    sc, _, chk = run
+    if sc["controller"]["state_constraints"]:
+        assert chk["min_clearance"] >= 0.0, f"{sc['name']}: clearance < 0 at {chk['negative_clearance']}"
+    else:
+        # the plant keeps its obstacle: the unconstrained arm is expected to pass through it
+        assert chk["min_clearance"] < 0.0 and chk["negative_clearance"]
+
+
+def test_converged_runs_end_at_the_reachable_goal(run):
+    sc, res, chk = run
+    if not chk["converged"]:
+        return
+    d = res.data[-1]
+    # counter-clockwise through pi: theta1 ends at target + 2 pi k with k != 0 (DESIGN.md section 2)
+    k = (d["theta1"] - sc["target"][0]) / (2 * math.pi)
+    assert abs(k - round(k)) < 0.01 and round(k) != 0, f"{sc['name']}: theta1 ended at {d['theta1']}"
+
+
+def test_an_infeasible_start_is_logged_by_the_controller(run):
+    sc, res, chk = run
+    if not chk["infeasible_at_start"]:
+        return
+    first = [m for t, status, _, m in res.log if t == 0.0 and status == "WARNING"]
+    assert first and "status 2" in first[0], res.log[:3]
