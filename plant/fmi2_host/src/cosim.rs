@@ -28,7 +28,7 @@ use crate::scenario::{STATE, Scenario};
 
 /// Convergence: |x - x_target| (Euclidean over the 4 states, angles wrapped) below this ...
 pub const CONVERGENCE_TOL: f64 = 0.05;
-/// ... from some time to the end, for at least this long [s].
+/// ... from some time to the end, for at least this long \[s\].
 pub const CONVERGENCE_HOLD: f64 = 1.0;
 
 pub const PLANT_OUTPUTS: [&str; 10] = [
@@ -89,7 +89,7 @@ impl Ordering {
 /// How to run a scenario.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Options {
-    /// Stop time [s]; `None`: the scenario's.
+    /// Stop time \[s\]; `None`: the scenario's.
     pub stop_time: Option<f64>,
     pub ordering: Ordering,
     /// `None`: true for Jacobi, false for Gauss-Seidel.
@@ -182,7 +182,7 @@ pub struct Run {
     pub log: Vec<(f64, LogLine)>,
     /// The controller outputs of its init-time solve.
     pub init_outputs: ControllerOutputs,
-    /// Wall time of [`simulate`], instantiation included [s].
+    /// Wall time of [`simulate`], instantiation included \[s\].
     pub wall_time: f64,
 }
 

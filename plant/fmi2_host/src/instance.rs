@@ -436,7 +436,8 @@ impl Instance {
         }
     }
 
-    /// Write one variable by name; see [`coerce`] for the accepted value types.
+    /// Write one variable by name. Integer values widen to Real variables and integral Real values
+    /// narrow to Integer ones; other type mixes are refused naming the variable.
     pub fn set(&mut self, name: &str, value: impl Into<Value>) -> Result<(), FmiError> {
         let var = self.variable(name)?;
         self.set_variable(&var, value.into())

@@ -28,7 +28,7 @@ pub struct Scenario {
     pub controller: Vec<(String, Value)>,
     /// `expect` table.
     pub expect: Vec<(String, Value)>,
-    /// Controller communication step `controller.dt` [s].
+    /// Controller communication step `controller.dt` \[s\].
     pub dt: f64,
 }
 
