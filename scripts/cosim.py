@@ -488,6 +488,11 @@ def table(rows):
     return "\n".join(lines)
 
 
+def _md(text):
+    """One markdown table cell: on one line, pipes escaped."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
 def markdown(runs, ordering):
     """The README results table from [(scenario, result, checks, mismatches, plot paths)]."""
     out = [
@@ -501,7 +506,7 @@ def markdown(runs, ordering):
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for sc, _, chk, bad, plots in runs:
-        c = _cells(sc["name"], chk, bad)
+        c = [_md(cell) for cell in _cells(sc["name"], chk, bad)]
         links = ", ".join(f"[{Path(p).name}]({_shown(p)})" for p in plots) or "-"
         out.append(
             f"| {sc['name']} | {sc.get('figure', '')} | {c[1]} | {c[2]} | {c[3]} | {c[4]} | {c[5]} | {c[6]} "
@@ -513,10 +518,11 @@ def markdown(runs, ordering):
         clear = "clearance >= 0" if chk["min_clearance"] >= 0 else f"clearance down to {chk['min_clearance']:.3f} m"
         start = "first OCP infeasible" if chk["infeasible_at_start"] else "first OCP feasible"
         measured = f"{conv}; {clear}; {start}; {chk['infeasible_steps']} infeasible steps"
+        if not chk["omega_within_limits"]:
+            measured += "; sampled speed above its limit"
         if bad:
             measured += " (differs from expectation: " + "; ".join(bad) + ")"
-        note = " ".join(sc["note"].split())
-        out.append(f"| {sc['name']} | {sc['paper_claim']} | {measured} | {note} |")
+        out.append(f"| {sc['name']} | {_md(sc['paper_claim'])} | {_md(measured)} | {_md(sc['note'])} |")
     return "\n".join(out) + "\n"
 
 
