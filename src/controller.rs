@@ -25,7 +25,7 @@ use crate::error::NmpcError;
 use crate::guess::{self, ConfigGrid, GuessProblem};
 use crate::model;
 use crate::ocp::{Ocp, SlackInfo, Trajectory};
-use crate::qp::{ClarabelQp, QpSolver};
+use crate::qp::{ClarabelQp, QpData, QpSolver};
 use crate::settings::{Mode, Settings};
 use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
 
@@ -83,6 +83,11 @@ pub struct StepReport {
     pub qp_iterations: u32,
     /// max(stationarity, complementarity), absolute (NaN when no QP was solved).
     pub kkt_residual: f64,
+    /// The scale the KKT residual is judged against: converged means
+    /// `kkt_residual <= kkt_tol * kkt_scale` and hard equalities within `feasibility_tol`.
+    pub kkt_scale: f64,
+    /// Largest hard-equality residual (x_0 = measurement, dynamics) at the plan.
+    pub equality_residual: f64,
     /// Largest violation of any constraint of the original OCP at the plan (hard and elastic).
     pub constraint_violation: f64,
     /// Minimum predicted clearance d - r over nodes 1..N [m] (+inf without obstacles).
@@ -103,10 +108,20 @@ pub struct StepReport {
     pub planned_from: State,
 }
 
+/// Builds the QP solver for a QP pattern (called at construction and when tunable settings
+/// change; the solver is then re-solved with new values of the same pattern).
+pub type QpFactory = fn(&QpData) -> Result<Box<dyn QpSolver + Send>, NmpcError>;
+
+/// The default [`QpFactory`]: Clarabel.
+pub fn clarabel_factory(qp: &QpData) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+    Ok(Box::new(ClarabelQp::new(qp)?))
+}
+
 /// The NMPC controller. Construction allocates everything; a warm step allocates nothing.
 pub struct Nmpc {
     settings: Settings,
     ocp: Ocp,
+    factory: QpFactory,
     qp: Box<dyn QpSolver + Send>,
     ws: SqpWorkspace,
     grid: ConfigGrid,
@@ -162,7 +177,7 @@ fn build_grid(s: &Settings) -> Result<ConfigGrid, NmpcError> {
 
 /// Build the QP solver from a trajectory that depends on the settings only (resting at the target
 /// with the holding input), so that its internal scaling, and every later solve, is reproducible.
-fn build_qp(ocp: &mut Ocp) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
     let s = ocp.settings().clone();
     let xt = State::new(s.target[0], 0.0, s.target[1], 0.0);
     let uh = clip(&s.arm.holding_input(&xt), &s.u_max);
@@ -174,7 +189,7 @@ fn build_qp(ocp: &mut Ocp) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
     ocp.set_problem(xt, xt);
     ocp.linearize(&traj);
     ocp.fill_qp(&traj, None);
-    Ok(Box::new(ClarabelQp::new(ocp.qp())?))
+    factory(ocp.qp())
 }
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
@@ -183,14 +198,20 @@ const SNAPSHOT_VERSION: f64 = 1.0;
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
     pub fn new(settings: Settings) -> Result<Nmpc, NmpcError> {
+        Nmpc::with_qp_factory(settings, clarabel_factory)
+    }
+
+    /// [`Nmpc::new`] with another QP solver (e.g. a structure-exploiting one, or a test double).
+    pub fn with_qp_factory(settings: Settings, factory: QpFactory) -> Result<Nmpc, NmpcError> {
         settings.validate()?;
         let mut ocp = Ocp::new(&settings);
-        let qp = build_qp(&mut ocp)?;
+        let qp = build_qp(&mut ocp, factory)?;
         let ws = SqpWorkspace::new(&ocp);
         let grid = build_grid(&settings)?;
         let n = settings.horizon;
         Ok(Nmpc {
             ocp,
+            factory,
             qp,
             ws,
             grid,
@@ -249,7 +270,7 @@ impl Nmpc {
             settings.arm != self.settings.arm || settings.obstacles != self.settings.obstacles;
         let mut ocp = self.ocp.clone();
         ocp.set_settings(&settings);
-        let qp = build_qp(&mut ocp)?;
+        let qp = build_qp(&mut ocp, self.factory)?;
         let grid = if geometry_changed {
             Some(build_grid(&settings)?)
         } else {
@@ -327,6 +348,8 @@ impl Nmpc {
             iterations: summary.iterations,
             qp_iterations: summary.qp_iterations,
             kkt_residual: summary.stationarity.max(summary.complementarity),
+            kkt_scale: summary.scale,
+            equality_residual: summary.equality,
             constraint_violation: f64::NAN,
             predicted_clearance: f64::NAN,
             terminal_error: f64::NAN,

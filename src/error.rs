@@ -27,6 +27,20 @@ pub enum NmpcError {
     Setup(String),
 }
 
+/// A value as people write it: `0`, `-0.4`, `NaN`, `inf`, but `1e300` rather than 301 digits.
+pub(crate) struct Value(pub f64);
+
+impl fmt::Display for Value {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let v = self.0;
+        if v.is_finite() && v != 0.0 && !(1e-4..1e15).contains(&v.abs()) {
+            write!(f, "{v:e}")
+        } else {
+            write!(f, "{v}")
+        }
+    }
+}
+
 impl fmt::Display for NmpcError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -34,9 +48,9 @@ impl fmt::Display for NmpcError {
                 field,
                 requirement,
                 value,
-            } => write!(f, "{field} must be {requirement}, was {value}"),
+            } => write!(f, "{field} must be {requirement}, was {}", Value(*value)),
             NmpcError::Measurement { component, value } => {
-                write!(f, "{component} must be finite, was {value}")
+                write!(f, "{component} must be finite, was {}", Value(*value))
             }
             NmpcError::Structural {
                 field,

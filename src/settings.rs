@@ -237,6 +237,35 @@ fn finite(field: &str, v: f64) -> Result<(), NmpcError> {
     }
 }
 
+fn at_most(field: &str, v: f64, max: f64, requirement: &'static str) -> Result<(), NmpcError> {
+    if v.abs() <= max {
+        Ok(())
+    } else {
+        Err(bad(field, requirement, v))
+    }
+}
+
+/// Largest accepted values (far beyond any physical arm, small enough that nothing overflows and
+/// no loop count explodes: the delay prediction takes `dt / 1 ms` substeps).
+pub mod limits {
+    /// horizon N
+    pub const HORIZON: usize = 1000;
+    /// number of circles
+    pub const OBSTACLES: usize = 64;
+    /// dt [s]
+    pub const DT: f64 = 10.0;
+    /// L1, L2, |obstacle centre|, obstacle radius [m]
+    pub const LENGTH: f64 = 1e3;
+    /// M1, M2 [kg], damping [N m s/rad], u_max [N m]
+    pub const MASS: f64 = 1e6;
+    /// g [m/s^2]
+    pub const G: f64 = 1e3;
+    /// omega_max [rad/s], |target| [rad]
+    pub const SPEED: f64 = 1e4;
+    /// q, r, epsilon
+    pub const WEIGHT: f64 = 1e8;
+}
+
 /// FMU name of a coordinate of obstacle `i` (0-based): `obstacle_x`, `obstacle2_x`, ...
 pub fn obstacle_field(i: usize, coordinate: &str) -> String {
     if i == 0 {
@@ -249,35 +278,75 @@ pub fn obstacle_field(i: usize, coordinate: &str) -> String {
 impl Settings {
     /// Check every field; the error names the FMU variable ("horizon must be >= 1, was 0").
     pub fn validate(&self) -> Result<(), NmpcError> {
+        use limits::*;
         if self.horizon < 1 {
             return Err(bad("horizon", ">= 1", self.horizon as f64));
         }
+        if self.horizon > HORIZON {
+            return Err(bad("horizon", "<= 1000", self.horizon as f64));
+        }
+        if self.obstacles.len() > OBSTACLES {
+            return Err(bad("obstacle_count", "<= 64", self.obstacles.len() as f64));
+        }
         finite_positive("dt", self.dt)?;
+        at_most("dt", self.dt, DT, "<= 10")?;
         finite_nonnegative("epsilon", self.epsilon)?;
+        at_most("epsilon", self.epsilon, WEIGHT, "<= 1e8")?;
         for (i, &q) in self.q.iter().enumerate() {
-            finite_nonnegative(["q1", "q2", "q3", "q4"][i], q)?;
+            let name = ["q1", "q2", "q3", "q4"][i];
+            finite_nonnegative(name, q)?;
+            at_most(name, q, WEIGHT, "<= 1e8")?;
         }
         for (i, &r) in self.r.iter().enumerate() {
-            finite_positive(["r1", "r2"][i], r)?;
+            let name = ["r1", "r2"][i];
+            finite_positive(name, r)?;
+            at_most(name, r, WEIGHT, "<= 1e8")?;
         }
-        finite_positive("u1_max", self.u_max[0])?;
-        finite_positive("u2_max", self.u_max[1])?;
-        finite_positive("omega1_max", self.omega_max[0])?;
-        finite_positive("omega2_max", self.omega_max[1])?;
-        finite("target_theta1", self.target[0])?;
-        finite("target_theta2", self.target[1])?;
+        for (name, v) in [("u1_max", self.u_max[0]), ("u2_max", self.u_max[1])] {
+            finite_positive(name, v)?;
+            at_most(name, v, MASS, "<= 1e6")?;
+        }
+        for (name, v) in [
+            ("omega1_max", self.omega_max[0]),
+            ("omega2_max", self.omega_max[1]),
+        ] {
+            finite_positive(name, v)?;
+            at_most(name, v, SPEED, "<= 1e4")?;
+        }
+        for (name, v) in [
+            ("target_theta1", self.target[0]),
+            ("target_theta2", self.target[1]),
+        ] {
+            finite(name, v)?;
+            at_most(name, v, SPEED, "in [-1e4, 1e4]")?;
+        }
         for (i, c) in self.obstacles.iter().enumerate() {
-            finite(&obstacle_field(i, "x"), c.center[0])?;
-            finite(&obstacle_field(i, "y"), c.center[1])?;
-            finite_positive(&obstacle_field(i, "r"), c.r)?;
+            for (coordinate, v) in [("x", c.center[0]), ("y", c.center[1])] {
+                let name = obstacle_field(i, coordinate);
+                finite(&name, v)?;
+                at_most(&name, v, LENGTH, "in [-1e3, 1e3]")?;
+            }
+            let name = obstacle_field(i, "r");
+            finite_positive(&name, c.r)?;
+            at_most(&name, c.r, LENGTH, "<= 1e3")?;
         }
-        finite_positive("L1", self.arm.l1)?;
-        finite_positive("L2", self.arm.l2)?;
-        finite_positive("M1", self.arm.m1)?;
-        finite_positive("M2", self.arm.m2)?;
+        for (name, v) in [("L1", self.arm.l1), ("L2", self.arm.l2)] {
+            finite_positive(name, v)?;
+            at_most(name, v, LENGTH, "<= 1e3")?;
+        }
+        for (name, v) in [("M1", self.arm.m1), ("M2", self.arm.m2)] {
+            finite_positive(name, v)?;
+            at_most(name, v, MASS, "<= 1e6")?;
+        }
         finite_nonnegative("g", self.arm.g)?;
-        finite_nonnegative("damping1", self.arm.damping1)?;
-        finite_nonnegative("damping2", self.arm.damping2)?;
+        at_most("g", self.arm.g, G, "<= 1e3")?;
+        for (name, v) in [
+            ("damping1", self.arm.damping1),
+            ("damping2", self.arm.damping2),
+        ] {
+            finite_nonnegative(name, v)?;
+            at_most(name, v, MASS, "<= 1e6")?;
+        }
         let s = &self.solver;
         if s.max_iterations < 1 {
             return Err(bad("max_iterations", ">= 1", s.max_iterations as f64));
@@ -421,6 +490,19 @@ mod tests {
             (
                 Box::new(|s| s.arm.g = f64::NAN),
                 "g must be finite and >= 0, was NaN",
+            ),
+            (
+                Box::new(|s| s.horizon = 100_000),
+                "horizon must be <= 1000, was 100000",
+            ),
+            (Box::new(|s| s.dt = 1e300), "dt must be <= 10, was 1e300"),
+            (
+                Box::new(|s| s.arm.l1 = 1e300),
+                "L1 must be <= 1e3, was 1e300",
+            ),
+            (
+                Box::new(|s| s.obstacles[0].center[0] = -5e3),
+                "obstacle_x must be in [-1e3, 1e3], was -5000",
             ),
         ];
         for (mutate, message) in cases {

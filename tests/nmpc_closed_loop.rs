@@ -1,0 +1,179 @@
+//! Closed loops against the accurate plant (RK4 1 ms substeps, zero-order hold, dense clearance),
+//! absolute convention, Euler prediction model unless said otherwise. Slow in debug builds: run with
+//! `cargo test --release --test nmpc_closed_loop`.
+
+use std::f64::consts::FRAC_PI_2;
+
+use arm_nmpc::closed_loop::{self, CONVERGENCE_TOL, ClosedLoopConfig, ClosedLoopRun};
+use arm_nmpc::controller::wrapped_error;
+use arm_nmpc::{Approach, Integrator, Mode, Nmpc, Settings, SolveStatus, State};
+
+const Q15: [f64; 4] = [15.0, 0.0, 15.0, 0.0];
+
+fn paper_x0() -> State {
+    State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0)
+}
+
+fn describe(run: &ClosedLoopRun) -> String {
+    let failed = run
+        .records
+        .iter()
+        .filter(|r| r.report.status == SolveStatus::Failed)
+        .count();
+    format!(
+        "converged_since {:?}, min plant clearance {:.4}, failed {failed}, final {:?}",
+        run.converged_since(CONVERGENCE_TOL),
+        run.min_plant_clearance(),
+        run.final_state.as_slice()
+    )
+}
+
+fn assert_converges_clear(run: &ClosedLoopRun) {
+    let since = run.converged_since(CONVERGENCE_TOL);
+    assert!(since.is_some_and(|t| t < 30.0), "{}", describe(run));
+    assert!(!run.any_fallback(), "{}", describe(run));
+    assert!(run.min_plant_clearance() >= 0.0, "{}", describe(run));
+}
+
+#[test]
+fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
+    let s = Settings {
+        q: Q15,
+        horizon: 20,
+        ..Settings::default()
+    };
+    let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
+    assert_converges_clear(&run);
+    // The overshoot passes close to the obstacle (DESIGN.md section 2).
+    assert!(run.min_plant_clearance() < 0.1, "{}", describe(&run));
+}
+
+/// DESIGN.md section 2 says N = 30 converges too. It does not, with this OCP (Euler model): the
+/// arm swings down, overshoots past the bottom, swings back up over the left and settles with
+/// link 1 up (theta1 = 1.63) and link 2 hanging, where postponing the next swing is the optimum of
+/// every OCP. CasADi + IPOPT on the same OCP (scripts/peer_casadi.py) does exactly the same
+/// (final wrapped error 3.08). This test pins the behaviour; the RK4 model does converge (below).
+#[test]
+fn approach_a_n30_q15_euler_swings_back_up_like_the_ipopt_peer() {
+    let s = Settings {
+        q: Q15,
+        horizon: 30,
+        ..Settings::default()
+    };
+    let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
+    assert!(
+        run.converged_since(CONVERGENCE_TOL).is_none(),
+        "{}",
+        describe(&run)
+    );
+    assert!(!run.any_fallback(), "{}", describe(&run));
+    assert!(run.min_plant_clearance() >= 0.0, "{}", describe(&run));
+    let x = run.final_state;
+    assert!(
+        (x[0] - 1.629).abs() < 0.01 && (x[2] - 4.725).abs() < 0.01,
+        "{x:?}"
+    );
+    assert!((wrapped_error(&x, s.target) - 3.08).abs() < 0.02);
+    // It did swing down once: theta1 went past the bottom (3 pi / 2).
+    let max_theta1 = run.records.iter().map(|r| r.x[0]).fold(f64::MIN, f64::max);
+    assert!(max_theta1 > 5.5, "{max_theta1}");
+}
+
+#[test]
+fn approach_a_n30_q15_rk4_model_converges() {
+    let s = Settings {
+        q: Q15,
+        horizon: 30,
+        integrator: Integrator::Rk4,
+        ..Settings::default()
+    };
+    let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
+    let since = run.converged_since(CONVERGENCE_TOL);
+    assert!(since.is_some_and(|t| t < 30.0), "{}", describe(&run));
+    assert!(!run.any_fallback());
+    // Clearance is constrained at the nodes only: between them link 2 may graze the circle.
+    assert!(run.min_plant_clearance() > -1e-3, "{}", describe(&run));
+}
+
+#[test]
+fn approach_a_papers_weights_do_not_converge_and_stay_near_the_top() {
+    let s = Settings::default();
+    let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
+    assert!(
+        run.converged_since(CONVERGENCE_TOL).is_none(),
+        "{}",
+        describe(&run)
+    );
+    // Never even close: postponing the swing is the optimum of every finite-horizon OCP.
+    for r in &run.records {
+        assert!(
+            wrapped_error(&r.x, s.target) > 1.0,
+            "t = {}: {:?}",
+            r.t,
+            r.x
+        );
+        // Link 1 stays in the upper half plane.
+        assert!(r.x[0].sin() > 0.5, "t = {}: {:?}", r.t, r.x);
+    }
+    // And the controller says it solved those OCPs: not a solver failure.
+    let solved = run
+        .records
+        .iter()
+        .filter(|r| r.report.status == SolveStatus::Solved)
+        .count();
+    assert!(solved >= 290, "{solved} of 300 solved");
+    assert!(!run.any_fallback());
+    assert!(run.min_plant_clearance() >= 0.0);
+}
+
+#[test]
+fn approach_b_n10_eps001_is_infeasible_at_t0() {
+    let s = Settings {
+        approach: Approach::B,
+        horizon: 10,
+        epsilon: 0.01,
+        ..Settings::default()
+    };
+    let mut c = Nmpc::new(s.clone()).unwrap();
+    let cfg = ClosedLoopConfig::matching(&s, 1.0);
+    let run = closed_loop::run_with(&mut c, paper_x0(), &cfg).unwrap();
+    let first = &run.records[0].report;
+    assert_eq!(first.status, SolveStatus::Infeasible, "{first:?}");
+    assert!(first.slack.is_some());
+    assert!(run.min_plant_clearance() >= 0.0);
+}
+
+#[test]
+fn real_time_iteration_converges_clear_of_the_obstacle() {
+    let s = Settings {
+        q: Q15,
+        mode: Mode::Rti,
+        ..Settings::default()
+    };
+    let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
+    assert_converges_clear(&run);
+    assert!(run.records[1..].iter().all(|r| r.report.iterations == 1));
+}
+
+/// A Jacobi master applies every command one step late. Without compensation the arm hits the
+/// obstacle; planning from the predicted state restores the Gauss-Seidel behaviour.
+#[test]
+fn delay_compensation_fixes_the_jacobi_delay() {
+    let s = Settings {
+        q: Q15,
+        ..Settings::default()
+    };
+    let mut cfg = ClosedLoopConfig::matching(&s, 30.0);
+    cfg.jacobi = true;
+    let mut plain = Nmpc::new(s.clone()).unwrap();
+    let late = closed_loop::run_with(&mut plain, paper_x0(), &cfg).unwrap();
+    assert!(late.min_plant_clearance() < 0.0, "{}", describe(&late));
+
+    let compensated_settings = Settings {
+        delay_compensation: true,
+        ..s
+    };
+    let mut compensated = Nmpc::new(compensated_settings).unwrap();
+    let run = closed_loop::run_with(&mut compensated, paper_x0(), &cfg).unwrap();
+    assert_converges_clear(&run);
+}

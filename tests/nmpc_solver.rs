@@ -1,0 +1,274 @@
+//! QPs through the `QpSolver` trait and NLPs through the SQP, with known solutions: status first,
+//! then the numbers. Also the KKT residual on the paper's first OCP and the terminal cone of
+//! approach B (active, satisfied) and its infeasible case.
+
+use std::f64::consts::{FRAC_PI_2, PI};
+
+use arm_nmpc::controller::wrapped_error;
+use arm_nmpc::qp::{ClarabelQp, Cone, Csc, QpData, QpSolver, QpStatus};
+use arm_nmpc::{
+    Approach, ConstraintFamily, Input, Integrator, Nmpc, Settings, SolveStatus, State, StopReason,
+};
+use nalgebra::{Matrix2, Vector2};
+
+fn paper_x0() -> State {
+    State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0)
+}
+
+fn solve_with(s: &mut dyn QpSolver, qp: &QpData) -> QpStatus {
+    s.solve(qp).status
+}
+
+#[test]
+fn qp_box_constrained_projection_through_the_trait() {
+    // min 1/2 |z - c|^2 with -1 <= z <= 1: z = clamp(c), duals = |c| - 1 on the active side.
+    let c = [3.0, -0.25, -2.0];
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    let mut b = Vec::new();
+    for i in 0..3 {
+        let mut r = vec![0.0; 3];
+        r[i] = 1.0;
+        rows.push(r.clone());
+        b.push(1.0);
+        r[i] = -1.0;
+        rows.push(r);
+        b.push(1.0);
+    }
+    let rows_ref: Vec<&[f64]> = rows.iter().map(|r| r.as_slice()).collect();
+    let eye: [&[f64]; 3] = [&[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]];
+    let qp = QpData {
+        p: Csc::upper_from_dense(&eye),
+        q: c.iter().map(|v| -v).collect(),
+        a: Csc::from_dense(&rows_ref),
+        b,
+        cones: vec![Cone::Nonneg(6)],
+    };
+    let mut solver = ClarabelQp::new(&qp).unwrap();
+    assert_eq!(solve_with(&mut solver, &qp), QpStatus::Solved);
+    let z = solver.primal();
+    for (zi, want) in z.iter().zip([1.0, -0.25, -1.0]) {
+        assert!((zi - want).abs() < 1e-7, "{zi} vs {want}");
+    }
+    let y = solver.dual();
+    assert!(
+        (y[0] - 2.0).abs() < 1e-6 && (y[5] - 1.0).abs() < 1e-6,
+        "{y:?}"
+    );
+}
+
+#[test]
+fn qp_equality_constrained_least_norm() {
+    // min 1/2 |z|^2 s.t. z1 + 2 z2 + 3 z3 = 14: z = 14 a / |a|^2 = (1, 2, 3).
+    let eye: [&[f64]; 3] = [&[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]];
+    let qp = QpData {
+        p: Csc::upper_from_dense(&eye),
+        q: vec![0.0; 3],
+        a: Csc::from_dense(&[&[1.0, 2.0, 3.0]]),
+        b: vec![14.0],
+        cones: vec![Cone::Zero(1)],
+    };
+    let mut solver = ClarabelQp::new(&qp).unwrap();
+    assert_eq!(solve_with(&mut solver, &qp), QpStatus::Solved);
+    for (zi, want) in solver.primal().iter().zip([1.0, 2.0, 3.0]) {
+        assert!((zi - want).abs() < 1e-7);
+    }
+}
+
+#[test]
+fn nlp_resting_at_the_target_stays_there() {
+    let s = Settings::default();
+    let mut c = Nmpc::new(s.clone()).unwrap();
+    let x = State::new(-FRAC_PI_2, 0.0, -FRAC_PI_2, 0.0);
+    let r = c.step(&x, &Input::zeros()).unwrap();
+    assert_eq!(r.status, SolveStatus::Solved);
+    assert!(r.cost < 1e-10, "J = {}", r.cost);
+    assert!(r.u.norm() < 1e-6, "u = {}", r.u);
+    assert!(r.terminal_error < 1e-6);
+    assert_eq!(r.target, [-FRAC_PI_2, -FRAC_PI_2]);
+}
+
+/// N = 1 with forward Euler: the angles of x_1 do not depend on u_0, its rates are affine in u_0,
+/// so the NLP is a QP in u_0 with the closed form `u = -(B' W B + R)^-1 B' W a`.
+#[test]
+fn nlp_one_stage_has_its_closed_form_solution() {
+    let s = Settings {
+        horizon: 1,
+        q: [1.0, 3.0, 2.0, 0.5],
+        state_constraints: false,
+        ..Settings::default()
+    };
+    let x0 = State::new(0.4, 0.3, 2.0, -0.6);
+    let arm = s.arm;
+    let dt = s.dt;
+    let a0 = arm.accelerations(&x0, &Input::zeros());
+    let a = Vector2::new(x0[1] + dt * a0[0], x0[3] + dt * a0[1]);
+    let mut bm = Matrix2::zeros();
+    for j in 0..2 {
+        let mut e = Input::zeros();
+        e[j] = 1.0;
+        let aj = arm.accelerations(&x0, &e);
+        bm[(0, j)] = dt * (aj[0] - a0[0]);
+        bm[(1, j)] = dt * (aj[1] - a0[1]);
+    }
+    let w = Matrix2::new(s.q[1], 0.0, 0.0, s.q[3]);
+    let r = Matrix2::new(s.r[0], 0.0, 0.0, s.r[1]);
+    let u_star = -(bm.transpose() * w * bm + r).try_inverse().unwrap() * bm.transpose() * w * a;
+    assert!(
+        u_star.amax() < s.u_max[0],
+        "bounds must be inactive: {u_star}"
+    );
+
+    let mut c = Nmpc::new(s.clone()).unwrap();
+    let rep = c.step(&x0, &Input::zeros()).unwrap();
+    assert_eq!(rep.status, SolveStatus::Solved);
+    assert!((rep.u - u_star).amax() < 1e-6, "{} vs {u_star}", rep.u);
+    // The exact sums at the returned plan.
+    let xt = State::new(rep.target[0], 0.0, rep.target[1], 0.0);
+    let x1 = c.plan().xs[1];
+    let stage = |x: &State| (0..4).map(|i| s.q[i] * (x[i] - xt[i]).powi(2)).sum::<f64>();
+    let j = stage(&x0) + stage(&x1) + s.r[0] * rep.u[0].powi(2) + s.r[1] * rep.u[1].powi(2);
+    assert!(
+        (rep.cost - j).abs() < 1e-8 * j.max(1.0),
+        "{} vs {j}",
+        rep.cost
+    );
+}
+
+/// The same problem with an input bound that cuts the unconstrained optimum: u_1 sits on it.
+#[test]
+fn nlp_one_stage_with_an_active_input_bound() {
+    let s = Settings {
+        horizon: 1,
+        q: [0.0, 50.0, 0.0, 0.0],
+        r: [0.01, 0.01],
+        u_max: [1.0, 1.0],
+        state_constraints: false,
+        ..Settings::default()
+    };
+    // Link 1 horizontal: gravity pulls with (M1 + M2) g L1 = 19.6 N m, far above the bound.
+    let x0 = State::new(0.0, 0.0, FRAC_PI_2, 0.0);
+    let mut c = Nmpc::new(s).unwrap();
+    let rep = c.step(&x0, &Input::zeros()).unwrap();
+    assert_eq!(rep.status, SolveStatus::Solved);
+    assert!((rep.u[0] - 1.0).abs() < 1e-6, "u1 = {}", rep.u[0]);
+    assert!(rep.constraint_violation < 1e-8);
+}
+
+#[test]
+fn kkt_residual_below_tolerance_on_the_papers_first_ocp() {
+    for q in [[1.0, 0.0, 1.0, 0.0], [15.0, 0.0, 15.0, 0.0]] {
+        let s = Settings {
+            q,
+            ..Settings::default()
+        };
+        let tol = s.solver.kkt_tol;
+        let mut c = Nmpc::new(s.clone()).unwrap();
+        let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
+        assert_eq!(r.status, SolveStatus::Solved, "q = {q:?}: {r:?}");
+        assert_eq!(r.stop, StopReason::Converged);
+        assert!(r.kkt_residual <= tol * r.kkt_scale, "{r:?}");
+        assert!(r.equality_residual <= s.solver.feasibility_tol);
+        assert!(r.constraint_violation < 1e-6, "{r:?}");
+        assert!(r.predicted_clearance > -1e-6, "{r:?}");
+        assert!(r.slack.is_none());
+        // The counter-clockwise lift of the target (theta1 = 3 pi / 2).
+        assert!((r.target[0] - 1.5 * PI).abs() < 1e-12, "{:?}", r.target);
+        // J is the exact sum at the plan.
+        let plan = c.plan();
+        let xt = State::new(r.target[0], 0.0, r.target[1], 0.0);
+        let mut j = 0.0;
+        for x in &plan.xs {
+            j += (0..4).map(|i| q[i] * (x[i] - xt[i]).powi(2)).sum::<f64>();
+        }
+        for u in &plan.us {
+            j += s.r[0] * u[0] * u[0] + s.r[1] * u[1] * u[1];
+        }
+        assert!((j - r.cost).abs() < 1e-9 * j, "{j} vs {}", r.cost);
+    }
+}
+
+#[test]
+fn kkt_residual_below_tolerance_with_rk4_and_with_the_relative_convention() {
+    let s = Settings {
+        integrator: Integrator::Rk4,
+        ..Settings::default()
+    };
+    let mut c = Nmpc::new(s.clone()).unwrap();
+    let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
+    assert_eq!(r.status, SolveStatus::Solved, "{r:?}");
+    assert!(r.kkt_residual <= s.solver.kkt_tol * r.kkt_scale);
+
+    let mut s = Settings::default();
+    s.arm.convention = arm_model::Convention::Relative;
+    s.target = [-FRAC_PI_2, 0.0];
+    let mut c = Nmpc::new(s.clone()).unwrap();
+    let r = c
+        .step(&State::new(FRAC_PI_2, 0.0, 0.0, 0.0), &Input::zeros())
+        .unwrap();
+    assert_eq!(r.status, SolveStatus::Solved, "{r:?}");
+    assert!(r.kkt_residual <= s.solver.kkt_tol * r.kkt_scale);
+    assert!(r.predicted_clearance > -1e-6);
+}
+
+#[test]
+fn several_circles_are_all_kept_clear() {
+    let mut s = Settings::default();
+    s.obstacles.push(arm_model::Circle {
+        center: Vector2::new(-1.2, 0.9),
+        r: 0.3,
+    });
+    s.obstacles.push(arm_model::Circle {
+        center: Vector2::new(0.0, -2.6),
+        r: 0.3,
+    });
+    let mut c = Nmpc::new(s.clone()).unwrap();
+    let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
+    assert_eq!(r.status, SolveStatus::Solved, "{r:?}");
+    for x in &c.plan().xs[1..] {
+        assert!(arm_model::clearance(&s.arm, x, &s.obstacles) > -1e-6);
+    }
+}
+
+#[test]
+fn terminal_cone_is_active_and_satisfied_with_a_long_enough_horizon() {
+    let eps: f64 = 0.01;
+    let s = Settings {
+        approach: Approach::B,
+        horizon: 30,
+        epsilon: eps,
+        ..Settings::default()
+    };
+    let mut c = Nmpc::new(s.clone()).unwrap();
+    let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
+    assert_eq!(r.status, SolveStatus::Solved, "{r:?}");
+    assert!(r.slack.is_none());
+    let xt = State::new(r.target[0], 0.0, r.target[1], 0.0);
+    let e_n = (c.plan().xs[30] - xt).norm();
+    // Active: the optimum sits on the boundary of the terminal ball.
+    assert!((e_n - eps.sqrt()).abs() < 1e-6, "|e_N| = {e_n}");
+    assert!(r.terminal_error <= eps.sqrt() + 1e-6);
+    // CasADi + IPOPT on the same OCP (scripts/peer_casadi.py): J = 3036.8.
+    assert!((r.cost - 3036.8).abs() < 1.0, "J = {}", r.cost);
+    assert!(wrapped_error(&c.plan().xs[30], s.target) <= eps.sqrt() + 1e-6);
+}
+
+#[test]
+fn approach_b_short_horizon_small_epsilon_is_infeasible_at_t0() {
+    let s = Settings {
+        approach: Approach::B,
+        horizon: 10,
+        epsilon: 0.01,
+        ..Settings::default()
+    };
+    let mut c = Nmpc::new(s).unwrap();
+    let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
+    assert_eq!(r.status, SolveStatus::Infeasible, "{r:?}");
+    assert_eq!(r.status.code(), 2);
+    let slack = r.slack.expect("the slack that made it infeasible");
+    assert_eq!(slack.family, ConstraintFamily::Terminal);
+    assert_eq!(slack.node, 10);
+    assert!(slack.value > 1.0, "{slack:?}");
+    assert!(r.terminal_error > 1.0);
+    // The obstacle is still respected (its slacks are not what gave way).
+    assert!(r.predicted_clearance > -1e-6, "{r:?}");
+}
