@@ -1,0 +1,113 @@
+//! Reliability of the plant FMU under misuse: a seeded random run of at least 100 000 calls through
+//! the crate's own exported FMI functions (in-process), with random call sequences, value
+//! references, values, step sizes and pointers, against the oracle of
+//! `tests/reliability_support/misuse.rs`. `RELIABILITY_CALLS` and `RELIABILITY_SEED` change the
+//! length and the seed.
+#![cfg(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+))]
+
+#[path = "../../tests/reliability_support/mod.rs"]
+mod reliability_support;
+
+use reliability_support::misuse::{Run, Target, Value, outputs_not_nan};
+use reliability_support::*;
+use two_link_arm::variables::{
+    LOG_CATEGORIES, VR_DAMPING1, VR_DAMPING2, VR_ENERGY, VR_G, VR_L1, VR_L2, VR_M1, VR_M2,
+    VR_MAX_SUBSTEP, model_info,
+};
+
+/// Smallest `max_substep` the run sets: below it one DoStep takes unbounded time (known bug,
+/// `plant/tests/reliability_known_bugs.rs`).
+const MIN_SUBSTEP: f64 = 1e-4;
+
+/// Largest magnitude the run gives the physical parameters: above it the accepted parameters make
+/// the `energy` output overflow to NaN (known bug, `plant/tests/reliability_known_bugs.rs`).
+const MAX_PHYSICAL: f64 = 1e6;
+
+fn bounded(var: &fmi2_cs::description::Variable, v: Value) -> Value {
+    let physical = [VR_L1, VR_L2, VR_M1, VR_M2, VR_G, VR_DAMPING1, VR_DAMPING2].contains(&var.vr);
+    match v {
+        Value::Real(x) if var.vr == VR_MAX_SUBSTEP && x > 0.0 && x < MIN_SUBSTEP => {
+            Value::Real(MIN_SUBSTEP)
+        }
+        Value::Real(x) if physical && x.is_finite() && x.abs() > MAX_PHYSICAL => {
+            Value::Real(MAX_PHYSICAL.copysign(x))
+        }
+        v => v,
+    }
+}
+
+fn categories() -> &'static [&'static str] {
+    let v: Vec<&'static str> = LOG_CATEGORIES.iter().map(|(n, _)| *n).collect();
+    Box::leak(v.into_boxed_slice())
+}
+
+#[test]
+fn random_misuse_of_the_plant_fmu_is_refused_logged_and_leaves_the_standard_phase() {
+    // The plant is cheap: ten times the required 100 000 calls by default (about 6 s).
+    let calls = env_usize("RELIABILITY_CALLS", 1_000_000);
+    let seed = env_usize("RELIABILITY_SEED", 7) as u64;
+    let target = Target {
+        api: fmu_api!(two_link_arm; two_link_arm::Plant),
+        vars: model_info().variables,
+        categories: categories(),
+        step_vr: None,
+        plain_steps: &[0.1, 0.1, 0.05, 0.01, 1e-3, 0.5, 2.0, 5e-324],
+        bounded,
+        check_after_step: outputs_not_nan,
+        // Known bug: energy overflows to NaN at huge (finite) states and parameters.
+        tolerated_nan: &[VR_ENERGY],
+        max_good_steps_per_life: usize::MAX,
+        max_good_steps: usize::MAX,
+        max_expensive: usize::MAX,
+    };
+    let started = std::time::Instant::now();
+    let mut run = Run::new(&target, seed);
+    run.run(calls);
+    let s = &run.stats;
+    let secs = started.elapsed().as_secs_f64();
+    let summary = format!(
+        "plant FMU misuse: seed {seed}, {} calls in {secs:.1} s: {} illegal, {} successful steps, \
+         {} discarded, {} refused, {} resets from Error, {} state restores, {} instances, \
+         {} values bounded, {} NaN outputs after restoring unvalidated parameters and {} NaN \
+         energy outputs (known bugs), {} log lines, \
+         slowest call {:.1} ms ({})\n{}",
+        s.calls,
+        s.illegal,
+        s.good_steps,
+        s.discarded_steps,
+        s.refused_steps,
+        s.resets_from_error,
+        s.state_restores,
+        s.instantiated,
+        s.bounded_values,
+        s.nan_in_initialization,
+        s.tolerated_nan,
+        s.log_lines,
+        s.max_call_seconds * 1e3,
+        s.max_call_name,
+        s.table()
+    );
+    eprintln!("{summary}");
+    write_result(env!("CARGO_MANIFEST_DIR"), "misuse_plant.txt", &summary);
+    // The run must have reached the interesting places, or it proves little.
+    assert!(s.calls >= calls);
+    assert!(s.illegal > calls / 50, "{summary}");
+    assert!(s.good_steps > calls / 50, "{summary}");
+    assert!(s.discarded_steps > 0, "no step was discarded: {summary}");
+    assert!(s.resets_from_error > 100, "{summary}");
+    assert!(s.state_restores > 100, "{summary}");
+    for f in [
+        "fmi2SetReal",
+        "fmi2GetReal",
+        "fmi2DoStep",
+        "fmi2ExitInitializationMode",
+    ] {
+        assert!(
+            s.count(f, fmi2OK) > 0 && s.count(f, fmi2Error) > 0,
+            "{f}: {summary}"
+        );
+    }
+}
