@@ -365,6 +365,7 @@ pub struct Run<'t> {
     slots: Vec<Slot>,
     pub stats: Stats,
     trace: Vec<String>,
+    total_calls: usize,
 }
 
 impl<'t> Run<'t> {
@@ -375,6 +376,7 @@ impl<'t> Run<'t> {
             slots: Vec::new(),
             stats: Stats::default(),
             trace: Vec::new(),
+            total_calls: 1,
         }
     }
 
@@ -417,12 +419,22 @@ impl<'t> Run<'t> {
 
     /// Run `calls` random calls, then free everything.
     pub fn run(&mut self, calls: usize) {
+        self.total_calls = calls.max(1);
         while self.stats.calls < calls {
             self.one();
         }
         while !self.slots.is_empty() {
             self.free_slot(0);
         }
+    }
+
+    /// The part of a whole-run budget available so far (spent evenly over the run).
+    fn paced(&self, budget: usize) -> usize {
+        if budget == usize::MAX {
+            return budget;
+        }
+        let share = budget as f64 * self.stats.calls as f64 / self.total_calls as f64;
+        share as usize + 5
     }
 
     fn one(&mut self) {
@@ -432,14 +444,20 @@ impl<'t> Run<'t> {
         }
         let i = self.rng.below(self.slots.len());
         let phase = self.slots[i].layer.phase;
-        let op = if self.rng.chance(0.8) {
+        // A stepping instance is worth keeping (its initialisation is the expensive part).
+        let p_legal = if phase == Phase::StepComplete {
+            0.95
+        } else {
+            0.8
+        };
+        let op = if self.rng.chance(p_legal) {
             self.legal_op(phase)
         } else {
             *self.rng.pick(ALL_OPS)
         };
         // Expensive legal calls over budget become a Reset (the budget caps NMPC builds).
         let expensive = matches!(op, Op::Exit | Op::SetFmuState) && op.allowed_in(phase);
-        let op = if expensive && self.stats.expensive >= self.t.max_expensive {
+        let op = if expensive && self.stats.expensive >= self.paced(self.t.max_expensive) {
             Op::Reset
         } else {
             op
@@ -1460,16 +1478,18 @@ impl<'t> Run<'t> {
         } else {
             None
         };
-        let mut h = match (self.rng.below(10), dt) {
-            (0..=6, Some(dt)) => {
+        // Mostly valid: a refused step ends the instance's stepping (phase Error).
+        let mut h = match (self.rng.below(20), dt) {
+            (0..=17, Some(dt)) => {
                 if self.rng.chance(0.1) {
                     dt * (1.0 + 1e-12)
                 } else {
                     dt
                 }
             }
-            (0..=6, None) => *self.rng.pick(self.t.plain_steps),
-            (7, Some(dt)) => dt * *self.rng.pick(&[1.01, 0.5, 2.0, 1.0 + 1e-6, -1.0]),
+            (0..=17, None) if !self.t.plain_steps.is_empty() => *self.rng.pick(self.t.plain_steps),
+            (0..=17, None) => 0.1,
+            (18, Some(dt)) => dt * *self.rng.pick(&[1.01, 0.5, 2.0, 1.0 + 1e-6, -1.0]),
             _ => *self.rng.pick(BAD_STEPS),
         };
         let t = if self.rng.chance(0.85) {
@@ -1485,7 +1505,7 @@ impl<'t> Run<'t> {
         };
         let mut accepted = legal && t.is_finite() && size_ok(h);
         let over_budget = self.slots[i].good_steps >= self.t.max_good_steps_per_life
-            || self.stats.good_steps >= self.t.max_good_steps;
+            || self.stats.good_steps >= self.paced(self.t.max_good_steps);
         if accepted && over_budget {
             self.stats.budget_blocked_steps += 1;
             h = -1.0;
@@ -1508,6 +1528,8 @@ impl<'t> Run<'t> {
             x if x <= fmi2Warning => {
                 self.stats.good_steps += 1;
                 self.slots[i].good_steps += 1;
+                // The check calls the FMU too; keep this call's lines for `check_common`.
+                let own = self.slots[i].fmu.take_lines();
                 let vars: Vec<Variable> = self
                     .t
                     .vars
@@ -1519,6 +1541,7 @@ impl<'t> Run<'t> {
                     self.fail(Some(i), format!("after fmi2DoStep(t {t}, h {h}): {why}"));
                 }
                 self.slots[i].fmu.take_lines();
+                *self.slots[i].fmu.rec.lines.lock().unwrap() = own;
                 let after = Layer {
                     phase: Phase::StepComplete,
                     last_step_status: s,
