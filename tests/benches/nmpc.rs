@@ -1,0 +1,92 @@
+//! Criterion benchmarks of the NMPC: one full SQP solve and one real-time iteration (warm, from a
+//! state in the middle of the swing and from a settled one) for N = 10, 20, 30, 50, the cold first solve (planner + SQP)
+//! for N = 20, and a whole 20 s closed loop (A, N = 20, Q = diag(15, 0, 15, 0)).
+//!
+//! Each warm measurement restores the same controller snapshot and steps once, so every sample
+//! solves the same OCP from the same warm start.
+
+use std::f64::consts::FRAC_PI_2;
+use std::hint::black_box;
+
+use arm_nmpc::closed_loop::{self, ClosedLoopConfig};
+use arm_nmpc::{Input, Mode, Nmpc, Settings, State};
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+
+const Q15: [f64; 4] = [15.0, 0.0, 15.0, 0.0];
+
+fn paper_x0() -> State {
+    State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0)
+}
+
+/// A controller after `steps` closed-loop steps, its snapshot and the plant state it faces next.
+fn warmed(settings: &Settings, steps: usize) -> (Nmpc, Vec<f64>, State) {
+    let mut nmpc = Nmpc::new(settings.clone()).expect("valid settings");
+    let cfg = ClosedLoopConfig::matching(settings, steps as f64 * settings.dt);
+    let run = closed_loop::run_with(&mut nmpc, paper_x0(), &cfg).expect("closed loop");
+    let snap = nmpc.snapshot();
+    (nmpc, snap, run.final_state)
+}
+
+fn warm_steps(c: &mut Criterion) {
+    let mut group = c.benchmark_group("warm_step");
+    group.sample_size(30);
+    for mode in [Mode::Sqp, Mode::Rti] {
+        for n in [10, 20, 30, 50] {
+            let s = Settings {
+                q: Q15,
+                horizon: n,
+                mode,
+                ..Settings::default()
+            };
+            // 1.5 s into the swing (the hard part of the transition) and 25 s (settled, or for
+            // N >= 30 parked with link 1 up, see tests/nmpc_closed_loop.rs).
+            for (phase, steps) in [("swing", 15), ("settled", 250)] {
+                let (mut nmpc, snap, x) = warmed(&s, steps);
+                let name = match mode {
+                    Mode::Sqp => format!("sqp_{phase}"),
+                    Mode::Rti => format!("rti_{phase}"),
+                };
+                group.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
+                    b.iter(|| {
+                        nmpc.restore(&snap).expect("own snapshot");
+                        black_box(nmpc.step(&x, &Input::zeros()).expect("finite"))
+                    })
+                });
+            }
+        }
+    }
+    group.finish();
+}
+
+fn cold_first_solve(c: &mut Criterion) {
+    let s = Settings {
+        q: Q15,
+        ..Settings::default()
+    };
+    let mut nmpc = Nmpc::new(s).expect("valid settings");
+    let mut group = c.benchmark_group("cold_first_solve");
+    group.sample_size(20);
+    group.bench_function("sqp_n20", |b| {
+        b.iter(|| {
+            nmpc.reset();
+            black_box(nmpc.step(&paper_x0(), &Input::zeros()).expect("finite"))
+        })
+    });
+    group.finish();
+}
+
+fn closed_loop_20s(c: &mut Criterion) {
+    let s = Settings {
+        q: Q15,
+        ..Settings::default()
+    };
+    let mut group = c.benchmark_group("closed_loop");
+    group.sample_size(10);
+    group.bench_function("a_n20_q15_20s", |b| {
+        b.iter(|| black_box(closed_loop::run(&s, paper_x0(), 20.0).expect("closed loop")))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, warm_steps, cold_first_solve, closed_loop_20s);
+criterion_main!(benches);
