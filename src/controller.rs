@@ -26,7 +26,7 @@ use crate::guess::{self, ConfigGrid, GuessProblem};
 use crate::model;
 use crate::ocp::{Ocp, SlackInfo, Trajectory};
 use crate::qp::{ClarabelQp, QpData, QpSolver};
-use crate::settings::{Mode, Settings};
+use crate::settings::{Hessian, Mode, Settings};
 use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
 
 /// Damping of the braking fallback [N m s/rad].
@@ -193,7 +193,7 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
 }
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 1.0;
+const SNAPSHOT_VERSION: f64 = 2.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
@@ -513,6 +513,11 @@ impl Nmpc {
             o.slack_penalty,
             o.slack_threshold,
             o.regularization,
+            match o.hessian {
+                Hessian::GaussNewton => 0.0,
+                Hessian::Exact => 1.0,
+            },
+            f64::from(u8::from(o.second_order_correction)),
         ]);
         v.push(f64::from(u8::from(self.plan_valid)));
         v.extend_from_slice(&self.target_lift);
@@ -625,6 +630,12 @@ impl Nmpc {
         o.slack_penalty = r.take()?;
         o.slack_threshold = r.take()?;
         o.regularization = r.take()?;
+        o.hessian = if r.take()? == 0.0 {
+            Hessian::GaussNewton
+        } else {
+            Hessian::Exact
+        };
+        o.second_order_correction = r.take()? != 0.0;
         let plan_valid = r.take()? != 0.0;
         let mut target_lift = [0.0; 2];
         r.fill(&mut target_lift)?;

@@ -636,6 +636,47 @@ impl Ocp {
         self.qp.a.nzval = nz;
     }
 
+    /// Replace `b` by the right-hand side of the second-order correction of step `d` (trajectory
+    /// part), whose trial point is `trial = traj + d`: on the nonlinear rows (dynamics, obstacles)
+    /// `b = A_w d - g(trial)`, i.e. the linearisation keeps its slope but takes the constraint value
+    /// at the trial point; linear rows keep their `b`. The old `b` is saved in `saved`; `ad` is
+    /// scratch of length `rows`.
+    pub(crate) fn second_order_rhs(
+        &mut self,
+        trial: &Trajectory,
+        d: &[f64],
+        saved: &mut [f64],
+        ad: &mut [f64],
+    ) {
+        let l = self.lay;
+        let n = l.n;
+        saved.copy_from_slice(&self.qp.b);
+        ad.fill(0.0);
+        let a = &self.qp.a;
+        for j in 0..l.n_w() {
+            for p in a.colptr[j]..a.colptr[j + 1] {
+                ad[a.rowval[p]] += a.nzval[p] * d[j];
+            }
+        }
+        let s = &self.s;
+        for k in 0..n {
+            let f = model::step(&s.arm, s.integrator, &trial.xs[k], &trial.us[k], s.dt);
+            for i in 0..4 {
+                let r = l.r_dyn + 4 * k + i;
+                self.qp.b[r] = ad[r] + f[i] - trial.xs[k + 1][i];
+            }
+        }
+        if l.sc {
+            for k in 1..=n {
+                clearance_constraints(&s.arm, &trial.xs[k], &s.obstacles, &mut self.scratch);
+                for (j, c) in self.scratch.iter().enumerate() {
+                    let r = l.r_ob + (k - 1) * l.n_ob + j;
+                    self.qp.b[r] = ad[r] + c.value;
+                }
+            }
+        }
+    }
+
     /// The exact cost J (DESIGN.md section 4) of `traj` against the current target.
     pub fn cost(&self, traj: &Trajectory) -> f64 {
         let s = &self.s;

@@ -105,6 +105,9 @@ pub struct SolverOptions {
     pub regularization: f64,
     /// Which Hessian the QPs use.
     pub hessian: Hessian,
+    /// Try one second-order correction (one more QP) when the full step is rejected. Off by
+    /// default: on the paper's closed loops it did not reduce the iteration counts.
+    pub second_order_correction: bool,
 }
 
 impl Default for SolverOptions {
@@ -119,6 +122,7 @@ impl Default for SolverOptions {
             slack_threshold: 1e-4,
             regularization: 1e-6,
             hessian: Hessian::GaussNewton,
+            second_order_correction: false,
         }
     }
 }

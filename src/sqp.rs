@@ -67,6 +67,8 @@ pub struct SqpWorkspace {
     d: Vec<f64>,
     y: Vec<f64>,
     tmp: Vec<f64>,
+    b_saved: Vec<f64>,
+    ad: Vec<f64>,
 }
 
 impl SqpWorkspace {
@@ -77,6 +79,8 @@ impl SqpWorkspace {
             d: vec![0.0; ocp.lay.cols],
             y: vec![0.0; ocp.lay.rows],
             tmp: vec![0.0; ocp.lay.cols],
+            b_saved: vec![0.0; ocp.lay.rows],
+            ad: vec![0.0; ocp.lay.rows],
         }
     }
 
@@ -193,11 +197,28 @@ pub fn solve(
             let pred = ocp
                 .predicted_reduction(traj, &ws.d, here.eq_l1, here.viol, nu)
                 .max(0.0);
+            let mut corrected = false;
             loop {
                 step_to(&mut ws.trial, traj, &ws.d, alpha, n_w, n);
                 let p = ocp.merit_parts(&ws.trial);
                 if p.finite && p.merit(nu, rho) <= phi0 - ARMIJO * alpha * pred {
                     break;
+                }
+                if alpha == 1.0 && !corrected && opts.second_order_correction {
+                    // Second-order correction: the full step is re-solved with the constraint
+                    // values at the trial point, which bends it back onto curved constraints.
+                    corrected = true;
+                    ocp.second_order_rhs(&ws.trial, &ws.d, &mut ws.b_saved, &mut ws.ad);
+                    let out = qp.solve(&ocp.qp);
+                    ocp.qp.b.copy_from_slice(&ws.b_saved);
+                    summary.qp_iterations += out.iterations;
+                    if out.status != QpStatus::Failed {
+                        step_to(&mut ws.trial, traj, qp.primal(), 1.0, n_w, n);
+                        let p = ocp.merit_parts(&ws.trial);
+                        if p.finite && p.merit(nu, rho) <= phi0 - ARMIJO * pred {
+                            break;
+                        }
+                    }
                 }
                 alpha *= 0.5;
                 if alpha < MIN_STEP {

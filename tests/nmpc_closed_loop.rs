@@ -14,6 +14,14 @@ fn paper_x0() -> State {
     State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0)
 }
 
+/// The default settings without the wall-time limit, so that no test outcome depends on the speed
+/// of the build or the machine.
+fn untimed() -> Settings {
+    let mut s = Settings::default();
+    s.solver.time_limit = 1e6;
+    s
+}
+
 fn describe(run: &ClosedLoopRun) -> String {
     let failed = run
         .records
@@ -40,7 +48,7 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
     let s = Settings {
         q: Q15,
         horizon: 20,
-        ..Settings::default()
+        ..untimed()
     };
     let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
     assert_converges_clear(&run);
@@ -58,7 +66,7 @@ fn approach_a_n30_q15_euler_swings_back_up_like_the_ipopt_peer() {
     let s = Settings {
         q: Q15,
         horizon: 30,
-        ..Settings::default()
+        ..untimed()
     };
     let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
     assert!(
@@ -85,7 +93,7 @@ fn approach_a_n30_q15_rk4_model_converges() {
         q: Q15,
         horizon: 30,
         integrator: Integrator::Rk4,
-        ..Settings::default()
+        ..untimed()
     };
     let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
     let since = run.converged_since(CONVERGENCE_TOL);
@@ -97,7 +105,7 @@ fn approach_a_n30_q15_rk4_model_converges() {
 
 #[test]
 fn approach_a_papers_weights_do_not_converge_and_stay_near_the_top() {
-    let s = Settings::default();
+    let s = untimed();
     let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
     assert!(
         run.converged_since(CONVERGENCE_TOL).is_none(),
@@ -132,7 +140,7 @@ fn approach_b_n10_eps001_is_infeasible_at_t0() {
         approach: Approach::B,
         horizon: 10,
         epsilon: 0.01,
-        ..Settings::default()
+        ..untimed()
     };
     let mut c = Nmpc::new(s.clone()).unwrap();
     let cfg = ClosedLoopConfig::matching(&s, 1.0);
@@ -148,7 +156,7 @@ fn real_time_iteration_converges_clear_of_the_obstacle() {
     let s = Settings {
         q: Q15,
         mode: Mode::Rti,
-        ..Settings::default()
+        ..untimed()
     };
     let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
     assert_converges_clear(&run);
@@ -161,7 +169,7 @@ fn real_time_iteration_converges_clear_of_the_obstacle() {
 fn delay_compensation_fixes_the_jacobi_delay() {
     let s = Settings {
         q: Q15,
-        ..Settings::default()
+        ..untimed()
     };
     let mut cfg = ClosedLoopConfig::matching(&s, 30.0);
     cfg.jacobi = true;

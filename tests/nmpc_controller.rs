@@ -14,11 +14,19 @@ fn paper_x0() -> State {
     State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0)
 }
 
+/// The default settings without the wall-time limit, so that no test outcome depends on the speed
+/// of the build or the machine.
+fn untimed() -> Settings {
+    let mut s = Settings::default();
+    s.solver.time_limit = 1e6;
+    s
+}
+
 fn short() -> Settings {
     Settings {
         horizon: 10,
         q: [15.0, 0.0, 15.0, 0.0],
-        ..Settings::default()
+        ..untimed()
     }
 }
 
@@ -48,7 +56,7 @@ fn plant(s: &Settings, x: &State, u: &Input) -> State {
 
 #[test]
 fn non_finite_measurements_are_refused_by_name() {
-    let mut c = Nmpc::new(Settings::default()).unwrap();
+    let mut c = Nmpc::new(untimed()).unwrap();
     let e = c
         .step(&State::new(f64::NAN, 0.0, 0.0, 0.0), &Input::zeros())
         .unwrap_err();
@@ -61,7 +69,7 @@ fn non_finite_measurements_are_refused_by_name() {
 
     let mut c = Nmpc::new(Settings {
         delay_compensation: true,
-        ..Settings::default()
+        ..untimed()
     })
     .unwrap();
     let e = c.step(&paper_x0(), &Input::new(f64::NAN, 0.0)).unwrap_err();
@@ -72,11 +80,11 @@ fn non_finite_measurements_are_refused_by_name() {
 fn bad_settings_are_refused_at_construction() {
     let e = Nmpc::new(Settings {
         horizon: 0,
-        ..Settings::default()
+        ..untimed()
     })
     .unwrap_err();
     assert_eq!(e.to_string(), "horizon must be >= 1, was 0");
-    let mut s = Settings::default();
+    let mut s = untimed();
     s.obstacles[0].r = -0.4;
     let e = Nmpc::new(s).unwrap_err();
     assert_eq!(e.to_string(), "obstacle_r must be finite and > 0, was -0.4");

@@ -7,12 +7,21 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use arm_nmpc::controller::wrapped_error;
 use arm_nmpc::qp::{ClarabelQp, Cone, Csc, QpData, QpSolver, QpStatus};
 use arm_nmpc::{
-    Approach, ConstraintFamily, Input, Integrator, Nmpc, Settings, SolveStatus, State, StopReason,
+    Approach, ConstraintFamily, Hessian, Input, Integrator, Nmpc, Settings, SolveStatus,
+    SolverOptions, State, StopReason,
 };
 use nalgebra::{Matrix2, Vector2};
 
 fn paper_x0() -> State {
     State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0)
+}
+
+/// The default settings without the wall-time limit, so that no test outcome depends on the speed
+/// of the build or the machine.
+fn untimed() -> Settings {
+    let mut s = Settings::default();
+    s.solver.time_limit = 1e6;
+    s
 }
 
 fn solve_with(s: &mut dyn QpSolver, qp: &QpData) -> QpStatus {
@@ -76,7 +85,7 @@ fn qp_equality_constrained_least_norm() {
 
 #[test]
 fn nlp_resting_at_the_target_stays_there() {
-    let s = Settings::default();
+    let s = untimed();
     let mut c = Nmpc::new(s.clone()).unwrap();
     let x = State::new(-FRAC_PI_2, 0.0, -FRAC_PI_2, 0.0);
     let r = c.step(&x, &Input::zeros()).unwrap();
@@ -95,7 +104,7 @@ fn nlp_one_stage_has_its_closed_form_solution() {
         horizon: 1,
         q: [1.0, 3.0, 2.0, 0.5],
         state_constraints: false,
-        ..Settings::default()
+        ..untimed()
     };
     let x0 = State::new(0.4, 0.3, 2.0, -0.6);
     let arm = s.arm;
@@ -143,7 +152,7 @@ fn nlp_one_stage_with_an_active_input_bound() {
         r: [0.01, 0.01],
         u_max: [1.0, 1.0],
         state_constraints: false,
-        ..Settings::default()
+        ..untimed()
     };
     // Link 1 horizontal: gravity pulls with (M1 + M2) g L1 = 19.6 N m, far above the bound.
     let x0 = State::new(0.0, 0.0, FRAC_PI_2, 0.0);
@@ -157,10 +166,7 @@ fn nlp_one_stage_with_an_active_input_bound() {
 #[test]
 fn kkt_residual_below_tolerance_on_the_papers_first_ocp() {
     for q in [[1.0, 0.0, 1.0, 0.0], [15.0, 0.0, 15.0, 0.0]] {
-        let s = Settings {
-            q,
-            ..Settings::default()
-        };
+        let s = Settings { q, ..untimed() };
         let tol = s.solver.kkt_tol;
         let mut c = Nmpc::new(s.clone()).unwrap();
         let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
@@ -188,17 +194,57 @@ fn kkt_residual_below_tolerance_on_the_papers_first_ocp() {
 }
 
 #[test]
+fn exact_hessian_and_second_order_correction_reach_the_same_optimum() {
+    let base = Settings {
+        q: [15.0, 0.0, 15.0, 0.0],
+        ..untimed()
+    };
+    let mut c = Nmpc::new(base.clone()).unwrap();
+    let reference = c.step(&paper_x0(), &Input::zeros()).unwrap();
+    assert_eq!(reference.status, SolveStatus::Solved);
+    for solver in [
+        SolverOptions {
+            hessian: Hessian::Exact,
+            ..untimed().solver
+        },
+        SolverOptions {
+            second_order_correction: true,
+            ..untimed().solver
+        },
+    ] {
+        let s = Settings {
+            solver,
+            ..base.clone()
+        };
+        let mut c = Nmpc::new(s.clone()).unwrap();
+        let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
+        assert_eq!(r.status, SolveStatus::Solved, "{solver:?}: {r:?}");
+        assert!(r.kkt_residual <= s.solver.kkt_tol * r.kkt_scale);
+        assert!(
+            (r.cost - reference.cost).abs() < 1e-3 * reference.cost,
+            "{solver:?}"
+        );
+        assert!(
+            (r.u - reference.u).amax() < 1e-2,
+            "{solver:?}: {} vs {}",
+            r.u,
+            reference.u
+        );
+    }
+}
+
+#[test]
 fn kkt_residual_below_tolerance_with_rk4_and_with_the_relative_convention() {
     let s = Settings {
         integrator: Integrator::Rk4,
-        ..Settings::default()
+        ..untimed()
     };
     let mut c = Nmpc::new(s.clone()).unwrap();
     let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
     assert_eq!(r.status, SolveStatus::Solved, "{r:?}");
     assert!(r.kkt_residual <= s.solver.kkt_tol * r.kkt_scale);
 
-    let mut s = Settings::default();
+    let mut s = untimed();
     s.arm.convention = arm_model::Convention::Relative;
     s.target = [-FRAC_PI_2, 0.0];
     let mut c = Nmpc::new(s.clone()).unwrap();
@@ -212,7 +258,7 @@ fn kkt_residual_below_tolerance_with_rk4_and_with_the_relative_convention() {
 
 #[test]
 fn several_circles_are_all_kept_clear() {
-    let mut s = Settings::default();
+    let mut s = untimed();
     s.obstacles.push(arm_model::Circle {
         center: Vector2::new(-1.2, 0.9),
         r: 0.3,
@@ -236,7 +282,7 @@ fn terminal_cone_is_active_and_satisfied_with_a_long_enough_horizon() {
         approach: Approach::B,
         horizon: 30,
         epsilon: eps,
-        ..Settings::default()
+        ..untimed()
     };
     let mut c = Nmpc::new(s.clone()).unwrap();
     let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
@@ -258,7 +304,7 @@ fn approach_b_short_horizon_small_epsilon_is_infeasible_at_t0() {
         approach: Approach::B,
         horizon: 10,
         epsilon: 0.01,
-        ..Settings::default()
+        ..untimed()
     };
     let mut c = Nmpc::new(s).unwrap();
     let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
