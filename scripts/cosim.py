@@ -432,6 +432,10 @@ def mismatches(chk, scenario):
             if got is None or got > want + 1e-9:
                 out.append(f"convergence by {want} s expected, got {got}")
             continue
+        if key == "max_final_error":
+            if not chk["final_error"] < want:
+                out.append(f"final error below {want} expected, got {chk['final_error']:.3g}")
+            continue
         got = {
             "converged": chk["converged"],
             "infeasible_at_start": chk["infeasible_at_start"],

@@ -106,6 +106,10 @@ def test_mismatches_compare_each_expectation(sc):
     assert cosim.mismatches(chk, sc) == []
     late = dict(sc, expect=dict(sc["expect"], max_convergence_time=10.0))
     assert cosim.mismatches(chk, late) == ["convergence by 10.0 s expected, got 15.0"]
+    near = dict(sc, expect={"max_final_error": 0.1})
+    assert cosim.mismatches(cosim.checks(trajectory(np.full(20, GOAL + 0.05)), sc), near) == []
+    far = cosim.checks(trajectory(np.full(20, GOAL + 0.5)), sc)
+    assert cosim.mismatches(far, near) == ["final error below 0.1 expected, got 0.707"]
     with pytest.raises(KeyError, match="unknown expectation"):
         cosim.mismatches(chk, dict(sc, expect={"teleported": True}))
 
