@@ -23,6 +23,13 @@ What fmpy 0.3.32's ``fmpy.ssp.simulate_ssp`` does (read from its source, ``fmpy/
   but that reaches only its init-time solve, which fmpy never applies. The bogus first measurement
   cannot be avoided from the SSP: fmpy ignores connection transformations and has no connector start
   values. ``cosim.simulate(..., ordering="jacobi", zero_start=True)`` reproduces this sequence exactly.
+  Measured on the default scenario: that first command is (-10, +10) N m, applied over [dt, 2 dt);
+  it starts link 1 clockwise at the unstable top (-2 rad/s), |u| <= 10 N m cannot stop the fall, and
+  the arm falls clockwise through the obstacle (clearance -0.400 m at 1.1 s) and does not converge.
+  The same loop under a master that exchanges after initialisation (``cosim`` Jacobi) matches the
+  Gauss-Seidel loop to ~1e-7. (Upstream: FMPy issue #699, input start values ignored.)
+- Every input connector must be connected: for an unconnected one ``get_connections`` reuses the
+  previous connection's start (or fails, FMPy #704). Unconnected outputs are fine and get recorded.
 - Row k of its result holds the connector values after the step from t_k (time label t_k, values at
   t_k + dt); there is no row for the initial state. Time is accumulated (t += dt).
 """
