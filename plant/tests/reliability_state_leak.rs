@@ -1,0 +1,37 @@
+//! BUG L1 (FMI layer, both FMUs): fmi2FreeInstance does not free the FMU states the importer still
+//! holds. FMI 2.0 (fmi2FreeInstance): "frees all the allocated memory and other resources that
+//! have been allocated by the functions of the FMU interface". Measured with a counting allocator
+//! (its own binary: the counter is global). Ignored until fixed; run with `-- --ignored`.
+#![cfg(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+))]
+
+#[path = "../../tests/reliability_support/mod.rs"]
+mod reliability_support;
+
+use reliability_support::*;
+
+#[global_allocator]
+static ALLOC: CountingAlloc = CountingAlloc;
+
+#[test]
+#[ignore = "BUG L1: FMU states held at fmi2FreeInstance leak (968 B each for the plant)"]
+fn free_instance_frees_the_fmu_states_it_handed_out() {
+    let api = fmu_api!(two_link_arm; two_link_arm::Plant);
+    drop(Fmu::new(api, "warm", false));
+    let before = live().0;
+    for _ in 0..100 {
+        let f = Fmu::new(api, "leak", false);
+        let mut st: fmi2FMUstate = std::ptr::null_mut();
+        // SAFETY: live component; `st` receives a new state, deliberately not freed.
+        assert_eq!(unsafe { (f.api.get_fmu_state)(f.c, &mut st) }, fmi2OK);
+    }
+    let leaked = live().0 - before;
+    assert_eq!(
+        leaked,
+        0,
+        "{} B per instance left after fmi2FreeInstance",
+        leaked / 100
+    );
+}
