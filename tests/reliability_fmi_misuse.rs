@@ -12,33 +12,26 @@
 mod reliability_support;
 
 use arm_nmpc::fmu::variables::{
-    LOG_CATEGORIES, VR_DT, VR_HORIZON, VR_ITERATIONS, VR_L1, VR_L2, VR_MAX_ITERATIONS,
-    VR_OBSTACLE0, VR_SOLVE_TIME, VR_STATUS, VR_TIME_LIMIT, VR_U1, VR_U1_MAX, VR_U2, VR_U2_MAX,
-    model_info,
+    LOG_CATEGORIES, VR_DT, VR_HORIZON, VR_ITERATIONS, VR_MAX_ITERATIONS, VR_OBSTACLE0,
+    VR_SOLVE_TIME, VR_STATUS, VR_TIME_LIMIT, VR_U1, VR_U1_MAX, VR_U2, VR_U2_MAX, model_info,
 };
 use fmi2_cs::description::Variable;
 use reliability_support::misuse::{Run, Target, Value, outputs_not_nan};
 use reliability_support::*;
 
-/// Bounds the run keeps the work-defining parameters in. Above the first three one call can take
-/// unbounded time or memory (known bugs, `tests/reliability_known_bugs.rs`); the others keep each
-/// NMPC solve within the test's time budget.
-const MAX_DT: f64 = 10.0;
-const MAX_LENGTH: f64 = 10.0;
+/// Bounds the run keeps the work-defining parameters in, so that the budgeted NMPC solves fit the
+/// test's time (the FMU itself accepts up to 1000, any count and any time limit; those are
+/// exercised by `tests/reliability_known_bugs.rs` and the NMPC tests).
 const MAX_HORIZON: i32 = 40;
 const MAX_ITERATIONS: i32 = 100;
 const MAX_TIME_LIMIT: f64 = 0.5;
 
 fn bounded(var: &Variable, v: Value) -> Value {
     match v {
-        // Known bug: NaN on an inactive obstacle is accepted while stepping (the NaN check is
+        // Known bug C1: NaN on an inactive obstacle is accepted while stepping (the NaN check is
         // skipped in StepComplete, and validation only sees the active obstacles); +inf is as
-        // invalid and is not subject to the NaN rule of the oracle.
+        // invalid and is not subject to the oracle's NaN rule.
         Value::Real(x) if var.vr >= VR_OBSTACLE0 && x.is_nan() => Value::Real(f64::INFINITY),
-        Value::Real(x) if var.vr == VR_DT && x.is_finite() && x > MAX_DT => Value::Real(MAX_DT),
-        Value::Real(x) if [VR_L1, VR_L2].contains(&var.vr) && x.is_finite() && x > MAX_LENGTH => {
-            Value::Real(MAX_LENGTH)
-        }
         Value::Real(x) if var.vr == VR_TIME_LIMIT && x.is_finite() && x > MAX_TIME_LIMIT => {
             Value::Real(MAX_TIME_LIMIT)
         }
