@@ -12,8 +12,42 @@ use variables::*;
 
 pub use variables::GUID;
 
-/// Leading bytes of a saved plant state (format version 1).
-const STATE_TAG: &[u8] = b"two_link_arm/1";
+/// Leading bytes of a saved plant state (format version 2).
+const STATE_TAG: &[u8] = b"two_link_arm/2";
+
+// Bounds on the parameters: beyond them products such as L^2 M omega^2 overflow, or a step would
+// take unbounded time. Generous for any real arm.
+const MAX_LENGTH: f64 = 1e3;
+const MAX_MASS: f64 = 1e6;
+const MAX_GRAVITY: f64 = 1e3;
+const MAX_DAMPING: f64 = 1e6;
+const MAX_ANGLE: f64 = 1e6;
+const MAX_RATE: f64 = 1e3;
+const MAX_OBSTACLE_COORDINATE: f64 = 1e6;
+const MIN_SUBSTEP: f64 = 1e-6;
+const MAX_SUBSTEP: f64 = 1.0;
+/// Most RK4 substeps one fmi2DoStep may take (keeps every call bounded in time).
+const MAX_SUBSTEPS_PER_STEP: f64 = 1e7;
+
+/// The physical parameters of `arm` (its convention is stored separately).
+fn put_arm(w: &mut StateWriter, a: &ArmParams) {
+    w.put_f64_slice(&[a.l1, a.l2, a.m1, a.m2, a.g, a.damping1, a.damping2]);
+}
+
+fn get_arm(r: &mut StateReader, a: &mut ArmParams) -> Result<(), FmuError> {
+    let mut v = [0.0; 7];
+    r.get_f64_into(&mut v)?;
+    [a.l1, a.l2, a.m1, a.m2, a.g, a.damping1, a.damping2] = v;
+    Ok(())
+}
+
+fn check_at_most(name: &str, v: f64, max: f64) -> Result<(), String> {
+    if v <= max {
+        Ok(())
+    } else {
+        Err(format!("{name} must be <= {max}, was {v}"))
+    }
+}
 
 /// The plant's parameters as set by the importer (validated at `fmi2ExitInitializationMode`).
 #[derive(Debug, Clone, PartialEq)]
@@ -62,26 +96,35 @@ impl Parameters {
                 self.convention
             )
         })?;
-        arm.validate().map_err(|e| {
-            let name = match e.field {
-                "l1" => "L1",
-                "l2" => "L2",
-                "m1" => "M1",
-                "m2" => "M2",
-                other => other,
-            };
-            format!("{name} {}, was {}", e.reason, e.value)
-        })?;
-        for (name, v) in ["theta1_0", "omega1_0", "theta2_0", "omega2_0"]
-            .iter()
-            .zip(self.x0)
-        {
+        arm.validate().map_err(|e| e.to_string())?;
+        // Upper bounds keep every product of the model finite (L^2 M omega^2 and the like).
+        let a = &arm;
+        for (name, v, max) in [
+            ("L1", a.l1, MAX_LENGTH),
+            ("L2", a.l2, MAX_LENGTH),
+            ("M1", a.m1, MAX_MASS),
+            ("M2", a.m2, MAX_MASS),
+            ("g", a.g, MAX_GRAVITY),
+            ("damping1", a.damping1, MAX_DAMPING),
+            ("damping2", a.damping2, MAX_DAMPING),
+        ] {
+            check_at_most(name, v, max)?;
+        }
+        let names = ["theta1_0", "omega1_0", "theta2_0", "omega2_0"];
+        let bounds = [MAX_ANGLE, MAX_RATE, MAX_ANGLE, MAX_RATE];
+        for ((name, v), max) in names.iter().zip(self.x0).zip(bounds) {
             if !v.is_finite() {
                 return Err(format!("{name} must be finite, was {v}"));
             }
+            check_at_most(name, v.abs(), max)?;
         }
-        if !(self.max_substep.is_finite() && self.max_substep > 0.0) {
-            return Err(format!("max_substep must be > 0, was {}", self.max_substep));
+        if !(self.max_substep.is_finite()
+            && (MIN_SUBSTEP..=MAX_SUBSTEP).contains(&self.max_substep))
+        {
+            return Err(format!(
+                "max_substep must be between {MIN_SUBSTEP} and {MAX_SUBSTEP} s, was {}",
+                self.max_substep
+            ));
         }
         for (name, v) in ["u1_saturation", "u2_saturation"]
             .iter()
@@ -105,6 +148,9 @@ impl Parameters {
                 if !v.is_finite() {
                     return Err(format!("{name} must be finite, was {v}"));
                 }
+            }
+            for (name, v) in names.iter().zip([x, y, r]) {
+                check_at_most(name, v.abs(), MAX_OBSTACLE_COORDINATE)?;
             }
             if r <= 0.0 {
                 return Err(format!("{} must be > 0, was {r}", names[2]));
@@ -359,6 +405,14 @@ impl Model for Plant {
                 "currentCommunicationPoint must be finite, was {t}"
             )));
         }
+        let substeps = (h / self.params.max_substep).ceil();
+        if substeps > MAX_SUBSTEPS_PER_STEP {
+            return Err(FmuError::Error(format!(
+                "communicationStepSize {h} s needs {substeps:e} substeps of max_substep = {} s, \
+                 more than {MAX_SUBSTEPS_PER_STEP:e}",
+                self.params.max_substep
+            )));
+        }
         let u = self.applied_input();
         let r = arm_model::integrate_interval(
             &self.arm,
@@ -368,9 +422,12 @@ impl Model for Plant {
             &self.circles,
             self.params.max_substep,
         );
-        if !r.x.iter().all(|v| v.is_finite()) {
+        let outputs_finite = r.x.iter().all(|v| v.is_finite())
+            && self.arm.energy(&r.x).is_finite()
+            && self.arm.tip(&r.x).iter().all(|v| v.is_finite());
+        if !outputs_finite {
             return Err(FmuError::Discard(format!(
-                "integration from t = {t} over h = {h} produced a non-finite state; state kept"
+                "integration from t = {t} over h = {h} produced a non-finite state or energy; state kept"
             )));
         }
         self.x = r.x;
@@ -383,14 +440,20 @@ impl Model for Plant {
         let p = &self.params;
         let mut w = StateWriter::new();
         w.put_bytes(STATE_TAG);
-        let a = &p.arm;
-        w.put_f64_slice(&[a.l1, a.l2, a.m1, a.m2, a.g, a.damping1, a.damping2]);
+        put_arm(&mut w, &p.arm);
         w.put_i32(p.convention)
             .put_f64_slice(&p.x0)
             .put_f64(p.max_substep);
         w.put_f64_slice(&p.saturation).put_i32(p.obstacle_count);
         for o in &p.obstacles {
             w.put_f64_slice(o);
+        }
+        // the model in use (validated at initialisation; the defaults before it)
+        put_arm(&mut w, &self.arm);
+        w.put_i32(self.arm.convention.index());
+        w.put_u64(self.circles.len() as u64);
+        for c in &self.circles {
+            w.put_f64_slice(&[c.center[0], c.center[1], c.r]);
         }
         w.put_f64_slice(self.x.as_slice())
             .put_f64_slice(self.u.as_slice());
@@ -402,17 +465,7 @@ impl Model for Plant {
         let mut r = StateReader::new(bytes);
         r.expect_bytes(STATE_TAG)?;
         let mut p = Parameters::default();
-        let mut arm = [0.0; 7];
-        r.get_f64_into(&mut arm)?;
-        [
-            p.arm.l1,
-            p.arm.l2,
-            p.arm.m1,
-            p.arm.m2,
-            p.arm.g,
-            p.arm.damping1,
-            p.arm.damping2,
-        ] = arm;
+        get_arm(&mut r, &mut p.arm)?;
         p.convention = r.get_i32()?;
         r.get_f64_into(&mut p.x0)?;
         p.max_substep = r.get_f64()?;
@@ -421,6 +474,25 @@ impl Model for Plant {
         for o in p.obstacles.iter_mut() {
             r.get_f64_into(o)?;
         }
+        let mut arm = ArmParams::default();
+        get_arm(&mut r, &mut arm)?;
+        let convention = r.get_i32()?;
+        arm.convention = Convention::from_index(convention).ok_or_else(|| {
+            FmuError::Error(format!("FMU state corrupt: convention {convention}"))
+        })?;
+        let n = r.get_u64()?;
+        if n > MAX_OBSTACLES as u64 {
+            return Err(FmuError::Error(format!("FMU state corrupt: {n} obstacles")));
+        }
+        let mut circles = Vec::with_capacity(n as usize);
+        for _ in 0..n {
+            let mut c = [0.0; 3];
+            r.get_f64_into(&mut c)?;
+            circles.push(Circle {
+                center: Vector2::new(c[0], c[1]),
+                r: c[2],
+            });
+        }
         let mut x = [0.0; 4];
         let mut u = [0.0; 2];
         r.get_f64_into(&mut x)?;
@@ -428,8 +500,6 @@ impl Model for Plant {
         let clearance = r.get_f64()?;
         let time = r.get_f64()?;
         r.finish()?;
-        // a state saved before initialisation may hold parameters that do not validate yet
-        let (circles, arm) = p.validate().unwrap_or((Vec::new(), p.arm));
         *self = Plant {
             params: p,
             arm,

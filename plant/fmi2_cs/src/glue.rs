@@ -128,6 +128,22 @@ unsafe fn put_slot(state: *mut fmi2FMUstate, slot: Option<Box<Snapshot>>) {
     unsafe { *state = raw };
 }
 
+/// Remember a snapshot that `put_slot` just handed out through `state`, so that fmi2FreeInstance
+/// frees it if the importer does not.
+///
+/// # Safety
+/// `state` is NULL or the pointer given to `put_slot`.
+unsafe fn track<M: Model>(inst: &mut Instance<M>, state: *mut fmi2FMUstate) {
+    if state.is_null() {
+        return;
+    }
+    // SAFETY: non-NULL, written by `put_slot`.
+    let address = (unsafe { *state }) as usize;
+    if address != 0 && !inst.handed_out.contains(&address) {
+        inst.handed_out.push(address);
+    }
+}
+
 /// # Safety
 /// `state` is NULL or a live snapshot of this layer.
 unsafe fn snapshot<'a>(state: fmi2FMUstate) -> Option<&'a Snapshot> {
@@ -209,7 +225,12 @@ pub unsafe fn free_instance<M: Model>(c: fmi2Component) {
         return;
     }
     // SAFETY: `c` came from `Box::into_raw` in `instantiate::<M>` and the importer gives it up.
-    let inst = unsafe { Box::from_raw(c.cast::<Instance<M>>()) };
+    let mut inst = unsafe { Box::from_raw(c.cast::<Instance<M>>()) };
+    for address in inst.handed_out.drain(..) {
+        // SAFETY: every address was produced by `put_slot` (Box::into_raw) for this instance and
+        // removed from the list when fmi2FreeFMUstate freed it, so it is live and owned here.
+        drop(unsafe { Box::from_raw(address as *mut Snapshot) });
+    }
     (*inst).free();
 }
 
@@ -355,6 +376,8 @@ pub unsafe fn get_fmu_state<M: Model>(c: fmi2Component, state: *mut fmi2FMUstate
         let status = inst.get_fmu_state(slot.as_mut().map_err(|e| e.clone()));
         // SAFETY: same pointer as given to take_slot.
         unsafe { put_slot(state, slot.unwrap_or(None)) };
+        // SAFETY: `state` was just written by put_slot.
+        unsafe { track(inst, state) };
         status
     })
 }
@@ -371,10 +394,20 @@ pub unsafe fn set_fmu_state<M: Model>(c: fmi2Component, state: fmi2FMUstate) -> 
 pub unsafe fn free_fmu_state<M: Model>(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
     forward!(c, M, |inst| {
         // SAFETY: `state` is NULL or points to NULL or a live snapshot (module contract).
+        let before = if state.is_null() {
+            0
+        } else {
+            (unsafe { *state }) as usize
+        };
+        // SAFETY: as above.
         let mut slot = unsafe { take_slot(state) };
         let status = inst.free_fmu_state(slot.as_mut().map_err(|e| e.clone()));
         // SAFETY: same pointer as given to take_slot; NULL is written back once freed.
         unsafe { put_slot(state, slot.unwrap_or(None)) };
+        // SAFETY: `state` is NULL or was just written by put_slot.
+        if before != 0 && unsafe { (*state).is_null() } {
+            inst.handed_out.retain(|&a| a != before);
+        }
         status
     })
 }
@@ -434,6 +467,8 @@ pub unsafe fn de_serialize_fmu_state<M: Model>(
         let status = inst.de_serialize_fmu_state(bytes, slot.as_mut().map_err(|e| e.clone()));
         // SAFETY: same pointer as given to take_slot.
         unsafe { put_slot(state, slot.unwrap_or(None)) };
+        // SAFETY: `state` was just written by put_slot.
+        unsafe { track(inst, state) };
         status
     })
 }

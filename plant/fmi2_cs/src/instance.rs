@@ -121,6 +121,9 @@ pub(crate) struct Instance<M: Model> {
     layer: LayerState,
     /// Keeps the strings handed out by fmi2GetString alive until the next fmi2GetString.
     strings: Vec<CString>,
+    /// Addresses of the FMU states handed out and not yet freed: fmi2FreeInstance frees them
+    /// ("frees all the allocated memory ... allocated by the functions of the FMU interface").
+    pub(crate) handed_out: Vec<usize>,
 }
 
 impl<M: Model> Instance<M> {
@@ -170,6 +173,7 @@ impl<M: Model> Instance<M> {
                 sink,
                 layer: LayerState::new(),
                 strings: Vec::new(),
+                handed_out: Vec::new(),
             })),
             Err(Failure::Model(e)) => {
                 let (FmuError::Error(m) | FmuError::Discard(m) | FmuError::Fatal(m)) = e;
