@@ -491,6 +491,9 @@ impl Model for Controller {
                 let (name, tunable, slot) =
                     real_param(&mut candidate, vr).ok_or_else(|| unknown("Real", vr))?;
                 check_phase(name, tunable, phase)?;
+                if value.is_nan() {
+                    return Err(FmuError::Error(format!("{name} must not be NaN")));
+                }
                 *slot = value;
                 if phase == Phase::StepComplete {
                     // a tunable change during stepping is checked now and used at the next step
@@ -498,8 +501,6 @@ impl Model for Controller {
                         .settings()
                         .map_err(|e| FmuError::Error(e.to_string()))?;
                     self.retune = true;
-                } else if value.is_nan() {
-                    return Err(FmuError::Error(format!("{name} must not be NaN")));
                 }
                 self.params = candidate;
                 Ok(())
