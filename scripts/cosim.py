@@ -36,14 +36,11 @@ import subprocess
 import sys
 import time
 import tomllib
-from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-from fmpy.logging import addLoggerProxy
-from fmu_tools import ROOT, STATUS, Slave
+from fmu_tools import ROOT, Slave
 
 SCENARIOS = ROOT / "scripts" / "scenarios.toml"
 RESULTS = ROOT / "target" / "results"
@@ -155,30 +152,6 @@ def plant_parameters(scenario):
 
 # --------------------------------------------------------------------------------------- simulation
 
-# fmpy's native logger proxy (fmpy/logging/logging.c) formats the variadic message and forwards it to
-# ONE process-wide target, `s_logger`, which every `addLoggerProxy` call overwrites; fmu_tools.Slave
-# points it at its own bound method. So all FMUs log into the newest Slave, and once that Slave is
-# freed, an FMU on fmpy's default callbacks (simulate_ssp, simulate_fmu) calls a dangling pointer
-# (segfault). Until fmu_tools routes by instance itself, the target is this module-level function,
-# which never dies and appends each message to the log registered for its instance name.
-LOG_ROUTES = {}
-
-
-@fmi2CallbackLoggerTYPE
-def _route_log(_env, name, status, category, message):
-    log = LOG_ROUTES.get(name.decode(errors="replace") if name else "")
-    if log is not None:
-        log.append((STATUS[status], (category or b"").decode(errors="replace"), message.decode(errors="replace")))
-
-
-def own_log_proxy():
-    """Point fmpy's process-wide logger proxy at :func:`_route_log` (call after creating FMU instances)."""
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = _route_log
-    addLoggerProxy(byref(callbacks))
-
-
-
 @dataclass
 class Result:
     """A closed-loop run: one row per communication point (see the module docstring)."""
@@ -264,8 +237,6 @@ def simulate(
     log = []
     plant = Slave("two_link_arm", instance_name="plant")
     ctrl = Slave("arm_nmpc", instance_name="controller", logging_on=True)
-    LOG_ROUTES.update(plant=plant.log, controller=ctrl.log)
-    own_log_proxy()
     try:
         ctrl.fmu.setDebugLogging(True, list(LOG_CATEGORIES))
         plant.initialize(**plant_parameters(sc))
@@ -332,8 +303,6 @@ def simulate(
         bar.close()
         ctrl.close()
         plant.close()
-        LOG_ROUTES.pop("plant", None)
-        LOG_ROUTES.pop("controller", None)
     return Result(
         scenario=sc,
         ordering=ordering,

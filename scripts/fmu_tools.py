@@ -4,8 +4,10 @@
 sends kept in ``Slave.log`` as ``(status, category, message)``. Scripts and tests share it.
 """
 
+import itertools
 import shutil
 import tempfile
+from contextlib import contextmanager
 from ctypes import byref
 from pathlib import Path
 
@@ -20,6 +22,58 @@ from fmpy.fmi2 import (
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = ROOT / "target" / "fmu"
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+#: log of each live instance, by instance name (see :func:`_route_log`)
+_LOG_ROUTES = {}
+_NAMES = itertools.count()
+
+
+@fmi2CallbackLoggerTYPE
+def _route_log(_env, name, status, category, message):
+    """The one Python logger behind fmpy's native log proxy.
+
+    fmpy's proxy (``fmpy.logging.addLoggerProxy``) formats the variadic message in C and forwards it
+    to a single process-wide target, the logger of the last ``callbacks`` it was given. So each
+    instance cannot have its own Python logger: all would log into the newest one, and a freed one
+    would leave the proxy calling a dangling pointer. This module-level function never dies and
+    appends each message to the log registered for its instance name.
+    """
+    log = _LOG_ROUTES.get(name.decode(errors="replace") if name else "")
+    if log is not None:
+        log.append(
+            (
+                STATUS[status],
+                (category or b"").decode(errors="replace"),
+                (message or b"").decode(errors="replace"),
+            )
+        )
+
+
+def _callbacks():
+    """Callbacks whose logger is fmpy's proxy, pointed (again) at :func:`_route_log`."""
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _route_log
+    callbacks.allocateMemory = defaultCallbacks.allocateMemory
+    callbacks.freeMemory = defaultCallbacks.freeMemory
+    from fmpy.logging import addLoggerProxy
+
+    addLoggerProxy(byref(callbacks))
+    return callbacks
+
+
+@contextmanager
+def routed_logs(names):
+    """Collect the log lines of instances that fmpy itself creates (``simulate_ssp``,
+    ``simulate_fmu``) by instance name: yields ``{name: [(status, category, message), ...]}``."""
+    logs = {name: [] for name in names}
+    _LOG_ROUTES.update(logs)
+    _callbacks()  # point fmpy's proxy at _route_log
+    try:
+        yield logs
+    finally:
+        for name in names:
+            _LOG_ROUTES.pop(name, None)
 
 
 def fmu_path(model_id):
@@ -39,26 +93,17 @@ class Slave:
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.unzip_dir = extract(str(self.path), unzipdir=tempfile.mkdtemp(prefix=f"{model_id}_"))
         self.log = []
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
-        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        self._callbacks.freeMemory = defaultCallbacks.freeMemory
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(byref(self._callbacks))
-        except ImportError:  # older fmpy: the logger gets the unformatted "%s" format
-            pass
+        # unique: the log is routed by instance name
+        self.instance_name = f"{instance_name or model_id}#{next(_NAMES)}"
+        _LOG_ROUTES[self.instance_name] = self.log
+        self._callbacks = _callbacks()
         self.fmu = FMU2Slave(
             guid=self.md.guid,
             unzipDirectory=self.unzip_dir,
             modelIdentifier=self.md.coSimulation.modelIdentifier,
-            instanceName=instance_name or model_id,
+            instanceName=self.instance_name,
         )
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
-
-    def _on_log(self, _env, _name, status, category, message):
-        self.log.append((STATUS[status], category.decode(), message.decode()))
 
     def messages(self):
         """All log messages as one string (for assertions)."""
@@ -111,6 +156,7 @@ class Slave:
         except Exception:  # noqa: BLE001 - terminate is illegal after an error; free anyway
             pass
         self.fmu.freeInstance()
+        _LOG_ROUTES.pop(self.instance_name, None)
         shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
     def __enter__(self):

@@ -46,7 +46,7 @@ from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import read_ssd, read_ssv
 
 import cosim
-from fmu_tools import FMU_DIR, fmu_path
+from fmu_tools import FMU_DIR, fmu_path, routed_logs
 
 SSP_PATH = FMU_DIR / "arm_nmpc_loop.ssp"
 SSV = "resources/arm_nmpc_loop.ssv"
@@ -188,14 +188,9 @@ def simulate(path=SSP_PATH, stop_time=None, step_size=None):
     sc = cosim.get_scenario(ps.name)  # the parameter set is named after its scenario
     stop_time = sc["stop_time"] if stop_time is None else stop_time
     step_size = sc["controller"]["dt"] if step_size is None else step_size
-    logs = {name: [] for name in COMPONENTS}
-    cosim.LOG_ROUTES.update(logs)
-    cosim.own_log_proxy()  # fmpy's default callbacks go through the process-wide proxy (see cosim)
-    try:
+    # fmpy instantiates the components under their names with its own callbacks
+    with routed_logs(COMPONENTS) as logs:
         raw = simulate_ssp(str(path), stop_time=stop_time, step_size=step_size, parameter_set=ps)
-    finally:
-        for name in COMPONENTS:
-            cosim.LOG_ROUTES.pop(name, None)
     data = np.zeros(len(raw), dtype=cosim.DTYPE)
     data["time"] = raw["time"] + step_size
     for name in cosim.PLANT_OUTPUTS:
