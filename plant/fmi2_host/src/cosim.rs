@@ -652,10 +652,23 @@ pub fn mismatches(chk: &Checks, scenario: &Scenario) -> Result<Vec<String>, Stri
                 format!("expect.max_convergence_time must be a number, was {want}")
             })?;
             let got = chk.convergence_time;
-            if got.is_none_or(|g| g > want) {
+            // the same slack as cosim.py: a time on the grid k dt may be off by rounding
+            if got.is_none_or(|g| g > want + 1e-9) {
                 out.push(format!(
                     "convergence by {want:?} s expected, got {}",
                     py_opt(got)
+                ));
+            }
+            continue;
+        }
+        if key == "max_final_error" {
+            let want = want
+                .as_f64()
+                .ok_or_else(|| format!("expect.max_final_error must be a number, was {want}"))?;
+            if chk.final_error.is_nan() || chk.final_error >= want {
+                out.push(format!(
+                    "final error below {want:?} expected, got {}",
+                    format_g(chk.final_error, 3)
                 ));
             }
             continue;
@@ -774,6 +787,12 @@ pub fn table(rows: &[(String, Checks, Vec<String>)]) -> String {
 /// C's `%.17g`, as numpy's savetxt writes the Python harness's CSV, so both files match byte for
 /// byte when the numbers do.
 pub fn format_g17(v: f64) -> String {
+    format_g(v, 17)
+}
+
+/// C's `%.{precision}g` (also Python's `{:.{precision}g}` for finite values), precision >= 1.
+pub fn format_g(v: f64, precision: usize) -> String {
+    let p = precision.max(1);
     if v.is_nan() {
         return "nan".into();
     }
@@ -787,14 +806,14 @@ pub fn format_g17(v: f64) -> String {
             s.to_owned()
         }
     };
-    let sci = format!("{v:.16e}");
+    let sci = format!("{v:.*e}", p - 1);
     let (mantissa, exp) = sci.split_once('e').unwrap_or((&sci, "0"));
     let x: i32 = exp.parse().unwrap_or(0);
-    if !(-4..17).contains(&x) {
+    if !(-4..p as i32).contains(&x) {
         let sign = if x < 0 { '-' } else { '+' };
         format!("{}e{sign}{:02}", strip(mantissa), x.abs())
     } else {
-        strip(&format!("{v:.*}", (16 - x) as usize))
+        strip(&format!("{v:.*}", (p as i32 - 1 - x) as usize))
     }
 }
 
@@ -833,6 +852,21 @@ pub fn write_csv(run: &Run, path: &Path) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn format_g_matches_c_at_three_digits() {
+        // Python: f"{v:.3g}"
+        for (v, want) in [
+            (3.0831, "3.08"),
+            (0.0912, "0.0912"),
+            (1.5e-5, "1.5e-05"),
+            (1234.5, "1.23e+03"),
+            (0.05, "0.05"),
+            (-2.0, "-2"),
+        ] {
+            assert_eq!(format_g(v, 3), want, "{v}");
+        }
+    }
 
     #[test]
     fn g17_matches_c_printf() {
