@@ -257,3 +257,114 @@ fn stop_time_that_is_no_multiple_of_dt_is_refused() {
         "stop_time must be a positive multiple of dt = 0.1, was 0.25"
     );
 }
+
+#[test]
+fn every_bad_parameter_is_refused_naming_the_variable() {
+    let nan = f64::NAN;
+    let cases: Vec<(&str, Value)> = vec![
+        ("horizon", Value::Integer(-2)),
+        ("approach", Value::Integer(2)),
+        ("integrator", Value::Integer(7)),
+        ("convention", Value::Integer(3)),
+        ("mode", Value::Integer(2)),
+        ("obstacle_count", Value::Integer(9)),
+        ("max_iterations", Value::Integer(0)),
+        ("epsilon", Value::Real(-0.01)),
+        ("q1", Value::Real(-1.0)),
+        ("q4", Value::Real(nan)),
+        ("r1", Value::Real(0.0)),
+        ("r2", Value::Real(-3.0)),
+        ("u1_max", Value::Real(0.0)),
+        ("u2_max", Value::Real(f64::INFINITY)),
+        ("omega1_max", Value::Real(-5.0)),
+        ("omega2_max", Value::Real(0.0)),
+        ("dt", Value::Real(0.0)),
+        ("target_theta1", Value::Real(nan)),
+        ("target_theta2", Value::Real(f64::INFINITY)),
+        ("obstacle_x", Value::Real(nan)),
+        ("obstacle_r", Value::Real(-0.4)),
+        ("L1", Value::Real(0.0)),
+        ("L2", Value::Real(-1.0)),
+        ("M1", Value::Real(0.0)),
+        ("M2", Value::Real(nan)),
+        ("g", Value::Real(-9.81)),
+        ("time_limit", Value::Real(0.0)),
+    ];
+    let fmu = controller();
+    for (name, value) in cases {
+        let mut c = fmu
+            .instantiate("controller", InstanceOptions::default())
+            .unwrap();
+        c.setup_experiment(None, 0.0, None).unwrap();
+        // NaN is refused when set; everything else when the NMPC is built
+        let err = match c.set(name, value.clone()) {
+            Err(e) => e,
+            Ok(()) => {
+                c.enter_initialization_mode().unwrap();
+                c.exit_initialization_mode()
+                    .expect_err(&format!("{name} = {value:?} was accepted"))
+            }
+        };
+        assert_eq!(err.status(), Some(Status::Error), "{name}: {err}");
+        assert!(
+            err.log().iter().any(|l| l.message.contains(name)),
+            "{name} = {value:?}: the log does not name it: {err}"
+        );
+    }
+}
+
+#[test]
+fn non_finite_measurement_is_refused_and_the_outputs_kept() {
+    let fmu = controller();
+    let mut c = initialised(
+        &fmu,
+        &[("q1", Value::Real(15.0)), ("q3", Value::Real(15.0))],
+    );
+    c.do_step(0.0, 0.1, true).unwrap();
+    let before = command(&mut c);
+    for (name, bad) in [
+        ("theta1", f64::NAN),
+        ("omega2", f64::INFINITY),
+        ("theta2", f64::NEG_INFINITY),
+    ] {
+        let err = c.set(name, Value::Real(bad)).unwrap_err();
+        assert_eq!(err.status(), Some(Status::Error), "{err}");
+        assert!(err.log().iter().any(|l| l.message.contains(name)), "{err}");
+        assert_eq!(
+            command(&mut c),
+            before,
+            "the output changed after {name} = {bad}"
+        );
+    }
+    // the instance is still usable: the next step solves from the last good measurement
+    c.do_step(0.1, 0.1, true).unwrap();
+}
+
+#[test]
+fn two_instances_with_different_settings_do_not_interfere() {
+    let fmu = controller();
+    let q15 = [("q1", Value::Real(15.0)), ("q3", Value::Real(15.0))];
+    let mut alone = initialised(&fmu, &q15);
+    let mut reference = Vec::new();
+    for k in 0..5 {
+        alone.do_step(k as f64 * 0.1, 0.1, true).unwrap();
+        reference.push(command(&mut alone));
+    }
+    drop(alone);
+    let mut a = initialised(&fmu, &q15);
+    let mut b = initialised(
+        &fmu,
+        &[
+            ("approach", Value::Integer(1)),
+            ("horizon", Value::Integer(10)),
+            ("epsilon", Value::Real(0.5)),
+            ("u1_max", Value::Real(7.0)),
+        ],
+    );
+    for (k, want) in reference.iter().enumerate() {
+        a.do_step(k as f64 * 0.1, 0.1, true).unwrap();
+        let _ = b.do_step(k as f64 * 0.1, 0.1, true).unwrap();
+        assert_eq!(&command(&mut a), want, "step {k}");
+        assert!(command(&mut b)[0].abs() <= 7.0 + 1e-12);
+    }
+}
