@@ -363,7 +363,7 @@ fn two_instances_with_different_settings_do_not_interfere() {
     );
     for (k, want) in reference.iter().enumerate() {
         a.do_step(k as f64 * 0.1, 0.1, true).unwrap();
-        let _ = b.do_step(k as f64 * 0.1, 0.1, true).unwrap();
+        b.do_step(k as f64 * 0.1, 0.1, true).unwrap();
         assert_eq!(&command(&mut a), want, "step {k}");
         assert!(command(&mut b)[0].abs() <= 7.0 + 1e-12);
     }
