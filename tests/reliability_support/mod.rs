@@ -14,6 +14,8 @@
 //! the same registers as those of a fixed call, so this reads the vararg correctly there.
 #![allow(dead_code, clippy::missing_safety_doc)]
 
+pub mod coupled;
+pub mod dl;
 pub mod misuse;
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -511,4 +513,25 @@ pub fn write_result(manifest_dir: &str, name: &str, text: &str) {
     let dir = root.join("target").join("results").join("reliability");
     let _ = std::fs::create_dir_all(&dir);
     let _ = std::fs::write(dir.join(name), text);
+}
+
+/// `attribute="..."` of the element of `xml` that has `name="<name>"` (or of the root element when
+/// `name` is None): enough for the generated model descriptions of this project.
+pub fn xml_attribute(xml: &str, name: Option<&str>, attribute: &str) -> String {
+    let start = match name {
+        Some(n) => xml
+            .find(&format!("name=\"{n}\""))
+            .unwrap_or_else(|| panic!("no variable {n}")),
+        None => xml
+            .find("<fmiModelDescription")
+            .expect("a model description"),
+    };
+    let rest = &xml[start..];
+    let end = rest.find('>').unwrap();
+    let key = format!("{attribute}=\"");
+    let at = rest[..end]
+        .find(&key)
+        .unwrap_or_else(|| panic!("no {attribute} on {name:?}"));
+    let value = &rest[at + key.len()..];
+    value[..value.find('"').unwrap()].to_string()
 }
