@@ -215,6 +215,7 @@ pub struct Api {
 }
 
 /// `fmu_api!(two_link_arm; two_link_arm::Plant)`: the `Api` of the symbols exported at that path.
+#[allow(unused_macros)]
 macro_rules! fmu_api {
     ($($p:ident)::+ ; $model:ty) => {
         $crate::reliability_support::Api {
@@ -257,6 +258,7 @@ macro_rules! fmu_api {
         }
     };
 }
+#[allow(unused_imports)]
 pub(crate) use fmu_api;
 
 // ---------------------------------------------------------------- one instance
