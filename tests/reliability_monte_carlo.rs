@@ -14,7 +14,7 @@
 //! was 0 or 1, unless the controller announced trouble (status 2/3) on this or the previous step.
 //! The distribution of outcomes goes to `target/results/reliability/monte_carlo_<n>.txt`.
 //!
-//! `RELIABILITY_MC_PROBLEMS` (default 100: 500 take about 20 min on the 2 shared cores), `RELIABILITY_MC_SECONDS` (simulated seconds per
+//! `RELIABILITY_MC_PROBLEMS` (default 60, about 3 min; 500 take about 25 min on 2 shared cores), `RELIABILITY_MC_SECONDS` (simulated seconds per
 //! problem, default 8), `RELIABILITY_MC_THREADS` (default 2), `RELIABILITY_SEED`.
 
 mod reliability_support;
@@ -170,6 +170,9 @@ struct Tally {
     /// Plant collisions deeper than COLLISION_TOL on steps reported 0/1 (bug C2): kept apart so
     /// that the CI test asserts everything else and the ignored test asserts these.
     silent_collisions: Vec<String>,
+    /// Steps reported 1 (inexact) whose applied plan itself predicts a collision deeper than
+    /// COLLISION_TOL at a node (bug C3): the status does not say the OCP could not be kept clear.
+    inexact_predicting_collision: Vec<String>,
     by_convention_approach: [[usize; 2]; 2],
     /// |x - x_target| (angles wrapped) at the end of each problem
     final_errors: Vec<f64>,
@@ -249,6 +252,18 @@ fn check_run(p: &Problem, run: &ClosedLoopRun, tally: &mut Tally) {
             bad(format!(
                 "reported solved with slack {:?}, violation {:.2e}, predicted clearance {:.2e}",
                 r.slack, r.constraint_violation, r.predicted_clearance
+            ));
+        }
+        if r.status == SolveStatus::Inexact && r.predicted_clearance < -COLLISION_TOL {
+            tally.inexact_predicting_collision.push(format!(
+                "{} step {k} (t = {:.1}): status 1 ({:?}) applies a plan with predicted clearance \
+                 {:.4} m (slack {:?}); plant clearance {:.4} m",
+                p.describe(),
+                rec.t,
+                r.stop,
+                r.predicted_clearance,
+                r.slack,
+                rec.plant_min_clearance
             ));
         }
         let c = rec.plant_min_clearance;
@@ -374,6 +389,7 @@ fn monte_carlo(problems: usize, seed: u64, seconds: f64, threads: usize) -> (Str
          steps with plant penetration < -1e-6 m: {} in all, {} on steps reported 0/1, of which \
          depth (0, 1 mm]: {}, (1 mm, 1 cm]: {}, (1 cm, 2 cm]: {}, > 2 cm: {} (deepest {:.4} m)\n\
          silent collisions (> {COLLISION_TOL} m, status 0/1 on this and the previous step): {}\n\
+         steps reported 1 whose own plan predicts a collision (> {COLLISION_TOL} m): {}\n\
          other violations of the assertions: {}",
         t.problems,
         t.by_convention_approach,
@@ -406,6 +422,7 @@ fn monte_carlo(problems: usize, seed: u64, seconds: f64, threads: usize) -> (Str
         depth(-COLLISION_TOL, f64::NEG_INFINITY),
         reported_ok.iter().copied().fold(0.0f64, f64::min),
         t.silent_collisions.len(),
+        t.inexact_predicting_collision.len(),
         t.violations.len(),
     );
     (summary, t)
@@ -418,15 +435,16 @@ fn listing(items: &[String]) -> String {
 /// Everything but the silent collisions (bug C2, asserted by the ignored test below).
 #[test]
 fn monte_carlo_closed_loops_report_every_failure() {
-    let problems = env_usize("RELIABILITY_MC_PROBLEMS", 100);
+    let problems = env_usize("RELIABILITY_MC_PROBLEMS", 60);
     let seconds = env_usize("RELIABILITY_MC_SECONDS", 8) as f64;
     let threads = env_usize("RELIABILITY_MC_THREADS", 2).max(1);
     let seed = env_usize("RELIABILITY_SEED", 2024) as u64;
     let (summary, t) = monte_carlo(problems, seed, seconds, threads);
     eprintln!("{summary}");
     let text = format!(
-        "{summary}\nsilent collisions:{}\nviolations:{}\n",
+        "{summary}\nsilent collisions:{}\nstatus 1 predicting a collision:{}\nviolations:{}\n",
         listing(&t.silent_collisions),
+        listing(&t.inexact_predicting_collision),
         listing(&t.violations)
     );
     write_result(
@@ -450,14 +468,21 @@ fn monte_carlo_closed_loops_report_every_failure() {
 /// r = 0.3624) with plant clearance -0.3624 m and status 0 (predicted clearance >= 0 at every
 /// node). Run: `cargo test --release -p arm_nmpc --test reliability_monte_carlo -- --ignored`;
 /// `RELIABILITY_MC_ONLY=11 cargo test ... monte_carlo_trace -- --nocapture` traces it.
+///
+/// BUG C3: a step stopped at the iteration or time limit (status 1) applies its plan even when that
+/// plan itself predicts a collision at a node (an active obstacle slack): status 1 says "solved
+/// inexactly", not "could not keep clear". E.g. problem 49 of seed 2024 (relative, B, Euler,
+/// N = 27): at t = 0.5-0.6 s status 1 with predicted clearance -0.2331 m, and the plant cuts
+/// 0.106 m into the obstacle. Status 2 whenever the applied plan has an active slack would say so.
 #[test]
-#[ignore = "BUG C2: plant passes through obstacles between OCP nodes while status is 0"]
+#[ignore = "BUG C2/C3: collisions between nodes with status 0, or predicted by a status-1 plan"]
 fn monte_carlo_no_silent_collision() {
-    let (summary, t) = monte_carlo(40, 2024, 8.0, 2);
+    let (summary, t) = monte_carlo(60, 2024, 8.0, 2);
     assert!(
-        t.silent_collisions.is_empty(),
-        "{summary}{}",
-        listing(&t.silent_collisions)
+        t.silent_collisions.is_empty() && t.inexact_predicting_collision.is_empty(),
+        "{summary}\nC2:{}\nC3:{}",
+        listing(&t.silent_collisions),
+        listing(&t.inexact_predicting_collision)
     );
 }
 
@@ -483,6 +508,8 @@ fn merge(all: &mut Tally, t: Tally) {
     all.penetrations.extend(t.penetrations);
     all.violations.extend(t.violations);
     all.silent_collisions.extend(t.silent_collisions);
+    all.inexact_predicting_collision
+        .extend(t.inexact_predicting_collision);
     all.final_errors.extend(t.final_errors);
     all.settled_off_target += t.settled_off_target;
 }
