@@ -97,8 +97,8 @@ fn random_misuse_of_the_plant_fmu_is_refused_logged_and_leaves_the_standard_phas
     assert!(s.illegal > calls / 50, "{summary}");
     assert!(s.good_steps > calls / 50, "{summary}");
     assert!(s.discarded_steps > 0, "no step was discarded: {summary}");
-    assert!(s.resets_from_error > 100, "{summary}");
-    assert!(s.state_restores > 100, "{summary}");
+    assert!(s.resets_from_error > calls / 1000, "{summary}");
+    assert!(s.state_restores > calls / 1000, "{summary}");
     for f in [
         "fmi2SetReal",
         "fmi2GetReal",
