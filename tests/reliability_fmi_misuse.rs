@@ -12,8 +12,8 @@
 mod reliability_support;
 
 use arm_nmpc::fmu::variables::{
-    LOG_CATEGORIES, VR_DT, VR_HORIZON, VR_ITERATIONS, VR_MAX_ITERATIONS, VR_OBSTACLE0,
-    VR_SOLVE_TIME, VR_STATUS, VR_TIME_LIMIT, VR_U1, VR_U1_MAX, VR_U2, VR_U2_MAX, model_info,
+    VR_DT, VR_HORIZON, VR_ITERATIONS, VR_MAX_ITERATIONS, VR_OBSTACLE0, VR_SOLVE_TIME, VR_STATUS,
+    VR_TIME_LIMIT, VR_U1, VR_U1_MAX, VR_U2, VR_U2_MAX, model_info,
 };
 use fmi2_cs::description::Variable;
 use reliability_support::misuse::{Run, Target, Value, outputs_not_nan};
@@ -71,11 +71,10 @@ fn check_after_step(f: &Fmu, vars: &[Variable]) -> Result<(), String> {
 fn random_misuse_of_the_controller_fmu_is_refused_logged_and_leaves_the_standard_phase() {
     let calls = env_usize("RELIABILITY_CALLS", 100_000);
     let seed = env_usize("RELIABILITY_SEED", 11) as u64;
-    let categories: Vec<&'static str> = LOG_CATEGORIES.iter().map(|(n, _)| *n).collect();
     let target = Target {
         api: fmu_api!(arm_nmpc::fmu; arm_nmpc::fmu::Controller),
         vars: model_info().variables,
-        categories: Box::leak(categories.into_boxed_slice()),
+        categories: <arm_nmpc::fmu::Controller as fmi2_cs::Model>::LOG_CATEGORIES,
         step_vr: Some(VR_DT),
         plain_steps: &[],
         bounded,

@@ -14,8 +14,8 @@ mod reliability_support;
 use reliability_support::misuse::{Run, Target, Value, outputs_not_nan};
 use reliability_support::*;
 use two_link_arm::variables::{
-    LOG_CATEGORIES, VR_DAMPING1, VR_DAMPING2, VR_ENERGY, VR_G, VR_L1, VR_L2, VR_M1, VR_M2,
-    VR_MAX_SUBSTEP, model_info,
+    VR_DAMPING1, VR_DAMPING2, VR_ENERGY, VR_G, VR_L1, VR_L2, VR_M1, VR_M2, VR_MAX_SUBSTEP,
+    model_info,
 };
 
 /// Smallest `max_substep` the run sets: below it one DoStep takes unbounded time (known bug,
@@ -39,11 +39,6 @@ fn bounded(var: &fmi2_cs::description::Variable, v: Value) -> Value {
     }
 }
 
-fn categories() -> &'static [&'static str] {
-    let v: Vec<&'static str> = LOG_CATEGORIES.iter().map(|(n, _)| *n).collect();
-    Box::leak(v.into_boxed_slice())
-}
-
 #[test]
 fn random_misuse_of_the_plant_fmu_is_refused_logged_and_leaves_the_standard_phase() {
     // The plant is cheap: ten times the required 100 000 calls by default (about 6 s).
@@ -52,7 +47,7 @@ fn random_misuse_of_the_plant_fmu_is_refused_logged_and_leaves_the_standard_phas
     let target = Target {
         api: fmu_api!(two_link_arm; two_link_arm::Plant),
         vars: model_info().variables,
-        categories: categories(),
+        categories: <two_link_arm::Plant as fmi2_cs::Model>::LOG_CATEGORIES,
         step_vr: None,
         plain_steps: &[0.1, 0.1, 0.05, 0.01, 1e-3, 0.5, 2.0, 5e-324],
         bounded,
