@@ -1,7 +1,6 @@
 """Benchmark arm_nmpc against its peer, CasADi + IPOPT, on the same OCPs in the same closed loop.
 
-Usage (from the repository root, after `source scripts/venv.sh` and
-`$PY -m pip install -r scripts/requirements-bench.txt`)::
+Usage (from the repository root, after `source scripts/venv.sh`; casadi is in scripts/requirements.txt)::
 
     $PY scripts/bench_peer.py                                  # all default scenarios, peer only
     $PY scripts/bench_peer.py --scenario A20Q15 --stop-time 30 --ours-json ours_A20Q15.json

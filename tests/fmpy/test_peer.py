@@ -1,11 +1,5 @@
-"""Checks of the CasADi + IPOPT peer (scripts/peer_casadi.py) and of bench_peer.py's metrics.
-
-Not part of the default suite: the file name does not match pytest's test_*.py on purpose, because
-casadi is a benchmark-only dependency (scripts/requirements-bench.txt). Run it explicitly:
-
-    source scripts/venv.sh && $PY -m pip install -r scripts/requirements-bench.txt
-    $PY -m pytest -q tests/fmpy/bench_peer_checks.py
-"""
+"""Checks of the CasADi + IPOPT peer (scripts/peer_casadi.py) and of bench_peer.py's metrics: the
+peer must solve the same OCP as ours, or the benchmark compares different problems."""
 
 import json
 import math
