@@ -193,7 +193,7 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
 }
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 2.0;
+const SNAPSHOT_VERSION: f64 = 3.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
@@ -511,6 +511,7 @@ impl Nmpc {
             o.feasibility_tol,
             o.reduced_factor,
             o.slack_penalty,
+            o.terminal_penalty,
             o.slack_threshold,
             o.regularization,
             match o.hessian {
@@ -628,6 +629,7 @@ impl Nmpc {
         o.feasibility_tol = r.take()?;
         o.reduced_factor = r.take()?;
         o.slack_penalty = r.take()?;
+        o.terminal_penalty = r.take()?;
         o.slack_threshold = r.take()?;
         o.regularization = r.take()?;
         o.hessian = if r.take()? == 0.0 {

@@ -6,13 +6,14 @@
 //! decision  w = (x_0..x_N, u_0..u_{N-1}),  e_k = x_k - x_target (equivalent target)
 //! J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k
 //! hard:     x_0 = x_meas,  x_{k+1} = F(x_k, u_k),  |u_k| <= u_max
-//! elastic:  |omega_k| <= omega_max + s,  d^2 - r^2 + s >= 0 (each link, circle), k = 1..N,
-//!           approach B: |e_N| <= sqrt(eps) + t;  every slack >= 0, penalised by rho * slack
+//! elastic:  |omega_k| <= omega_max + s,  d - r + s >= 0 (each link, circle), k = 1..N,
+//!           approach B: |e_N| <= sqrt(eps) + t;  every slack >= 0, penalised by rho_f * slack
+//!           (rho_s = `slack_penalty` on obstacles and speeds >> rho_t = `terminal_penalty`)
 //! ```
 //! The QP is in the step `d` of the trajectory (Gauss-Newton Hessian: the exact cost Hessian, the
 //! constraint curvature dropped, plus `regularization * I`), with the slacks as absolute values:
 //! ```text
-//! min 1/2 d' (2 blkdiag(Q.., R..) + reg I) d + grad J' d + rho * sum(slacks)
+//! min 1/2 d' (2 blkdiag(Q.., R..) + reg I) d + grad J' d + rho_s * sum(s) + rho_t * t
 //! s.t. d_x0 = x_meas - x_0
 //!      d_x(k+1) - A_k d_xk - B_k d_uk = F(x_k, u_k) - x_(k+1)
 //!      -u_max - u_k <= d_uk <= u_max - u_k
@@ -59,6 +60,25 @@ fn project_psd(h: &Matrix6<f64>, m: usize) -> Matrix6<f64> {
     }
 }
 
+/// Below this centre distance [m] the gradient of `d` is taken as that of `d^2 / (2 d_min)`.
+const MIN_DISTANCE: f64 = 1e-9;
+
+/// The obstacle constraints of one node in the optimiser's form `h = d - r >= 0` [m], each
+/// (link, circle) pair with its gradient, into `out` (cleared first; link 1 first, as arm_model).
+///
+/// arm_model gives `d^2 - r^2`, smooth everywhere, but its gradient `2 d grad d` vanishes where a
+/// link crosses a circle's centre: an elastic SQP whose plan cut through an obstacle stalled
+/// there with slack ~ r^2 (measured on approach B, N = 20, eps = 0.01). `d - r` has a unit-size
+/// gradient and is C1 wherever d > 0, in particular on and near the feasible set.
+fn obstacle_rows(s: &Settings, x: &State, out: &mut Vec<ClearanceConstraint>) {
+    clearance_constraints(&s.arm, x, &s.obstacles, out);
+    for c in out.iter_mut() {
+        let d = c.clearance + s.obstacles[c.circle].r;
+        c.gradient /= 2.0 * d.max(MIN_DISTANCE);
+        c.value = c.clearance;
+    }
+}
+
 /// A state and input trajectory `x_0..x_N`, `u_0..u_{N-1}`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
@@ -98,7 +118,7 @@ pub enum ConstraintFamily {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlackInfo {
     pub family: ConstraintFamily,
-    /// Slack value: m^2 for obstacles (of d^2 - r^2), rad/s for speeds, state norm for the
+    /// Slack value: m for obstacles (of d - r), rad/s for speeds, state norm for the
     /// terminal cone.
     pub value: f64,
     /// Node k (1..N) the slack sits at (N for the terminal cone).
@@ -245,15 +265,15 @@ pub(crate) struct MeritParts {
     pub cost: f64,
     /// sum of |hard equality residuals|
     pub eq_l1: f64,
-    /// sum of elastic violations (the optimal slacks)
-    pub viol: f64,
+    /// sum over the elastic violations (the optimal slacks) times their family's penalty
+    pub penalty: f64,
     /// all finite
     pub finite: bool,
 }
 
 impl MeritParts {
-    pub fn merit(&self, nu: f64, rho: f64) -> f64 {
-        self.cost + nu * self.eq_l1 + rho * self.viol
+    pub fn merit(&self, nu: f64) -> f64 {
+        self.cost + nu * self.eq_l1 + self.penalty
     }
 }
 
@@ -447,12 +467,7 @@ impl Ocp {
         if self.lay.sc {
             let n_ob = self.lay.n_ob;
             for k in 1..=n {
-                clearance_constraints(
-                    &self.s.arm,
-                    &traj.xs[k],
-                    &self.s.obstacles,
-                    &mut self.scratch,
-                );
+                obstacle_rows(&self.s, &traj.xs[k], &mut self.scratch);
                 for (j, c) in self.scratch.iter().enumerate() {
                     finite &= c.value.is_finite() && c.gradient.iter().all(|v| v.is_finite());
                     self.obs[(k - 1) * n_ob + j] = *c;
@@ -508,11 +523,11 @@ impl Ocp {
                     let mut xm = x;
                     xp[ia] += step;
                     xm[ia] -= step;
-                    clearance_constraints(&s.arm, &xp, &s.obstacles, &mut self.scratch);
+                    obstacle_rows(s, &xp, &mut self.scratch);
                     for (g, c) in self.grad_scratch.iter_mut().zip(&self.scratch) {
                         *g = [c.gradient[0], c.gradient[2]];
                     }
-                    clearance_constraints(&s.arm, &xm, &s.obstacles, &mut self.scratch);
+                    obstacle_rows(s, &xm, &mut self.scratch);
                     for (j, (gp, c)) in self.grad_scratch.iter().zip(&self.scratch).enumerate() {
                         // Column ia of d2 c_j (rows theta1, theta2); g = -c - s: enters with -mu.
                         let mu = y[base + j];
@@ -532,7 +547,7 @@ impl Ocp {
         let n = l.n;
         let s = &self.s;
         let reg = s.solver.regularization;
-        let rho = s.solver.slack_penalty;
+        let (rho_s, rho_t) = (s.solver.slack_penalty, s.solver.terminal_penalty);
         for k in 0..=n {
             let e = traj.xs[k] - self.x_target;
             for i in 0..4 {
@@ -544,8 +559,11 @@ impl Ocp {
                 self.qp.q[l.cu(k, j)] = 2.0 * s.r[j] * traj.us[k][j];
             }
         }
-        for c in l.c_sob..l.cols {
-            self.qp.q[c] = rho;
+        for c in l.c_sob..l.c_t {
+            self.qp.q[c] = rho_s;
+        }
+        if l.terminal {
+            self.qp.q[l.c_t] = rho_t;
         }
         let exact = s.solver.hessian == Hessian::Exact;
         let (q, r) = (s.q, s.r);
@@ -668,7 +686,7 @@ impl Ocp {
         }
         if l.sc {
             for k in 1..=n {
-                clearance_constraints(&s.arm, &trial.xs[k], &s.obstacles, &mut self.scratch);
+                obstacle_rows(s, &trial.xs[k], &mut self.scratch);
                 for (j, c) in self.scratch.iter().enumerate() {
                     let r = l.r_ob + (k - 1) * l.n_ob + j;
                     self.qp.b[r] = ad[r] + c.value;
@@ -708,18 +726,34 @@ impl Ocp {
             );
             eq_l1 += (f - traj.xs[k + 1]).abs().sum();
         }
-        let viol = self.violation_sum(traj);
+        let penalty = self.penalty_sum(traj);
         MeritParts {
             cost,
             eq_l1,
-            viol,
-            finite: cost.is_finite() && eq_l1.is_finite() && viol.is_finite(),
+            penalty,
+            finite: cost.is_finite() && eq_l1.is_finite() && penalty.is_finite(),
         }
     }
 
-    fn violation_sum(&mut self, traj: &Trajectory) -> f64 {
+    /// l1 penalty per unit of slack of a constraint family.
+    pub(crate) fn penalty(&self, family: ConstraintFamily) -> f64 {
+        match family {
+            ConstraintFamily::Obstacle | ConstraintFamily::Speed => self.s.solver.slack_penalty,
+            ConstraintFamily::Terminal => self.s.solver.terminal_penalty,
+        }
+    }
+
+    fn penalty_sum(&mut self, traj: &Trajectory) -> f64 {
+        let rho_s = self.penalty(ConstraintFamily::Obstacle);
+        let rho_t = self.penalty(ConstraintFamily::Terminal);
         let mut v = 0.0;
-        self.for_each_violation(traj, |_, _, x| v += x);
+        self.for_each_violation(traj, |family, _, x| {
+            v += x * if family == ConstraintFamily::Terminal {
+                rho_t
+            } else {
+                rho_s
+            };
+        });
         v
     }
 
@@ -751,7 +785,7 @@ impl Ocp {
                     let v = (x[2 * i + 1].abs() - self.s.omega_max[i]).max(0.0);
                     visit(ConstraintFamily::Speed, k, v);
                 }
-                clearance_constraints(&self.s.arm, x, &self.s.obstacles, &mut self.scratch);
+                obstacle_rows(&self.s, x, &mut self.scratch);
                 for c in &self.scratch {
                     visit(ConstraintFamily::Obstacle, k, (-c.value).max(0.0));
                 }
@@ -783,14 +817,15 @@ impl Ocp {
     }
 
     /// Predicted change of the merit function's model for the step `d` (QP primal, trajectory
-    /// part): `-(grad J' d + 1/2 d' H d) + nu |c_eq|_1 + rho (viol - viol_linearised(d))`.
+    /// part): `-(grad J' d + 1/2 d' H d) + nu |c_eq|_1 + penalty - penalty_linearised(d)`, the
+    /// penalty being `sum_f rho_f viol_f` over the elastic families.
     /// Uses the linearisation and QP data at the current trajectory.
     pub(crate) fn predicted_reduction(
         &self,
         traj: &Trajectory,
         d: &[f64],
         eq_l1: f64,
-        viol: f64,
+        penalty: f64,
         nu: f64,
     ) -> f64 {
         let l = &self.lay;
@@ -806,6 +841,7 @@ impl Ocp {
             }
         }
         let mut lin_viol = 0.0;
+        let mut lin_term = 0.0;
         if l.sc {
             for k in 1..=n {
                 for i in 0..2 {
@@ -827,9 +863,11 @@ impl Ocp {
                 let e = traj.xs[n][i] - self.x_target[i] + d[l.cx(n, i)];
                 e2 += e * e;
             }
-            lin_viol += (e2.sqrt() - self.sqrt_eps).max(0.0);
+            lin_term = (e2.sqrt() - self.sqrt_eps).max(0.0);
         }
-        -model_cost + nu * eq_l1 + self.s.solver.slack_penalty * (viol - lin_viol)
+        let lin_penalty = self.penalty(ConstraintFamily::Obstacle) * lin_viol
+            + self.penalty(ConstraintFamily::Terminal) * lin_term;
+        -model_cost + nu * eq_l1 + penalty - lin_penalty
     }
 
     /// KKT residuals at `traj` (after [`Ocp::linearize`] and [`Ocp::fill_qp`] at `traj`) with the

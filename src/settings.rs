@@ -96,9 +96,12 @@ pub struct SolverOptions {
     pub feasibility_tol: f64,
     /// Reaching `kkt_tol * reduced_factor` (but not `kkt_tol`) counts as solved to reduced accuracy.
     pub reduced_factor: f64,
-    /// l1 penalty on each slack of the obstacle, speed and terminal constraints (per unit of slack).
+    /// l1 penalty on each slack of the obstacle and speed constraints (per m of d - r, per
+    /// rad/s). Must stay far above `terminal_penalty`: safety first.
     pub slack_penalty: f64,
-    /// A slack above this at the solution makes the status `Infeasible` (m^2 for obstacles, rad/s for
+    /// l1 penalty on the slack of approach B's terminal cone (per unit of |e_N|).
+    pub terminal_penalty: f64,
+    /// A slack above this at the solution makes the status `Infeasible` (m for obstacles, rad/s for
     /// speed, state-norm units for the terminal cone).
     pub slack_threshold: f64,
     /// Diagonal added to the Hessian of the step (does not move the solution).
@@ -118,7 +121,8 @@ impl Default for SolverOptions {
             kkt_tol: 1e-6,
             feasibility_tol: 1e-8,
             reduced_factor: 1e3,
-            slack_penalty: 1e5,
+            slack_penalty: 1e6,
+            terminal_penalty: 1e5,
             slack_threshold: 1e-4,
             regularization: 1e-6,
             hessian: Hessian::GaussNewton,
@@ -362,6 +366,7 @@ impl Settings {
             return Err(bad("reduced_factor", "finite and >= 1", s.reduced_factor));
         }
         finite_positive("slack_penalty", s.slack_penalty)?;
+        finite_positive("terminal_penalty", s.terminal_penalty)?;
         finite_positive("slack_threshold", s.slack_threshold)?;
         finite_nonnegative("regularization", s.regularization)?;
         Ok(())

@@ -2,15 +2,16 @@
 //! line search on the l1 merit function, stopped on KKT residuals or a limit.
 //!
 //! ```text
-//! phi(w) = J(w) + nu |c_eq(w)|_1 + rho sum_j max(0, -c_j(w))      (elastic constraints, slacks eliminated)
+//! phi(w) = J(w) + nu |c_eq(w)|_1 + sum_j rho_j max(0, -c_j(w))   (elastic constraints, slacks eliminated)
 //! nu     = max(nu, 1.2 |y_eq|_inf)                                 (per solve, never decreases)
 //! accept alpha in {1, 1/2, ...} once phi(w + alpha d) <= phi(w) - 1e-4 alpha pred(d)
-//! pred   = -(grad J' d + 1/2 d' H d) + nu |c_eq|_1 + rho (viol(w) - viol_linearised(w, d))
+//! pred   = -(grad J' d + 1/2 d' H d) + nu |c_eq|_1 + sum_j rho_j (viol_j(w) - viol_linearised_j(w, d))
 //! stop   stationarity |grad J + A' y|_inf <= kkt_tol s,  complementarity <= kkt_tol s,
 //!        hard equalities |c_eq|_inf <= feasibility_tol,  s = max(1, |grad J|_inf, |y|_inf)
 //! ```
-//! `rho` (`slack_penalty`) is the same in the QP and in the merit, so the elastic QP's step is a
-//! descent direction of `phi` (its multipliers are bounded by `rho`). With `alpha = 1` the new
+//! `rho_j` (`slack_penalty` for obstacles and speeds, `terminal_penalty` for the terminal cone) is
+//! the same in the QP and in the merit, so the elastic QP's step is a descent direction of `phi`
+//! (its multipliers are bounded by `rho_j`). With `alpha = 1` the new
 //! multipliers are the QP's; they are also taken as-is after a shorter step.
 
 use std::time::Instant;
@@ -118,7 +119,6 @@ pub fn solve(
     limits: &SqpLimits,
 ) -> SqpSummary {
     let opts = ocp.s.solver;
-    let rho = opts.slack_penalty;
     let tol = opts.kkt_tol;
     let feas = opts.feasibility_tol;
     let n_eq = ocp.lay.r_in;
@@ -193,15 +193,15 @@ pub fn solve(
             step_to(&mut ws.trial, traj, &ws.d, alpha, n_w, n);
         } else {
             let here = ocp.merit_parts(traj);
-            let phi0 = here.merit(nu, rho);
+            let phi0 = here.merit(nu);
             let pred = ocp
-                .predicted_reduction(traj, &ws.d, here.eq_l1, here.viol, nu)
+                .predicted_reduction(traj, &ws.d, here.eq_l1, here.penalty, nu)
                 .max(0.0);
             let mut corrected = false;
             loop {
                 step_to(&mut ws.trial, traj, &ws.d, alpha, n_w, n);
                 let p = ocp.merit_parts(&ws.trial);
-                if p.finite && p.merit(nu, rho) <= phi0 - ARMIJO * alpha * pred {
+                if p.finite && p.merit(nu) <= phi0 - ARMIJO * alpha * pred {
                     break;
                 }
                 if alpha == 1.0 && !corrected && opts.second_order_correction {
@@ -215,7 +215,7 @@ pub fn solve(
                     if out.status != QpStatus::Failed {
                         step_to(&mut ws.trial, traj, qp.primal(), 1.0, n_w, n);
                         let p = ocp.merit_parts(&ws.trial);
-                        if p.finite && p.merit(nu, rho) <= phi0 - ARMIJO * pred {
+                        if p.finite && p.merit(nu) <= phi0 - ARMIJO * pred {
                             break;
                         }
                     }

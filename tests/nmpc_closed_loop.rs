@@ -4,9 +4,11 @@
 
 use std::f64::consts::FRAC_PI_2;
 
-use arm_nmpc::closed_loop::{self, CONVERGENCE_TOL, ClosedLoopConfig, ClosedLoopRun};
+use arm_nmpc::closed_loop::{self, CONVERGENCE_TOL, ClosedLoopConfig, ClosedLoopRun, StepRecord};
 use arm_nmpc::controller::wrapped_error;
-use arm_nmpc::{Approach, Integrator, Mode, Nmpc, Settings, SolveStatus, State};
+use arm_nmpc::{
+    Approach, ConstraintFamily, Integrator, Mode, Nmpc, Settings, SolveStatus, State, StopReason,
+};
 
 const Q15: [f64; 4] = [15.0, 0.0, 15.0, 0.0];
 
@@ -151,6 +153,44 @@ fn approach_b_n10_eps001_is_infeasible_at_t0() {
     assert!(run.min_plant_clearance() >= 0.0);
 }
 
+/// B, N = 20, eps = 0.01, Q = diag(15, 0, 15, 0) (bench_peer's B20eps001): the terminal region is
+/// out of reach on some steps. The obstacle and speed slacks are priced far above the terminal
+/// slack, so the plant never touches the obstacle (it went through it, -0.38 m, when all slacks
+/// had one price) and no converged step trades an obstacle slack for terminal progress.
+#[test]
+fn approach_b_n20_eps001_keeps_clear_of_the_obstacle() {
+    let s = Settings {
+        approach: Approach::B,
+        horizon: 20,
+        epsilon: 0.01,
+        q: Q15,
+        ..untimed()
+    };
+    let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
+    assert!(run.min_plant_clearance() >= 0.0, "{}", describe(&run));
+    let converged = |r: &&StepRecord| {
+        matches!(
+            r.report.stop,
+            StopReason::Converged | StopReason::ReducedAccuracy
+        )
+    };
+    for r in run.records.iter().filter(converged) {
+        // (A speed slack can be forced: at high speed the Euler model's first nodes cannot obey
+        // the limit from the accurate plant's measurement with bounded torques.)
+        if let Some(slack) = r.report.slack {
+            assert_ne!(
+                slack.family,
+                ConstraintFamily::Obstacle,
+                "t = {}: {:?}",
+                r.t,
+                r.report
+            );
+        }
+        assert!(r.report.predicted_clearance > -1e-4, "{:?}", r.report);
+    }
+    assert!(run.records.iter().filter(converged).count() > 250);
+}
+
 #[test]
 fn real_time_iteration_converges_clear_of_the_obstacle() {
     let s = Settings {
@@ -163,8 +203,9 @@ fn real_time_iteration_converges_clear_of_the_obstacle() {
     assert!(run.records[1..].iter().all(|r| r.report.iterations == 1));
 }
 
-/// A Jacobi master applies every command one step late. Without compensation the arm hits the
-/// obstacle; planning from the predicted state restores the Gauss-Seidel behaviour.
+/// A Jacobi master applies every command one step late. Without compensation the closed loop
+/// fails (it never settles; with the old `d^2 - r^2` obstacle rows it even hit the obstacle);
+/// planning from the predicted state restores the Gauss-Seidel behaviour.
 #[test]
 fn delay_compensation_fixes_the_jacobi_delay() {
     let s = Settings {
@@ -175,7 +216,11 @@ fn delay_compensation_fixes_the_jacobi_delay() {
     cfg.jacobi = true;
     let mut plain = Nmpc::new(s.clone()).unwrap();
     let late = closed_loop::run_with(&mut plain, paper_x0(), &cfg).unwrap();
-    assert!(late.min_plant_clearance() < 0.0, "{}", describe(&late));
+    assert!(
+        late.converged_since(CONVERGENCE_TOL).is_none() || late.min_plant_clearance() < 0.0,
+        "{}",
+        describe(&late)
+    );
 
     let compensated_settings = Settings {
         delay_compensation: true,

@@ -318,3 +318,32 @@ fn approach_b_short_horizon_small_epsilon_is_infeasible_at_t0() {
     // The obstacle is still respected (its slacks are not what gave way).
     assert!(r.predicted_clearance > -1e-6, "{r:?}");
 }
+
+/// Approach B with the terminal region inside the obstacle (link 1 pointing at its centre): the
+/// terminal constraint can only be met by cutting through the circle. Obstacle slacks are priced
+/// far above the terminal slack, so the plan keeps clear and the terminal constraint gives way.
+#[test]
+fn terminal_region_inside_the_obstacle_gives_way_to_the_obstacle() {
+    let s = Settings {
+        approach: Approach::B,
+        horizon: 30,
+        epsilon: 0.01,
+        q: [15.0, 0.0, 15.0, 0.0],
+        target: [0.0, 0.0],
+        ..untimed()
+    };
+    let mut c = Nmpc::new(s.clone()).unwrap();
+    let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
+    assert_eq!(r.status, SolveStatus::Infeasible, "{r:?}");
+    let slack = r.slack.expect("the terminal slack");
+    assert_eq!(slack.family, ConstraintFamily::Terminal, "{slack:?}");
+    // Link 1 cannot come closer than 32 deg to the obstacle's centre line: |e_N| >= 0.56.
+    assert!(slack.value > 0.4, "{slack:?}");
+    assert!(r.predicted_clearance > -1e-6, "{r:?}");
+    for x in &c.plan().xs[1..] {
+        assert!(
+            arm_model::clearance(&s.arm, x, &s.obstacles) > -1e-6,
+            "{x:?}"
+        );
+    }
+}
