@@ -35,15 +35,22 @@ pub const BRAKING_GAIN: f64 = 2.0;
 pub const PREDICTION_SUBSTEP: f64 = 1e-3;
 
 /// Outcome of one step (FMU `status`).
+///
+/// Precedence, highest first: `Failed` (no usable plan) > `Infeasible` (the returned plan needs a
+/// slack above `slack_threshold`, however the SQP stopped) > `Inexact` (a limit or reduced
+/// accuracy, every elastic constraint within the threshold) > `Solved`. So a plan that violates
+/// the obstacle, speed or terminal constraints is never reported as merely inexact.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(i32)]
 pub enum SolveStatus {
     /// KKT residuals within tolerance, every elastic constraint satisfied.
     Solved = 0,
-    /// Iteration or time limit, line search stalled, or solved to reduced accuracy only.
+    /// Iteration or time limit, line search stalled, or solved to reduced accuracy only; every
+    /// elastic constraint satisfied (within `slack_threshold`).
     Inexact = 1,
-    /// Converged, but a slack stays above the threshold: the OCP itself is infeasible (see
-    /// [`StepReport::slack`]).
+    /// The returned plan has a slack above the threshold (see [`StepReport::slack`] and
+    /// [`StepReport::stop`]): after convergence the OCP itself is infeasible; at a limit the SQP
+    /// found no feasible plan in time.
     Infeasible = 2,
     /// QP failure or non-finite numbers: the fallback input was applied (see
     /// [`StepReport::fallback`]).
@@ -365,11 +372,7 @@ impl Nmpc {
         if summary.stop.usable() && plan_finite {
             let worst = self.ocp.max_violation(&self.traj);
             report.slack = worst.filter(|w| w.value > threshold);
-            let converged = matches!(
-                summary.stop,
-                StopReason::Converged | StopReason::ReducedAccuracy
-            );
-            report.status = if converged && report.slack.is_some() {
+            report.status = if report.slack.is_some() {
                 SolveStatus::Infeasible
             } else if summary.stop == StopReason::Converged {
                 SolveStatus::Solved

@@ -347,3 +347,25 @@ fn terminal_region_inside_the_obstacle_gives_way_to_the_obstacle() {
         );
     }
 }
+
+/// Status precedence: a plan with an active slack is `Infeasible` even when the SQP stopped at its
+/// iteration limit (it was `Inexact`, so the FMU said "solved inexactly" for 295 steps of a plan
+/// 2.25 away from the terminal region).
+#[test]
+fn an_active_slack_at_the_iteration_limit_is_infeasible() {
+    let mut s = Settings {
+        approach: Approach::B,
+        horizon: 10,
+        epsilon: 0.01,
+        ..untimed()
+    };
+    s.solver.max_iterations = 2;
+    let mut c = Nmpc::new(s).unwrap();
+    let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
+    assert_eq!(r.stop, StopReason::IterationLimit, "{r:?}");
+    let slack = r.slack.expect("an active slack");
+    assert_eq!(slack.family, ConstraintFamily::Terminal);
+    assert_eq!(r.status, SolveStatus::Infeasible, "{r:?}");
+    assert_eq!(r.status.code(), 2);
+    assert!(r.fallback.is_none());
+}
