@@ -86,7 +86,11 @@ fn random_misuse_of_the_plant_fmu_is_refused_logged_and_leaves_the_standard_phas
         s.table()
     );
     eprintln!("{summary}");
-    write_result(env!("CARGO_MANIFEST_DIR"), "misuse_plant.txt", &summary);
+    write_result(
+        env!("CARGO_MANIFEST_DIR"),
+        &format!("misuse_plant_{calls}_seed{seed}.txt"),
+        &summary,
+    );
     // The run must have reached the interesting places, or it proves little.
     assert!(s.calls >= calls);
     assert!(s.illegal > calls / 50, "{summary}");
