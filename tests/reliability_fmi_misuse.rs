@@ -112,7 +112,7 @@ fn random_misuse_of_the_controller_fmu_is_refused_logged_and_leaves_the_standard
     eprintln!("{summary}");
     write_result(
         env!("CARGO_MANIFEST_DIR"),
-        "misuse_controller.txt",
+        &format!("misuse_controller_{calls}_seed{seed}.txt"),
         &summary,
     );
     assert!(s.calls >= calls);
