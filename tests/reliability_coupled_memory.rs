@@ -110,8 +110,10 @@ fn coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported() {
         unreported.is_empty(),
         "{summary}\nunreported collisions (step, clearance, status): {unreported:?}"
     );
-    // Exactly flat for the controller's own heap; a small constant for the process (malloc's
-    // bookkeeping of the plant's short-lived per-step buffers may shift by a few chunks).
+    // Exactly flat for the controller's own heap; a small constant for the process: chunks kept
+    // in glibc's per-thread cache count as in use for mallinfo2 (the whole-process figure creeps
+    // by ~9 kB over 100 000 steps with the cache, and stays within -16..64 B over 20 000 steps
+    // with GLIBC_TUNABLES=glibc.malloc.tcache_count=0).
     assert!(rust_samples.iter().all(|&s| s.abs() <= 256), "{summary}");
     assert!(
         malloc_samples.iter().all(|&s| s.abs() <= 64 * 1024),
