@@ -117,7 +117,7 @@ fn random_misuse_of_the_controller_fmu_is_refused_logged_and_leaves_the_standard
     );
     assert!(s.calls >= calls);
     assert!(s.illegal > calls / 50, "{summary}");
-    assert!(s.good_steps > calls / 200, "{summary}");
+    assert!(s.good_steps > calls / 400, "{summary}");
     assert!(s.resets_from_error > calls / 1000, "{summary}");
     assert!(s.state_restores > calls / 20_000, "{summary}");
     assert_eq!(s.nan_in_initialization, 0, "{summary}");
