@@ -1,6 +1,5 @@
-//! Known bugs of the controller FMU found by the reliability work, each as a test that fails today
-//! and passes once fixed; `#[ignore]`d so that the suite stays green. Run them with
-//! `cargo test --release -p arm_nmpc --test reliability_known_bugs -- --ignored`.
+//! Regression tests of controller-FMU bugs found by the reliability work (each failed before its
+//! fix).
 #![cfg(all(
     target_os = "linux",
     any(target_arch = "x86_64", target_arch = "aarch64")
@@ -11,12 +10,11 @@ mod reliability_support;
 use arm_nmpc::fmu::variables::*;
 use reliability_support::*;
 
-/// BUG C1: NaN set on an inactive obstacle (obstacle2_r with obstacle_count = 1) between steps is
+/// BUG C1 (fixed): NaN set on an inactive obstacle (obstacle2_r with obstacle_count = 1) between steps is
 /// accepted with fmi2OK and reads back NaN. `Controller::set_real` skips its NaN check in
 /// StepComplete and relies on `Settings::validate`, which sees only the active obstacles.
 /// DESIGN.md section 5: NaN is refused with fmi2Error and a log line naming the variable.
 #[test]
-#[ignore = "BUG C1: NaN on an inactive obstacle accepted in StepComplete"]
 fn nan_on_an_inactive_obstacle_is_refused_while_stepping() {
     let f = Fmu::new(
         fmu_api!(arm_nmpc::fmu; arm_nmpc::fmu::Controller),

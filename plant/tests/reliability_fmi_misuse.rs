@@ -13,30 +13,12 @@ mod reliability_support;
 
 use reliability_support::misuse::{Run, Target, Value, outputs_not_nan};
 use reliability_support::*;
-use two_link_arm::variables::{
-    VR_DAMPING1, VR_DAMPING2, VR_ENERGY, VR_G, VR_L1, VR_L2, VR_M1, VR_M2, VR_MAX_SUBSTEP,
-    model_info,
-};
+use two_link_arm::variables::model_info;
 
-/// Smallest `max_substep` the run sets: below it one DoStep takes unbounded time (known bug,
-/// `plant/tests/reliability_known_bugs.rs`).
-const MIN_SUBSTEP: f64 = 1e-4;
-
-/// Largest magnitude the run gives the physical parameters: above it the accepted parameters make
-/// the `energy` output overflow to NaN (known bug, `plant/tests/reliability_known_bugs.rs`).
-const MAX_PHYSICAL: f64 = 1e6;
-
-fn bounded(var: &fmi2_cs::description::Variable, v: Value) -> Value {
-    let physical = [VR_L1, VR_L2, VR_M1, VR_M2, VR_G, VR_DAMPING1, VR_DAMPING2].contains(&var.vr);
-    match v {
-        Value::Real(x) if var.vr == VR_MAX_SUBSTEP && x > 0.0 && x < MIN_SUBSTEP => {
-            Value::Real(MIN_SUBSTEP)
-        }
-        Value::Real(x) if physical && x.is_finite() && x.abs() > MAX_PHYSICAL => {
-            Value::Real(MAX_PHYSICAL.copysign(x))
-        }
-        v => v,
-    }
+/// Every value reaches the FMU as drawn: the plant bounds its parameters and steps itself (the
+/// bugs P1, P2 and P4 of `reliability_known_bugs.rs` were fixed there).
+fn bounded(_var: &fmi2_cs::description::Variable, v: Value) -> Value {
+    v
 }
 
 #[test]
@@ -52,8 +34,7 @@ fn random_misuse_of_the_plant_fmu_is_refused_logged_and_leaves_the_standard_phas
         plain_steps: &[0.1, 0.1, 0.05, 0.01, 1e-3, 0.5, 2.0, 5e-324],
         bounded,
         check_after_step: outputs_not_nan,
-        // Known bug: energy overflows to NaN at huge (finite) states and parameters.
-        tolerated_nan: &[VR_ENERGY],
+        tolerated_nan: &[],
         max_good_steps_per_life: usize::MAX,
         max_good_steps: usize::MAX,
         max_expensive: usize::MAX,
@@ -67,7 +48,7 @@ fn random_misuse_of_the_plant_fmu_is_refused_logged_and_leaves_the_standard_phas
         "plant FMU misuse: seed {seed}, {} calls in {secs:.1} s: {} illegal, {} successful steps, \
          {} discarded, {} refused, {} resets from Error, {} state restores, {} instances, \
          {} values bounded, {} NaN outputs after restoring unvalidated parameters and {} NaN \
-         energy outputs (known bugs), {} log lines, \
+         energy outputs, {} log lines, \
          slowest call {:.1} ms ({})\n{}",
         s.calls,
         s.illegal,

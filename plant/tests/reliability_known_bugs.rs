@@ -1,7 +1,5 @@
-//! Known bugs of the plant FMU and the FMI layer found by the reliability work, each as a test
-//! that fails today and passes once fixed. They are `#[ignore]`d so that the suite stays green;
-//! run them with `cargo test --release -p two_link_arm --test reliability_known_bugs -- --ignored`.
-//! Hangs are caught by a watchdog thread (the test fails after the limit instead of hanging).
+//! Regression tests of the plant bugs P1-P5 found by the reliability work (each failed before its
+//! fix). Hangs are caught by a watchdog thread (the test fails after the limit instead of hanging).
 #![cfg(all(
     target_os = "linux",
     any(target_arch = "x86_64", target_arch = "aarch64")
@@ -46,11 +44,10 @@ fn ready(setup: impl Fn(&Fmu)) -> Fmu {
     f
 }
 
-/// BUG P1: `fmi2DoStep` with a huge finite step never returns: `arm_model::integrate_interval`
+/// BUG P1 (fixed): `fmi2DoStep` with a huge finite step never returns: `arm_model::integrate_interval`
 /// takes `ceil(h / max_substep)` substeps, which saturates to `usize::MAX` for h = 1e300.
 /// Expected: a bounded number of substeps, or fmi2Error naming communicationStepSize.
 #[test]
-#[ignore = "BUG P1: fmi2DoStep(h = 1e300) hangs (substep count saturates)"]
 fn huge_step_size_returns() {
     let s = within(10, "fmi2DoStep(0, 1e300)", || {
         ready(|_| {}).do_step(0.0, 1e300)
@@ -58,10 +55,9 @@ fn huge_step_size_returns() {
     assert_ne!(s, fmi2OK);
 }
 
-/// BUG P2: `max_substep = 1e-300` is accepted (> 0), and then one `fmi2DoStep(h = 0.1)` takes
+/// BUG P2 (fixed): `max_substep = 1e-300` is accepted (> 0), and then one `fmi2DoStep(h = 0.1)` takes
 /// 1e299 substeps. Expected: a lower bound on max_substep (fmi2Error at initialisation naming it).
 #[test]
-#[ignore = "BUG P2: max_substep = 1e-300 accepted, then fmi2DoStep hangs"]
 fn tiny_max_substep_is_refused_or_returns() {
     let s = within(10, "fmi2DoStep with max_substep = 1e-300", || {
         let f = Fmu::new(api(), "bug", false);
@@ -75,12 +71,11 @@ fn tiny_max_substep_is_refused_or_returns() {
     assert!(s == fmi2OK || s == fmi2Error);
 }
 
-/// BUG P3: an FMU-state round trip is not the identity before initialisation ends. With
+/// BUG P3 (fixed): an FMU-state round trip is not the identity before initialisation ends. With
 /// `M1 = inf` set (refused only at fmi2ExitInitializationMode), `energy` reads 29.43 J in
 /// InitializationMode (the default arm), and NaN after fmi2GetFMUstate + fmi2SetFMUstate:
 /// `Plant::restore_state` uses the unvalidated parameters as the model when they do not validate.
 #[test]
-#[ignore = "BUG P3: GetFMUstate/SetFMUstate round trip changes outputs (energy 29.43 -> NaN)"]
 fn fmu_state_round_trip_keeps_outputs() {
     let f = Fmu::new(api(), "bug", false);
     assert_eq!(f.set_real(VR_M1, f64::INFINITY), fmi2OK);
@@ -101,11 +96,10 @@ fn fmu_state_round_trip_keeps_outputs() {
     );
 }
 
-/// BUG P4: the physical parameters have no upper bound (the controller's have, see
+/// BUG P4 (fixed): the physical parameters have no upper bound (the controller's have, see
 /// `arm_nmpc::settings::limits`): `L1 = 1e300` is accepted, and `energy` is NaN right after
 /// initialisation (`L1^2` overflows; 0 * inf). Expected: fmi2Error naming L1.
 #[test]
-#[ignore = "BUG P4: L1 = 1e300 accepted; energy output NaN"]
 fn absurd_link_length_is_refused_or_outputs_stay_numbers() {
     let f = Fmu::new(api(), "bug", false);
     assert_eq!(f.set_real(VR_L1, 1e300), fmi2OK);
@@ -116,19 +110,21 @@ fn absurd_link_length_is_refused_or_outputs_stay_numbers() {
     }
 }
 
-/// BUG P5: a step can end in a finite but overflowing state (omega1_0 = 1e6 rad/s, accepted;
+/// BUG P5 (fixed): a step can end in a finite but overflowing state (omega1_0 = 1e6 rad/s, accepted;
 /// RK4 with 0.5 ms substeps diverges) and returns fmi2OK with `energy` = NaN. The step checks
 /// only that the state is finite. Expected: fmi2Discard (state kept), or a bound on the rates.
 #[test]
-#[ignore = "BUG P5: fmi2DoStep returns OK with energy NaN (omega1_0 = 1e6)"]
 fn a_step_that_returns_ok_has_no_nan_output() {
+    // omega1_0 = 1e6 is now refused (rates are bounded); drive the overflow through the input
     let f = ready(|f| {
-        f.set_real(VR_OMEGA1_0, 1e6);
+        f.set_real(VR_OMEGA1_0, 1e3);
     });
+    assert_eq!(f.set_real(VR_U1, 1e300), fmi2OK);
     let mut t = 0.0;
     for _ in 0..20 {
         let s = f.do_step(t, 1e-3);
         if s != fmi2OK {
+            assert_eq!(s, fmi2Discard, "{}", f.log_text());
             return;
         }
         t += 1e-3;

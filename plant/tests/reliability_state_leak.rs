@@ -1,7 +1,7 @@
-//! BUG L1 (FMI layer, both FMUs): fmi2FreeInstance does not free the FMU states the importer still
-//! holds. FMI 2.0 (fmi2FreeInstance): "frees all the allocated memory and other resources that
+//! BUG L1 (FMI layer, both FMUs; fixed): fmi2FreeInstance did not free the FMU states the importer
+//! still held. FMI 2.0 (fmi2FreeInstance): "frees all the allocated memory and other resources that
 //! have been allocated by the functions of the FMU interface". Measured with a counting allocator
-//! (its own binary: the counter is global). Ignored until fixed; run with `-- --ignored`.
+//! (its own binary: the counter is global).
 #![cfg(all(
     target_os = "linux",
     any(target_arch = "x86_64", target_arch = "aarch64")
@@ -16,7 +16,6 @@ use reliability_support::*;
 static ALLOC: CountingAlloc = CountingAlloc;
 
 #[test]
-#[ignore = "BUG L1: FMU states held at fmi2FreeInstance leak (968 B each for the plant)"]
 fn free_instance_frees_the_fmu_states_it_handed_out() {
     let api = fmu_api!(two_link_arm; two_link_arm::Plant);
     drop(Fmu::new(api, "warm", false));
