@@ -26,11 +26,16 @@ use crate::guess::{self, ConfigGrid, GuessProblem};
 use crate::model;
 use crate::ocp::{Ocp, SlackInfo, Trajectory};
 use crate::qp::{ClarabelQp, QpData, QpSolver};
-use crate::settings::{Hessian, Mode, Settings};
+use crate::settings::{Approach, Hessian, Mode, Settings};
 use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
 
 /// Damping of the braking fallback [N m s/rad].
 pub const BRAKING_GAIN: f64 = 2.0;
+/// Approach B's cold guess arrives at the target after this fraction of the horizon when the
+/// planner's own timing takes longer than the horizon (see [`guess::Guess::arriving_by`]); 0.8 found
+/// the feasible optimum from rest at the top for N = 20, 25, 30 and Q = diag(1|15, 0, 1|15, 0)
+/// where 0.6, 0.7 and 1.0 each missed one.
+pub const ARRIVAL_FRACTION: f64 = 0.8;
 /// Substep of the delay-compensation prediction [s].
 pub const PREDICTION_SUBSTEP: f64 = 1e-3;
 
@@ -432,7 +437,15 @@ impl Nmpc {
             dt: s.dt,
             steps: s.horizon,
         };
-        match guess::plan_with_grid(&self.grid, &problem) {
+        let horizon_time = s.horizon as f64 * s.dt;
+        let planned = guess::plan_with_grid(&self.grid, &problem).map(|g| {
+            if s.approach == Approach::B && g.duration > horizon_time {
+                g.arriving_by(&problem, ARRIVAL_FRACTION * horizon_time)
+            } else {
+                g
+            }
+        });
+        match planned {
             Ok(g) if g.states.len() == s.horizon + 1 && g.inputs.len() == s.horizon => {
                 self.traj.xs.copy_from_slice(&g.states);
                 self.traj.us.copy_from_slice(&g.inputs);

@@ -191,6 +191,42 @@ fn approach_b_n20_eps001_keeps_clear_of_the_obstacle() {
     assert!(run.records.iter().filter(converged).count() > 250);
 }
 
+/// The closed loops of bench_peer's B20eps001 (Q = diag(15, 0, 15, 0)) and B20eps001Q1 (the
+/// paper's Q) reach CasADi + IPOPT's outcome on the same OCPs: converged at 9.6 s and 29.9 s, clear
+/// of the obstacle (IPOPT >= 0.297 m). They stayed at the top before (a local minimum of the
+/// elastic OCP that the warm start kept), reporting slack 2.25 for 75 and 295 steps. Both run
+/// 30 s, as bench_peer does: with the paper's weak Q the ring-down only just enters the 0.05 ball
+/// before the end (and ours leaves it again between 30 and 35 s).
+#[test]
+fn approach_b_n20_eps001_converges_like_the_ipopt_peer() {
+    for (q, ipopt_converged_at, duration) in [(Q15, 9.6, 30.0), ([1.0, 0.0, 1.0, 0.0], 29.9, 30.0)]
+    {
+        let s = Settings {
+            approach: Approach::B,
+            horizon: 20,
+            epsilon: 0.01,
+            q,
+            ..untimed()
+        };
+        let run = closed_loop::run(&s, paper_x0(), duration).unwrap();
+        let since = run.converged_since(CONVERGENCE_TOL);
+        assert!(
+            since.is_some_and(|t| (t - ipopt_converged_at).abs() <= 0.5),
+            "q = {q:?}: {}",
+            describe(&run)
+        );
+        assert!(run.min_plant_clearance() >= 0.25, "{}", describe(&run));
+        assert!(!run.any_fallback(), "{}", describe(&run));
+        let infeasible = run
+            .records
+            .iter()
+            .filter(|r| r.report.status == SolveStatus::Infeasible)
+            .count();
+        // IPOPT: 4 and 1 infeasible steps.
+        assert!(infeasible <= 8, "{infeasible} infeasible steps");
+    }
+}
+
 #[test]
 fn real_time_iteration_converges_clear_of_the_obstacle() {
     let s = Settings {

@@ -293,8 +293,10 @@ fn terminal_cone_is_active_and_satisfied_with_a_long_enough_horizon() {
     // Active: the optimum sits on the boundary of the terminal ball.
     assert!((e_n - eps.sqrt()).abs() < 1e-6, "|e_N| = {e_n}");
     assert!(r.terminal_error <= eps.sqrt() + 1e-6);
-    // CasADi + IPOPT on the same OCP (scripts/peer_casadi.py): J = 3036.8.
-    assert!((r.cost - 3036.8).abs() < 1.0, "J = {}", r.cost);
+    // CasADi + IPOPT on the same OCP (scripts/peer_casadi.py, from its straight-line guess):
+    // J = 3036.8. From the cold guess that arrives within the horizon the SQP finds a better
+    // local optimum, J = 2851.2 (from the planner's truncated guess it found IPOPT's).
+    assert!((r.cost - 2851.2).abs() < 1.0, "J = {}", r.cost);
     assert!(wrapped_error(&c.plan().xs[30], s.target) <= eps.sqrt() + 1e-6);
 }
 
@@ -368,4 +370,34 @@ fn an_active_slack_at_the_iteration_limit_is_infeasible() {
     assert_eq!(r.status, SolveStatus::Infeasible, "{r:?}");
     assert_eq!(r.status.code(), 2);
     assert!(r.fallback.is_none());
+}
+
+/// Approach B, eps = 0.01, from rest at the top: CasADi + IPOPT (scripts/peer_casadi.py, the same
+/// OCP) finds a feasible optimum for N = 20 (J = 7032.748, after a counter-swing of link 2) and
+/// N = 25 (J = 6256.647). With the planner's guess cut off at the horizon (the planned swing takes
+/// 3.2 s) the elastic SQP stopped at infeasible stationary points (terminal slack 2.25 and 0.52);
+/// the cold guess that arrives within the horizon reaches IPOPT's optimum (N = 20 in 133 SQP
+/// iterations, above the default limit of 100: IPOPT takes 338).
+#[test]
+fn approach_b_eps001_first_ocp_reaches_the_ipopt_optimum() {
+    for (n, ipopt_cost) in [(20, 7032.748), (25, 6256.647)] {
+        let mut s = Settings {
+            approach: Approach::B,
+            horizon: n,
+            epsilon: 0.01,
+            q: [15.0, 0.0, 15.0, 0.0],
+            ..untimed()
+        };
+        s.solver.max_iterations = 300;
+        let mut c = Nmpc::new(s.clone()).unwrap();
+        let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
+        assert_eq!(r.status, SolveStatus::Solved, "N = {n}: {r:?}");
+        assert!(r.slack.is_none(), "N = {n}: {r:?}");
+        assert!(r.terminal_error <= 0.1 + 1e-6, "N = {n}: {r:?}");
+        assert!(
+            (r.cost - ipopt_cost).abs() < 1e-3 * ipopt_cost,
+            "N = {n}: J = {} vs IPOPT {ipopt_cost}",
+            r.cost
+        );
+    }
 }

@@ -169,6 +169,72 @@ pub fn plan_with_settings(
     })
 }
 
+impl Guess {
+    /// The same collision-free polyline, travelled at constant path speed so that it arrives at
+    /// its end at `arrival` \[s\] (then rests there), sampled at `p.dt` for `p.steps` steps, rates
+    /// clipped to `omega_max`, inputs from [`inputs_from_states`]; `x_0` stays the measurement.
+    ///
+    /// For a terminal constraint the planner's own timing (at a fraction of the limits, ending at
+    /// rest) can take longer than the horizon; its truncation then leaves the first OCP far from
+    /// the terminal set, where the elastic SQP stopped at infeasible stationary points (slack 2.25
+    /// on approach B, N = 20, eps = 0.01), while a guess that arrives in time led to the feasible
+    /// optimum (the one CasADi + IPOPT finds).
+    pub fn arriving_by(&self, p: &GuessProblem, arrival: f64) -> Guess {
+        let v = self.path.vertices();
+        let mut cum = Vec::with_capacity(v.len());
+        cum.push(0.0);
+        for w in v.windows(2) {
+            let l = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+            cum.push(cum.last().copied().unwrap_or(0.0) + l);
+        }
+        let total = cum.last().copied().unwrap_or(0.0);
+        let arrival = arrival.max(p.dt);
+        let speed = total / arrival;
+        let mut states = Vec::with_capacity(p.steps + 1);
+        states.push(p.x0);
+        for k in 1..=p.steps {
+            let t = k as f64 * p.dt;
+            let s = (speed * t).min(total);
+            let i = cum
+                .partition_point(|c| *c <= s)
+                .clamp(1, v.len().max(2) - 1);
+            let (a, b) = if v.len() >= 2 {
+                (v[i - 1], v[i])
+            } else {
+                let end = v.first().copied().unwrap_or([p.x0[0], p.x0[2]]);
+                (end, end)
+            };
+            let seg = cum.get(i).copied().unwrap_or(0.0) - cum.get(i - 1).copied().unwrap_or(0.0);
+            let f = if seg > 0.0 {
+                ((s - cum[i - 1]) / seg).clamp(0.0, 1.0)
+            } else {
+                1.0
+            };
+            let moving = t < arrival && seg > 0.0;
+            let rate = |j: usize| {
+                if moving {
+                    ((b[j] - a[j]) / seg * speed).clamp(-p.omega_max[j], p.omega_max[j])
+                } else {
+                    0.0
+                }
+            };
+            states.push(State::new(
+                a[0] + f * (b[0] - a[0]),
+                rate(0),
+                a[1] + f * (b[1] - a[1]),
+                rate(1),
+            ));
+        }
+        let inputs = inputs_from_states(p.arm, &states, p.dt, p.u_max);
+        Guess {
+            states,
+            inputs,
+            duration: arrival.min(self.duration),
+            ..self.clone()
+        }
+    }
+}
+
 /// Inputs `u_k = ID(x_k, (omega_{k+1} - omega_k) / dt)` clipped to `+-u_max`, one per interval of
 /// `states` (for completing any state trajectory, e.g. a shifted plan, the same way as [`plan`]).
 pub fn inputs_from_states(
@@ -274,6 +340,58 @@ fn validate(p: &GuessProblem) -> Result<(), GuessError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn arriving_by_reaches_the_end_at_the_arrival_time_and_rests() {
+        use std::f64::consts::FRAC_PI_2;
+        let arm = ArmParams::default();
+        let p = GuessProblem {
+            arm: &arm,
+            obstacles: &[],
+            x0: State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0),
+            target: [-FRAC_PI_2, -FRAC_PI_2],
+            omega_max: [5.0, 5.0],
+            u_max: [10.0, 10.0],
+            dt: 0.1,
+            steps: 20,
+        };
+        let g = plan(&p).unwrap();
+        assert!(g.duration > 2.0, "{}", g.duration);
+        let a = g.arriving_by(&p, 1.6);
+        assert_eq!(a.states.len(), 21);
+        assert_eq!(a.inputs.len(), 20);
+        assert_eq!(a.states[0], p.x0);
+        let end = *g.path.vertices().last().unwrap();
+        for x in &a.states[16..] {
+            assert!((x[0] - end[0]).abs() < 1e-12 && (x[2] - end[1]).abs() < 1e-12);
+            assert_eq!((x[1], x[3]), (0.0, 0.0));
+        }
+        // Constant path speed L / 1.6 s: a step is never longer than L / 16, and equal to it when
+        // it stays on one edge of the polyline.
+        let v = g.path.vertices();
+        let len: f64 = v
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .sum();
+        let steps: Vec<f64> = a.states[1..=16]
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][2] - w[0][2]))
+            .collect();
+        assert!(
+            steps.iter().all(|d| *d <= len / 16.0 * (1.0 + 1e-9)),
+            "{steps:?}"
+        );
+        let full = steps
+            .iter()
+            .filter(|d| (*d - len / 16.0).abs() < 1e-9)
+            .count();
+        assert!(full + v.len() >= steps.len(), "{steps:?}");
+        assert!(
+            a.states
+                .iter()
+                .all(|x| x[1].abs() <= 5.0 && x[3].abs() <= 5.0)
+        );
+    }
 
     #[test]
     fn paper_accel_limits() {
