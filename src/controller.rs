@@ -182,7 +182,8 @@ fn build_grid(s: &Settings) -> Result<ConfigGrid, NmpcError> {
         &s.arm,
         obstacles,
         guess::DEFAULT_RESOLUTION,
-        guess::DEFAULT_MARGIN,
+        // The planned path keeps at least the OCP's own margin, so that it starts feasible.
+        guess::DEFAULT_MARGIN.max(2.0 * s.clearance_margin),
     )
     .map_err(|e| NmpcError::Setup(format!("initial-guess grid: {e}")))
 }
@@ -205,7 +206,7 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
 }
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 3.0;
+const SNAPSHOT_VERSION: f64 = 4.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
@@ -278,8 +279,9 @@ impl Nmpc {
         if settings == self.settings {
             return Ok(());
         }
-        let geometry_changed =
-            settings.arm != self.settings.arm || settings.obstacles != self.settings.obstacles;
+        let geometry_changed = settings.arm != self.settings.arm
+            || settings.obstacles != self.settings.obstacles
+            || settings.clearance_margin != self.settings.clearance_margin;
         let mut ocp = self.ocp.clone();
         ocp.set_settings(&settings);
         let qp = build_qp(&mut ocp, self.factory)?;
@@ -519,6 +521,7 @@ impl Nmpc {
             Mode::Rti => 1.0,
         });
         v.push(f64::from(u8::from(s.delay_compensation)));
+        v.push(s.clearance_margin);
         let o = &s.solver;
         v.extend_from_slice(&[
             o.max_iterations as f64,
@@ -638,6 +641,7 @@ impl Nmpc {
             Mode::Rti
         };
         s.delay_compensation = r.take()? != 0.0;
+        s.clearance_margin = r.take()?;
         let o = &mut s.solver;
         o.max_iterations = r.take_count()?;
         o.time_limit = r.take()?;

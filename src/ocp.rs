@@ -6,7 +6,7 @@
 //! decision  w = (x_0..x_N, u_0..u_{N-1}),  e_k = x_k - x_target (equivalent target)
 //! J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k
 //! hard:     x_0 = x_meas,  x_{k+1} = F(x_k, u_k),  |u_k| <= u_max
-//! elastic:  |omega_k| <= omega_max + s,  d - r + s >= 0 (each link, circle), k = 1..N,
+//! elastic:  |omega_k| <= omega_max + s,  d - r - margin + s >= 0 (each link, circle), k = 1..N,
 //!           approach B: |e_N| <= sqrt(eps) + t;  every slack >= 0, penalised by rho_f * slack
 //!           (rho_s = `slack_penalty` on obstacles and speeds >> rho_t = `terminal_penalty`)
 //! ```
@@ -63,7 +63,7 @@ fn project_psd(h: &Matrix6<f64>, m: usize) -> Matrix6<f64> {
 /// Below this centre distance [m] the gradient of `d` is taken as that of `d^2 / (2 d_min)`.
 const MIN_DISTANCE: f64 = 1e-9;
 
-/// The obstacle constraints of one node in the optimiser's form `h = d - r >= 0` [m], each
+/// The obstacle constraints of one node in the optimiser's form `h = d - r - margin >= 0` [m], each
 /// (link, circle) pair with its gradient, into `out` (cleared first; link 1 first, as arm_model).
 ///
 /// arm_model gives `d^2 - r^2`, smooth everywhere, but its gradient `2 d grad d` vanishes where a
@@ -75,7 +75,7 @@ fn obstacle_rows(s: &Settings, x: &State, out: &mut Vec<ClearanceConstraint>) {
     for c in out.iter_mut() {
         let d = c.clearance + s.obstacles[c.circle].r;
         c.gradient /= 2.0 * d.max(MIN_DISTANCE);
-        c.value = c.clearance;
+        c.value = c.clearance - s.clearance_margin;
     }
 }
 

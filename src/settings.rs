@@ -164,9 +164,17 @@ pub struct Settings {
     pub state_constraints: bool,
     /// Plan from the state predicted one `dt` ahead with the command in flight (Jacobi masters).
     pub delay_compensation: bool,
+    /// Safety margin [m] of the obstacle constraint: `d - r >= clearance_margin` at the nodes.
+    /// The constraint holds at the nodes only while the plant sweeps between them; 0 is the
+    /// paper's exact node constraint, the default keeps the measured closed loops' dense-in-time
+    /// clearance >= 0 (see [`DEFAULT_CLEARANCE_MARGIN`]).
+    pub clearance_margin: f64,
     /// Numerical options.
     pub solver: SolverOptions,
 }
+
+/// Default [`Settings::clearance_margin`] [m].
+pub const DEFAULT_CLEARANCE_MARGIN: f64 = 0.01;
 
 /// The paper's arm: L1 = L2 = 1 m, M1 = M2 = 1 kg, g = 9.81 m/s^2, no damping, absolute angles.
 pub fn paper_arm() -> ArmParams {
@@ -208,6 +216,7 @@ impl Default for Settings {
             arm: paper_arm(),
             state_constraints: true,
             delay_compensation: false,
+            clearance_margin: DEFAULT_CLEARANCE_MARGIN,
             solver: SolverOptions::default(),
         }
     }
@@ -355,6 +364,8 @@ impl Settings {
             finite_nonnegative(name, v)?;
             at_most(name, v, MASS, "<= 1e6")?;
         }
+        finite_nonnegative("clearance_margin", self.clearance_margin)?;
+        at_most("clearance_margin", self.clearance_margin, LENGTH, "<= 1e3")?;
         let s = &self.solver;
         if s.max_iterations < 1 {
             return Err(bad("max_iterations", ">= 1", s.max_iterations as f64));

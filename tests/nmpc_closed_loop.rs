@@ -61,13 +61,16 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
 /// DESIGN.md section 2 says N = 30 converges too. It does not, with this OCP (Euler model): the
 /// arm swings down, overshoots past the bottom, swings back up over the left and settles with
 /// link 1 up (theta1 = 1.63) and link 2 hanging, where postponing the next swing is the optimum of
-/// every OCP. CasADi + IPOPT on the same OCP (scripts/peer_casadi.py) does exactly the same
-/// (final wrapped error 3.08). This test pins the behaviour; the RK4 model does converge (below).
+/// every OCP. CasADi + IPOPT on the same OCP (scripts/peer_casadi.py, exact node constraint, so
+/// `clearance_margin = 0` here) does exactly the same (final wrapped error 3.08). This test pins
+/// the behaviour; the RK4 model does converge (below), and so does this one with the default 1 cm
+/// clearance margin (from 12.6 s): the parked plan is a fragile local optimum of the Euler OCP.
 #[test]
 fn approach_a_n30_q15_euler_swings_back_up_like_the_ipopt_peer() {
     let s = Settings {
         q: Q15,
         horizon: 30,
+        clearance_margin: 0.0,
         ..untimed()
     };
     let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
@@ -101,8 +104,34 @@ fn approach_a_n30_q15_rk4_model_converges() {
     let since = run.converged_since(CONVERGENCE_TOL);
     assert!(since.is_some_and(|t| t < 30.0), "{}", describe(&run));
     assert!(!run.any_fallback());
-    // Clearance is constrained at the nodes only: between them link 2 may graze the circle.
-    assert!(run.min_plant_clearance() > -1e-3, "{}", describe(&run));
+    // The obstacle is constrained at the nodes only; the clearance margin covers the plant's dips
+    // between them (-0.06 mm without it).
+    assert!(run.min_plant_clearance() >= 0.0, "{}", describe(&run));
+}
+
+/// A, N = 20, Q = diag(15, 0, 15, 0) with the RK4 model: with the exact node constraint
+/// (`clearance_margin = 0`) the plant dips 1.5 mm into the circle between two nodes at t = 2.4 s;
+/// the default margin keeps its dense clearance >= 0 (measured 5.7 mm).
+#[test]
+fn approach_a_n20_q15_rk4_keeps_clear_between_the_nodes() {
+    let s = Settings {
+        q: Q15,
+        horizon: 20,
+        integrator: Integrator::Rk4,
+        ..untimed()
+    };
+    assert!(s.clearance_margin > 0.0);
+    let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
+    assert_converges_clear(&run);
+    // The plans keep the margin at the nodes, and report the true clearance d - r.
+    for r in &run.records {
+        assert!(
+            r.report.predicted_clearance >= s.clearance_margin - 1e-4,
+            "t = {}: {:?}",
+            r.t,
+            r.report
+        );
+    }
 }
 
 #[test]

@@ -256,6 +256,52 @@ fn kkt_residual_below_tolerance_with_rk4_and_with_the_relative_convention() {
     assert!(r.predicted_clearance > -1e-6);
 }
 
+/// `clearance_margin` moves the node constraint to d - r >= margin; the reported clearance stays
+/// the true d - r, and margin 0 is the paper's exact node constraint (active at 0).
+#[test]
+fn the_clearance_margin_shifts_the_node_constraint() {
+    for margin in [0.0, 0.05] {
+        let s = Settings {
+            q: [15.0, 0.0, 15.0, 0.0],
+            clearance_margin: margin,
+            ..untimed()
+        };
+        let mut c = Nmpc::new(s.clone()).unwrap();
+        let mut x = paper_x0();
+        let mut closest = f64::INFINITY;
+        for _ in 0..25 {
+            let r = c.step(&x, &Input::zeros()).unwrap();
+            assert!(
+                matches!(r.status, SolveStatus::Solved | SolveStatus::Inexact),
+                "{r:?}"
+            );
+            let plan_min = c.plan().xs[1..]
+                .iter()
+                .map(|x| arm_model::clearance(&s.arm, x, &s.obstacles))
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(r.predicted_clearance, plan_min);
+            assert!(plan_min >= margin - 1e-6, "{plan_min} vs margin {margin}");
+            closest = closest.min(plan_min);
+            x = arm_model::integrate_interval(&s.arm, &x, &r.u, s.dt, &[], 1e-3).x;
+        }
+        // The swing's overshoot presses the plan onto the (shifted) constraint.
+        assert!(
+            closest < margin + 1e-3,
+            "closest {closest} vs margin {margin}"
+        );
+    }
+    let e = Settings {
+        clearance_margin: -0.01,
+        ..untimed()
+    }
+    .validated()
+    .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "clearance_margin must be finite and >= 0, was -0.01"
+    );
+}
+
 #[test]
 fn several_circles_are_all_kept_clear() {
     let mut s = untimed();
