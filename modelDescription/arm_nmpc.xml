@@ -126,6 +126,9 @@
     <ScalarVariable name="time_limit" valueReference="119" causality="parameter" variability="tunable" description="wall-time limit of one solve (status 1 when hit)">
       <Real unit="s" start="1.0"/>
     </ScalarVariable>
+    <ScalarVariable name="clearance_margin" valueReference="120" causality="parameter" variability="tunable" description="safety margin of the obstacle constraint: d - r &gt;= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)">
+      <Real unit="m" start="0.01"/>
+    </ScalarVariable>
     <ScalarVariable name="obstacle_x" valueReference="200" causality="parameter" variability="tunable" description="obstacle 1 centre x">
       <Real unit="m" start="0.75"/>
     </ScalarVariable>

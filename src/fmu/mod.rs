@@ -24,8 +24,8 @@ use crate::ocp::ConstraintFamily;
 use crate::settings::{Approach, Integrator, Mode, Settings};
 use variables::*;
 
-/// Leading bytes of a saved controller state (format version 1).
-const STATE_TAG: &[u8] = b"arm_nmpc/1";
+/// Leading bytes of a saved controller state (format version 2).
+const STATE_TAG: &[u8] = b"arm_nmpc/2";
 
 /// Relative tolerance on `communicationStepSize == dt`.
 const STEP_TOLERANCE: f64 = 1e-9;
@@ -154,6 +154,7 @@ fn real_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, bool, &
         VR_M2 => ("M2", false, &mut s.arm.m2),
         VR_G => ("g", false, &mut s.arm.g),
         VR_TIME_LIMIT => ("time_limit", true, &mut s.solver.time_limit),
+        VR_CLEARANCE_MARGIN => ("clearance_margin", true, &mut s.clearance_margin),
         _ if (VR_Q1..VR_Q1 + 4).contains(&vr) => {
             let i = (vr - VR_Q1) as usize;
             (["q1", "q2", "q3", "q4"][i], true, &mut s.q[i])
@@ -602,7 +603,7 @@ impl Model for Controller {
         for o in &p.obstacles {
             w.put_f64_slice(o);
         }
-        w.put_f64_slice(&[s.epsilon, s.dt, s.solver.time_limit]);
+        w.put_f64_slice(&[s.epsilon, s.dt, s.solver.time_limit, s.clearance_margin]);
         w.put_f64_slice(&s.q)
             .put_f64_slice(&s.r)
             .put_f64_slice(&s.u_max);
@@ -638,9 +639,9 @@ impl Model for Controller {
             r.get_f64_into(o)?;
         }
         let s = &mut p.settings;
-        let mut v3 = [0.0; 3];
-        r.get_f64_into(&mut v3)?;
-        [s.epsilon, s.dt, s.solver.time_limit] = v3;
+        let mut v4 = [0.0; 4];
+        r.get_f64_into(&mut v4)?;
+        [s.epsilon, s.dt, s.solver.time_limit, s.clearance_margin] = v4;
         r.get_f64_into(&mut s.q)?;
         r.get_f64_into(&mut s.r)?;
         r.get_f64_into(&mut s.u_max)?;

@@ -75,6 +75,7 @@ pub const VR_M1: u32 = 116;
 pub const VR_M2: u32 = 117;
 pub const VR_G: u32 = 118;
 pub const VR_TIME_LIMIT: u32 = 119;
+pub const VR_CLEARANCE_MARGIN: u32 = 120;
 /// Obstacle i (0-based) uses `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
 pub const VR_OBSTACLE0: u32 = 200;
 // Integer value references
@@ -332,6 +333,13 @@ pub fn model_info() -> ModelInfo {
             d.solver.time_limit,
             "s",
             "wall-time limit of one solve (status 1 when hit)",
+        ),
+        tunable(
+            "clearance_margin",
+            VR_CLEARANCE_MARGIN,
+            d.clearance_margin,
+            "m",
+            "safety margin of the obstacle constraint: d - r >= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)",
         ),
     ]);
     for i in 0..MAX_OBSTACLES {
