@@ -536,6 +536,7 @@ impl Nmpc {
             match o.hessian {
                 Hessian::GaussNewton => 0.0,
                 Hessian::Exact => 1.0,
+                Hessian::ExactRiccati => 2.0,
             },
             f64::from(u8::from(o.second_order_correction)),
         ]);
@@ -652,10 +653,10 @@ impl Nmpc {
         o.terminal_penalty = r.take()?;
         o.slack_threshold = r.take()?;
         o.regularization = r.take()?;
-        o.hessian = if r.take()? == 0.0 {
-            Hessian::GaussNewton
-        } else {
-            Hessian::Exact
+        o.hessian = match r.take()? {
+            0.0 => Hessian::GaussNewton,
+            1.0 => Hessian::Exact,
+            _ => Hessian::ExactRiccati,
         };
         o.second_order_correction = r.take()? != 0.0;
         let plan_valid = r.take()? != 0.0;

@@ -24,11 +24,14 @@
 //! SOC(5) for approach B. All 4x4 and 4x2 Jacobian blocks are in the pattern, zeros included.
 
 use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
-use nalgebra::{Matrix4, Matrix4x2, Matrix6};
+use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6};
 
 use crate::model;
 use crate::qp::{Cone, Csc, QpData};
 use crate::settings::{Approach, Hessian, Settings};
+
+/// Floor of the Riccati input block's eigenvalues in the convexification, relative to 2 min(r).
+const RICCATI_FLOOR: f64 = 1e-2;
 
 /// Relative step of the central differences of the analytic first derivatives.
 const FD_STEP: f64 = 1e-5;
@@ -309,6 +312,16 @@ pub struct Ocp {
     pub(crate) x_meas: State,
     pub(crate) x_target: State,
     sqrt_eps: f64,
+    /// Gradient of J at the linearisation point (trajectory columns; `qp.q` may be shifted).
+    grad: Vec<f64>,
+    /// Stage Hessian blocks of the step's model, before any convexification (k = N: 4 x 4).
+    blocks: Vec<Matrix6<f64>>,
+    /// Riccati matrices P_0..P_N of the convexification (zero unless `ExactRiccati`).
+    ric: Vec<Matrix4<f64>>,
+    /// The convexified stage blocks (what P holds with `ExactRiccati`).
+    cblocks: Vec<Matrix6<f64>>,
+    /// The QP's P and q are convexified: its multipliers need [`Ocp::original_duals`].
+    pub(crate) convexified: bool,
 }
 
 const EMPTY_CONSTRAINT: ClearanceConstraint = ClearanceConstraint {
@@ -346,6 +359,11 @@ impl Ocp {
             x_meas: State::zeros(),
             x_target: State::zeros(),
             sqrt_eps: settings.epsilon.sqrt(),
+            grad: vec![0.0; lay.cols],
+            blocks: vec![Matrix6::zeros(); n + 1],
+            ric: vec![Matrix4::zeros(); n + 1],
+            cblocks: vec![Matrix6::zeros(); n + 1],
+            convexified: false,
         };
         let (p, p_slot) = Csc::from_pattern(lay.cols, lay.cols, &lay.hessian_pattern());
         ocp.qp.p = p;
@@ -551,23 +569,23 @@ impl Ocp {
         for k in 0..=n {
             let e = traj.xs[k] - self.x_target;
             for i in 0..4 {
-                self.qp.q[l.cx(k, i)] = 2.0 * s.q[i] * e[i];
+                self.grad[l.cx(k, i)] = 2.0 * s.q[i] * e[i];
             }
         }
         for k in 0..n {
             for j in 0..2 {
-                self.qp.q[l.cu(k, j)] = 2.0 * s.r[j] * traj.us[k][j];
+                self.grad[l.cu(k, j)] = 2.0 * s.r[j] * traj.us[k][j];
             }
         }
+        self.qp.q[..l.n_w()].copy_from_slice(&self.grad[..l.n_w()]);
         for c in l.c_sob..l.c_t {
             self.qp.q[c] = rho_s;
         }
         if l.terminal {
             self.qp.q[l.c_t] = rho_t;
         }
-        let exact = s.solver.hessian == Hessian::Exact;
+        let hessian = s.solver.hessian;
         let (q, r) = (s.q, s.r);
-        let mut next = 0;
         for k in 0..=n {
             let m = if k < n { 6 } else { 4 };
             let mut h = Matrix6::<f64>::zeros();
@@ -578,16 +596,47 @@ impl Ocp {
                 h[(4, 4)] = 2.0 * r[0];
                 h[(5, 5)] = 2.0 * r[1];
             }
-            if let (true, Some(y)) = (exact, y) {
+            if let (Hessian::Exact | Hessian::ExactRiccati, Some(y)) = (hessian, y) {
                 let curvature = self.lagrangian_curvature(traj, y, k);
                 if curvature.iter().any(|v| *v != 0.0) {
                     h += curvature;
-                    h = project_psd(&h, m);
+                    if hessian == Hessian::Exact {
+                        h = project_psd(&h, m);
+                    }
                 }
             }
             for a in 0..m {
                 h[(a, a)] += reg;
             }
+            self.blocks[k] = h;
+        }
+        self.convexified = hessian == Hessian::ExactRiccati && y.is_some() && self.convexify(traj);
+        if hessian == Hessian::ExactRiccati && !self.convexified {
+            // The reduced Hessian is not positive definite here: Gauss-Newton for this step.
+            for k in 0..=n {
+                let m = if k < n { 6 } else { 4 };
+                let mut h = Matrix6::<f64>::zeros();
+                for i in 0..4 {
+                    h[(i, i)] = 2.0 * q[i];
+                }
+                if k < n {
+                    h[(4, 4)] = 2.0 * r[0];
+                    h[(5, 5)] = 2.0 * r[1];
+                }
+                for a in 0..m {
+                    h[(a, a)] += reg;
+                }
+                self.blocks[k] = h;
+            }
+        }
+        let mut next = 0;
+        for k in 0..=n {
+            let m = if k < n { 6 } else { 4 };
+            let h = if self.convexified {
+                self.cblocks[k]
+            } else {
+                self.blocks[k]
+            };
             for a in 0..m {
                 for b in a..m {
                     self.qp.p.nzval[self.p_slot[next]] = h[(a, b)];
@@ -652,6 +701,94 @@ impl Ocp {
             debug_assert_eq!(sink.next, self.a_slot.len());
         }
         self.qp.a.nzval = nz;
+    }
+
+    /// The backward sweep of the Riccati convexification ([`Hessian::ExactRiccati`]):
+    /// ```text
+    /// P_N = H_N - reg I,   M_k = H_k + G_k' P_(k+1) G_k,   G_k = [F_x F_u]  (k = N-1..0)
+    /// needs M_uu >= floor (else false: the caller falls back to Gauss-Newton for this QP),
+    /// P_k = M_xx - M_xu M_uu^-1 M_ux - reg I
+    /// stage block k <- M_k - blkdiag(P_k, 0),   q_k <- q_k + G_k' P_(k+1) c_k,   c_k = F_k - x_(k+1)
+    /// ```
+    /// It adds `T(d) = sum_k 1/2 (G_k d_k + c_k)' P_(k+1) (G_k d_k + c_k) - 1/2 d_x(k+1)' P_(k+1)
+    /// d_x(k+1) - 1/2 d_x0' P_0 d_x0` to the QP's objective, which is constant wherever the
+    /// linearised dynamics and `x_0` hold: the same QP, with positive semi-definite stage blocks.
+    /// Its multipliers of those rows move by `P d` ([`Ocp::original_duals`]).
+    fn convexify(&mut self, traj: &Trajectory) -> bool {
+        let n = self.lay.n;
+        let floor = RICCATI_FLOOR * (2.0 * self.s.r[0]).min(2.0 * self.s.r[1]);
+        if !self.riccati_sweep(floor) {
+            return false;
+        }
+        let l = self.lay;
+        for k in 0..n {
+            let mut g = Matrix4x6::<f64>::zeros();
+            g.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.fx[k]);
+            g.fixed_view_mut::<4, 2>(0, 4).copy_from(&self.fu[k]);
+            let c = self.f[k] - traj.xs[k + 1];
+            let gq = g.transpose() * (self.ric[k + 1] * c);
+            for i in 0..4 {
+                self.qp.q[l.cx(k, i)] += gq[i];
+            }
+            for j in 0..2 {
+                self.qp.q[l.cu(k, j)] += gq[4 + j];
+            }
+        }
+        true
+    }
+
+    /// The backward sweep; false as soon as an input block's smallest eigenvalue is below
+    /// `floor` (the reduced Hessian is not safely positive definite).
+    fn riccati_sweep(&mut self, floor: f64) -> bool {
+        let n = self.lay.n;
+        let reg = self.s.solver.regularization;
+        let eye = Matrix4::<f64>::identity();
+        let mut p: Matrix4<f64> = self.blocks[n].fixed_view::<4, 4>(0, 0).into_owned() - eye * reg;
+        self.ric[n] = p;
+        let mut last = Matrix6::zeros();
+        last.fixed_view_mut::<4, 4>(0, 0).copy_from(&(eye * reg));
+        self.cblocks[n] = last;
+        for k in (0..n).rev() {
+            let mut g = Matrix4x6::<f64>::zeros();
+            g.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.fx[k]);
+            g.fixed_view_mut::<4, 2>(0, 4).copy_from(&self.fu[k]);
+            let mut m = self.blocks[k] + g.transpose() * p * g;
+            m = (m + m.transpose()) * 0.5;
+            let (a, b, d) = (m[(4, 4)], m[(4, 5)], m[(5, 5)]);
+            let eig_min = 0.5 * (a + d) - (0.25 * (a - d) * (a - d) + b * b).sqrt();
+            if eig_min.is_nan() || eig_min < floor {
+                return false;
+            }
+            let muu = Matrix2::new(a, b, b, d);
+            let inv = muu.try_inverse().unwrap_or_else(Matrix2::zeros);
+            let mxu = m.fixed_view::<4, 2>(0, 4).into_owned();
+            let mut pk = m.fixed_view::<4, 4>(0, 0) - mxu * inv * mxu.transpose() - eye * reg;
+            pk = (pk + pk.transpose()) * 0.5;
+            let mut cb = m;
+            let shifted = cb.fixed_view::<4, 4>(0, 0) - pk;
+            cb.fixed_view_mut::<4, 4>(0, 0).copy_from(&shifted);
+            self.cblocks[k] = cb;
+            p = pk;
+            self.ric[k] = pk;
+        }
+        p.iter().all(|v| v.is_finite())
+    }
+
+    /// Turn the multipliers `y` of a convexified QP, whose step was `d`, into those of the
+    /// original QP (no-op otherwise): `y_x0 -= P_0 d_x0`, `y_dyn(k) -= P_(k+1) d_x(k+1)`.
+    pub(crate) fn original_duals(&self, d: &[f64], y: &mut [f64]) {
+        if !self.convexified {
+            return;
+        }
+        let l = &self.lay;
+        for k in 0..=l.n {
+            let dx = State::from_column_slice(&d[l.cx(k, 0)..l.cx(k, 0) + 4]);
+            let shift = self.ric[k] * dx;
+            let row = if k == 0 { 0 } else { l.r_dyn + 4 * (k - 1) };
+            for i in 0..4 {
+                y[row + i] -= shift[i];
+            }
+        }
     }
 
     /// Replace `b` by the right-hand side of the second-order correction of step `d` (trajectory
@@ -830,14 +967,19 @@ impl Ocp {
     ) -> f64 {
         let l = &self.lay;
         let n = l.n;
+        // The model of the original QP (the convexified one differs by a constant on the
+        // linearised dynamics, but d satisfies them only to the QP's tolerance).
         let mut model_cost = 0.0;
         for c in 0..l.n_w() {
-            model_cost += self.qp.q[c] * d[c];
-            let p = &self.qp.p;
-            for e in p.colptr[c]..p.colptr[c + 1] {
-                let r = p.rowval[e];
-                let w = if r == c { 0.5 } else { 1.0 };
-                model_cost += w * p.nzval[e] * d[r] * d[c];
+            model_cost += self.grad[c] * d[c];
+        }
+        for k in 0..=n {
+            let (cols, m) = l.block_cols(k);
+            let h = &self.blocks[k];
+            for a in 0..m {
+                for b in 0..m {
+                    model_cost += 0.5 * h[(a, b)] * d[cols[a]] * d[cols[b]];
+                }
             }
         }
         let mut lin_viol = 0.0;
@@ -876,10 +1018,10 @@ impl Ocp {
         let l = self.lay;
         let n = l.n;
         tmp.fill(0.0);
-        tmp[..l.n_w()].copy_from_slice(&self.qp.q[..l.n_w()]);
+        tmp[..l.n_w()].copy_from_slice(&self.grad[..l.n_w()]);
         self.qp.a.add_transpose_times(y, tmp);
         let stationarity = tmp[..l.n_w()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let grad_inf = self.qp.q[..l.n_w()]
+        let grad_inf = self.grad[..l.n_w()]
             .iter()
             .fold(0.0f64, |m, v| m.max(v.abs()));
         // The multipliers of the slack bounds are rho minus the constraint's multiplier: they are
@@ -963,6 +1105,79 @@ mod tests {
         let l = Layout::new(&s);
         assert_eq!(l.cols, 16 + 6 + 1);
         assert_eq!(l.rows, 16 + 12 + 1 + 5);
+    }
+
+    /// The convexified QP of `ExactRiccati` is the same QP: its step, with the multipliers mapped
+    /// back, satisfies the stationarity of the original (indefinite) model.
+    #[test]
+    fn riccati_convexification_keeps_the_qp() {
+        use crate::qp::{ClarabelQp, QpSolver, QpStatus};
+        let mut s = Settings {
+            horizon: 8,
+            q: [15.0, 0.0, 15.0, 0.0],
+            ..Settings::default()
+        };
+        s.solver.hessian = crate::settings::Hessian::ExactRiccati;
+        let mut ocp = Ocp::new(&s);
+        let x0 = State::new(4.3, 0.5, 4.5, -0.3);
+        let xt = State::new(4.712, 0.0, 4.712, 0.0);
+        ocp.set_problem(x0, xt);
+        // A rollout with a defect at every node, so the shift of q matters.
+        let mut traj = Trajectory::zeros(8);
+        traj.xs[0] = x0;
+        for k in 0..8 {
+            traj.us[k] = Input::new(0.5 - 0.1 * k as f64, 0.2);
+            traj.xs[k + 1] = model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt)
+                + State::new(0.01, -0.02, 0.01, 0.03);
+        }
+        assert!(ocp.linearize(&traj));
+        ocp.fill_qp(&traj, None);
+        let mut qp = ClarabelQp::new(ocp.qp()).unwrap();
+        assert_eq!(qp.solve(ocp.qp()).status, QpStatus::Solved);
+        let y0 = qp.dual().to_vec();
+        ocp.fill_qp(&traj, Some(&y0));
+        assert!(
+            ocp.convexified,
+            "the reduced Hessian is positive definite here"
+        );
+        let curved = ocp
+            .blocks
+            .iter()
+            .any(|b| b[(0, 1)] != 0.0 || b[(0, 2)] != 0.0);
+        assert!(curved, "the dynamics' curvature is in the model");
+        assert_eq!(qp.solve(ocp.qp()).status, QpStatus::Solved);
+        let d = qp.primal().to_vec();
+        let mut y = qp.dual().to_vec();
+        ocp.original_duals(&d, &mut y);
+        // grad + H d + A' y = 0 on the trajectory columns, H the original blocks.
+        let l = ocp.lay;
+        let mut r = ocp.grad.clone();
+        for k in 0..=l.n {
+            let (cols, m) = l.block_cols(k);
+            for a in 0..m {
+                for b in 0..m {
+                    r[cols[a]] += ocp.blocks[k][(a, b)] * d[cols[b]];
+                }
+            }
+        }
+        ocp.qp.a.add_transpose_times(&y, &mut r);
+        let worst = r[..l.n_w()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let scale = y.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        assert!(worst < 1e-6 * scale, "stationarity {worst} (scale {scale})");
+        // Without the mapping the multipliers of the dynamics rows would be off.
+        let raw = qp.dual().to_vec();
+        let mut r2 = ocp.grad.clone();
+        for k in 0..=l.n {
+            let (cols, m) = l.block_cols(k);
+            for a in 0..m {
+                for b in 0..m {
+                    r2[cols[a]] += ocp.blocks[k][(a, b)] * d[cols[b]];
+                }
+            }
+        }
+        ocp.qp.a.add_transpose_times(&raw, &mut r2);
+        let off = r2[..l.n_w()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(off > 1e3 * worst, "{off} vs {worst}");
     }
 
     #[test]

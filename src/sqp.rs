@@ -181,6 +181,7 @@ pub fn solve(
         last_qp_reduced = outcome.status == QpStatus::ReducedAccuracy;
         ws.d.copy_from_slice(qp.primal());
         ws.y.copy_from_slice(qp.dual());
+        ocp.original_duals(&ws.d, &mut ws.y);
         if !ws.d.iter().chain(ws.y.iter()).all(|v| v.is_finite()) {
             summary.stop = StopReason::NonFinite;
             return summary;

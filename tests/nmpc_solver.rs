@@ -211,6 +211,10 @@ fn exact_hessian_and_second_order_correction_reach_the_same_optimum() {
             second_order_correction: true,
             ..untimed().solver
         },
+        SolverOptions {
+            hessian: Hessian::ExactRiccati,
+            ..untimed().solver
+        },
     ] {
         let s = Settings {
             solver,

@@ -2,7 +2,13 @@
 //! data overwritten in place for every solve.
 //!
 //! Clarabel cannot warm start (it re-centres every solve), so only the data is reused. In-place
-//! updates need `presolve_enable = false` and `input_sparse_dropzeros = false`. Clarabel's
+//! updates need `presolve_enable = false` and `input_sparse_dropzeros = false`.
+//!
+//! Iterative refinement of the KKT solves costs ~40 % of a solve on the OCP's QPs (the profile's
+//! `_csc_symv` and the extra LDL solves) and the QPs of approach A do not need it (same closed
+//! loops to the last digit without it); those of approach B (the terminal cone) stall without it.
+//! So it is on for QPs with a second-order cone, off otherwise, and a solve that does not reach
+//! full accuracy without it is repeated with it. Clarabel's
 //! equilibration is computed once, from the data given to [`ClarabelQp::new`], and reused for every
 //! later solve: callers that need bit-for-bit reproducible solves (controller snapshots) build the
 //! solver from data that depends only on their settings.
@@ -24,6 +30,8 @@ pub struct ClarabelOptions {
     pub equilibrate: bool,
     /// Iterative refinement of each KKT solve (more accurate, slower).
     pub iterative_refinement: bool,
+    /// Repeat, with iterative refinement, a solve that did not reach full accuracy without it.
+    pub refine_on_failure: bool,
 }
 
 impl Default for ClarabelOptions {
@@ -32,6 +40,17 @@ impl Default for ClarabelOptions {
             max_iter: 200,
             equilibrate: true,
             iterative_refinement: true,
+            refine_on_failure: true,
+        }
+    }
+}
+
+impl ClarabelOptions {
+    /// The defaults for `qp`: iterative refinement only if it has a second-order cone.
+    pub fn for_qp(qp: &QpData) -> ClarabelOptions {
+        ClarabelOptions {
+            iterative_refinement: qp.cones.iter().any(|c| matches!(c, Cone::Soc(_))),
+            ..ClarabelOptions::default()
         }
     }
 }
@@ -39,6 +58,8 @@ impl Default for ClarabelOptions {
 /// [`QpSolver`] over Clarabel.
 pub struct ClarabelQp {
     solver: DefaultSolver<f64>,
+    /// The settings with iterative refinement, for repeating a failed solve (None: no repeat).
+    refined: Option<DefaultSettings<f64>>,
     p_pattern: Csc,
     a_pattern: Csc,
     cones: Vec<Cone>,
@@ -82,7 +103,7 @@ impl ClarabelQp {
     /// Build the solver for `qp`'s pattern and cones (allocates everything Clarabel needs; the
     /// equilibration is computed from `qp`'s values).
     pub fn new(qp: &QpData) -> Result<ClarabelQp, NmpcError> {
-        ClarabelQp::with_options(qp, ClarabelOptions::default())
+        ClarabelQp::with_options(qp, ClarabelOptions::for_qp(qp))
     }
 
     pub fn with_options(qp: &QpData, options: ClarabelOptions) -> Result<ClarabelQp, NmpcError> {
@@ -110,12 +131,35 @@ impl ClarabelQp {
                 "Clarabel refuses in-place data updates".into(),
             ));
         }
+        let refined = if options.refine_on_failure && !options.iterative_refinement {
+            Some(settings(&ClarabelOptions {
+                iterative_refinement: true,
+                ..options
+            })?)
+        } else {
+            None
+        };
         Ok(ClarabelQp {
             solver,
+            refined,
             p_pattern: qp.p.clone(),
             a_pattern: qp.a.clone(),
             cones: qp.cones.clone(),
         })
+    }
+
+    fn outcome(&self) -> QpOutcome {
+        let sol = &self.solver.solution;
+        let finite = sol.x.iter().chain(sol.z.iter()).all(|v| v.is_finite());
+        let status = match sol.status {
+            SolverStatus::Solved if finite => QpStatus::Solved,
+            SolverStatus::AlmostSolved if finite => QpStatus::ReducedAccuracy,
+            _ => QpStatus::Failed,
+        };
+        QpOutcome {
+            status,
+            iterations: sol.iterations,
+        }
     }
 
     fn load(&mut self, qp: &QpData) -> bool {
@@ -143,17 +187,23 @@ impl QpSolver for ClarabelQp {
             };
         }
         self.solver.solve();
-        let sol = &self.solver.solution;
-        let finite = sol.x.iter().chain(sol.z.iter()).all(|v| v.is_finite());
-        let status = match sol.status {
-            SolverStatus::Solved if finite => QpStatus::Solved,
-            SolverStatus::AlmostSolved if finite => QpStatus::ReducedAccuracy,
-            _ => QpStatus::Failed,
-        };
-        QpOutcome {
-            status,
-            iterations: sol.iterations,
+        let mut outcome = self.outcome();
+        if outcome.status != QpStatus::Solved
+            && let Some(refined) = &self.refined
+        {
+            // Rare: the settings are swapped by value (one small allocation each way).
+            let plain = self.solver.settings().clone();
+            if self.solver.update_settings(refined.clone()).is_ok() {
+                self.solver.solve();
+                let again = self.outcome();
+                let _ = self.solver.update_settings(plain);
+                outcome = QpOutcome {
+                    status: again.status,
+                    iterations: outcome.iterations + again.iterations,
+                };
+            }
         }
+        outcome
     }
 
     fn primal(&self) -> &[f64] {
@@ -243,6 +293,25 @@ mod tests {
         assert_eq!(out.status, QpStatus::Solved);
         close(s.primal()[0], 0.6, 1e-6);
         close(s.primal()[1], 0.8, 1e-6);
+    }
+
+    #[test]
+    fn iterative_refinement_only_for_second_order_cones() {
+        assert!(!ClarabelOptions::for_qp(&inequality_qp()).iterative_refinement);
+        let ball = QpData {
+            p: Csc::upper_from_dense(&[&[2.0, 0.0], &[0.0, 2.0]]),
+            q: vec![-6.0, -8.0],
+            a: Csc::from_dense(&[&[0.0, 0.0], &[-1.0, 0.0], &[0.0, -1.0]]),
+            b: vec![1.0, 0.0, 0.0],
+            cones: vec![Cone::Soc(3)],
+        };
+        assert!(ClarabelOptions::for_qp(&ball).iterative_refinement);
+        // Without refinement (and with the repeat) the small QPs still solve exactly.
+        let qp = inequality_qp();
+        let mut s = ClarabelQp::new(&qp).unwrap();
+        assert!(s.refined.is_some());
+        assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+        close(s.primal()[0], 0.5, 1e-7);
     }
 
     #[test]
