@@ -3,8 +3,11 @@
 //! Rust around each controller step.
 //!
 //! ```text
-//! cargo run --release --bin nmpc_loop -- --scenario A20Q15 [--stop-time 30] [--integrator euler|rk4] [--mode sqp|rti]
+//! cargo run --release --bin nmpc_loop -- --scenario A20Q15 [--stop-time 30] [--integrator euler|rk4] [--mode sqp|rti] [--clearance-margin M]
 //! ```
+//!
+//! The clearance margin defaults to 0, the exact node constraint that the CasADi peer solves, so that
+//! both sides solve the same OCP (the FMU's default is `Settings::default().clearance_margin`).
 #![forbid(unsafe_code)]
 
 use std::process::ExitCode;
@@ -35,6 +38,7 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
     let mut integrator = Integrator::Euler;
     let mut mode = Mode::Sqp;
     let mut horizon = None;
+    let mut clearance_margin = 0.0;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{a} needs a value"));
@@ -44,6 +48,11 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
                 stop_time = value()?.parse().map_err(|e| format!("--stop-time: {e}"))?
             }
             "--horizon" => horizon = Some(value()?.parse().map_err(|e| format!("--horizon: {e}"))?),
+            "--clearance-margin" => {
+                clearance_margin = value()?
+                    .parse()
+                    .map_err(|e| format!("--clearance-margin: {e}"))?
+            }
             "--integrator" => {
                 integrator = match value()?.as_str() {
                     "euler" => Integrator::Euler,
@@ -73,6 +82,7 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
         q: [q, 0.0, q, 0.0],
         integrator,
         mode,
+        clearance_margin,
         ..Settings::default()
     };
     Ok((name, settings, stop_time))
