@@ -24,7 +24,7 @@ use arm_model::{Input, State, integrate_interval, nearest_equivalent, wrap_angle
 use crate::error::NmpcError;
 use crate::guess::{self, ConfigGrid, GuessProblem};
 use crate::model;
-use crate::ocp::{Ocp, SlackInfo, Trajectory};
+use crate::ocp::{ConstraintFamily, Ocp, SlackInfo, Trajectory};
 use crate::qp::{ClarabelQp, QpData, QpSolver};
 use crate::settings::{Approach, Hessian, Mode, Settings};
 use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
@@ -395,7 +395,19 @@ impl Nmpc {
                 .max(0.0);
             report.predicted_clearance = self.ocp.predicted_clearance(&self.traj);
             report.terminal_error = wrapped_error(&self.traj.xs[n], self.target_lift);
-            self.plan_valid = true;
+            // A plan the SQP left short of convergence with an obstacle or speed slack is a poor
+            // warm start: shifted, such a plan kept the line search stalled step after step while
+            // the arm went into the obstacle (A, N = 30, paper's Q). The next step plans afresh
+            // from the planner's collision-free path instead. (Not in RTI mode, whose single
+            // iterations never converge and improve the plan step by step.)
+            let converged = matches!(
+                summary.stop,
+                StopReason::Converged | StopReason::ReducedAccuracy
+            );
+            let unsafe_plan = report
+                .slack
+                .is_some_and(|w| w.family != ConstraintFamily::Terminal);
+            self.plan_valid = converged || rti || !unsafe_plan;
             self.last_good.copy_from_slice(&self.traj.us);
             self.last_good_valid = true;
             self.last_good_age = 0;

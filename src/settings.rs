@@ -75,7 +75,6 @@ pub enum Mode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Hessian {
     /// The cost's Hessian (exact: the cost is quadratic); constraint curvature dropped.
-    #[default]
     GaussNewton,
     /// The Lagrangian's Hessian (dynamics and obstacle curvature weighted by the last QP's
     /// multipliers, by central differences of the analytic Jacobians), each stage block projected
@@ -88,7 +87,8 @@ pub enum Hessian {
     /// `R + B' P B` are). Where it is not, that QP uses the Gauss-Newton Hessian. Newton steps
     /// near a solution, Gauss-Newton's robustness away from one: on A, N = 30 the SQP takes 5
     /// iterations per step at the median instead of 41 (its linear rate with Gauss-Newton is 0.75
-    /// there; with `Exact`'s block projection 0.43).
+    /// there; with `Exact`'s block projection 0.43). The default.
+    #[default]
     ExactRiccati,
 }
 
@@ -134,7 +134,7 @@ impl Default for SolverOptions {
             terminal_penalty: 1e5,
             slack_threshold: 1e-4,
             regularization: 1e-6,
-            hessian: Hessian::GaussNewton,
+            hessian: Hessian::ExactRiccati,
             second_order_correction: false,
         }
     }

@@ -165,6 +165,31 @@ fn approach_a_papers_weights_do_not_converge_and_stay_near_the_top() {
     assert!(run.min_plant_clearance() >= 0.0);
 }
 
+/// A, N = 30, the paper's weights: no convergence (DESIGN.md section 2), but the arm must stay
+/// clear. With the exact-Hessian SQP one warm start once ran into a plan with speed and obstacle
+/// slacks that the line search could not leave; shifted step after step, it took the arm through
+/// the obstacle (-0.40 m). Such a plan is no longer kept as the warm start.
+#[test]
+fn approach_a_n30_papers_weights_stays_clear() {
+    let s = Settings {
+        horizon: 30,
+        ..untimed()
+    };
+    let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
+    assert!(run.min_plant_clearance() >= 0.0, "{}", describe(&run));
+    assert!(!run.any_fallback(), "{}", describe(&run));
+    let infeasible = run
+        .records
+        .iter()
+        .filter(|r| r.report.status == SolveStatus::Infeasible)
+        .count();
+    assert!(
+        infeasible <= 3,
+        "{infeasible} infeasible steps: {}",
+        describe(&run)
+    );
+}
+
 #[test]
 fn approach_b_n10_eps001_is_infeasible_at_t0() {
     let s = Settings {

@@ -212,7 +212,7 @@ fn exact_hessian_and_second_order_correction_reach_the_same_optimum() {
             ..untimed().solver
         },
         SolverOptions {
-            hessian: Hessian::ExactRiccati,
+            hessian: Hessian::GaussNewton,
             ..untimed().solver
         },
     ] {
