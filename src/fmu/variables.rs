@@ -94,16 +94,7 @@ pub const VR_STATE_CONSTRAINTS: u32 = 2;
 
 /// Names of obstacle i's variables: `obstacle_x` for i = 0, `obstacle2_x` for i = 1, ...
 pub fn obstacle_names(i: usize) -> [String; 3] {
-    let prefix = if i == 0 {
-        "obstacle".to_string()
-    } else {
-        format!("obstacle{}", i + 1)
-    };
-    [
-        format!("{prefix}_x"),
-        format!("{prefix}_y"),
-        format!("{prefix}_r"),
-    ]
+    ["x", "y", "r"].map(|c| crate::settings::obstacle_field(i, c))
 }
 
 /// (obstacle index, component 0 = x, 1 = y, 2 = r) of an obstacle value reference.
