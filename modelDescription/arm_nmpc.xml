@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="arm_nmpc" guid="{e715afb5-23b7-4e26-8e1b-13e3a8715d48}"
+<fmiModelDescription fmiVersion="2.0" modelName="arm_nmpc" guid="{507289a0-e451-456d-9ace-89332da1f6de}"
   description="Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over the Clarabel interior-point solver"
   generationTool="arm_nmpc" version="0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="arm_nmpc" canHandleVariableCommunicationStepSize="false" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
@@ -226,6 +226,9 @@
       <Boolean start="false"/>
     </ScalarVariable>
     <ScalarVariable name="state_constraints" valueReference="2" causality="parameter" variability="fixed" description="false drops the obstacle and speed constraints (the paper's failure case 1)">
+      <Boolean start="true"/>
+    </ScalarVariable>
+    <ScalarVariable name="swept_clearance" valueReference="3" causality="parameter" variability="fixed" description="the obstacle constraint also holds along the predicted path between the nodes (false: the paper's node-only constraint)">
       <Boolean start="true"/>
     </ScalarVariable>
   </ModelVariables>

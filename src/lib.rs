@@ -2,7 +2,7 @@
 //! SQP over Clarabel, and its FMI 2.0 Co-Simulation binding.
 //!
 //! Layers: [`settings`] (validated parameters), [`model`] (prediction model and Jacobians), [`ocp`]
-//! (the multiple-shooting OCP and its QP subproblem), [`qp`] (QP trait, Clarabel backend), [`sqp`]
+//! (the multiple-shooting OCP and its QP subproblem), [`swept`] (clearance between the nodes), [`qp`] (QP trait, Clarabel backend), [`sqp`]
 //! (the SQP), [`controller`] (one NMPC step: warm start, status, fallback, snapshots),
 //! [`closed_loop`] (controller + accurate plant), [`guess`] (initial-guess planner).
 #![forbid(unsafe_code)]
@@ -17,6 +17,7 @@ pub mod ocp;
 pub mod qp;
 pub mod settings;
 pub mod sqp;
+pub mod swept;
 
 pub use arm_model::{Input, State};
 pub use controller::{Fallback, Nmpc, SolveStatus, StepReport};

@@ -7,6 +7,8 @@
 //! J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k
 //! hard:     x_0 = x_meas,  x_{k+1} = F(x_k, u_k),  |u_k| <= u_max
 //! elastic:  |omega_k| <= omega_max + s,  d - r - margin + s >= 0 (each link, circle), k = 1..N,
+//!           swept (option, default on): min_tau d - r + s >= 0 on the path of interval k = 0..N-1
+//!           (crate::swept; a function of (x_k, u_k)),
 //!           approach B: |e_N| <= sqrt(eps) + t;  every slack >= 0, penalised by rho_f * slack
 //!           (rho_s = `slack_penalty` on obstacles and speeds >> rho_t = `terminal_penalty`)
 //! ```
@@ -18,9 +20,11 @@
 //!      d_x(k+1) - A_k d_xk - B_k d_uk = F(x_k, u_k) - x_(k+1)
 //!      -u_max - u_k <= d_uk <= u_max - u_k
 //!      -(omega_max + s) <= omega_k + d_omega_k <= omega_max + s,   -grad c' d_xk - s <= c
+//!      -grad_x g' d_xk - grad_u g' d_uk - s <= g                    (swept rows)
 //!      (sqrt(eps) + t, e_N + d_xN) in SOC_5,   slacks >= 0
 //! ```
-//! Rows: Zero(4 + 4N) [x_0, dynamics], Nonneg [inputs 4N, speeds 4N, obstacles N n_ob, slacks],
+//! Rows: Zero(4 + 4N) [x_0, dynamics], Nonneg [inputs 4N, speeds 4N, obstacles N n_ob, swept
+//! N n_ob, slacks],
 //! SOC(5) for approach B. All 4x4 and 4x2 Jacobian blocks are in the pattern, zeros included.
 
 use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
@@ -29,6 +33,7 @@ use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6};
 use crate::model;
 use crate::qp::{Cone, Csc, QpData};
 use crate::settings::{Approach, Hessian, Settings};
+use crate::swept::{SweptClearance, swept_clearances};
 
 /// Floor of the Riccati input block's eigenvalues in the convexification, relative to 2 min(r).
 const RICCATI_FLOOR: f64 = 1e-2;
@@ -112,7 +117,10 @@ impl Trajectory {
 /// Which family of elastic constraints a slack belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ConstraintFamily {
+    /// `d - r >= clearance_margin` at a node
     Obstacle,
+    /// `d - r >= 0` along the predicted path of an interval (node = its first node)
+    SweptObstacle,
     Speed,
     Terminal,
 }
@@ -134,17 +142,21 @@ pub(crate) struct Layout {
     pub n: usize,
     /// constraints per node and family: 2 * circles (link 1 first), 0 without state constraints
     pub n_ob: usize,
+    /// swept-clearance rows per interval (0..N-1): `n_ob`, or 0 when off
+    pub n_sw: usize,
     pub sc: bool,
     pub terminal: bool,
     pub c_u: usize,
     pub c_sob: usize,
     pub c_ssp: usize,
+    pub c_ssw: usize,
     pub c_t: usize,
     pub cols: usize,
     pub r_dyn: usize,
     pub r_in: usize,
     pub r_sp: usize,
     pub r_ob: usize,
+    pub r_sw: usize,
     pub r_sl: usize,
     pub r_soc: usize,
     pub rows: usize,
@@ -155,33 +167,39 @@ impl Layout {
         let n = s.horizon;
         let sc = s.state_constraints;
         let n_ob = if sc { 2 * s.obstacles.len() } else { 0 };
+        let n_sw = if s.swept_clearance { n_ob } else { 0 };
         let terminal = s.approach == Approach::B;
         let c_u = 4 * (n + 1);
         let c_sob = c_u + 2 * n;
         let c_ssp = c_sob + n * n_ob;
-        let c_t = c_ssp + if sc { 2 * n } else { 0 };
+        let c_ssw = c_ssp + if sc { 2 * n } else { 0 };
+        let c_t = c_ssw + n * n_sw;
         let cols = c_t + usize::from(terminal);
         let r_dyn = 4;
         let r_in = r_dyn + 4 * n;
         let r_sp = r_in + 4 * n;
         let r_ob = r_sp + if sc { 4 * n } else { 0 };
-        let r_sl = r_ob + n * n_ob;
+        let r_sw = r_ob + n * n_ob;
+        let r_sl = r_sw + n * n_sw;
         let r_soc = r_sl + (cols - c_sob);
         let rows = r_soc + if terminal { 5 } else { 0 };
         Layout {
             n,
             n_ob,
+            n_sw,
             sc,
             terminal,
             c_u,
             c_sob,
             c_ssp,
+            c_ssw,
             c_t,
             cols,
             r_dyn,
             r_in,
             r_sp,
             r_ob,
+            r_sw,
             r_sl,
             r_soc,
             rows,
@@ -200,6 +218,10 @@ impl Layout {
     /// speed slack of node k (1..N), joint i
     fn css(&self, k: usize, i: usize) -> usize {
         self.c_ssp + 2 * (k - 1) + i
+    }
+    /// swept-clearance slack of interval k (0..N-1), pair j
+    fn csw(&self, k: usize, j: usize) -> usize {
+        self.c_ssw + k * self.n_sw + j
     }
     /// Number of trajectory (non-slack) columns.
     pub fn n_w(&self) -> usize {
@@ -307,6 +329,9 @@ pub struct Ocp {
     fu: Vec<Matrix4x2<f64>>,
     /// clearance constraints of nodes 1..N, `n_ob` each
     obs: Vec<ClearanceConstraint>,
+    /// swept-clearance rows of intervals 0..N-1, `n_sw` each
+    sw: Vec<SweptClearance>,
+    sw_scratch: Vec<SweptClearance>,
     scratch: Vec<ClearanceConstraint>,
     grad_scratch: Vec<[f64; 2]>,
     pub(crate) x_meas: State,
@@ -354,6 +379,8 @@ impl Ocp {
             fx: vec![Matrix4::zeros(); n],
             fu: vec![Matrix4x2::zeros(); n],
             obs: vec![EMPTY_CONSTRAINT; n * lay.n_ob],
+            sw: vec![SweptClearance::EMPTY; n * lay.n_sw],
+            sw_scratch: vec![SweptClearance::EMPTY; lay.n_sw],
             scratch: Vec::with_capacity(2 * settings.obstacles.len()),
             grad_scratch: vec![[0.0; 2]; 2 * settings.obstacles.len()],
             x_meas: State::zeros(),
@@ -448,6 +475,19 @@ impl Ocp {
                     s.put(row, l.cso(k, j), -1.0);
                 }
             }
+            for k in 0..n {
+                for j in 0..l.n_sw {
+                    let row = l.r_sw + k * l.n_sw + j;
+                    let o = &self.sw[k * l.n_sw + j];
+                    for i in 0..4 {
+                        s.put(row, l.cx(k, i), -o.gx[i]);
+                    }
+                    for i in 0..2 {
+                        s.put(row, l.cu(k, i), -o.gu[i]);
+                    }
+                    s.put(row, l.csw(k, j), -1.0);
+                }
+            }
         }
         for c in l.c_sob..l.cols {
             s.put(l.r_sl + (c - l.c_sob), c, -1.0);
@@ -489,6 +529,26 @@ impl Ocp {
                 for (j, c) in self.scratch.iter().enumerate() {
                     finite &= c.value.is_finite() && c.gradient.iter().all(|v| v.is_finite());
                     self.obs[(k - 1) * n_ob + j] = *c;
+                }
+            }
+            let n_sw = self.lay.n_sw;
+            if n_sw > 0 {
+                for k in 0..n {
+                    let rows = &mut self.sw[k * n_sw..(k + 1) * n_sw];
+                    swept_clearances(
+                        &self.s.arm,
+                        &self.s.obstacles,
+                        &traj.xs[k],
+                        &traj.us[k],
+                        self.s.dt,
+                        &mut self.scratch,
+                        rows,
+                    );
+                    finite &= rows.iter().all(|o| {
+                        o.value.is_finite()
+                            && o.gx.iter().all(|v| v.is_finite())
+                            && o.gu.iter().all(|v| v.is_finite())
+                    });
                 }
             }
         }
@@ -678,6 +738,9 @@ impl Ocp {
             for r in 0..n * l.n_ob {
                 b[l.r_ob + r] = self.obs[r].value;
             }
+            for r in 0..n * l.n_sw {
+                b[l.r_sw + r] = self.sw[r].value;
+            }
         }
         for c in l.c_sob..l.cols {
             b[l.r_sl + (c - l.c_sob)] = 0.0;
@@ -829,6 +892,22 @@ impl Ocp {
                     self.qp.b[r] = ad[r] + c.value;
                 }
             }
+            let swept_intervals = if l.n_sw > 0 { n } else { 0 };
+            for k in 0..swept_intervals {
+                swept_clearances(
+                    &s.arm,
+                    &s.obstacles,
+                    &trial.xs[k],
+                    &trial.us[k],
+                    s.dt,
+                    &mut self.scratch,
+                    &mut self.sw_scratch,
+                );
+                for (j, o) in self.sw_scratch.iter().enumerate() {
+                    let r = l.r_sw + k * l.n_sw + j;
+                    self.qp.b[r] = ad[r] + o.value;
+                }
+            }
         }
     }
 
@@ -875,7 +954,9 @@ impl Ocp {
     /// l1 penalty per unit of slack of a constraint family.
     pub(crate) fn penalty(&self, family: ConstraintFamily) -> f64 {
         match family {
-            ConstraintFamily::Obstacle | ConstraintFamily::Speed => self.s.solver.slack_penalty,
+            ConstraintFamily::Obstacle
+            | ConstraintFamily::SweptObstacle
+            | ConstraintFamily::Speed => self.s.solver.slack_penalty,
             ConstraintFamily::Terminal => self.s.solver.terminal_penalty,
         }
     }
@@ -925,6 +1006,22 @@ impl Ocp {
                 obstacle_rows(&self.s, x, &mut self.scratch);
                 for c in &self.scratch {
                     visit(ConstraintFamily::Obstacle, k, (-c.value).max(0.0));
+                }
+            }
+            if self.lay.n_sw > 0 {
+                for k in 0..n {
+                    swept_clearances(
+                        &self.s.arm,
+                        &self.s.obstacles,
+                        &traj.xs[k],
+                        &traj.us[k],
+                        self.s.dt,
+                        &mut self.scratch,
+                        &mut self.sw_scratch,
+                    );
+                    for o in &self.sw_scratch {
+                        visit(ConstraintFamily::SweptObstacle, k, (-o.value).max(0.0));
+                    }
                 }
             }
         }
@@ -998,6 +1095,19 @@ impl Ocp {
                     lin_viol += (-lin).max(0.0);
                 }
             }
+            for k in 0..n {
+                for j in 0..l.n_sw {
+                    let o = &self.sw[k * l.n_sw + j];
+                    let mut lin = o.value;
+                    for i in 0..4 {
+                        lin += o.gx[i] * d[l.cx(k, i)];
+                    }
+                    for i in 0..2 {
+                        lin += o.gu[i] * d[l.cu(k, i)];
+                    }
+                    lin_viol += (-lin).max(0.0);
+                }
+            }
         }
         if l.terminal {
             let mut e2 = 0.0;
@@ -1053,6 +1163,14 @@ impl Ocp {
                     comp = comp.max((y[l.r_sl + (l.cso(k, j) - l.c_sob)] * (-c).max(0.0)).abs());
                 }
             }
+            for k in 0..n {
+                for j in 0..l.n_sw {
+                    let row = l.r_sw + k * l.n_sw + j;
+                    let c = b[row];
+                    comp = comp.max((y[row] * c.max(0.0)).abs());
+                    comp = comp.max((y[l.r_sl + (l.csw(k, j) - l.c_sob)] * (-c).max(0.0)).abs());
+                }
+            }
         }
         if l.terminal {
             let e = traj.xs[n] - self.x_target;
@@ -1076,12 +1194,28 @@ impl Ocp {
         }
     }
 
-    /// Minimum predicted clearance `d - r` [m] over nodes 1..N (+inf without obstacles).
-    pub fn predicted_clearance(&self, traj: &Trajectory) -> f64 {
-        traj.xs[1..]
+    /// Minimum predicted clearance `d - r` [m] over nodes 1..N and, with `swept_clearance`, over
+    /// the predicted path between the nodes (+inf without obstacles).
+    pub fn predicted_clearance(&mut self, traj: &Trajectory) -> f64 {
+        let mut m = traj.xs[1..]
             .iter()
             .map(|x| arm_model::clearance(&self.s.arm, x, &self.s.obstacles))
-            .fold(f64::INFINITY, f64::min)
+            .fold(f64::INFINITY, f64::min);
+        if self.lay.n_sw > 0 {
+            for k in 0..self.lay.n {
+                swept_clearances(
+                    &self.s.arm,
+                    &self.s.obstacles,
+                    &traj.xs[k],
+                    &traj.us[k],
+                    self.s.dt,
+                    &mut self.scratch,
+                    &mut self.sw_scratch,
+                );
+                m = self.sw_scratch.iter().map(|o| o.value).fold(m, f64::min);
+            }
+        }
+        m
     }
 }
 
@@ -1096,10 +1230,13 @@ mod tests {
             ..Settings::default()
         };
         let l = Layout::new(&s);
-        // x 16, u 6, obstacle slacks 3*2, speed slacks 3*2
-        assert_eq!(l.cols, 16 + 6 + 6 + 6);
-        // zero 4 + 12, inputs 12, speeds 12, obstacles 6, slack rows 12
-        assert_eq!(l.rows, 16 + 12 + 12 + 6 + 12);
+        // x 16, u 6, obstacle slacks 3*2, speed slacks 3*2, swept slacks 3*2
+        assert_eq!(l.cols, 16 + 6 + 6 + 6 + 6);
+        // zero 4 + 12, inputs 12, speeds 12, obstacles 6, swept 6, slack rows 18
+        assert_eq!(l.rows, 16 + 12 + 12 + 6 + 6 + 18);
+        s.swept_clearance = false;
+        let l = Layout::new(&s);
+        assert_eq!((l.cols, l.rows), (16 + 6 + 6 + 6, 16 + 12 + 12 + 6 + 12));
         s.approach = Approach::B;
         s.state_constraints = false;
         let l = Layout::new(&s);
@@ -1188,8 +1325,9 @@ mod tests {
             ..Settings::default()
         };
         let ocp = Ocp::new(&s);
-        // x0 4 + dynamics 2*4*(1+4+2) + inputs 8 + speeds 2*2*4 + obstacles 2*2*3 + slacks 9 + soc 5
-        assert_eq!(ocp.qp.a.nnz(), 4 + 56 + 8 + 16 + 12 + 9 + 5);
+        // x0 4 + dynamics 2*4*(1+4+2) + inputs 8 + speeds 2*2*4 + obstacles 2*2*3
+        // + swept 2*2*(4+2+1) + slacks 13 + soc 5
+        assert_eq!(ocp.qp.a.nnz(), 4 + 56 + 8 + 16 + 12 + 28 + 13 + 5);
         assert!(ocp.qp.check_dimensions().is_ok());
     }
 }

@@ -178,6 +178,10 @@ pub struct Settings {
     /// paper's exact node constraint, the default keeps the measured closed loops' dense-in-time
     /// clearance >= 0 (see [`DEFAULT_CLEARANCE_MARGIN`]).
     pub clearance_margin: f64,
+    /// The obstacle constraint also holds along the predicted path between the nodes
+    /// ([`crate::swept`]): `min_tau d - r >= 0` on every interval (structural). False is the
+    /// paper's node-only constraint.
+    pub swept_clearance: bool,
     /// Numerical options.
     pub solver: SolverOptions,
 }
@@ -226,6 +230,7 @@ impl Default for Settings {
             state_constraints: true,
             delay_compensation: false,
             clearance_margin: DEFAULT_CLEARANCE_MARGIN,
+            swept_clearance: true,
             solver: SolverOptions::default(),
         }
     }
@@ -444,6 +449,13 @@ impl Settings {
                 "state_constraints",
                 self.state_constraints,
                 new.state_constraints,
+            ));
+        }
+        if self.swept_clearance != new.swept_clearance {
+            return Err(refuse(
+                "swept_clearance",
+                self.swept_clearance,
+                new.swept_clearance,
             ));
         }
         Ok(())

@@ -104,14 +104,14 @@ fn approach_a_n30_q15_rk4_model_converges() {
     let since = run.converged_since(CONVERGENCE_TOL);
     assert!(since.is_some_and(|t| t < 30.0), "{}", describe(&run));
     assert!(!run.any_fallback());
-    // The obstacle is constrained at the nodes only; the clearance margin covers the plant's dips
-    // between them (-0.06 mm without it).
+    // Dense in time: the swept rows constrain the path between the nodes (with the node-only
+    // constraint and no margin the plant dipped 0.06 mm into the circle).
     assert!(run.min_plant_clearance() >= 0.0, "{}", describe(&run));
 }
 
-/// A, N = 20, Q = diag(15, 0, 15, 0) with the RK4 model: with the exact node constraint
-/// (`clearance_margin = 0`) the plant dips 1.5 mm into the circle between two nodes at t = 2.4 s;
-/// the default margin keeps its dense clearance >= 0 (measured 5.7 mm).
+/// A, N = 20, Q = diag(15, 0, 15, 0) with the RK4 model: with the paper's node-only constraint
+/// and no margin (`swept_clearance = false`, `clearance_margin = 0`) the plant dips 1.5 mm into
+/// the circle between two nodes at t = 2.4 s; the default swept rows keep its dense clearance >= 0.
 #[test]
 fn approach_a_n20_q15_rk4_keeps_clear_between_the_nodes() {
     let s = Settings {
@@ -120,18 +120,26 @@ fn approach_a_n20_q15_rk4_keeps_clear_between_the_nodes() {
         integrator: Integrator::Rk4,
         ..untimed()
     };
-    assert!(s.clearance_margin > 0.0);
+    assert!(s.swept_clearance);
     let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
     assert_converges_clear(&run);
-    // The plans keep the margin at the nodes, and report the true clearance d - r.
+    // The plans keep clear along the whole predicted path, and report the true clearance d - r.
     for r in &run.records {
         assert!(
-            r.report.predicted_clearance >= s.clearance_margin - 1e-4,
+            r.report.predicted_clearance >= -1e-4,
             "t = {}: {:?}",
             r.t,
             r.report
         );
     }
+    // The paper's node-only OCP without the margin cuts into the circle between two nodes.
+    let node_only = Settings {
+        swept_clearance: false,
+        clearance_margin: 0.0,
+        ..s
+    };
+    let run = closed_loop::run(&node_only, paper_x0(), 30.0).unwrap();
+    assert!(run.min_plant_clearance() < 0.0, "{}", describe(&run));
 }
 
 #[test]

@@ -261,13 +261,15 @@ fn kkt_residual_below_tolerance_with_rk4_and_with_the_relative_convention() {
 }
 
 /// `clearance_margin` moves the node constraint to d - r >= margin; the reported clearance stays
-/// the true d - r, and margin 0 is the paper's exact node constraint (active at 0).
+/// the true d - r, and margin 0 is the paper's exact node constraint (active at 0). Node rows
+/// only here (the swept rows' minimum would be the reported clearance).
 #[test]
 fn the_clearance_margin_shifts_the_node_constraint() {
     for margin in [0.0, 0.05] {
         let s = Settings {
             q: [15.0, 0.0, 15.0, 0.0],
             clearance_margin: margin,
+            swept_clearance: false,
             ..untimed()
         };
         let mut c = Nmpc::new(s.clone()).unwrap();

@@ -34,8 +34,8 @@ const TIME_LIMIT: f64 = 0.5;
 /// Allowed overrun of the time limit: the limit is checked between SQP iterations, and the
 /// initial-guess planner of a cold start runs before the first check.
 const TIME_SLACK: f64 = 0.25;
-/// Deepest plant penetration tolerated on a step reported 0/1: the OCP constrains the nodes only,
-/// so the arm may cut a corner between two nodes 0.1 s apart.
+/// Deepest plant penetration tolerated on a step reported 0/1: the swept rows constrain the
+/// second-order Taylor path of the held input, which leaves the plant's path by O(dt^3).
 const COLLISION_TOL: f64 = 0.02;
 /// Clearance required at the start and at the goal [m].
 const END_CLEARANCE: f64 = 0.05;
@@ -432,7 +432,15 @@ fn listing(items: &[String]) -> String {
     items.iter().take(40).map(|v| format!("\n  {v}")).collect()
 }
 
-/// Everything but the silent collisions (bug C2, asserted by the ignored test below).
+/// Every check, including no silent collision. Bug C2 (fixed by the swept-clearance rows): the
+/// OCP constrained the clearance at the nodes only, and at the speed limit (0.5 rad per 0.1 s
+/// interval) a link swept through a small obstacle between two clear nodes with status 0, e.g.
+/// problem 11 of seed 2024 (relative, A, N = 15, q = 1): at t = 2.0, 4.9 and 7.4 s the arm,
+/// spinning at omega1 = 5 rad/s, passed through the circle (-0.8080, -1.3133, r = 0.3624), plant
+/// clearance -0.3624 m. Bug C3 (fixed: status 2 whenever the applied plan has an active slack):
+/// a status-1 plan predicting a collision at a node. Longer run: `RELIABILITY_MC_PROBLEMS=500
+/// cargo test --release -p arm_nmpc --test reliability_monte_carlo`; `RELIABILITY_MC_ONLY=11
+/// cargo test ... monte_carlo_trace -- --nocapture` traces one problem.
 #[test]
 fn monte_carlo_closed_loops_report_every_failure() {
     let problems = env_usize("RELIABILITY_MC_PROBLEMS", 60);
@@ -454,33 +462,11 @@ fn monte_carlo_closed_loops_report_every_failure() {
     );
     assert_eq!(t.problems, problems);
     assert!(
-        t.violations.is_empty(),
-        "{summary}{}",
-        listing(&t.violations)
-    );
-}
-
-/// BUG C2: the OCP constrains the clearance at the nodes only, and at the speed limit (5 rad/s,
-/// 0.5 rad per 0.1 s node interval) a link sweeps past an obstacle between two clear nodes: the
-/// plant passes straight through it (clearance -r) while every step reports status 0. E.g.
-/// problem 11 of seed 2024 (relative convention, A, N = 15, q = 1): at t = 2.0 s, 4.9 s and 7.4 s
-/// the arm, spinning at omega1 = 5 rad/s, passes through the obstacle (-0.8080, -1.3133,
-/// r = 0.3624) with plant clearance -0.3624 m and status 0 (predicted clearance >= 0 at every
-/// node). Run: `cargo test --release -p arm_nmpc --test reliability_monte_carlo -- --ignored`;
-/// `RELIABILITY_MC_ONLY=11 cargo test ... monte_carlo_trace -- --nocapture` traces it.
-///
-/// BUG C3: a step stopped at the iteration or time limit (status 1) applies its plan even when that
-/// plan itself predicts a collision at a node (an active obstacle slack): status 1 says "solved
-/// inexactly", not "could not keep clear". E.g. problem 49 of seed 2024 (relative, B, Euler,
-/// N = 27): at t = 0.5-0.6 s status 1 with predicted clearance -0.2331 m, and the plant cuts
-/// 0.106 m into the obstacle. Status 2 whenever the applied plan has an active slack would say so.
-#[test]
-#[ignore = "BUG C2/C3: collisions between nodes with status 0, or predicted by a status-1 plan"]
-fn monte_carlo_no_silent_collision() {
-    let (summary, t) = monte_carlo(60, 2024, 8.0, 2);
-    assert!(
-        t.silent_collisions.is_empty() && t.inexact_predicting_collision.is_empty(),
-        "{summary}\nC2:{}\nC3:{}",
+        t.violations.is_empty()
+            && t.silent_collisions.is_empty()
+            && t.inexact_predicting_collision.is_empty(),
+        "{summary}\nviolations:{}\nC2 (silent collisions):{}\nC3:{}",
+        listing(&t.violations),
         listing(&t.silent_collisions),
         listing(&t.inexact_predicting_collision)
     );

@@ -3,11 +3,12 @@
 //! Rust around each controller step.
 //!
 //! ```text
-//! cargo run --release --bin nmpc_loop -- --scenario A20Q15 [--stop-time 30] [--integrator euler|rk4] [--mode sqp|rti] [--clearance-margin M]
+//! cargo run --release --bin nmpc_loop -- --scenario A20Q15 [--stop-time 30] [--integrator euler|rk4] [--mode sqp|rti] [--clearance-margin M] [--swept-clearance 0|1]
 //! ```
 //!
-//! The clearance margin defaults to 0, the exact node constraint that the CasADi peer solves, so that
-//! both sides solve the same OCP (the FMU's default is `Settings::default().clearance_margin`).
+//! The clearance margin defaults to 0 and the swept clearance to off: the exact node constraint that
+//! the CasADi peer solves, so that both sides solve the same OCP (the FMU's defaults are
+//! `Settings::default()`'s).
 #![forbid(unsafe_code)]
 
 use std::process::ExitCode;
@@ -39,6 +40,7 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
     let mut mode = Mode::Sqp;
     let mut horizon = None;
     let mut clearance_margin = 0.0;
+    let mut swept_clearance = false;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{a} needs a value"));
@@ -52,6 +54,13 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
                 clearance_margin = value()?
                     .parse()
                     .map_err(|e| format!("--clearance-margin: {e}"))?
+            }
+            "--swept-clearance" => {
+                swept_clearance = match value()?.as_str() {
+                    "0" => false,
+                    "1" => true,
+                    other => return Err(format!("--swept-clearance must be 0 or 1, was {other}")),
+                }
             }
             "--integrator" => {
                 integrator = match value()?.as_str() {
@@ -83,6 +92,7 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
         integrator,
         mode,
         clearance_margin,
+        swept_clearance,
         ..Settings::default()
     };
     Ok((name, settings, stop_time))

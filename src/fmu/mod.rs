@@ -25,7 +25,7 @@ use crate::settings::{Approach, Integrator, Mode, Settings};
 use variables::*;
 
 /// Leading bytes of a saved controller state (format version 2).
-const STATE_TAG: &[u8] = b"arm_nmpc/2";
+const STATE_TAG: &[u8] = b"arm_nmpc/3";
 
 /// Relative tolerance on `communicationStepSize == dt`.
 const STEP_TOLERANCE: f64 = 1e-9;
@@ -185,6 +185,7 @@ fn boolean_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, &mut
     Some(match vr {
         VR_DELAY_COMPENSATION => ("delay_compensation", &mut p.settings.delay_compensation),
         VR_STATE_CONSTRAINTS => ("state_constraints", &mut p.settings.state_constraints),
+        VR_SWEPT_CLEARANCE => ("swept_clearance", &mut p.settings.swept_clearance),
         _ => return None,
     })
 }
@@ -314,14 +315,18 @@ fn describe(t: f64, r: &StepReport) -> String {
         r.stop
     );
     if let Some(s) = r.slack {
-        let family = match s.family {
-            ConstraintFamily::Obstacle => "obstacle clearance",
-            ConstraintFamily::Speed => "joint speed limit",
-            ConstraintFamily::Terminal => "terminal region",
+        let (family, place) = match s.family {
+            ConstraintFamily::Obstacle => ("obstacle clearance", format!("node {}", s.node)),
+            ConstraintFamily::SweptObstacle => (
+                "obstacle clearance",
+                format!("the path between nodes {} and {}", s.node, s.node + 1),
+            ),
+            ConstraintFamily::Speed => ("joint speed limit", format!("node {}", s.node)),
+            ConstraintFamily::Terminal => ("terminal region", format!("node {}", s.node)),
         };
         m += &format!(
-            ", the {family} constraint needed slack {:.3e} at node {}",
-            s.value, s.node
+            ", the {family} constraint needed slack {:.3e} at {place}",
+            s.value
         );
     }
     if let Some(f) = r.fallback {
@@ -611,7 +616,8 @@ impl Model for Controller {
         let a = &s.arm;
         w.put_f64_slice(&[a.l1, a.l2, a.m1, a.m2, a.g]);
         w.put_bool(s.delay_compensation)
-            .put_bool(s.state_constraints);
+            .put_bool(s.state_constraints)
+            .put_bool(s.swept_clearance);
         w.put_bool(self.retune).put_f64_slice(&self.x);
         self.out.write(&mut w);
         w.put_i32(self.logged_status);
@@ -652,6 +658,7 @@ impl Model for Controller {
         [s.arm.l1, s.arm.l2, s.arm.m1, s.arm.m2, s.arm.g] = arm;
         s.delay_compensation = r.get_bool()?;
         s.state_constraints = r.get_bool()?;
+        s.swept_clearance = r.get_bool()?;
         let retune = r.get_bool()?;
         let mut x = [0.0; 4];
         r.get_f64_into(&mut x)?;

@@ -19,7 +19,7 @@ pub const MEASUREMENT_START: [f64; 4] = [
 pub const MAX_OBSTACLES: usize = 8;
 
 /// GUID of the model description.
-pub const GUID: &str = "{e715afb5-23b7-4e26-8e1b-13e3a8715d48}";
+pub const GUID: &str = "{507289a0-e451-456d-9ace-89332da1f6de}";
 
 /// Category of warnings when the OCP becomes infeasible or a fallback is applied (once per change).
 pub const LOG_NMPC_STATUS: &str = "logNmpcStatus";
@@ -91,6 +91,7 @@ pub const VR_MAX_ITERATIONS: u32 = 7;
 // Boolean value references
 pub const VR_DELAY_COMPENSATION: u32 = 1;
 pub const VR_STATE_CONSTRAINTS: u32 = 2;
+pub const VR_SWEPT_CLEARANCE: u32 = 3;
 
 /// Names of obstacle i's variables: `obstacle_x` for i = 0, `obstacle2_x` for i = 1, ...
 pub fn obstacle_names(i: usize) -> [String; 3] {
@@ -413,6 +414,7 @@ pub fn model_info() -> ModelInfo {
     v.extend([
         boolean("delay_compensation", VR_DELAY_COMPENSATION, d.delay_compensation, "plan from the state predicted one step ahead with the command in flight (for Jacobi masters)"),
         boolean("state_constraints", VR_STATE_CONSTRAINTS, d.state_constraints, "false drops the obstacle and speed constraints (the paper's failure case 1)"),
+        boolean("swept_clearance", VR_SWEPT_CLEARANCE, d.swept_clearance, "the obstacle constraint also holds along the predicted path between the nodes (false: the paper's node-only constraint)"),
     ]);
     ModelInfo {
         model_identifier: "arm_nmpc",

@@ -73,12 +73,16 @@ CASES = {
     "masses +20 %": dict(plant=dict(M1=1.2, M2=1.2)),
     "damping 0.5": dict(plant=dict(damping1=0.5, damping2=0.5)),
     "noise seed 1": dict(noise_seed=1),
-    # BUG C2 (node-only clearance constraints): with this noise the swing takes link 2 through the
-    # gap at omega2 = -4.8 rad/s; every node is clear (predicted clearance 0.044 m at t = 0.8 s)
-    # but between the nodes the plant cuts 5.8 cm into the obstacle, with status 0 on steps 7-9.
-    "noise seed 2": pytest.param(
-        dict(noise_seed=2),
-        marks=pytest.mark.xfail(strict=True, reason="BUG C2: collision between OCP nodes, status 0"),
+    # Regression of bug C2 (node-only clearance constraints): with this noise the swing takes link
+    # 2 through the gap at omega2 = -4.8 rad/s; every node was clear (predicted 0.044 m at
+    # t = 0.8 s) but between the nodes the plant cut 5.8 cm into the obstacle with status 0. The
+    # swept-clearance rows (default) keep the path clear.
+    "noise seed 2": dict(noise_seed=2),
+    # The same run with the paper's node-only OCP shows the bug is real, and still announced as
+    # fine: kept as a strict xfail so that the regression above keeps its meaning.
+    "noise seed 2, node-only OCP": pytest.param(
+        dict(noise_seed=2, controller=dict(swept_clearance=False, clearance_margin=0.0)),
+        marks=pytest.mark.xfail(strict=True, reason="BUG C2 without swept_clearance: collision between nodes, status 0"),
     ),
     "all at once": dict(
         plant=dict(M1=1.2, M2=1.2, damping1=0.5, damping2=0.5, u1_saturation=8.0, u2_saturation=8.0),

@@ -1,0 +1,310 @@
+//! Obstacle clearance between the nodes: the minimum over one interval of the arm's predicted path,
+//! with its gradient in that interval's state and input, for the OCP's swept-clearance rows.
+//!
+//! The nodes are 0.1 s apart; at the speed limit a link turns 0.5 rad between two of them and can
+//! pass straight through a small circle while both nodes are clear (bug C2). So for every interval
+//! `k` (0..N-1) and every (link, circle) pair the OCP also asks
+//! ```text
+//! g_k = min_{tau in [0, 1]} h(q(tau)) >= 0,   h = d - r,
+//! q(tau) = q_k + tau dt omega_k + 1/2 (tau dt)^2 qdd(x_k, u_k)
+//! ```
+//! `q(tau)` is the second-order Taylor path of the plant under the held input `u_k`: it does not
+//! depend on the prediction model (forward Euler's node `x_(k+1)` is its first-order part), and for
+//! the interval that is actually applied (k = 0, from the measurement) it follows the plant to
+//! O(dt^3). `tau*` is found by sampling [`SAMPLES`] + 1 points and a golden-section refinement of
+//! the best bracket; the gradient is that of `h(q(tau*))` at fixed `tau*` (envelope theorem: the
+//! derivative through `tau*` vanishes at an interior minimum and is one-sided at an end).
+//! No margin: the node rows carry `clearance_margin`; these rows ask for contact-free motion, and
+//! on interval 0 a margin would make a clear measurement closer than the margin look infeasible.
+
+use arm_model::{ArmParams, Circle, ClearanceConstraint, Input, State, clearance_constraints};
+use nalgebra::{Vector2, Vector4};
+
+/// Sampling intervals of `tau` in [0, 1] before the refinement.
+pub const SAMPLES: usize = 8;
+/// Golden-section iterations on the best bracket (width 2 / SAMPLES -> 2.5e-4 * that).
+const REFINE: usize = 17;
+/// Pairs clearer than this at every sample [m] are not refined: the row is far from active.
+const REFINE_BELOW: f64 = 0.5;
+/// Below this centre distance [m] the gradient of `d` is taken as that of `d^2 / (2 d_min)`.
+const MIN_DISTANCE: f64 = 1e-9;
+
+/// One swept-clearance row: the minimum of `d - r` over an interval and its gradient.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SweptClearance {
+    /// `min_tau d - r` [m]
+    pub value: f64,
+    /// where the minimum is, in [0, 1]
+    pub tau: f64,
+    /// d value / d x_k
+    pub gx: Vector4<f64>,
+    /// d value / d u_k
+    pub gu: Vector2<f64>,
+}
+
+impl SweptClearance {
+    pub const EMPTY: SweptClearance = SweptClearance {
+        value: 0.0,
+        tau: 0.0,
+        gx: Vector4::new(0.0, 0.0, 0.0, 0.0),
+        gu: Vector2::new(0.0, 0.0),
+    };
+}
+
+/// The predicted path of one interval: `q(tau)` and its derivatives in `(x_k, u_k)`.
+struct Path {
+    x: State,
+    h: f64,
+    qdd: Vector2<f64>,
+    /// d qdd / d x (rows theta1'', theta2'') and d qdd / d u
+    qdd_x: [Vector4<f64>; 2],
+    qdd_u: [Vector2<f64>; 2],
+}
+
+impl Path {
+    fn new(arm: &ArmParams, x: &State, u: &Input, h: f64) -> Path {
+        let (f, fx, fu) = arm.dynamics_jacobian(x, u);
+        Path {
+            x: *x,
+            h,
+            qdd: Vector2::new(f[1], f[3]),
+            qdd_x: [fx.row(1).transpose(), fx.row(3).transpose()],
+            qdd_u: [fu.row(1).transpose(), fu.row(3).transpose()],
+        }
+    }
+
+    /// The configuration at `tau` as a state (rates unused by the clearance).
+    fn at(&self, tau: f64) -> State {
+        let t = tau * self.h;
+        let c = 0.5 * t * t;
+        State::new(
+            self.x[0] + t * self.x[1] + c * self.qdd[0],
+            0.0,
+            self.x[2] + t * self.x[3] + c * self.qdd[1],
+            0.0,
+        )
+    }
+
+    /// Chain rule from the configuration gradient `(g1, g2)` at `tau` to `(x_k, u_k)`.
+    fn pull_back(&self, tau: f64, g1: f64, g2: f64) -> (Vector4<f64>, Vector2<f64>) {
+        let t = tau * self.h;
+        let c = 0.5 * t * t;
+        let gx =
+            Vector4::new(g1, g1 * t, g2, g2 * t) + (self.qdd_x[0] * g1 + self.qdd_x[1] * g2) * c;
+        let gu = (self.qdd_u[0] * g1 + self.qdd_u[1] * g2) * c;
+        (gx, gu)
+    }
+}
+
+/// `d - r` of pair `j` and its configuration gradient, from a constraint of arm_model (`d^2 - r^2`).
+fn distance_form(c: &ClearanceConstraint, r: f64) -> (f64, f64, f64) {
+    let d = c.clearance + r;
+    let scale = 1.0 / (2.0 * d.max(MIN_DISTANCE));
+    (c.clearance, c.gradient[0] * scale, c.gradient[2] * scale)
+}
+
+/// The swept-clearance rows of one interval into `out` (one per (link, circle) pair, link 1
+/// first, as [`clearance_constraints`]); `scratch` is reused. `out.len()` must be `2 circles`.
+pub fn swept_clearances(
+    arm: &ArmParams,
+    circles: &[Circle],
+    x: &State,
+    u: &Input,
+    dt: f64,
+    scratch: &mut Vec<ClearanceConstraint>,
+    out: &mut [SweptClearance],
+) {
+    let pairs = 2 * circles.len();
+    debug_assert_eq!(out.len(), pairs);
+    let path = Path::new(arm, x, u, dt);
+    let radius = |j: usize| circles[j % circles.len()].r;
+    // best sample per pair: (value, tau)
+    for o in out.iter_mut() {
+        o.value = f64::INFINITY;
+        o.tau = 0.0;
+    }
+    for i in 0..=SAMPLES {
+        let tau = i as f64 / SAMPLES as f64;
+        clearance_constraints(arm, &path.at(tau), circles, scratch);
+        for (o, c) in out.iter_mut().zip(scratch.iter()) {
+            // NaN (a non-finite path) is kept, so that the caller sees it.
+            if c.clearance < o.value || c.clearance.is_nan() {
+                o.value = c.clearance;
+                o.tau = tau;
+            }
+        }
+    }
+    for (j, o) in out.iter_mut().enumerate() {
+        if o.value.is_finite() && o.value < REFINE_BELOW {
+            let step = 1.0 / SAMPLES as f64;
+            let (mut a, mut b) = ((o.tau - step).max(0.0), (o.tau + step).min(1.0));
+            let phi = |tau: f64, scratch: &mut Vec<ClearanceConstraint>| {
+                clearance_constraints(arm, &path.at(tau), circles, scratch);
+                scratch[j].clearance
+            };
+            let g = 0.5 * (5f64.sqrt() - 1.0);
+            let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+            let (mut fc, mut fd) = (phi(c, scratch), phi(d, scratch));
+            for _ in 0..REFINE {
+                if fc < fd {
+                    b = d;
+                    d = c;
+                    fd = fc;
+                    c = b - g * (b - a);
+                    fc = phi(c, scratch);
+                } else {
+                    a = c;
+                    c = d;
+                    fc = fd;
+                    d = a + g * (b - a);
+                    fd = phi(d, scratch);
+                }
+            }
+            let (tau, v) = if fc < fd { (c, fc) } else { (d, fd) };
+            if v < o.value {
+                o.value = v;
+                o.tau = tau;
+            }
+        }
+        clearance_constraints(arm, &path.at(o.tau), circles, scratch);
+        let (v, g1, g2) = distance_form(&scratch[j], radius(j));
+        o.value = v;
+        let (gx, gu) = path.pull_back(o.tau, g1, g2);
+        o.gx = gx;
+        o.gu = gu;
+    }
+}
+
+/// Minimum clearance `d - r` [m] over one interval's predicted path (all pairs), by the same search.
+pub fn swept_minimum(
+    arm: &ArmParams,
+    circles: &[Circle],
+    x: &State,
+    u: &Input,
+    dt: f64,
+    scratch: &mut Vec<ClearanceConstraint>,
+    out: &mut [SweptClearance],
+) -> f64 {
+    swept_clearances(arm, circles, x, u, dt, scratch, out);
+    out.iter().map(|o| o.value).fold(f64::INFINITY, f64::min)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::settings::{paper_arm, paper_obstacle};
+    use arm_model::{Convention, clearance};
+
+    fn brute_min(arm: &ArmParams, circles: &[Circle], x: &State, u: &Input, dt: f64) -> f64 {
+        let path = Path::new(arm, x, u, dt);
+        (0..=20_000)
+            .map(|i| clearance(arm, &path.at(i as f64 / 20_000.0), circles))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn rows(arm: &ArmParams, circles: &[Circle], x: &State, u: &Input) -> Vec<SweptClearance> {
+        let mut scratch = Vec::new();
+        let mut out = vec![SweptClearance::EMPTY; 2 * circles.len()];
+        swept_clearances(arm, circles, x, u, 0.1, &mut scratch, &mut out);
+        out
+    }
+
+    /// Link 1 at the speed limit jumps over a small circle between two clear nodes: the swept row
+    /// sees the penetration the node rows miss.
+    #[test]
+    fn a_fast_link_through_a_small_circle_is_caught() {
+        let arm = paper_arm();
+        let small = [Circle {
+            center: Vector2::new(1.5 * 0.25f64.cos(), 1.5 * 0.25f64.sin()),
+            r: 0.1,
+        }];
+        let x = State::new(0.0, 5.0, 0.0, 5.0);
+        let u = arm.holding_input(&x);
+        let end = State::new(0.5, 5.0, 0.5, 5.0);
+        assert!(clearance(&arm, &x, &small) > 0.05 && clearance(&arm, &end, &small) > 0.05);
+        let r = rows(&arm, &small, &x, &u);
+        let min = r.iter().map(|o| o.value).fold(f64::INFINITY, f64::min);
+        assert!(min < -0.09, "swept minimum {min}");
+        assert!((min - brute_min(&arm, &small, &x, &u, 0.1)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn minimum_matches_brute_force_on_random_intervals() {
+        let mut arm = paper_arm();
+        let circles = [
+            paper_obstacle(),
+            Circle {
+                center: Vector2::new(-0.6, 1.1),
+                r: 0.25,
+            },
+        ];
+        let mut seed = 7u64;
+        let mut rnd = |lo: f64, hi: f64| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        for case in 0..400 {
+            arm.convention = if case % 2 == 0 {
+                Convention::Absolute
+            } else {
+                Convention::Relative
+            };
+            let x = State::new(
+                rnd(-3.2, 3.2),
+                rnd(-5.0, 5.0),
+                rnd(-3.2, 3.2),
+                rnd(-5.0, 5.0),
+            );
+            let u = Input::new(rnd(-10.0, 10.0), rnd(-10.0, 10.0));
+            let mut scratch = Vec::new();
+            let mut out = vec![SweptClearance::EMPTY; 4];
+            let ours = swept_minimum(&arm, &circles, &x, &u, 0.1, &mut scratch, &mut out);
+            let brute = brute_min(&arm, &circles, &x, &u, 0.1);
+            // Only the binding region matters: there the search must be exact.
+            if brute < REFINE_BELOW - 0.05 {
+                assert!(
+                    (ours - brute).abs() < 1e-5,
+                    "case {case}: {ours} vs brute force {brute}"
+                );
+            } else {
+                assert!(ours >= brute - 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn gradient_matches_central_differences() {
+        for convention in [Convention::Absolute, Convention::Relative] {
+            let mut arm = paper_arm();
+            arm.convention = convention;
+            let circles = [paper_obstacle()];
+            let x = State::new(0.9, -2.5, 1.2, 1.5);
+            let u = Input::new(4.0, -3.0);
+            let r = rows(&arm, &circles, &x, &u);
+            let e = 1e-6;
+            for (j, o) in r.iter().enumerate() {
+                assert!(o.value < 0.4, "pair {j} is near the obstacle");
+                for i in 0..6 {
+                    let (mut xp, mut xm, mut up, mut um) = (x, x, u, u);
+                    if i < 4 {
+                        xp[i] += e;
+                        xm[i] -= e;
+                    } else {
+                        up[i - 4] += e;
+                        um[i - 4] -= e;
+                    }
+                    let fd = (rows(&arm, &circles, &xp, &up)[j].value
+                        - rows(&arm, &circles, &xm, &um)[j].value)
+                        / (2.0 * e);
+                    let an = if i < 4 { o.gx[i] } else { o.gu[i - 4] };
+                    assert!(
+                        (fd - an).abs() < 1e-4 * (1.0 + an.abs()),
+                        "{convention:?} pair {j} d/d{i}: analytic {an}, differences {fd}"
+                    );
+                }
+            }
+        }
+    }
+}
