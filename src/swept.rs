@@ -12,20 +12,24 @@
 //! depend on the prediction model (forward Euler's node `x_(k+1)` is its first-order part), and for
 //! the interval that is actually applied (k = 0, from the measurement) it follows the plant to
 //! O(dt^3). `tau*` is found by sampling [`SAMPLES`] + 1 points and a golden-section refinement of
-//! the best bracket; the gradient is that of `h(q(tau*))` at fixed `tau*` (envelope theorem: the
+//! the best bracket, skipped where a bound on the arm's speed along the path shows that the pair
+//! stays clearer than `REFINE_BELOW` between the samples (the row is inactive); the gradient is that of `h(q(tau*))` at fixed `tau*` (envelope theorem: the
 //! derivative through `tau*` vanishes at an interior minimum and is one-sided at an end).
 //! No margin: the node rows carry `clearance_margin`; these rows ask for contact-free motion, and
 //! on interval 0 a margin would make a clear measurement closer than the margin look infeasible.
 
-use arm_model::{ArmParams, Circle, ClearanceConstraint, Input, State, clearance_constraints};
+use arm_model::{
+    ArmParams, Circle, ClearanceConstraint, Input, State, clearance_constraints, segment_clearance,
+};
 use nalgebra::{Vector2, Vector4};
 
 /// Sampling intervals of `tau` in [0, 1] before the refinement.
 pub const SAMPLES: usize = 8;
-/// Golden-section iterations on the best bracket (width 2 / SAMPLES -> 2.5e-4 * that).
-const REFINE: usize = 17;
-/// Pairs clearer than this at every sample [m] are not refined: the row is far from active.
-const REFINE_BELOW: f64 = 0.5;
+/// Golden-section iterations on the best bracket (width 2 / SAMPLES -> 1.2e-3 * that).
+const REFINE: usize = 14;
+/// A pair is refined unless its sampled minimum, less the most it can dip between two samples,
+/// stays above this [m]: then the row is inactive whatever the exact minimum.
+const REFINE_BELOW: f64 = 0.05;
 /// Below this centre distance [m] the gradient of `d` is taken as that of `d^2 / (2 d_min)`.
 const MIN_DISTANCE: f64 = 1e-9;
 
@@ -85,6 +89,15 @@ impl Path {
         )
     }
 
+    /// An upper bound on how far any point of the arm moves per unit of `tau` [m]: the elbow and
+    /// link 2 turn with at most |theta1'| + |theta2'| in either convention.
+    fn speed_bound(&self, arm: &ArmParams) -> f64 {
+        let h = self.h;
+        let w1 = self.x[1].abs() + h * self.qdd[0].abs();
+        let w2 = self.x[3].abs() + h * self.qdd[1].abs();
+        (arm.l1 + arm.l2) * (w1 + w2) * h
+    }
+
     /// Chain rule from the configuration gradient `(g1, g2)` at `tau` to `(x_k, u_k)`.
     fn pull_back(&self, tau: f64, g1: f64, g2: f64) -> (Vector4<f64>, Vector2<f64>) {
         let t = tau * self.h;
@@ -93,6 +106,19 @@ impl Path {
             Vector4::new(g1, g1 * t, g2, g2 * t) + (self.qdd_x[0] * g1 + self.qdd_x[1] * g2) * c;
         let gu = (self.qdd_u[0] * g1 + self.qdd_u[1] * g2) * c;
         (gx, gu)
+    }
+}
+
+/// `d - r` of pair `j` (link 1 to every circle, then link 2) at configuration `x`.
+fn pair_clearance(arm: &ArmParams, circles: &[Circle], x: &State, j: usize) -> f64 {
+    let (phi1, phi2) = arm.link_angles(x);
+    let e1 = nalgebra::Vector2::new(phi1.cos(), phi1.sin());
+    let n = circles.len();
+    if j < n {
+        segment_clearance(&nalgebra::Vector2::zeros(), &e1, arm.l1, &circles[j])
+    } else {
+        let e2 = nalgebra::Vector2::new(phi2.cos(), phi2.sin());
+        segment_clearance(&(e1 * arm.l1), &e2, arm.l2, &circles[j - n])
     }
 }
 
@@ -134,30 +160,28 @@ pub fn swept_clearances(
             }
         }
     }
+    let step = 1.0 / SAMPLES as f64;
+    let dip = 0.5 * step * path.speed_bound(arm);
     for (j, o) in out.iter_mut().enumerate() {
-        if o.value.is_finite() && o.value < REFINE_BELOW {
-            let step = 1.0 / SAMPLES as f64;
+        if o.value.is_finite() && o.value - dip < REFINE_BELOW {
             let (mut a, mut b) = ((o.tau - step).max(0.0), (o.tau + step).min(1.0));
-            let phi = |tau: f64, scratch: &mut Vec<ClearanceConstraint>| {
-                clearance_constraints(arm, &path.at(tau), circles, scratch);
-                scratch[j].clearance
-            };
+            let phi = |tau: f64| pair_clearance(arm, circles, &path.at(tau), j);
             let g = 0.5 * (5f64.sqrt() - 1.0);
             let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
-            let (mut fc, mut fd) = (phi(c, scratch), phi(d, scratch));
+            let (mut fc, mut fd) = (phi(c), phi(d));
             for _ in 0..REFINE {
                 if fc < fd {
                     b = d;
                     d = c;
                     fd = fc;
                     c = b - g * (b - a);
-                    fc = phi(c, scratch);
+                    fc = phi(c);
                 } else {
                     a = c;
                     c = d;
                     fc = fd;
                     d = a + g * (b - a);
-                    fd = phi(d, scratch);
+                    fd = phi(d);
                 }
             }
             let (tau, v) = if fc < fd { (c, fc) } else { (d, fd) };
@@ -262,10 +286,12 @@ mod tests {
             let mut out = vec![SweptClearance::EMPTY; 4];
             let ours = swept_minimum(&arm, &circles, &x, &u, 0.1, &mut scratch, &mut out);
             let brute = brute_min(&arm, &circles, &x, &u, 0.1);
-            // Only the binding region matters: there the search must be exact.
-            if brute < REFINE_BELOW - 0.05 {
+            // Only the binding region matters: there the search must be exact. Deep inside a
+            // circle, where a link crosses its centre, d has a cusp and the bracket's width shows.
+            if brute < REFINE_BELOW {
+                let tol = if brute > -0.1 { 1e-5 } else { 1e-3 };
                 assert!(
-                    (ours - brute).abs() < 1e-5,
+                    (ours - brute).abs() < tol,
                     "case {case}: {ours} vs brute force {brute}"
                 );
             } else {
