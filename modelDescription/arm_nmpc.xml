@@ -54,7 +54,7 @@
     <ScalarVariable name="solve_time" valueReference="13" causality="output" variability="discrete" initial="calculated" description="wall time of this step's solve">
       <Real unit="s"/>
     </ScalarVariable>
-    <ScalarVariable name="predicted_clearance" valueReference="14" causality="output" variability="discrete" initial="calculated" description="minimum clearance over the predicted nodes 1..N; +inf without obstacles">
+    <ScalarVariable name="predicted_clearance" valueReference="14" causality="output" variability="discrete" initial="calculated" description="minimum clearance d - r of the plan: nodes 1..N and, with swept_clearance, the path between them; +inf without obstacles">
       <Real unit="m"/>
     </ScalarVariable>
     <ScalarVariable name="terminal_error" valueReference="15" causality="output" variability="discrete" initial="calculated" description="|x_N - x_target| of the plan, angles wrapped">

@@ -211,7 +211,7 @@ pub fn model_info() -> ModelInfo {
             "predicted_clearance",
             VR_PREDICTED_CLEARANCE,
             "m",
-            "minimum clearance over the predicted nodes 1..N; +inf without obstacles",
+            "minimum clearance d - r of the plan: nodes 1..N and, with swept_clearance, the path between them; +inf without obstacles",
         ),
         out(
             "terminal_error",
