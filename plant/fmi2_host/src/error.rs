@@ -29,13 +29,14 @@ pub enum Status {
 impl Status {
     /// Decode an `fmi2Status`.
     pub fn from_raw(raw: i32) -> Status {
+        use fmi2_cs::ffi;
         match raw {
-            0 => Status::Ok,
-            1 => Status::Warning,
-            2 => Status::Discard,
-            3 => Status::Error,
-            4 => Status::Fatal,
-            5 => Status::Pending,
+            ffi::fmi2OK => Status::Ok,
+            ffi::fmi2Warning => Status::Warning,
+            ffi::fmi2Discard => Status::Discard,
+            ffi::fmi2Error => Status::Error,
+            ffi::fmi2Fatal => Status::Fatal,
+            ffi::fmi2Pending => Status::Pending,
             other => Status::Unknown(other),
         }
     }

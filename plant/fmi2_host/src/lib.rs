@@ -3,7 +3,7 @@
 //! through safe methods whose failures are [`FmiError`]s carrying the FMU's log lines. Also the
 //! closed loop of this project's two FMUs ([`cosim`]) behind the `cosim` binary.
 //!
-//! Layout: `ffi` (the raw C types, the host's own transcription), `library` (dlopen and the 34
+//! Layout: `ffi` (the C types of `fmi2_cs::ffi` plus the logger shim's), `library` (dlopen and the 34
 //! functions), `logger` (the Rust end of the C logger shim), `fmu` (archive and description),
 //! `instance` (the safe calls); `description`, `error`, `scenario` and `cosim` forbid `unsafe`.
 //! The host exports no C symbols; the C shim defines one, `arm_nmpc_fmi2_host_logger`.
