@@ -7,6 +7,8 @@
 //! forbids `unsafe`: `sequence` (which call is legal in which phase), `instance` (the state machine
 //! and the frame around every model call), `snapshot` (FMU state and its serialized form),
 //! `state_codec` (`StateWriter` / `StateReader` for models), `vec_log` (`VecLog` for tests).
+//! `testing` (feature `test-support`, tests only; allows `unsafe`) is the in-process importer of the
+//! C API and reliability tests.
 //!
 //! FMU crates must build with `panic = "unwind"` (the workspace profiles set it): model panics are
 //! caught and become fmi2Error only when they unwind.
@@ -128,6 +130,12 @@ mod logger;
 mod sequence;
 mod snapshot;
 mod state_codec;
+#[cfg(all(
+    feature = "test-support",
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+))]
+pub mod testing;
 mod vec_log;
 
 pub use logger::{

@@ -1,12 +1,6 @@
-//! The exported C API of `export_fmu!(Toy)`, called in-process the way an importer would.
-//!
-//! The importer's logger is C-variadic, which stable Rust cannot define. The test logger is a
-//! plain `extern "C"` function with the one vararg the layer passes (`"%s"`, then `char*`) as a
-//! sixth fixed parameter, transmuted to the variadic type. On x86_64 System V a variadic call puts
-//! its first six integer/pointer arguments in rdi, rsi, rdx, rcx, r8, r9 exactly as a fixed call
-//! does (the extra `al` vector-register count is ignored by a non-variadic callee); on aarch64
-//! Linux (AAPCS64, unlike Apple's ABI) anonymous arguments also go in x0..x7. So reading the
-//! vararg as a fixed sixth parameter is correct there, and the tests are limited to those targets.
+//! The exported C API of `export_fmu!(Toy)`, called in-process the way an importer would, through
+//! the test importer `fmi2_cs::testing` (whose logger reads the one vararg as a fixed parameter:
+//! hence the targets this file is limited to).
 #![cfg(all(
     target_os = "linux",
     any(target_arch = "x86_64", target_arch = "aarch64")
@@ -14,196 +8,18 @@
 
 mod toy;
 
-use std::ffi::{CStr, CString, c_char, c_void};
+use std::ffi::{CStr, CString};
 use std::ptr;
-use std::sync::Mutex;
 
 use fmi2_cs::ffi::*;
+use fmi2_cs::testing::{Fmu, Recorder, callbacks, instantiate};
 use toy::*;
 
 fmi2_cs::export_fmu!(toy::Toy);
 
-#[derive(Debug, Clone)]
-struct Line {
-    status: fmi2Status,
-    category: String,
-    message: String,
+fn api() -> fmi2_cs::testing::Api {
+    fmi2_cs::fmu_api!(crate; toy::Toy)
 }
-
-#[derive(Default)]
-struct Recorder {
-    lines: Mutex<Vec<Line>>,
-    formats_other_than_percent_s: Mutex<usize>,
-}
-
-fn text(p: *const c_char) -> String {
-    if p.is_null() {
-        return "<NULL>".into();
-    }
-    // SAFETY: the layer passes NUL-terminated strings alive for the call.
-    unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
-}
-
-extern "C" fn test_logger(
-    env: fmi2ComponentEnvironment,
-    _instance_name: fmi2String,
-    status: fmi2Status,
-    category: fmi2String,
-    format: fmi2String,
-    arg: *const c_char,
-) {
-    // SAFETY: `env` is the &Recorder the test put in componentEnvironment, alive for the test.
-    let rec = unsafe { &*(env as *const Recorder) };
-    if text(format) != "%s" {
-        *rec.formats_other_than_percent_s
-            .lock()
-            .unwrap_or_else(|e| e.into_inner()) += 1;
-    }
-    rec.lines
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .push(Line {
-            status,
-            category: text(category),
-            message: text(arg),
-        });
-}
-
-type FixedLogger = extern "C" fn(
-    fmi2ComponentEnvironment,
-    fmi2String,
-    fmi2Status,
-    fmi2String,
-    fmi2String,
-    *const c_char,
-);
-
-fn callbacks(rec: &Recorder) -> fmi2CallbackFunctions {
-    // SAFETY: see the file docs: on the targets this file is built for, a variadic call with one
-    // pointer vararg reaches a function with that pointer as a sixth fixed parameter unchanged.
-    let logger = unsafe {
-        std::mem::transmute::<
-            FixedLogger,
-            unsafe extern "C" fn(
-                fmi2ComponentEnvironment,
-                fmi2String,
-                fmi2Status,
-                fmi2String,
-                fmi2String,
-                ...
-            ),
-        >(test_logger)
-    };
-    fmi2CallbackFunctions {
-        logger: Some(logger),
-        allocateMemory: None,
-        freeMemory: None,
-        stepFinished: None,
-        componentEnvironment: rec as *const Recorder as *mut c_void,
-    }
-}
-
-/// One instance plus the recorder its logger writes to.
-struct Fmu {
-    c: fmi2Component,
-    rec: Box<Recorder>,
-}
-
-impl Fmu {
-    fn try_new(
-        name: &str,
-        fmu_type: fmi2Type,
-        guid: &str,
-        logging_on: bool,
-    ) -> (fmi2Component, Box<Recorder>) {
-        let rec = Box::new(Recorder::default());
-        let cb = callbacks(&rec);
-        let name = CString::new(name).unwrap();
-        let guid = CString::new(guid).unwrap();
-        let c = unsafe {
-            fmi2Instantiate(
-                name.as_ptr(),
-                fmu_type,
-                guid.as_ptr(),
-                c"file:///tmp/resources".as_ptr(),
-                &cb,
-                fmi2False,
-                if logging_on { fmi2True } else { fmi2False },
-            )
-        };
-        // `cb` dies here: the layer must have copied the callbacks.
-        (c, rec)
-    }
-
-    fn new(name: &str) -> Fmu {
-        let (c, rec) = Fmu::try_new(name, fmi2CoSimulation, GUID, false);
-        assert!(
-            !c.is_null(),
-            "instantiate failed: {:?}",
-            rec.lines.lock().unwrap()
-        );
-        Fmu { c, rec }
-    }
-
-    /// Instantiated, set up at t0 and initialized: phase StepComplete.
-    fn ready(name: &str, t0: f64) -> Fmu {
-        let f = Fmu::new(name);
-        unsafe {
-            assert_eq!(
-                fmi2SetupExperiment(f.c, fmi2False, 0.0, t0, fmi2False, 0.0),
-                fmi2OK
-            );
-            assert_eq!(fmi2EnterInitializationMode(f.c), fmi2OK);
-            assert_eq!(fmi2ExitInitializationMode(f.c), fmi2OK);
-        }
-        f
-    }
-
-    fn lines(&self) -> Vec<Line> {
-        self.rec.lines.lock().unwrap().clone()
-    }
-
-    fn logged(&self, needle: &str) -> bool {
-        self.lines().iter().any(|l| l.message.contains(needle))
-    }
-
-    fn clear_log(&self) {
-        self.rec.lines.lock().unwrap().clear();
-    }
-
-    fn phase(&self) -> fmi2_cs::Phase {
-        unsafe { fmi2_cs::glue::phase::<Toy>(self.c) }.unwrap()
-    }
-
-    fn set_real(&self, vr: ValueRef, v: f64) -> fmi2Status {
-        unsafe { fmi2SetReal(self.c, &vr, 1, &v) }
-    }
-
-    fn get_real(&self, vr: ValueRef) -> f64 {
-        let mut v = f64::NAN;
-        assert_eq!(unsafe { fmi2GetReal(self.c, &vr, 1, &mut v) }, fmi2OK);
-        v
-    }
-
-    fn get_integer(&self, vr: ValueRef) -> i32 {
-        let mut v = -1;
-        assert_eq!(unsafe { fmi2GetInteger(self.c, &vr, 1, &mut v) }, fmi2OK);
-        v
-    }
-
-    fn step(&self, t: f64, h: f64) -> fmi2Status {
-        unsafe { fmi2DoStep(self.c, t, h, fmi2True) }
-    }
-}
-
-impl Drop for Fmu {
-    fn drop(&mut self) {
-        unsafe { fmi2FreeInstance(self.c) };
-        assert_eq!(*self.rec.formats_other_than_percent_s.lock().unwrap(), 0);
-    }
-}
-
-use fmi2_cs::ValueRef;
 
 #[test]
 fn platform_and_version_strings() {
@@ -215,7 +31,7 @@ fn platform_and_version_strings() {
 
 #[test]
 fn instantiate_refuses_wrong_guid_with_log_line() {
-    let (c, rec) = Fmu::try_new("a", fmi2CoSimulation, "{not-the-guid}", false);
+    let (c, rec) = instantiate(&api(), "a", fmi2CoSimulation, "{not-the-guid}", false);
     assert!(c.is_null());
     let lines = rec.lines.lock().unwrap();
     assert_eq!(lines.len(), 1);
@@ -226,14 +42,14 @@ fn instantiate_refuses_wrong_guid_with_log_line() {
 
 #[test]
 fn instantiate_refuses_model_exchange_and_empty_name() {
-    let (c, rec) = Fmu::try_new("a", fmi2ModelExchange, GUID, false);
+    let (c, rec) = instantiate(&api(), "a", fmi2ModelExchange, GUID, false);
     assert!(c.is_null());
     assert!(
         rec.lines.lock().unwrap()[0]
             .message
             .contains("fmuType must be fmi2CoSimulation")
     );
-    let (c, rec) = Fmu::try_new("", fmi2CoSimulation, GUID, false);
+    let (c, rec) = instantiate(&api(), "", fmi2CoSimulation, GUID, false);
     assert!(c.is_null());
     assert!(
         rec.lines.lock().unwrap()[0]
@@ -306,12 +122,12 @@ fn null_component_is_an_error_everywhere() {
 
 #[test]
 fn do_step_before_init_is_illegal_and_moves_to_error_until_reset() {
-    let f = Fmu::new("seq");
-    assert_eq!(f.step(0.0, 0.1), fmi2Error);
+    let f = Fmu::new(api(), "seq", false);
+    assert_eq!(f.do_step(0.0, 0.1), fmi2Error);
     assert!(f.logged("Illegal call sequence: fmi2DoStep is not allowed in phase Instantiated"));
     assert_eq!(f.phase(), fmi2_cs::Phase::Error);
     f.clear_log();
-    assert_eq!(f.step(0.0, 0.1), fmi2Error);
+    assert_eq!(f.do_step(0.0, 0.1), fmi2Error);
     assert!(f.logged("Illegal call sequence: fmi2DoStep is not allowed in phase Error"));
     unsafe {
         assert_eq!(fmi2EnterInitializationMode(f.c), fmi2Error);
@@ -320,13 +136,13 @@ fn do_step_before_init_is_illegal_and_moves_to_error_until_reset() {
         assert_eq!(fmi2EnterInitializationMode(f.c), fmi2OK);
         assert_eq!(fmi2ExitInitializationMode(f.c), fmi2OK);
     }
-    assert_eq!(f.step(0.0, 0.1), fmi2OK);
+    assert_eq!(f.do_step(0.0, 0.1), fmi2OK);
 }
 
 #[test]
 fn phases_follow_the_cs_state_machine() {
     use fmi2_cs::Phase::*;
-    let f = Fmu::new("sm");
+    let f = Fmu::new(api(), "sm", false);
     unsafe {
         let mut x = 0.0;
         let vr = VR_X;
@@ -348,14 +164,14 @@ fn phases_follow_the_cs_state_machine() {
         assert_eq!(fmi2Terminate(f.c), fmi2OK);
         assert_eq!(f.phase(), Terminated);
         assert_eq!(fmi2GetReal(f.c, &vr, 1, &mut x), fmi2OK);
-        assert_eq!(f.step(0.0, 0.1), fmi2Error);
+        assert_eq!(f.do_step(0.0, 0.1), fmi2Error);
         assert_eq!(f.phase(), Error);
     }
 }
 
 #[test]
 fn cancel_step_is_an_illegal_call() {
-    let f = Fmu::ready("cancel", 0.0);
+    let f = Fmu::ready(api(), "cancel", 0.0);
     assert_eq!(unsafe { fmi2CancelStep(f.c) }, fmi2Error);
     assert!(f.logged("Illegal call sequence: fmi2CancelStep is not allowed in phase StepComplete"));
     assert_eq!(f.phase(), fmi2_cs::Phase::Error);
@@ -363,7 +179,7 @@ fn cancel_step_is_an_illegal_call() {
 
 #[test]
 fn model_refusal_names_function_vr_and_value_and_keeps_phase() {
-    let f = Fmu::ready("nan", 0.0);
+    let f = Fmu::ready(api(), "nan", 0.0);
     assert_eq!(f.set_real(VR_U, f64::NAN), fmi2Error);
     let lines = f.lines();
     let last = lines.last().unwrap();
@@ -381,7 +197,7 @@ fn model_refusal_names_function_vr_and_value_and_keeps_phase() {
 
 #[test]
 fn first_failing_vr_stops_the_array() {
-    let f = Fmu::new("array");
+    let f = Fmu::new(api(), "array", false);
     let vrs = [VR_K, 77, VR_U];
     let vals = [3.0, 1.0, 4.0];
     assert_eq!(
@@ -400,7 +216,7 @@ fn first_failing_vr_stops_the_array() {
 
 #[test]
 fn null_arrays_with_nonzero_length_are_refused() {
-    let f = Fmu::ready("nullarr", 0.0);
+    let f = Fmu::ready(api(), "nullarr", 0.0);
     let vr = VR_X;
     let mut x = 0.0;
     unsafe {
@@ -420,7 +236,7 @@ fn null_arrays_with_nonzero_length_are_refused() {
 
 #[test]
 fn panic_in_model_becomes_error_with_message_and_no_abort() {
-    let f = Fmu::ready("panic", 0.0);
+    let f = Fmu::ready(api(), "panic", 0.0);
     assert_eq!(f.set_real(VR_PANIC, 1.5), fmi2Error);
     let last = f.lines().last().unwrap().clone();
     assert_eq!(last.status, fmi2Error);
@@ -438,7 +254,7 @@ fn panic_in_model_becomes_error_with_message_and_no_abort() {
 
 #[test]
 fn get_set_step_and_values_of_every_type() {
-    let f = Fmu::new("types");
+    let f = Fmu::new(api(), "types", false);
     unsafe {
         let (vl, vd) = (VR_LABEL, VR_DISCARD_NEXT);
         let label = c"hello\u{e9}".as_ptr();
@@ -449,7 +265,7 @@ fn get_set_step_and_values_of_every_type() {
         assert_eq!(fmi2ExitInitializationMode(f.c), fmi2OK);
         assert_eq!(f.set_real(VR_U, 0.5), fmi2OK);
         for i in 0..4 {
-            assert_eq!(f.step(i as f64 * 0.25, 0.25), fmi2OK);
+            assert_eq!(f.do_step(i as f64 * 0.25, 0.25), fmi2OK);
         }
         assert_eq!(f.get_integer(VR_STEPS), 4);
         let expected = (0..4).fold(0.0, |x, i| {
@@ -475,7 +291,7 @@ fn get_set_step_and_values_of_every_type() {
 
 #[test]
 fn get_string_pointer_is_stable_until_the_next_get_string() {
-    let f = Fmu::ready("strings", 0.0);
+    let f = Fmu::ready(api(), "strings", 0.0);
     let vrs = [VR_LABEL, VR_LABEL];
     let mut out: [fmi2String; 2] = [ptr::null(); 2];
     unsafe {
@@ -485,7 +301,7 @@ fn get_string_pointer_is_stable_until_the_next_get_string() {
         );
         let first = out[0];
         // Other calls in between must not invalidate it.
-        assert_eq!(f.step(0.0, 0.1), fmi2OK);
+        assert_eq!(f.do_step(0.0, 0.1), fmi2OK);
         let _ = f.get_real(VR_X);
         assert_eq!(CStr::from_ptr(first), c"toy");
         assert_eq!(CStr::from_ptr(out[1]), c"toy");
@@ -498,10 +314,10 @@ fn get_string_pointer_is_stable_until_the_next_get_string() {
 
 #[test]
 fn discard_in_do_step_goes_to_step_failed_and_status_queries_report_it() {
-    let f = Fmu::ready("discard", 1.0);
+    let f = Fmu::ready(api(), "discard", 1.0);
     let vd = VR_DISCARD_NEXT;
     unsafe {
-        assert_eq!(f.step(1.0, 0.5), fmi2OK);
+        assert_eq!(f.do_step(1.0, 0.5), fmi2OK);
         let mut t = 0.0;
         assert_eq!(
             fmi2GetRealStatus(f.c, fmi2LastSuccessfulTime, &mut t),
@@ -509,7 +325,7 @@ fn discard_in_do_step_goes_to_step_failed_and_status_queries_report_it() {
         );
         assert_eq!(t, 1.5);
         assert_eq!(fmi2SetBoolean(f.c, &vd, 1, &fmi2True), fmi2OK);
-        assert_eq!(f.step(1.5, 0.5), fmi2Discard);
+        assert_eq!(f.do_step(1.5, 0.5), fmi2Discard);
         assert_eq!(f.phase(), fmi2_cs::Phase::StepFailed);
         let last = f.lines().last().unwrap().clone();
         assert_eq!(last.status, fmi2Discard);
@@ -548,33 +364,33 @@ fn discard_in_do_step_goes_to_step_failed_and_status_queries_report_it() {
         );
         assert_eq!(fmi2GetStatus(f.c, 42, &mut st), fmi2Error);
         // From StepFailed DoStep is illegal, Terminate is allowed.
-        assert_eq!(f.step(1.5, 0.5), fmi2Error);
+        assert_eq!(f.do_step(1.5, 0.5), fmi2Error);
         assert_eq!(fmi2Reset(f.c), fmi2OK);
     }
 }
 
 #[test]
 fn warning_logged_by_model_makes_the_call_return_warning() {
-    let f = Fmu::ready("warn", 0.0);
+    let f = Fmu::ready(api(), "warn", 0.0);
     assert_eq!(f.set_real(VR_U, 1000.0), fmi2OK);
-    assert_eq!(f.step(0.0, 0.1), fmi2Warning);
+    assert_eq!(f.do_step(0.0, 0.1), fmi2Warning);
     let last = f.lines().last().unwrap().clone();
     assert_eq!(last.status, fmi2Warning);
     assert_eq!(last.message, "u = 1000 is large");
-    assert_eq!(f.step(0.1, 0.1), fmi2Warning);
+    assert_eq!(f.do_step(0.1, 0.1), fmi2Warning);
     assert_eq!(f.set_real(VR_U, 1.0), fmi2OK);
-    assert_eq!(f.step(0.2, 0.1), fmi2OK);
+    assert_eq!(f.do_step(0.2, 0.1), fmi2OK);
 }
 
 #[test]
 fn ok_lines_only_when_logging_is_on_for_their_category() {
-    let f = Fmu::ready("quiet", 0.0);
-    assert_eq!(f.step(0.0, 0.1), fmi2OK);
+    let f = Fmu::ready(api(), "quiet", 0.0);
+    assert_eq!(f.do_step(0.0, 0.1), fmi2OK);
     assert!(f.lines().is_empty(), "logging is off: {:?}", f.lines());
     unsafe {
         let cats = [c"logEvents".as_ptr()];
         assert_eq!(fmi2SetDebugLogging(f.c, fmi2True, 1, cats.as_ptr()), fmi2OK);
-        assert_eq!(f.step(0.1, 0.1), fmi2OK);
+        assert_eq!(f.do_step(0.1, 0.1), fmi2OK);
         assert_eq!(f.lines().len(), 1);
         assert_eq!(f.lines()[0].message, "step t = 0.1, h = 0.1");
         assert_eq!(f.lines()[0].category, "logEvents");
@@ -582,7 +398,7 @@ fn ok_lines_only_when_logging_is_on_for_their_category() {
         // All categories: the call trace appears too.
         f.clear_log();
         assert_eq!(fmi2SetDebugLogging(f.c, fmi2True, 0, ptr::null()), fmi2OK);
-        assert_eq!(f.step(0.2, 0.1), fmi2OK);
+        assert_eq!(f.do_step(0.2, 0.1), fmi2OK);
         assert!(
             f.lines()
                 .iter()
@@ -593,7 +409,7 @@ fn ok_lines_only_when_logging_is_on_for_their_category() {
         assert_eq!(fmi2SetDebugLogging(f.c, fmi2False, 0, ptr::null()), fmi2OK);
         // That call itself was still traced; nothing after it is.
         f.clear_log();
-        assert_eq!(f.step(0.3, 0.1), fmi2OK);
+        assert_eq!(f.do_step(0.3, 0.1), fmi2OK);
         assert!(f.lines().is_empty());
         // Errors are delivered with logging off.
         assert_eq!(f.set_real(VR_U, f64::INFINITY), fmi2Error);
@@ -603,8 +419,7 @@ fn ok_lines_only_when_logging_is_on_for_their_category() {
 
 #[test]
 fn instantiate_with_logging_on_enables_all_categories() {
-    let (c, rec) = Fmu::try_new("loud", fmi2CoSimulation, GUID, true);
-    let f = Fmu { c, rec };
+    let f = Fmu::new(api(), "loud", true);
     unsafe {
         assert_eq!(fmi2EnterInitializationMode(f.c), fmi2OK);
     }
@@ -613,7 +428,7 @@ fn instantiate_with_logging_on_enables_all_categories() {
 
 #[test]
 fn set_debug_logging_refuses_unknown_category_and_changes_nothing() {
-    let f = Fmu::ready("cats", 0.0);
+    let f = Fmu::ready(api(), "cats", 0.0);
     unsafe {
         let cats = [c"logEvents".as_ptr(), c"logNoSuchThing".as_ptr()];
         assert_eq!(
@@ -629,7 +444,7 @@ fn set_debug_logging_refuses_unknown_category_and_changes_nothing() {
     assert!(f.logged("categories is NULL"));
     assert_eq!(f.phase(), fmi2_cs::Phase::StepComplete);
     f.clear_log();
-    assert_eq!(f.step(0.0, 0.1), fmi2OK);
+    assert_eq!(f.do_step(0.0, 0.1), fmi2OK);
     assert!(
         f.lines().is_empty(),
         "logEvents must not have been enabled: {:?}",
@@ -639,7 +454,7 @@ fn set_debug_logging_refuses_unknown_category_and_changes_nothing() {
 
 #[test]
 fn directional_derivatives_are_refused_not_crashing() {
-    let f = Fmu::ready("dd", 0.0);
+    let f = Fmu::ready(api(), "dd", 0.0);
     unsafe {
         assert_eq!(
             fmi2GetDirectionalDerivative(
@@ -675,16 +490,16 @@ fn observe(f: &Fmu) -> (u64, i32) {
 
 #[test]
 fn fmu_state_get_set_reproduces_bit_for_bit() {
-    let f = Fmu::ready("state", 0.0);
+    let f = Fmu::ready(api(), "state", 0.0);
     unsafe {
         assert_eq!(f.set_real(VR_U, 0.3), fmi2OK);
-        assert_eq!(f.step(0.0, 0.1), fmi2OK);
+        assert_eq!(f.do_step(0.0, 0.1), fmi2OK);
         let mut s: fmi2FMUstate = ptr::null_mut();
         assert_eq!(fmi2GetFMUstate(f.c, &mut s), fmi2OK);
         assert!(!s.is_null());
         let run = |t0: f64| {
             for i in 0..5 {
-                assert_eq!(f.step(t0 + i as f64 * 0.1, 0.1), fmi2OK);
+                assert_eq!(f.do_step(t0 + i as f64 * 0.1, 0.1), fmi2OK);
             }
             observe(&f)
         };
@@ -740,21 +555,21 @@ fn serialized(f: &Fmu, s: fmi2FMUstate) -> Vec<u8> {
 
 #[test]
 fn serialized_state_restores_into_a_fresh_instance() {
-    let a = Fmu::ready("a", 0.0);
+    let a = Fmu::ready(api(), "a", 0.0);
     unsafe {
         assert_eq!(a.set_real(VR_U, -0.7), fmi2OK);
         for i in 0..3 {
-            assert_eq!(a.step(i as f64 * 0.2, 0.2), fmi2OK);
+            assert_eq!(a.do_step(i as f64 * 0.2, 0.2), fmi2OK);
         }
         let mut s: fmi2FMUstate = ptr::null_mut();
         assert_eq!(fmi2GetFMUstate(a.c, &mut s), fmi2OK);
         let bytes = serialized(&a, s);
         assert_eq!(fmi2FreeFMUstate(a.c, &mut s), fmi2OK);
         for i in 3..6 {
-            assert_eq!(a.step(i as f64 * 0.2, 0.2), fmi2OK);
+            assert_eq!(a.do_step(i as f64 * 0.2, 0.2), fmi2OK);
         }
 
-        let b = Fmu::new("b");
+        let b = Fmu::new(api(), "b", false);
         let mut sb: fmi2FMUstate = ptr::null_mut();
         assert_eq!(
             fmi2DeSerializeFMUstate(b.c, bytes.as_ptr().cast(), bytes.len(), &mut sb),
@@ -769,7 +584,7 @@ fn serialized_state_restores_into_a_fresh_instance() {
         );
         assert_eq!(t.to_bits(), (0.4f64 + 0.2).to_bits());
         for i in 3..6 {
-            assert_eq!(b.step(i as f64 * 0.2, 0.2), fmi2OK);
+            assert_eq!(b.do_step(i as f64 * 0.2, 0.2), fmi2OK);
         }
         assert_eq!(observe(&b), observe(&a));
         assert_eq!(fmi2FreeFMUstate(b.c, &mut sb), fmi2OK);
@@ -778,7 +593,7 @@ fn serialized_state_restores_into_a_fresh_instance() {
 
 #[test]
 fn truncated_or_corrupt_serialized_state_is_refused() {
-    let f = Fmu::ready("corrupt", 0.0);
+    let f = Fmu::ready(api(), "corrupt", 0.0);
     unsafe {
         let mut s: fmi2FMUstate = ptr::null_mut();
         assert_eq!(fmi2GetFMUstate(f.c, &mut s), fmi2OK);
@@ -827,7 +642,7 @@ fn truncated_or_corrupt_serialized_state_is_refused() {
 fn two_instances_on_two_threads_do_not_interfere() {
     let run = |k: f64, u: f64, name: &'static str| {
         std::thread::spawn(move || {
-            let f = Fmu::new(name);
+            let f = Fmu::new(api(), name, false);
             assert_eq!(f.set_real(VR_K, k), fmi2OK);
             unsafe {
                 assert_eq!(fmi2EnterInitializationMode(f.c), fmi2OK);
@@ -835,7 +650,7 @@ fn two_instances_on_two_threads_do_not_interfere() {
             }
             assert_eq!(f.set_real(VR_U, u), fmi2OK);
             for i in 0..2000 {
-                assert_eq!(f.step(i as f64 * 1e-3, 1e-3), fmi2OK);
+                assert_eq!(f.do_step(i as f64 * 1e-3, 1e-3), fmi2OK);
             }
             (f.get_real(VR_X).to_bits(), f.lines().len())
         })
@@ -854,16 +669,16 @@ fn two_instances_on_two_threads_do_not_interfere() {
 #[test]
 fn error_fatal_and_panic_in_do_step() {
     use fmi2_cs::Phase;
-    let f = Fmu::ready("fail", 0.0);
+    let f = Fmu::ready(api(), "fail", 0.0);
     let vm = VR_FAIL_MODE;
     let mut st = fmi2OK;
     unsafe {
-        assert_eq!(f.step(0.0, 0.1), fmi2OK);
+        assert_eq!(f.do_step(0.0, 0.1), fmi2OK);
         let mut s: fmi2FMUstate = ptr::null_mut();
         assert_eq!(fmi2GetFMUstate(f.c, &mut s), fmi2OK);
 
         assert_eq!(fmi2SetInteger(f.c, &vm, 1, &1), fmi2OK);
-        assert_eq!(f.step(0.1, 0.1), fmi2Error);
+        assert_eq!(f.do_step(0.1, 0.1), fmi2Error);
         assert_eq!(f.phase(), Phase::Error);
         assert!(f.logged("fmi2DoStep: fail_mode 1: step error"));
         assert_eq!(fmi2GetStatus(f.c, fmi2DoStepStatus, &mut st), fmi2OK);
@@ -877,7 +692,7 @@ fn error_fatal_and_panic_in_do_step() {
 
         assert_eq!(fmi2SetFMUstate(f.c, s), fmi2OK);
         assert_eq!(fmi2SetInteger(f.c, &vm, 1, &2), fmi2OK);
-        assert_eq!(f.step(0.1, 0.1), fmi2Fatal);
+        assert_eq!(f.do_step(0.1, 0.1), fmi2Fatal);
         assert_eq!(f.phase(), Phase::Error);
         let last = f.lines().last().unwrap().clone();
         assert_eq!(
@@ -887,13 +702,13 @@ fn error_fatal_and_panic_in_do_step() {
 
         assert_eq!(fmi2SetFMUstate(f.c, s), fmi2OK);
         assert_eq!(fmi2SetInteger(f.c, &vm, 1, &3), fmi2OK);
-        assert_eq!(f.step(0.1, 0.1), fmi2Error);
+        assert_eq!(f.do_step(0.1, 0.1), fmi2Error);
         assert_eq!(f.phase(), Phase::Error);
         assert!(f.logged("fmi2DoStep: panic in model: fail_mode 3: panic in do_step at t = 0.1"));
 
         // The snapshot predates fail_mode: restoring it and stepping works again.
         assert_eq!(fmi2SetFMUstate(f.c, s), fmi2OK);
-        assert_eq!(f.step(0.1, 0.1), fmi2OK);
+        assert_eq!(f.do_step(0.1, 0.1), fmi2OK);
         assert_eq!(f.get_integer(VR_STEPS), 2);
         assert_eq!(fmi2FreeFMUstate(f.c, &mut s), fmi2OK);
         assert_eq!(fmi2SetInteger(f.c, &vm, 1, &7), fmi2Error);
@@ -903,7 +718,7 @@ fn error_fatal_and_panic_in_do_step() {
 
 #[test]
 fn reset_restores_start_values_and_time() {
-    let f = Fmu::ready("reset", 2.0);
+    let f = Fmu::ready(api(), "reset", 2.0);
     unsafe {
         let mut t = 0.0;
         assert_eq!(
@@ -915,7 +730,7 @@ fn reset_restores_start_values_and_time() {
             "before any step the last successful time is the start time"
         );
         assert_eq!(f.set_real(VR_U, 1.0), fmi2OK);
-        assert_eq!(f.step(2.0, 0.5), fmi2OK);
+        assert_eq!(f.do_step(2.0, 0.5), fmi2OK);
         assert_eq!(fmi2Reset(f.c), fmi2OK);
         assert_eq!(fmi2EnterInitializationMode(f.c), fmi2OK);
         assert_eq!((f.get_real(VR_X), f.get_integer(VR_STEPS)), (0.0, 0));
@@ -930,7 +745,7 @@ fn reset_restores_start_values_and_time() {
 
 #[test]
 fn setup_experiment_and_do_step_refuse_bad_times() {
-    let f = Fmu::new("times");
+    let f = Fmu::new(api(), "times", false);
     unsafe {
         assert_eq!(
             fmi2SetupExperiment(f.c, 0, 0.0, 1.0, fmi2True, 0.5),
@@ -945,18 +760,18 @@ fn setup_experiment_and_do_step_refuse_bad_times() {
         assert_eq!(fmi2EnterInitializationMode(f.c), fmi2OK);
         assert_eq!(fmi2ExitInitializationMode(f.c), fmi2OK);
     }
-    assert_eq!(f.step(0.0, -0.1), fmi2Error);
+    assert_eq!(f.do_step(0.0, -0.1), fmi2Error);
     assert!(f.logged("fmi2DoStep: communicationStepSize must be finite and >= 0, was -0.1"));
 }
 
 #[test]
 fn call_trace_names_do_step_arguments() {
-    let f = Fmu::ready("trace", 0.0);
+    let f = Fmu::ready(api(), "trace", 0.0);
     unsafe {
         let cats = [c"logFmiCalls".as_ptr()];
         assert_eq!(fmi2SetDebugLogging(f.c, fmi2True, 1, cats.as_ptr()), fmi2OK);
     }
-    assert_eq!(f.step(0.5, 0.25), fmi2OK);
+    assert_eq!(f.do_step(0.5, 0.25), fmi2OK);
     let last = f.lines().last().unwrap().clone();
     assert_eq!(
         last.message,
