@@ -12,9 +12,7 @@
 //! (the extra `al` vector-register count is ignored by a non-variadic callee); on aarch64 Linux
 //! (AAPCS64, unlike Apple's ABI) anonymous arguments also go in x0..x7. So reading the vararg as a
 //! fixed sixth parameter is correct there, and the module exists only on those targets.
-// The FMU-state methods take the FMU's own opaque pointers, which the layer validates: passing a
-// wrong one is a test of the layer, not undefined behaviour of the harness.
-#![allow(unsafe_code, clippy::not_unsafe_ptr_arg_deref)]
+#![allow(unsafe_code)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::ffi::{CStr, CString, c_char, c_void};
@@ -392,23 +390,34 @@ impl Fmu {
         state
     }
 
-    pub fn set_state(&self, state: fmi2FMUstate) -> fmi2Status {
-        // SAFETY: live component; the layer checks that `state` is one of its own.
+    /// fmi2SetFMUstate.
+    ///
+    /// # Safety
+    /// `state` is NULL or a live state of this instance's FMU.
+    pub unsafe fn set_state(&self, state: fmi2FMUstate) -> fmi2Status {
+        // SAFETY: live component; `state` as the caller promised.
         unsafe { (self.api.set_fmu_state)(self.c, state) }
     }
 
-    /// Free `state` (set to NULL on success).
-    pub fn free_state(&self, state: &mut fmi2FMUstate) -> fmi2Status {
-        // SAFETY: live component; the layer checks that `state` is one of its own.
+    /// fmi2FreeFMUstate (sets `state` to NULL on success).
+    ///
+    /// # Safety
+    /// `state` is NULL or a live state of this instance's FMU.
+    pub unsafe fn free_state(&self, state: &mut fmi2FMUstate) -> fmi2Status {
+        // SAFETY: live component; `state` as the caller promised.
         unsafe { (self.api.free_fmu_state)(self.c, state) }
     }
 
     /// Serialize `state`, deserialize the bytes into a second state and free that one, asserting
     /// fmi2OK at each call (the allocating path of the FMU-state functions).
-    pub fn serialize_round_trip(&self, state: fmi2FMUstate) {
+    ///
+    /// # Safety
+    /// `state` is a live state of this instance's FMU.
+    pub unsafe fn serialize_round_trip(&self, state: fmi2FMUstate) {
         let mut size = 0;
         let mut copy: fmi2FMUstate = ptr::null_mut();
-        // SAFETY: live component and state; the buffers have the sizes passed.
+        // SAFETY: live component, `state` as the caller promised; the buffers have the sizes
+        // passed, and `copy` is a new state of this FMU.
         unsafe {
             let s = (self.api.serialized_fmu_state_size)(self.c, state, &mut size);
             assert_eq!(s, fmi2OK, "{}", self.log_text());
@@ -418,8 +427,8 @@ impl Fmu {
             let s =
                 (self.api.de_serialize_fmu_state)(self.c, bytes.as_ptr().cast(), size, &mut copy);
             assert_eq!(s, fmi2OK, "{}", self.log_text());
+            assert_eq!(self.free_state(&mut copy), fmi2OK, "{}", self.log_text());
         }
-        assert_eq!(self.free_state(&mut copy), fmi2OK, "{}", self.log_text());
     }
 }
 
