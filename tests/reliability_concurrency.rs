@@ -21,18 +21,6 @@ use reliability_support::*;
 const PAIRS: usize = 8;
 const STEPS: usize = 40;
 
-fn controller_vrs() -> ControllerVrs {
-    ControllerVrs {
-        x: [VR_THETA1, VR_OMEGA1, VR_THETA2, VR_OMEGA2],
-        u: [VR_U1, VR_U2],
-        status: VR_STATUS,
-        iterations: VR_ITERATIONS,
-        cost: VR_COST,
-        predicted_clearance: VR_PREDICTED_CLEARANCE,
-        target: [VR_TARGET_THETA1, VR_TARGET_THETA2],
-    }
-}
-
 /// Pair `k`: its own start, horizon, approach and weights.
 fn pair(k: usize) -> Pair {
     let api = fmu_api!(arm_nmpc::fmu; arm_nmpc::fmu::Controller);
@@ -42,13 +30,19 @@ fn pair(k: usize) -> Pair {
         1.6 - 0.05 * k as f64,
         0.0,
     ];
-    Pair::new(api, controller_vrs(), &format!("pair{k}"), x0, |c| {
-        assert_eq!(c.set_integer(VR_HORIZON, [15, 20, 25, 20][k % 4]), fmi2OK);
-        assert_eq!(c.set_integer(VR_APPROACH, i32::from(k % 4 == 3)), fmi2OK);
-        assert_eq!(c.set_real(VR_Q1, [1.0, 15.0][k % 2]), fmi2OK);
-        assert_eq!(c.set_real(VR_Q1 + 2, [1.0, 15.0][k % 2]), fmi2OK);
-        assert_eq!(c.set_real(VR_TIME_LIMIT, 100.0), fmi2OK);
-    })
+    Pair::new(
+        api,
+        ControllerVrs::from_variables(&model_info().variables),
+        &format!("pair{k}"),
+        x0,
+        |c| {
+            assert_eq!(c.set_integer(VR_HORIZON, [15, 20, 25, 20][k % 4]), fmi2OK);
+            assert_eq!(c.set_integer(VR_APPROACH, i32::from(k % 4 == 3)), fmi2OK);
+            assert_eq!(c.set_real(VR_Q1, [1.0, 15.0][k % 2]), fmi2OK);
+            assert_eq!(c.set_real(VR_Q1 + 2, [1.0, 15.0][k % 2]), fmi2OK);
+            assert_eq!(c.set_real(VR_TIME_LIMIT, 100.0), fmi2OK);
+        },
+    )
 }
 
 fn run(k: usize, start: Option<&Barrier>) -> Vec<Vec<u64>> {

@@ -20,18 +20,6 @@ use reliability_support::*;
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
 
-pub fn controller_vrs() -> ControllerVrs {
-    ControllerVrs {
-        x: [VR_THETA1, VR_OMEGA1, VR_THETA2, VR_OMEGA2],
-        u: [VR_U1, VR_U2],
-        status: VR_STATUS,
-        iterations: VR_ITERATIONS,
-        cost: VR_COST,
-        predicted_clearance: VR_PREDICTED_CLEARANCE,
-        target: [VR_TARGET_THETA1, VR_TARGET_THETA2],
-    }
-}
-
 #[test]
 fn coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported() {
     let steps = env_usize("RELIABILITY_COUPLED_STEPS", 10_000).max(2000);
@@ -40,7 +28,7 @@ fn coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported() {
     let started = std::time::Instant::now();
     let mut pair = Pair::new(
         api,
-        controller_vrs(),
+        ControllerVrs::from_variables(&model_info().variables),
         "long",
         [half_pi, 0.0, half_pi, 0.0],
         |_| {},

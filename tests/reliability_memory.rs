@@ -14,7 +14,6 @@
 
 mod reliability_support;
 
-use std::ptr;
 use std::sync::atomic::Ordering;
 
 use arm_model::{Input, State, integrate_interval};
@@ -44,23 +43,9 @@ fn cycle(k: usize) {
     assert_eq!(f.set_reals(&MEASUREMENT, &x0), fmi2OK);
     f.init(0.0);
     assert!(f.exit_init() <= fmi2Warning, "{}", f.log_text());
-    let mut state: fmi2FMUstate = ptr::null_mut();
-    // SAFETY: live component; `state` is NULL before, a live state after.
-    unsafe {
-        assert_eq!((f.api.get_fmu_state)(f.c, &mut state), fmi2OK);
-        let mut size = 0;
-        assert_eq!(
-            (f.api.serialized_fmu_state_size)(f.c, state, &mut size),
-            fmi2OK
-        );
-        let mut bytes = vec![0u8; size];
-        let s = (f.api.serialize_fmu_state)(f.c, state, bytes.as_mut_ptr().cast(), size);
-        assert_eq!(s, fmi2OK);
-        let mut copy: fmi2FMUstate = ptr::null_mut();
-        let s = (f.api.de_serialize_fmu_state)(f.c, bytes.as_ptr().cast(), size, &mut copy);
-        assert_eq!(s, fmi2OK);
-        assert_eq!((f.api.free_fmu_state)(f.c, &mut copy), fmi2OK);
-    }
+    let mut state = f.get_state();
+    // SAFETY: `state` is a live state of this instance.
+    unsafe { f.serialize_round_trip(state) };
     assert!(f.do_step(0.0, 0.1) <= fmi2Warning, "{}", f.log_text());
     // A tunable change rebuilds the QP solver at the next step.
     assert_eq!(f.set_real(VR_Q1, 2.0), fmi2OK);
@@ -69,8 +54,8 @@ fn cycle(k: usize) {
     assert_eq!(f.do_step(0.2, 0.05), fmi2Error);
     // SAFETY: live component and state.
     unsafe {
-        assert_eq!((f.api.set_fmu_state)(f.c, state), fmi2OK);
-        assert_eq!((f.api.free_fmu_state)(f.c, &mut state), fmi2OK);
+        assert_eq!(f.set_state(state), fmi2OK);
+        assert_eq!(f.free_state(&mut state), fmi2OK);
     }
     assert_eq!(f.terminate(), fmi2OK);
     assert_eq!(f.reset(), fmi2OK);

@@ -8,7 +8,6 @@
 #[path = "../../tests/reliability_support/mod.rs"]
 mod reliability_support;
 
-use std::ptr;
 use std::sync::mpsc;
 use std::time::Duration;
 
@@ -81,12 +80,11 @@ fn fmu_state_round_trip_keeps_outputs() {
     assert_eq!(f.set_real(VR_M1, f64::INFINITY), fmi2OK);
     f.init(0.0);
     let before = f.get_real(VR_ENERGY);
-    let mut st: fmi2FMUstate = ptr::null_mut();
-    // SAFETY: live component; `st` is NULL, then a live state, then freed.
+    let mut st = f.get_state();
+    // SAFETY: `st` is a live state of this instance, freed once.
     unsafe {
-        assert_eq!((f.api.get_fmu_state)(f.c, &mut st), fmi2OK);
-        assert_eq!((f.api.set_fmu_state)(f.c, st), fmi2OK);
-        assert_eq!((f.api.free_fmu_state)(f.c, &mut st), fmi2OK);
+        assert_eq!(f.set_state(st), fmi2OK);
+        assert_eq!(f.free_state(&mut st), fmi2OK);
     }
     let after = f.get_real(VR_ENERGY);
     assert_eq!(

@@ -22,9 +22,8 @@ fn free_instance_frees_the_fmu_states_it_handed_out() {
     let before = live().0;
     for _ in 0..100 {
         let f = Fmu::new(api, "leak", false);
-        let mut st: fmi2FMUstate = std::ptr::null_mut();
-        // SAFETY: live component; `st` receives a new state, deliberately not freed.
-        assert_eq!(unsafe { (f.api.get_fmu_state)(f.c, &mut st) }, fmi2OK);
+        // A new state, deliberately not freed.
+        let _ = f.get_state();
     }
     let leaked = live().0 - before;
     assert_eq!(

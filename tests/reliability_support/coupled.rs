@@ -72,7 +72,8 @@ impl StepRecord {
     }
 }
 
-/// Controller vrs (from `arm_nmpc::fmu::variables`, passed in by the test binary that links it).
+/// Controller vrs, looked up by name in the variables of `arm_nmpc::fmu::variables::model_info()`
+/// (passed in by the test binary that links the controller).
 #[derive(Debug, Clone, Copy)]
 pub struct ControllerVrs {
     pub x: [u32; 4],
@@ -82,6 +83,26 @@ pub struct ControllerVrs {
     pub cost: u32,
     pub predicted_clearance: u32,
     pub target: [u32; 2],
+}
+
+impl ControllerVrs {
+    pub fn from_variables(vars: &[fmi2_cs::description::Variable]) -> ControllerVrs {
+        let vr = |n: &str| {
+            vars.iter()
+                .find(|v| v.name == n)
+                .unwrap_or_else(|| panic!("the controller has no variable {n}"))
+                .vr
+        };
+        ControllerVrs {
+            x: [vr("theta1"), vr("omega1"), vr("theta2"), vr("omega2")],
+            u: [vr("u1"), vr("u2")],
+            status: vr("status"),
+            iterations: vr("iterations"),
+            cost: vr("cost"),
+            predicted_clearance: vr("predicted_clearance"),
+            target: [vr("target_theta1"), vr("target_theta2")],
+        }
+    }
 }
 
 /// One controller + plant pair.
