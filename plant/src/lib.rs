@@ -6,6 +6,7 @@
 pub mod variables;
 
 use arm_model::{ArmParams, Circle, Convention, Input, State};
+use fmi2_cs::description::obstacles;
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
 use nalgebra::Vector2;
 use variables::*;
@@ -58,7 +59,7 @@ struct Parameters {
     max_substep: f64,
     saturation: [f64; 2],
     obstacle_count: i32,
-    obstacles: [[f64; 3]; MAX_OBSTACLES],
+    obstacles: obstacles::Obstacles,
 }
 
 impl Default for Parameters {
@@ -142,7 +143,7 @@ impl Parameters {
         }
         let mut circles = Vec::with_capacity(self.obstacle_count as usize);
         for i in 0..self.obstacle_count as usize {
-            let names = obstacle_names(i);
+            let names = obstacles::NAMES[i];
             let [x, y, r] = self.obstacles[i];
             for (name, v) in names.iter().zip([x, y, r]) {
                 if !v.is_finite() {
@@ -217,25 +218,10 @@ fn real_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, &mut f6
         VR_U1_SATURATION => ("u1_saturation", &mut p.saturation[0]),
         VR_U2_SATURATION => ("u2_saturation", &mut p.saturation[1]),
         _ => {
-            let (i, c) = obstacle_component(vr)?;
-            return Some((obstacle_name_static(i, c), &mut p.obstacles[i][c]));
+            let (i, c) = obstacles::component(vr)?;
+            return Some((obstacles::NAMES[i][c], &mut p.obstacles[i][c]));
         }
     })
-}
-
-/// Static names of the obstacle variables (log messages need `&'static str`).
-fn obstacle_name_static(i: usize, c: usize) -> &'static str {
-    const NAMES: [[&str; 3]; MAX_OBSTACLES] = [
-        ["obstacle_x", "obstacle_y", "obstacle_r"],
-        ["obstacle2_x", "obstacle2_y", "obstacle2_r"],
-        ["obstacle3_x", "obstacle3_y", "obstacle3_r"],
-        ["obstacle4_x", "obstacle4_y", "obstacle4_r"],
-        ["obstacle5_x", "obstacle5_y", "obstacle5_r"],
-        ["obstacle6_x", "obstacle6_y", "obstacle6_r"],
-        ["obstacle7_x", "obstacle7_y", "obstacle7_r"],
-        ["obstacle8_x", "obstacle8_y", "obstacle8_r"],
-    ];
-    NAMES[i][c]
 }
 
 fn unknown(kind: &str, vr: ValueRef) -> FmuError {
@@ -444,10 +430,8 @@ impl Model for Plant {
         w.put_i32(p.convention)
             .put_f64_slice(&p.x0)
             .put_f64(p.max_substep);
-        w.put_f64_slice(&p.saturation).put_i32(p.obstacle_count);
-        for o in &p.obstacles {
-            w.put_f64_slice(o);
-        }
+        w.put_f64_slice(&p.saturation);
+        obstacles::put(&mut w, p.obstacle_count, &p.obstacles);
         // the model in use (validated at initialisation; the defaults before it)
         put_arm(&mut w, &self.arm);
         w.put_i32(self.arm.convention.index());
@@ -470,10 +454,7 @@ impl Model for Plant {
         r.get_f64_into(&mut p.x0)?;
         p.max_substep = r.get_f64()?;
         r.get_f64_into(&mut p.saturation)?;
-        p.obstacle_count = r.get_i32()?;
-        for o in p.obstacles.iter_mut() {
-            r.get_f64_into(o)?;
-        }
+        (p.obstacle_count, p.obstacles) = obstacles::get(&mut r)?;
         let mut arm = ArmParams::default();
         get_arm(&mut r, &mut arm)?;
         let convention = r.get_i32()?;

@@ -2,10 +2,12 @@
 //! variability, unit, start value and description. `modelDescription/two_link_arm.xml` is generated
 //! from it (a test checks the committed file), and the get/set dispatch uses the same constants.
 
+use fmi2_cs::description::obstacles;
 use fmi2_cs::description::{Causality, ModelInfo, Start, Variability, Variable};
 
-/// Maximum number of circular obstacles (`obstacle_count` <= this).
-pub const MAX_OBSTACLES: usize = 8;
+/// The obstacle scheme shared with the controller: `obstacle_count` <= `MAX_OBSTACLES`, obstacle i
+/// (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
+pub use fmi2_cs::description::obstacles::{MAX_OBSTACLES, VR_OBSTACLE0};
 
 // Value references. Reals and Integers have separate vr spaces in FMI 2.0.
 pub const VR_U1: u32 = 1;
@@ -34,8 +36,6 @@ pub const VR_OMEGA2_0: u32 = 113;
 pub const VR_MAX_SUBSTEP: u32 = 114;
 pub const VR_U1_SATURATION: u32 = 115;
 pub const VR_U2_SATURATION: u32 = 116;
-/// Obstacle i (0-based) uses `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
-pub const VR_OBSTACLE0: u32 = 200;
 // Integers
 pub const VR_CONVENTION: u32 = 1;
 pub const VR_OBSTACLE_COUNT: u32 = 2;
@@ -53,27 +53,6 @@ pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     ("logStatusError", "errors and refused calls"),
     ("logAll", "everything"),
 ];
-
-/// Names of obstacle i's variables: `obstacle_x` for i = 0, `obstacle2_x` for i = 1, ...
-pub fn obstacle_names(i: usize) -> [String; 3] {
-    let prefix = if i == 0 {
-        "obstacle".to_string()
-    } else {
-        format!("obstacle{}", i + 1)
-    };
-    [
-        format!("{prefix}_x"),
-        format!("{prefix}_y"),
-        format!("{prefix}_r"),
-    ]
-}
-
-/// (obstacle index, component 0 = x, 1 = y, 2 = r) of an obstacle value reference.
-pub fn obstacle_component(vr: u32) -> Option<(usize, usize)> {
-    let offset = vr.checked_sub(VR_OBSTACLE0)? as usize;
-    let i = offset / 3;
-    (i < MAX_OBSTACLES).then_some((i, offset % 3))
-}
 
 /// Start value of obstacle i's component: the paper's circle for i = 0, zeros (inactive) otherwise.
 pub fn obstacle_start(i: usize, component: usize) -> f64 {
@@ -192,22 +171,9 @@ pub fn model_info() -> ModelInfo {
             "actuator saturation: the plant clips |u2| to this",
         ),
     ];
-    for i in 0..MAX_OBSTACLES {
-        let what = ["centre x", "centre y", "radius (> 0 when active)"];
-        for (c, name) in obstacle_names(i).into_iter().enumerate() {
-            let vr = VR_OBSTACLE0 + (3 * i + c) as u32;
-            let d = format!("obstacle {} {}", i + 1, what[c]);
-            v.push(Variable::new(
-                name,
-                vr,
-                Parameter,
-                Fixed,
-                Start::Real(Some(obstacle_start(i, c))),
-                "m",
-                d,
-            ));
-        }
-    }
+    v.extend(obstacles::variables(Fixed, |i| {
+        [0, 1, 2].map(|c| obstacle_start(i, c))
+    }));
     v.push(Variable::new(
         "convention",
         VR_CONVENTION,

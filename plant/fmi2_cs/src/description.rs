@@ -4,6 +4,8 @@
 //! the XML and the binary cannot drift apart.
 #![forbid(unsafe_code)]
 
+pub mod obstacles;
+
 use std::fmt::Write;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
