@@ -15,6 +15,7 @@ pub mod variables;
 fmi2_cs::export_fmu!(crate::fmu::Controller);
 
 use arm_model::{Circle, Convention, Input, State};
+use fmi2_cs::description::obstacles;
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
 use nalgebra::Vector2;
 
@@ -44,7 +45,7 @@ struct Parameters {
     mode: i32,
     max_iterations: i32,
     obstacle_count: i32,
-    obstacles: [[f64; 3]; MAX_OBSTACLES],
+    obstacles: obstacles::Obstacles,
 }
 
 impl Default for Parameters {
@@ -160,8 +161,8 @@ fn real_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, bool, &
             (["q1", "q2", "q3", "q4"][i], true, &mut s.q[i])
         }
         _ => {
-            let (i, c) = obstacle_component(vr)?;
-            (OBSTACLE_NAMES[i][c], true, &mut p.obstacles[i][c])
+            let (i, c) = obstacles::component(vr)?;
+            (obstacles::NAMES[i][c], true, &mut p.obstacles[i][c])
         }
     })
 }
@@ -394,18 +395,6 @@ impl Controller {
     }
 }
 
-/// Static names of the obstacle variables (for messages).
-const OBSTACLE_NAMES: [[&str; 3]; MAX_OBSTACLES] = [
-    ["obstacle_x", "obstacle_y", "obstacle_r"],
-    ["obstacle2_x", "obstacle2_y", "obstacle2_r"],
-    ["obstacle3_x", "obstacle3_y", "obstacle3_r"],
-    ["obstacle4_x", "obstacle4_y", "obstacle4_r"],
-    ["obstacle5_x", "obstacle5_y", "obstacle5_r"],
-    ["obstacle6_x", "obstacle6_y", "obstacle6_r"],
-    ["obstacle7_x", "obstacle7_y", "obstacle7_r"],
-    ["obstacle8_x", "obstacle8_y", "obstacle8_r"],
-];
-
 const MEASUREMENT_NAMES: [&str; 4] = ["theta1", "omega1", "theta2", "omega2"];
 
 impl Model for Controller {
@@ -597,12 +586,8 @@ impl Model for Controller {
             .put_i32(p.horizon)
             .put_i32(p.integrator)
             .put_i32(p.convention);
-        w.put_i32(p.mode)
-            .put_i32(p.max_iterations)
-            .put_i32(p.obstacle_count);
-        for o in &p.obstacles {
-            w.put_f64_slice(o);
-        }
+        w.put_i32(p.mode).put_i32(p.max_iterations);
+        obstacles::put(&mut w, p.obstacle_count, &p.obstacles);
         w.put_f64_slice(&[s.epsilon, s.dt, s.solver.time_limit, s.clearance_margin]);
         w.put_f64_slice(&s.q)
             .put_f64_slice(&s.r)
@@ -632,12 +617,9 @@ impl Model for Controller {
             convention: r.get_i32()?,
             mode: r.get_i32()?,
             max_iterations: r.get_i32()?,
-            obstacle_count: r.get_i32()?,
             ..Parameters::default()
         };
-        for o in p.obstacles.iter_mut() {
-            r.get_f64_into(o)?;
-        }
+        (p.obstacle_count, p.obstacles) = obstacles::get(&mut r)?;
         let s = &mut p.settings;
         let mut v4 = [0.0; 4];
         r.get_f64_into(&mut v4)?;

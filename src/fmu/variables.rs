@@ -15,8 +15,9 @@ pub const MEASUREMENT_START: [f64; 4] = [
     0.0,
 ];
 
-/// Maximum number of circular obstacles (`obstacle_count` <= this).
-pub const MAX_OBSTACLES: usize = 8;
+/// The obstacle scheme shared with the plant: `obstacle_count` <= `MAX_OBSTACLES`, obstacle i
+/// (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
+pub use fmi2_cs::description::obstacles::{MAX_OBSTACLES, VR_OBSTACLE0};
 
 /// GUID of the model description.
 pub const GUID: &str = "{e715afb5-23b7-4e26-8e1b-13e3a8715d48}";
@@ -76,8 +77,6 @@ pub const VR_M2: u32 = 117;
 pub const VR_G: u32 = 118;
 pub const VR_TIME_LIMIT: u32 = 119;
 pub const VR_CLEARANCE_MARGIN: u32 = 120;
-/// Obstacle i (0-based) uses `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
-pub const VR_OBSTACLE0: u32 = 200;
 // Integer value references
 pub const VR_STATUS: u32 = 10;
 pub const VR_ITERATIONS: u32 = 11;
@@ -91,18 +90,6 @@ pub const VR_MAX_ITERATIONS: u32 = 7;
 // Boolean value references
 pub const VR_DELAY_COMPENSATION: u32 = 1;
 pub const VR_STATE_CONSTRAINTS: u32 = 2;
-
-/// Names of obstacle i's variables: `obstacle_x` for i = 0, `obstacle2_x` for i = 1, ...
-pub fn obstacle_names(i: usize) -> [String; 3] {
-    ["x", "y", "r"].map(|c| crate::settings::obstacle_field(i, c))
-}
-
-/// (obstacle index, component 0 = x, 1 = y, 2 = r) of an obstacle value reference.
-pub fn obstacle_component(vr: u32) -> Option<(usize, usize)> {
-    let offset = vr.checked_sub(VR_OBSTACLE0)? as usize;
-    let i = offset / 3;
-    (i < MAX_OBSTACLES).then_some((i, offset % 3))
-}
 
 /// The whole model description. Start values are `Settings::default()`: the paper's setup
 /// (approach A, N = 20).
@@ -333,18 +320,11 @@ pub fn model_info() -> ModelInfo {
             "safety margin of the obstacle constraint: d - r >= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)",
         ),
     ]);
-    for i in 0..MAX_OBSTACLES {
-        let what = ["centre x", "centre y", "radius (> 0 when active)"];
-        let start = d
-            .obstacles
+    v.extend(fmi2_cs::description::obstacles::variables(Tunable, |i| {
+        d.obstacles
             .get(i)
-            .map_or([0.0; 3], |c| [c.center[0], c.center[1], c.r]);
-        for (c, name) in obstacle_names(i).into_iter().enumerate() {
-            let vr = VR_OBSTACLE0 + (3 * i + c) as u32;
-            let d = format!("obstacle {} {}", i + 1, what[c]);
-            v.push(tunable(&name, vr, start[c], "m", &d));
-        }
-    }
+            .map_or([0.0; 3], |c| [c.center[0], c.center[1], c.r])
+    }));
     let int = |name: &str, vr, var, start, d: &str| {
         Variable::new(name, vr, Parameter, var, Start::Integer(Some(start)), "", d)
     };
@@ -423,5 +403,20 @@ pub fn model_info() -> ModelInfo {
         default_experiment: (0.0, 30.0, 0.1),
         can_handle_variable_step: false,
         variables: v,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use fmi2_cs::description::obstacles::NAMES;
+
+    // The settings' error messages name obstacles with their own rule: it must be the FMU's.
+    #[test]
+    fn settings_name_obstacles_as_the_fmu_does() {
+        for (i, names) in NAMES.iter().enumerate() {
+            for (name, coordinate) in names.iter().zip(["x", "y", "r"]) {
+                assert_eq!(crate::settings::obstacle_field(i, coordinate), *name);
+            }
+        }
     }
 }
