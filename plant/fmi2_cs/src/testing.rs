@@ -93,21 +93,12 @@ type FixedLogger = extern "C" fn(
 pub fn callbacks(rec: &Recorder) -> fmi2CallbackFunctions {
     // SAFETY: see the module docs: on the targets this module is built for, a variadic call with
     // one pointer vararg reaches a function with that pointer as a sixth fixed parameter unchanged.
+    // Both are `Option` of a function pointer, so the transmute keeps `Some`.
     let logger = unsafe {
-        std::mem::transmute::<
-            FixedLogger,
-            unsafe extern "C" fn(
-                fmi2ComponentEnvironment,
-                fmi2String,
-                fmi2Status,
-                fmi2String,
-                fmi2String,
-                ...
-            ),
-        >(test_logger)
+        std::mem::transmute::<Option<FixedLogger>, fmi2CallbackLogger>(Some(test_logger))
     };
     fmi2CallbackFunctions {
-        logger: Some(logger),
+        logger,
         allocateMemory: None,
         freeMemory: None,
         stepFinished: None,
