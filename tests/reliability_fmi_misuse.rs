@@ -16,7 +16,7 @@ use arm_nmpc::fmu::variables::{
     VR_TIME_LIMIT, VR_U1, VR_U1_MAX, VR_U2, VR_U2_MAX, model_info,
 };
 use fmi2_cs::description::Variable;
-use reliability_support::misuse::{Run, Target, Value, outputs_not_nan};
+use reliability_support::misuse::{Run, Stats, Target, Value, outputs_not_nan};
 use reliability_support::*;
 
 /// Bounds the run keeps the work-defining parameters in, so that the budgeted NMPC solves fit the
@@ -84,16 +84,13 @@ fn random_misuse_of_the_controller_fmu_is_refused_logged_and_leaves_the_standard
         max_good_steps: calls / 50,
         max_expensive: calls / 200,
     };
-    let started = std::time::Instant::now();
-    let mut run = Run::new(&target, seed);
-    run.run(calls);
+    let (run, secs) = Run::timed(&target, seed, calls);
     let s = &run.stats;
-    let secs = started.elapsed().as_secs_f64();
     let summary = format!(
         "controller FMU misuse: seed {seed}, {} calls in {secs:.1} s: {} illegal, {} successful \
          steps (NMPC solves), {} refused steps, {} steps blocked by the budget, {} NMPC builds or \
          restores, {} resets from Error, {} state restores, {} instances, {} values bounded, \
-         {} log lines, slowest call {:.1} ms ({})\n{}",
+         {} log lines, {}",
         s.calls,
         s.illegal,
         s.good_steps,
@@ -105,13 +102,9 @@ fn random_misuse_of_the_controller_fmu_is_refused_logged_and_leaves_the_standard
         s.instantiated,
         s.bounded_values,
         s.log_lines,
-        s.max_call_seconds * 1e3,
-        s.max_call_name,
-        s.table()
+        s.slowest_and_table()
     );
-    eprintln!("{summary}");
-    write_result(
-        env!("CARGO_MANIFEST_DIR"),
+    Stats::report(
         &format!("misuse_controller_{calls}_seed{seed}.txt"),
         &summary,
     );
@@ -121,16 +114,14 @@ fn random_misuse_of_the_controller_fmu_is_refused_logged_and_leaves_the_standard
     assert!(s.resets_from_error > calls / 1000, "{summary}");
     assert!(s.state_restores > calls / 20_000, "{summary}");
     assert_eq!(s.nan_in_initialization, 0, "{summary}");
-    for f in [
-        "fmi2SetReal",
-        "fmi2SetInteger",
-        "fmi2GetReal",
-        "fmi2DoStep",
-        "fmi2ExitInitializationMode",
-    ] {
-        assert!(
-            s.count(f, fmi2OK) > 0 && s.count(f, fmi2Error) > 0,
-            "{f}: {summary}"
-        );
-    }
+    s.assert_succeeded_and_refused(
+        &[
+            "fmi2SetReal",
+            "fmi2SetInteger",
+            "fmi2GetReal",
+            "fmi2DoStep",
+            "fmi2ExitInitializationMode",
+        ],
+        &summary,
+    );
 }

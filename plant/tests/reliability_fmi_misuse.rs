@@ -11,7 +11,7 @@
 #[path = "../../tests/reliability_support/mod.rs"]
 mod reliability_support;
 
-use reliability_support::misuse::{Run, Target, Value, outputs_not_nan};
+use reliability_support::misuse::{Run, Stats, Target, Value, outputs_not_nan};
 use reliability_support::*;
 use two_link_arm::variables::model_info;
 
@@ -39,17 +39,14 @@ fn random_misuse_of_the_plant_fmu_is_refused_logged_and_leaves_the_standard_phas
         max_good_steps: usize::MAX,
         max_expensive: usize::MAX,
     };
-    let started = std::time::Instant::now();
-    let mut run = Run::new(&target, seed);
-    run.run(calls);
+    let (run, secs) = Run::timed(&target, seed, calls);
     let s = &run.stats;
-    let secs = started.elapsed().as_secs_f64();
     let summary = format!(
         "plant FMU misuse: seed {seed}, {} calls in {secs:.1} s: {} illegal, {} successful steps, \
          {} discarded, {} refused, {} resets from Error, {} state restores, {} instances, \
          {} values bounded, {} NaN outputs after restoring unvalidated parameters and {} NaN \
          energy outputs, {} log lines, \
-         slowest call {:.1} ms ({})\n{}",
+         {}",
         s.calls,
         s.illegal,
         s.good_steps,
@@ -62,16 +59,9 @@ fn random_misuse_of_the_plant_fmu_is_refused_logged_and_leaves_the_standard_phas
         s.nan_in_initialization,
         s.tolerated_nan,
         s.log_lines,
-        s.max_call_seconds * 1e3,
-        s.max_call_name,
-        s.table()
+        s.slowest_and_table()
     );
-    eprintln!("{summary}");
-    write_result(
-        env!("CARGO_MANIFEST_DIR"),
-        &format!("misuse_plant_{calls}_seed{seed}.txt"),
-        &summary,
-    );
+    Stats::report(&format!("misuse_plant_{calls}_seed{seed}.txt"), &summary);
     // The run must have reached the interesting places, or it proves little.
     assert!(s.calls >= calls);
     assert!(s.illegal > calls / 50, "{summary}");
@@ -79,15 +69,13 @@ fn random_misuse_of_the_plant_fmu_is_refused_logged_and_leaves_the_standard_phas
     assert!(s.discarded_steps > 0, "no step was discarded: {summary}");
     assert!(s.resets_from_error > calls / 1000, "{summary}");
     assert!(s.state_restores > calls / 1000, "{summary}");
-    for f in [
-        "fmi2SetReal",
-        "fmi2GetReal",
-        "fmi2DoStep",
-        "fmi2ExitInitializationMode",
-    ] {
-        assert!(
-            s.count(f, fmi2OK) > 0 && s.count(f, fmi2Error) > 0,
-            "{f}: {summary}"
-        );
-    }
+    s.assert_succeeded_and_refused(
+        &[
+            "fmi2SetReal",
+            "fmi2GetReal",
+            "fmi2DoStep",
+            "fmi2ExitInitializationMode",
+        ],
+        &summary,
+    );
 }

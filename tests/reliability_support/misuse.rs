@@ -96,6 +96,33 @@ impl Stats {
             .sum()
     }
 
+    /// The end of a run's summary: the slowest call and the table of statuses by function.
+    pub fn slowest_and_table(&self) -> String {
+        format!(
+            "slowest call {:.1} ms ({})\n{}",
+            self.max_call_seconds * 1e3,
+            self.max_call_name,
+            self.table()
+        )
+    }
+
+    /// Panics with `summary` unless every function of `functions` both returned fmi2OK and
+    /// fmi2Error at least once: a run that never reached one of them proves little about it.
+    pub fn assert_succeeded_and_refused(&self, functions: &[&str], summary: &str) {
+        for f in functions {
+            assert!(
+                self.count(f, fmi2OK) > 0 && self.count(f, fmi2Error) > 0,
+                "{f}: {summary}"
+            );
+        }
+    }
+
+    /// Print `summary` and keep it as `target/results/reliability/<file>`.
+    pub fn report(file: &str, summary: &str) {
+        eprintln!("{summary}");
+        write_result(env!("CARGO_MANIFEST_DIR"), file, summary);
+    }
+
     pub fn table(&self) -> String {
         let mut by_fn: BTreeMap<&str, [usize; 6]> = BTreeMap::new();
         for ((f, s), n) in &self.by_status {
@@ -369,6 +396,14 @@ pub struct Run<'t> {
 }
 
 impl<'t> Run<'t> {
+    /// A run of `calls` calls from `seed`, done; with its wall time [s].
+    pub fn timed(target: &'t Target, seed: u64, calls: usize) -> (Run<'t>, f64) {
+        let started = Instant::now();
+        let mut run = Run::new(target, seed);
+        run.run(calls);
+        (run, started.elapsed().as_secs_f64())
+    }
+
     pub fn new(target: &'t Target, seed: u64) -> Run<'t> {
         Run {
             t: target,
