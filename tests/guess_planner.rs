@@ -81,6 +81,43 @@ fn dense_min_clearance(g: &Guess, arm: &ArmParams, obstacles: &[Circle]) -> (f64
     (path_min, chord_min)
 }
 
+/// The clearance guarantee of a found path: the margin along the timed path, half of it along the
+/// chords between consecutive states. `context` prefixes the messages.
+fn assert_keeps_margin(g: &Guess, arm: &ArmParams, obstacles: &[Circle], context: &str) {
+    let (path_min, chord_min) = dense_min_clearance(g, arm, obstacles);
+    assert!(
+        path_min >= DEFAULT_MARGIN,
+        "{context}path clearance {path_min}"
+    );
+    assert!(
+        chord_min >= DEFAULT_MARGIN / 2.0,
+        "{context}chord clearance {chord_min}"
+    );
+}
+
+/// Every guarantee of a path found within the `steps` of the horizon: margin, limits, rest at
+/// the target.
+fn assert_complete_path(
+    g: &Guess,
+    arm: &ArmParams,
+    obstacles: &[Circle],
+    steps: usize,
+    context: &str,
+) {
+    assert_keeps_margin(g, arm, obstacles, context);
+    assert_limits(g, steps);
+    assert_ends_at_rest_on(g, g.target);
+}
+
+/// The paper's goal is reached counter-clockwise: theta1 = 3 pi / 2, not -pi / 2.
+fn assert_counter_clockwise_lift(g: &Guess, context: &str) {
+    assert!(
+        (g.target[0] - 1.5 * PI).abs() < 1e-12,
+        "{context}theta1 lift {}",
+        g.target[0]
+    );
+}
+
 fn assert_limits(g: &Guess, steps: usize) {
     assert_eq!(g.states.len(), steps + 1);
     assert_eq!(g.inputs.len(), steps);
@@ -119,11 +156,7 @@ fn paper_case_absolute_turns_counter_clockwise_and_keeps_clearance() {
     let obs = paper_obstacle();
     let g = plan(&paper_problem(&a, &obs, 100)).unwrap();
     assert!(g.path_found && !g.start_in_collision);
-    assert!(
-        (g.target[0] - 1.5 * PI).abs() < 1e-12,
-        "theta1 lift {}",
-        g.target[0]
-    );
+    assert_counter_clockwise_lift(&g, "");
     assert!(
         is_integer(winding(g.target[1], -FRAC_PI_2)),
         "theta2 lift {}",
@@ -133,14 +166,7 @@ fn paper_case_absolute_turns_counter_clockwise_and_keeps_clearance() {
     for x in &g.states {
         assert!(x[0] >= FRAC_PI_2 - 1e-9 && x[0] <= 1.5 * PI + 1e-9, "{x}");
     }
-    let (path_min, chord_min) = dense_min_clearance(&g, &a, &obs);
-    assert!(path_min >= DEFAULT_MARGIN, "path clearance {path_min}");
-    assert!(
-        chord_min >= DEFAULT_MARGIN / 2.0,
-        "chord clearance {chord_min}"
-    );
-    assert_limits(&g, 100);
-    assert_ends_at_rest_on(&g, g.target);
+    assert_complete_path(&g, &a, &obs, 100, "");
     // Holding at the (hanging, zero-torque) goal.
     let u_end = g.inputs.last().unwrap();
     assert!(u_end.norm() < 1e-9, "{u_end}");
@@ -170,24 +196,13 @@ fn paper_case_relative_convention() {
     let obs = paper_obstacle();
     let g = plan(&paper_problem(&a, &obs, 100)).unwrap();
     assert!(g.path_found && !g.start_in_collision);
-    assert!(
-        (g.target[0] - 1.5 * PI).abs() < 1e-12,
-        "theta1 lift {}",
-        g.target[0]
-    );
+    assert_counter_clockwise_lift(&g, "");
     assert!(
         is_integer(winding(g.target[1], 0.0)),
         "elbow lift {}",
         g.target[1]
     );
-    let (path_min, chord_min) = dense_min_clearance(&g, &a, &obs);
-    assert!(path_min >= DEFAULT_MARGIN, "path clearance {path_min}");
-    assert!(
-        chord_min >= DEFAULT_MARGIN / 2.0,
-        "chord clearance {chord_min}"
-    );
-    assert_limits(&g, 100);
-    assert_ends_at_rest_on(&g, g.target);
+    assert_complete_path(&g, &a, &obs, 100, "");
 }
 
 #[test]
@@ -311,22 +326,8 @@ fn two_obstacles_force_a_bent_path() {
             "{conv:?}: {:?}",
             g.path.vertices()
         );
-        assert!(
-            (g.target[0] - 1.5 * PI).abs() < 1e-12,
-            "{conv:?}: theta1 lift {}",
-            g.target[0]
-        );
-        let (path_min, chord_min) = dense_min_clearance(&g, &a, &obs);
-        assert!(
-            path_min >= DEFAULT_MARGIN,
-            "{conv:?}: path clearance {path_min}"
-        );
-        assert!(
-            chord_min >= DEFAULT_MARGIN / 2.0,
-            "{conv:?}: chord clearance {chord_min}"
-        );
-        assert_limits(&g, 100);
-        assert_ends_at_rest_on(&g, g.target);
+        assert_counter_clockwise_lift(&g, &format!("{conv:?}: "));
+        assert_complete_path(&g, &a, &obs, 100, &format!("{conv:?}: "));
     }
 }
 
@@ -347,7 +348,7 @@ fn narrow_passage_above_the_margin_is_used() {
     ];
     let g = plan(&paper_problem(&a, &obs, 100)).unwrap();
     assert!(g.path_found);
-    assert!((g.target[0] - 1.5 * PI).abs() < 1e-12);
+    assert_counter_clockwise_lift(&g, "");
     let (path_min, _) = dense_min_clearance(&g, &a, &obs);
     assert!(
         (DEFAULT_MARGIN..0.05).contains(&path_min),
@@ -387,7 +388,7 @@ fn moving_start_keeps_the_measured_state_and_velocity_along_the_path() {
     let g = plan(&p).unwrap();
     assert!(g.path_found);
     assert_eq!(g.states[0], p.x0);
-    assert!((g.target[0] - 1.5 * PI).abs() < 1e-12);
+    assert_counter_clockwise_lift(&g, "");
     // The path continues the counter-clockwise motion without first stopping.
     assert!(
         g.states[1][1] > 1.0 && g.states[1][0] > 2.0,
@@ -548,15 +549,7 @@ fn random_scenes_keep_every_guarantee() {
         }
         if g.path_found && !g.start_in_collision {
             found += 1;
-            let (path_min, chord_min) = dense_min_clearance(&g, &a, &obs);
-            assert!(
-                path_min >= DEFAULT_MARGIN,
-                "trial {trial}: path clearance {path_min}"
-            );
-            assert!(
-                chord_min >= DEFAULT_MARGIN / 2.0,
-                "trial {trial}: chord clearance {chord_min}"
-            );
+            assert_keeps_margin(&g, &a, &obs, &format!("trial {trial}: "));
         }
     }
     assert!(found >= 15, "only {found} scenes had a path");
