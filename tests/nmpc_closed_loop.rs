@@ -24,12 +24,16 @@ fn untimed() -> Settings {
     s
 }
 
-fn describe(run: &ClosedLoopRun) -> String {
-    let failed = run
-        .records
+/// How many steps of the run ended with `status`.
+fn steps_with(run: &ClosedLoopRun, status: SolveStatus) -> usize {
+    run.records
         .iter()
-        .filter(|r| r.report.status == SolveStatus::Failed)
-        .count();
+        .filter(|r| r.report.status == status)
+        .count()
+}
+
+fn describe(run: &ClosedLoopRun) -> String {
+    let failed = steps_with(run, SolveStatus::Failed);
     format!(
         "converged_since {:?}, min plant clearance {:.4}, failed {failed}, final {:?}",
         run.converged_since(CONVERGENCE_TOL),
@@ -155,11 +159,7 @@ fn approach_a_papers_weights_do_not_converge_and_stay_near_the_top() {
         assert!(r.x[0].sin() > 0.5, "t = {}: {:?}", r.t, r.x);
     }
     // And the controller says it solved those OCPs: not a solver failure.
-    let solved = run
-        .records
-        .iter()
-        .filter(|r| r.report.status == SolveStatus::Solved)
-        .count();
+    let solved = steps_with(&run, SolveStatus::Solved);
     assert!(solved >= 290, "{solved} of 300 solved");
     assert!(!run.any_fallback());
     assert!(run.min_plant_clearance() >= 0.0);
@@ -178,11 +178,7 @@ fn approach_a_n30_papers_weights_stays_clear() {
     let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
     assert!(run.min_plant_clearance() >= 0.0, "{}", describe(&run));
     assert!(!run.any_fallback(), "{}", describe(&run));
-    let infeasible = run
-        .records
-        .iter()
-        .filter(|r| r.report.status == SolveStatus::Infeasible)
-        .count();
+    let infeasible = steps_with(&run, SolveStatus::Infeasible);
     assert!(
         infeasible <= 3,
         "{infeasible} infeasible steps: {}",
@@ -271,11 +267,7 @@ fn approach_b_n20_eps001_converges_like_the_ipopt_peer() {
         );
         assert!(run.min_plant_clearance() >= 0.25, "{}", describe(&run));
         assert!(!run.any_fallback(), "{}", describe(&run));
-        let infeasible = run
-            .records
-            .iter()
-            .filter(|r| r.report.status == SolveStatus::Infeasible)
-            .count();
+        let infeasible = steps_with(&run, SolveStatus::Infeasible);
         // IPOPT: 4 and 1 infeasible steps.
         assert!(infeasible <= 8, "{infeasible} infeasible steps");
     }
