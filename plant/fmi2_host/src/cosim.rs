@@ -323,6 +323,17 @@ pub fn simulate(
     let started = Instant::now();
     let mut rows: Vec<Row> = Vec::with_capacity(steps + 1);
     let mut log = Vec::new();
+    // Before both instances exist there is no row and no log to report.
+    let instantiate_failure = |error| {
+        CosimError::Fmi(Box::new(FmiFailure {
+            scenario: scenario.name.clone(),
+            ordering,
+            row: 0,
+            error,
+            controller_log: Vec::new(),
+            plant_log: Vec::new(),
+        }))
+    };
     let plant_inst = plant
         .instantiate(
             "plant",
@@ -331,16 +342,7 @@ pub fn simulate(
                 ..InstanceOptions::default()
             },
         )
-        .map_err(|error| {
-            CosimError::Fmi(Box::new(FmiFailure {
-                scenario: scenario.name.clone(),
-                ordering,
-                row: 0,
-                error,
-                controller_log: Vec::new(),
-                plant_log: Vec::new(),
-            }))
-        })?;
+        .map_err(instantiate_failure)?;
     let ctrl_inst = controller
         .instantiate(
             "controller",
@@ -350,16 +352,7 @@ pub fn simulate(
                 ..InstanceOptions::default()
             },
         )
-        .map_err(|error| {
-            CosimError::Fmi(Box::new(FmiFailure {
-                scenario: scenario.name.clone(),
-                ordering,
-                row: 0,
-                error,
-                controller_log: Vec::new(),
-                plant_log: Vec::new(),
-            }))
-        })?;
+        .map_err(instantiate_failure)?;
     let vrs = |inst: &Instance, names: &[&str]| inst.value_references(names);
     let setup = (|| -> Result<Loop, FmiError> {
         Ok(Loop {
