@@ -68,20 +68,8 @@ pub fn model_info() -> ModelInfo {
     use Causality::{Input, Output, Parameter};
     use Variability::{Continuous, Fixed};
     let half_pi = std::f64::consts::FRAC_PI_2;
-    let out = |name: &str, vr, unit, d: &str| {
-        Variable::new(name, vr, Output, Continuous, Start::Real(None), unit, d)
-    };
-    let par = |name: &str, vr, start, unit, d: &str| {
-        Variable::new(
-            name,
-            vr,
-            Parameter,
-            Fixed,
-            Start::Real(Some(start)),
-            unit,
-            d,
-        )
-    };
+    let out = Variable::calculated_reals(Output, Continuous);
+    let par = Variable::reals(Parameter, Fixed);
     let mut v = vec![
         Variable::new(
             "u1",

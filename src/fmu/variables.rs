@@ -98,42 +98,10 @@ pub fn model_info() -> ModelInfo {
     use Variability::{Continuous, Discrete, Fixed, Tunable};
     let d = Settings::default();
     let x0 = MEASUREMENT_START;
-    let input = |name: &str, vr, start, unit, d: &str| {
-        Variable::new(
-            name,
-            vr,
-            Input,
-            Continuous,
-            Start::Real(Some(start)),
-            unit,
-            d,
-        )
-    };
-    let out = |name: &str, vr, unit, d: &str| {
-        Variable::new(name, vr, Output, Discrete, Start::Real(None), unit, d)
-    };
-    let fixed = |name: &str, vr, start, unit, d: &str| {
-        Variable::new(
-            name,
-            vr,
-            Parameter,
-            Fixed,
-            Start::Real(Some(start)),
-            unit,
-            d,
-        )
-    };
-    let tunable = |name: &str, vr, start, unit, d: &str| {
-        Variable::new(
-            name,
-            vr,
-            Parameter,
-            Tunable,
-            Start::Real(Some(start)),
-            unit,
-            d,
-        )
-    };
+    let input = Variable::reals(Input, Continuous);
+    let out = Variable::calculated_reals(Output, Discrete);
+    let fixed = Variable::reals(Parameter, Fixed);
+    let tunable = Variable::reals(Parameter, Tunable);
     let mut v = vec![
         input(
             "theta1",

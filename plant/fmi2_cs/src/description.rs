@@ -77,6 +77,34 @@ impl Variable {
     }
 }
 
+/// The row constructors of a variable table. Each FMU builds its Real rows through these, so that a
+/// table reads as `fixed("L1", VR_L1, 1.0, "m", "length of link 1")`.
+impl Variable {
+    /// `row(name, vr, start, unit, description)`: Real rows of this causality and variability
+    /// with a start value (inputs, parameters).
+    pub fn reals(
+        causality: Causality,
+        variability: Variability,
+    ) -> impl Fn(&str, u32, f64, &'static str, &str) -> Variable {
+        move |name, vr, start, unit, description| {
+            let start = Start::Real(Some(start));
+            Variable::new(name, vr, causality, variability, start, unit, description)
+        }
+    }
+
+    /// `row(name, vr, unit, description)`: Real rows without a start value (outputs, which are
+    /// `initial="calculated"`).
+    pub fn calculated_reals(
+        causality: Causality,
+        variability: Variability,
+    ) -> impl Fn(&str, u32, &'static str, &str) -> Variable {
+        move |name, vr, unit, description| {
+            let start = Start::Real(None);
+            Variable::new(name, vr, causality, variability, start, unit, description)
+        }
+    }
+}
+
 /// A unit and its SI base-unit exponents (kg, m, s, rad).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Unit {
