@@ -88,61 +88,20 @@ pub fn load(library: &Path, guid: &'static str) -> Api {
         assert!(!p.is_null(), "{} lacks {name}", library.display());
         p
     };
-    macro_rules! f {
-        ($name:literal, $ty:ident) => {
-            // SAFETY: the FMI 2.0 standard fixes the signature of each exported function; `$ty`
-            // is that signature (fmi2_cs::ffi).
-            unsafe { std::mem::transmute::<*mut c_void, super::$ty>(sym($name)) }
+    macro_rules! api {
+        ($guid:ident ; $($field:ident = $sym:ident : $ty:ident,)*) => {
+            Api {
+                guid: $guid,
+                $(
+                    // SAFETY: the FMI 2.0 standard fixes the signature of each exported function;
+                    // `$ty` is that signature (fmi2_cs::ffi).
+                    $field: unsafe {
+                        std::mem::transmute::<*mut c_void, super::$ty>(sym(stringify!($sym)))
+                    },
+                )*
+                phase: no_phase,
+            }
         };
     }
-    Api {
-        guid,
-        get_types_platform: f!("fmi2GetTypesPlatform", fmi2GetTypesPlatformTYPE),
-        get_version: f!("fmi2GetVersion", fmi2GetVersionTYPE),
-        set_debug_logging: f!("fmi2SetDebugLogging", fmi2SetDebugLoggingTYPE),
-        instantiate: f!("fmi2Instantiate", fmi2InstantiateTYPE),
-        free_instance: f!("fmi2FreeInstance", fmi2FreeInstanceTYPE),
-        setup_experiment: f!("fmi2SetupExperiment", fmi2SetupExperimentTYPE),
-        enter_initialization_mode: f!(
-            "fmi2EnterInitializationMode",
-            fmi2EnterInitializationModeTYPE
-        ),
-        exit_initialization_mode: f!("fmi2ExitInitializationMode", fmi2ExitInitializationModeTYPE),
-        terminate: f!("fmi2Terminate", fmi2TerminateTYPE),
-        reset: f!("fmi2Reset", fmi2ResetTYPE),
-        get_real: f!("fmi2GetReal", fmi2GetRealTYPE),
-        get_integer: f!("fmi2GetInteger", fmi2GetIntegerTYPE),
-        get_boolean: f!("fmi2GetBoolean", fmi2GetBooleanTYPE),
-        get_string: f!("fmi2GetString", fmi2GetStringTYPE),
-        set_real: f!("fmi2SetReal", fmi2SetRealTYPE),
-        set_integer: f!("fmi2SetInteger", fmi2SetIntegerTYPE),
-        set_boolean: f!("fmi2SetBoolean", fmi2SetBooleanTYPE),
-        set_string: f!("fmi2SetString", fmi2SetStringTYPE),
-        get_fmu_state: f!("fmi2GetFMUstate", fmi2GetFMUstateTYPE),
-        set_fmu_state: f!("fmi2SetFMUstate", fmi2SetFMUstateTYPE),
-        free_fmu_state: f!("fmi2FreeFMUstate", fmi2FreeFMUstateTYPE),
-        serialized_fmu_state_size: f!("fmi2SerializedFMUstateSize", fmi2SerializedFMUstateSizeTYPE),
-        serialize_fmu_state: f!("fmi2SerializeFMUstate", fmi2SerializeFMUstateTYPE),
-        de_serialize_fmu_state: f!("fmi2DeSerializeFMUstate", fmi2DeSerializeFMUstateTYPE),
-        get_directional_derivative: f!(
-            "fmi2GetDirectionalDerivative",
-            fmi2GetDirectionalDerivativeTYPE
-        ),
-        set_real_input_derivatives: f!(
-            "fmi2SetRealInputDerivatives",
-            fmi2SetRealInputDerivativesTYPE
-        ),
-        get_real_output_derivatives: f!(
-            "fmi2GetRealOutputDerivatives",
-            fmi2GetRealOutputDerivativesTYPE
-        ),
-        do_step: f!("fmi2DoStep", fmi2DoStepTYPE),
-        cancel_step: f!("fmi2CancelStep", fmi2CancelStepTYPE),
-        get_status: f!("fmi2GetStatus", fmi2GetStatusTYPE),
-        get_real_status: f!("fmi2GetRealStatus", fmi2GetRealStatusTYPE),
-        get_integer_status: f!("fmi2GetIntegerStatus", fmi2GetIntegerStatusTYPE),
-        get_boolean_status: f!("fmi2GetBooleanStatus", fmi2GetBooleanStatusTYPE),
-        get_string_status: f!("fmi2GetStringStatus", fmi2GetStringStatusTYPE),
-        phase: no_phase,
-    }
+    fmi2_cs::with_cs_functions!([api] guid)
 }

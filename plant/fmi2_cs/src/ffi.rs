@@ -208,6 +208,54 @@ pub type fmi2GetBooleanStatusTYPE =
 pub type fmi2GetStringStatusTYPE =
     unsafe extern "C" fn(fmi2Component, fmi2StatusKind, *mut fmi2String) -> fmi2Status;
 
+/// Expands `$m! { <args> ; field = symbol: TYPE, ... }` over the 34 Co-Simulation functions, in
+/// the order of the standard's header (`field` is the snake-case name the tables use, `TYPE` the
+/// function type above): the one list behind every table of them, the test importer's `Api`,
+/// `fmu_api!`, the tests' dlopen'ed FMU and `fmi2_host`'s loader. Call it as
+/// `with_cs_functions!([path::to::m] args...)`.
+#[macro_export]
+macro_rules! with_cs_functions {
+    ([$($m:tt)*] $($args:tt)*) => {
+        $($m)*! {
+            $($args)* ;
+            get_types_platform = fmi2GetTypesPlatform: fmi2GetTypesPlatformTYPE,
+            get_version = fmi2GetVersion: fmi2GetVersionTYPE,
+            set_debug_logging = fmi2SetDebugLogging: fmi2SetDebugLoggingTYPE,
+            instantiate = fmi2Instantiate: fmi2InstantiateTYPE,
+            free_instance = fmi2FreeInstance: fmi2FreeInstanceTYPE,
+            setup_experiment = fmi2SetupExperiment: fmi2SetupExperimentTYPE,
+            enter_initialization_mode = fmi2EnterInitializationMode: fmi2EnterInitializationModeTYPE,
+            exit_initialization_mode = fmi2ExitInitializationMode: fmi2ExitInitializationModeTYPE,
+            terminate = fmi2Terminate: fmi2TerminateTYPE,
+            reset = fmi2Reset: fmi2ResetTYPE,
+            get_real = fmi2GetReal: fmi2GetRealTYPE,
+            get_integer = fmi2GetInteger: fmi2GetIntegerTYPE,
+            get_boolean = fmi2GetBoolean: fmi2GetBooleanTYPE,
+            get_string = fmi2GetString: fmi2GetStringTYPE,
+            set_real = fmi2SetReal: fmi2SetRealTYPE,
+            set_integer = fmi2SetInteger: fmi2SetIntegerTYPE,
+            set_boolean = fmi2SetBoolean: fmi2SetBooleanTYPE,
+            set_string = fmi2SetString: fmi2SetStringTYPE,
+            get_fmu_state = fmi2GetFMUstate: fmi2GetFMUstateTYPE,
+            set_fmu_state = fmi2SetFMUstate: fmi2SetFMUstateTYPE,
+            free_fmu_state = fmi2FreeFMUstate: fmi2FreeFMUstateTYPE,
+            serialized_fmu_state_size = fmi2SerializedFMUstateSize: fmi2SerializedFMUstateSizeTYPE,
+            serialize_fmu_state = fmi2SerializeFMUstate: fmi2SerializeFMUstateTYPE,
+            de_serialize_fmu_state = fmi2DeSerializeFMUstate: fmi2DeSerializeFMUstateTYPE,
+            get_directional_derivative = fmi2GetDirectionalDerivative: fmi2GetDirectionalDerivativeTYPE,
+            set_real_input_derivatives = fmi2SetRealInputDerivatives: fmi2SetRealInputDerivativesTYPE,
+            get_real_output_derivatives = fmi2GetRealOutputDerivatives: fmi2GetRealOutputDerivativesTYPE,
+            do_step = fmi2DoStep: fmi2DoStepTYPE,
+            cancel_step = fmi2CancelStep: fmi2CancelStepTYPE,
+            get_status = fmi2GetStatus: fmi2GetStatusTYPE,
+            get_real_status = fmi2GetRealStatus: fmi2GetRealStatusTYPE,
+            get_integer_status = fmi2GetIntegerStatus: fmi2GetIntegerStatusTYPE,
+            get_boolean_status = fmi2GetBooleanStatus: fmi2GetBooleanStatusTYPE,
+            get_string_status = fmi2GetStringStatus: fmi2GetStringStatusTYPE,
+        }
+    };
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

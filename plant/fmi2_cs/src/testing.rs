@@ -108,89 +108,38 @@ pub fn callbacks(rec: &Recorder) -> fmi2CallbackFunctions {
 
 // ---------------------------------------------------------------- the exported functions
 
-/// The exported functions of one FMU, as an importer would resolve them, plus the layer's phase
-/// query for the same model.
-#[derive(Debug, Clone, Copy)]
-pub struct Api {
-    pub guid: &'static str,
-    pub get_types_platform: fmi2GetTypesPlatformTYPE,
-    pub get_version: fmi2GetVersionTYPE,
-    pub set_debug_logging: fmi2SetDebugLoggingTYPE,
-    pub instantiate: fmi2InstantiateTYPE,
-    pub free_instance: fmi2FreeInstanceTYPE,
-    pub setup_experiment: fmi2SetupExperimentTYPE,
-    pub enter_initialization_mode: fmi2EnterInitializationModeTYPE,
-    pub exit_initialization_mode: fmi2ExitInitializationModeTYPE,
-    pub terminate: fmi2TerminateTYPE,
-    pub reset: fmi2ResetTYPE,
-    pub get_real: fmi2GetRealTYPE,
-    pub get_integer: fmi2GetIntegerTYPE,
-    pub get_boolean: fmi2GetBooleanTYPE,
-    pub get_string: fmi2GetStringTYPE,
-    pub set_real: fmi2SetRealTYPE,
-    pub set_integer: fmi2SetIntegerTYPE,
-    pub set_boolean: fmi2SetBooleanTYPE,
-    pub set_string: fmi2SetStringTYPE,
-    pub get_fmu_state: fmi2GetFMUstateTYPE,
-    pub set_fmu_state: fmi2SetFMUstateTYPE,
-    pub free_fmu_state: fmi2FreeFMUstateTYPE,
-    pub serialized_fmu_state_size: fmi2SerializedFMUstateSizeTYPE,
-    pub serialize_fmu_state: fmi2SerializeFMUstateTYPE,
-    pub de_serialize_fmu_state: fmi2DeSerializeFMUstateTYPE,
-    pub get_directional_derivative: fmi2GetDirectionalDerivativeTYPE,
-    pub set_real_input_derivatives: fmi2SetRealInputDerivativesTYPE,
-    pub get_real_output_derivatives: fmi2GetRealOutputDerivativesTYPE,
-    pub do_step: fmi2DoStepTYPE,
-    pub cancel_step: fmi2CancelStepTYPE,
-    pub get_status: fmi2GetStatusTYPE,
-    pub get_real_status: fmi2GetRealStatusTYPE,
-    pub get_integer_status: fmi2GetIntegerStatusTYPE,
-    pub get_boolean_status: fmi2GetBooleanStatusTYPE,
-    pub get_string_status: fmi2GetStringStatusTYPE,
-    pub phase: unsafe fn(fmi2Component) -> Option<Phase>,
+macro_rules! api_struct {
+    ( ; $($field:ident = $sym:ident : $ty:ident,)*) => {
+        /// The exported functions of one FMU, as an importer would resolve them, plus the layer's
+        /// phase query for the same model.
+        #[derive(Debug, Clone, Copy)]
+        pub struct Api {
+            pub guid: &'static str,
+            $(pub $field: $ty,)*
+            pub phase: unsafe fn(fmi2Component) -> Option<Phase>,
+        }
+    };
 }
+crate::with_cs_functions!([api_struct]);
 
 /// `fmu_api!(two_link_arm; two_link_arm::Plant)`: the [`Api`](crate::testing::Api) of the symbols
 /// `export_fmu!` expanded at that path (`crate` for the test binary's own root).
 #[macro_export]
 macro_rules! fmu_api {
-    ($($p:ident)::+ ; $model:ty) => {
+    ($($p:ident)::+ ; $model:ty) => {{
+        use $($p)::+ as exports;
+        $crate::with_cs_functions!([$crate::__fmu_api_fields] exports, $model)
+    }};
+}
+
+/// The expansion of `fmu_api!` over the list of `with_cs_functions!`.
+#[doc(hidden)]
+#[macro_export]
+macro_rules! __fmu_api_fields {
+    ($exports:ident, $model:ty ; $($field:ident = $sym:ident : $ty:ident,)*) => {
         $crate::testing::Api {
             guid: <$model as $crate::Model>::GUID,
-            get_types_platform: $($p)::+::fmi2GetTypesPlatform,
-            get_version: $($p)::+::fmi2GetVersion,
-            set_debug_logging: $($p)::+::fmi2SetDebugLogging,
-            instantiate: $($p)::+::fmi2Instantiate,
-            free_instance: $($p)::+::fmi2FreeInstance,
-            setup_experiment: $($p)::+::fmi2SetupExperiment,
-            enter_initialization_mode: $($p)::+::fmi2EnterInitializationMode,
-            exit_initialization_mode: $($p)::+::fmi2ExitInitializationMode,
-            terminate: $($p)::+::fmi2Terminate,
-            reset: $($p)::+::fmi2Reset,
-            get_real: $($p)::+::fmi2GetReal,
-            get_integer: $($p)::+::fmi2GetInteger,
-            get_boolean: $($p)::+::fmi2GetBoolean,
-            get_string: $($p)::+::fmi2GetString,
-            set_real: $($p)::+::fmi2SetReal,
-            set_integer: $($p)::+::fmi2SetInteger,
-            set_boolean: $($p)::+::fmi2SetBoolean,
-            set_string: $($p)::+::fmi2SetString,
-            get_fmu_state: $($p)::+::fmi2GetFMUstate,
-            set_fmu_state: $($p)::+::fmi2SetFMUstate,
-            free_fmu_state: $($p)::+::fmi2FreeFMUstate,
-            serialized_fmu_state_size: $($p)::+::fmi2SerializedFMUstateSize,
-            serialize_fmu_state: $($p)::+::fmi2SerializeFMUstate,
-            de_serialize_fmu_state: $($p)::+::fmi2DeSerializeFMUstate,
-            get_directional_derivative: $($p)::+::fmi2GetDirectionalDerivative,
-            set_real_input_derivatives: $($p)::+::fmi2SetRealInputDerivatives,
-            get_real_output_derivatives: $($p)::+::fmi2GetRealOutputDerivatives,
-            do_step: $($p)::+::fmi2DoStep,
-            cancel_step: $($p)::+::fmi2CancelStep,
-            get_status: $($p)::+::fmi2GetStatus,
-            get_real_status: $($p)::+::fmi2GetRealStatus,
-            get_integer_status: $($p)::+::fmi2GetIntegerStatus,
-            get_boolean_status: $($p)::+::fmi2GetBooleanStatus,
-            get_string_status: $($p)::+::fmi2GetStringStatus,
+            $($field: $exports::$sym,)*
             phase: $crate::glue::phase::<$model>,
         }
     };
