@@ -10,28 +10,15 @@ use fmi2_host::scenario::{STATE, ScenarioFile};
 use fmi2_host::{Fmu, Instance, InstanceOptions, Status, Value};
 
 fn controller() -> Fmu {
-    Fmu::open(common::packaged("arm_nmpc")).unwrap()
+    common::open("arm_nmpc")
 }
 
 fn plant() -> Fmu {
-    Fmu::open(common::packaged("two_link_arm")).unwrap()
+    common::open("two_link_arm")
 }
 
 fn scenarios() -> ScenarioFile {
     ScenarioFile::read(&common::root().join("scripts/scenarios.toml")).unwrap()
-}
-
-fn initialised(fmu: &Fmu, params: &[(&str, Value)]) -> Instance {
-    let mut c = fmu
-        .instantiate("controller", InstanceOptions::default())
-        .unwrap();
-    c.setup_experiment(None, 0.0, None).unwrap();
-    for (name, value) in params {
-        c.set(name, value.clone()).unwrap();
-    }
-    c.enter_initialization_mode().unwrap();
-    c.exit_initialization_mode().unwrap();
-    c
 }
 
 fn command(c: &mut Instance) -> [f64; 2] {
@@ -83,7 +70,7 @@ fn horizon_zero_is_refused_at_initialisation_naming_it() {
 #[test]
 fn step_size_other_than_dt_is_refused_naming_it() {
     let fmu = controller();
-    let mut c = initialised(&fmu, &[]);
+    let mut c = common::initialised(&fmu, "controller", &[]);
     let err = c.do_step(0.0, 0.05, true).unwrap_err();
     assert_eq!(err.status(), Some(Status::Error), "{err}");
     assert!(
@@ -127,7 +114,7 @@ fn infeasible_ocp_steps_with_a_recorded_warning_and_status_2() {
 #[test]
 fn controller_state_restores_the_same_command_bit_for_bit() {
     let fmu = controller();
-    let mut c = initialised(&fmu, &[]);
+    let mut c = common::initialised(&fmu, "controller", &[]);
     let x = c.value_references(&STATE).unwrap();
     c.set_real(&x, &[1.5, 0.1, 1.6, -0.1]).unwrap();
     c.do_step(0.0, 0.1, false).unwrap();
@@ -316,8 +303,9 @@ fn every_bad_parameter_is_refused_naming_the_variable() {
 #[test]
 fn non_finite_measurement_is_refused_and_the_outputs_kept() {
     let fmu = controller();
-    let mut c = initialised(
+    let mut c = common::initialised(
         &fmu,
+        "controller",
         &[("q1", Value::Real(15.0)), ("q3", Value::Real(15.0))],
     );
     c.do_step(0.0, 0.1, true).unwrap();
@@ -344,16 +332,17 @@ fn non_finite_measurement_is_refused_and_the_outputs_kept() {
 fn two_instances_with_different_settings_do_not_interfere() {
     let fmu = controller();
     let q15 = [("q1", Value::Real(15.0)), ("q3", Value::Real(15.0))];
-    let mut alone = initialised(&fmu, &q15);
+    let mut alone = common::initialised(&fmu, "controller", &q15);
     let mut reference = Vec::new();
     for k in 0..5 {
         alone.do_step(k as f64 * 0.1, 0.1, true).unwrap();
         reference.push(command(&mut alone));
     }
     drop(alone);
-    let mut a = initialised(&fmu, &q15);
-    let mut b = initialised(
+    let mut a = common::initialised(&fmu, "controller", &q15);
+    let mut b = common::initialised(
         &fmu,
+        "controller",
         &[
             ("approach", Value::Integer(1)),
             ("horizon", Value::Integer(10)),

@@ -9,20 +9,7 @@ use fmi2_host::{FmiError, Fmu, Instance, InstanceOptions, Status, Value};
 const STATE: [&str; 4] = ["theta1", "omega1", "theta2", "omega2"];
 
 fn plant() -> Fmu {
-    Fmu::open(common::packaged("two_link_arm")).unwrap()
-}
-
-fn initialised(fmu: &Fmu, params: &[(&str, Value)]) -> Instance {
-    let mut p = fmu
-        .instantiate("plant", InstanceOptions::default())
-        .unwrap();
-    p.setup_experiment(None, 0.0, None).unwrap();
-    for (name, value) in params {
-        p.set(name, value.clone()).unwrap();
-    }
-    p.enter_initialization_mode().unwrap();
-    p.exit_initialization_mode().unwrap();
-    p
+    common::open("two_link_arm")
 }
 
 fn state(p: &mut Instance) -> [f64; 4] {
@@ -65,8 +52,9 @@ fn plant_follows_the_independent_golden_trajectory() {
     let (header, rows) = common::read_csv(&common::root().join("tests/golden/forced_absolute.csv"));
     let col = |n: &str| header.iter().position(|h| h == n).unwrap();
     let x0 = STATE.map(|n| rows[0][col(n)]);
-    let mut p = initialised(
+    let mut p = common::initialised(
         &fmu,
+        "plant",
         &[
             ("theta1_0", Value::Real(x0[0])),
             ("omega1_0", Value::Real(x0[1])),
@@ -98,7 +86,7 @@ fn plant_follows_the_independent_golden_trajectory() {
 #[test]
 fn plant_state_restores_bit_for_bit_also_through_bytes() {
     let fmu = plant();
-    let mut p = initialised(&fmu, &[]);
+    let mut p = common::initialised(&fmu, "plant", &[]);
     p.set("u1", 1.5).unwrap();
     p.set("u2", -0.5).unwrap();
     p.do_step(0.0, 0.1, false).unwrap();
@@ -112,7 +100,7 @@ fn plant_state_restores_bit_for_bit_also_through_bytes() {
     p.free_fmu_state(saved).unwrap();
     assert!(!bytes.is_empty());
 
-    let mut q = initialised(&fmu, &[]);
+    let mut q = common::initialised(&fmu, "plant", &[]);
     let restored = q.deserialize_fmu_state(&bytes).unwrap();
     q.set_fmu_state(&restored).unwrap();
     q.set("u1", 1.5).unwrap();
@@ -131,7 +119,7 @@ fn plant_state_restores_bit_for_bit_also_through_bytes() {
 #[test]
 fn nan_input_is_refused_with_error_status_and_a_log_line_naming_it() {
     let fmu = plant();
-    let mut p = initialised(&fmu, &[]);
+    let mut p = common::initialised(&fmu, "plant", &[]);
     let err = p.set("u1", f64::NAN).unwrap_err();
     assert_eq!(err.status(), Some(Status::Error), "{err}");
     assert!(
@@ -162,7 +150,7 @@ fn non_positive_mass_fails_initialisation_naming_the_variable() {
 #[test]
 fn unknown_value_reference_and_wrong_type_are_refused() {
     let fmu = plant();
-    let mut p = initialised(&fmu, &[]);
+    let mut p = common::initialised(&fmu, "plant", &[]);
     let mut v = [0.0];
     let err = p.get_real(&[987_654], &mut v).unwrap_err();
     assert_eq!(err.status(), Some(Status::Error), "{err}");
@@ -180,8 +168,8 @@ fn unknown_value_reference_and_wrong_type_are_refused() {
 #[test]
 fn instances_outlive_the_fmu_handle_and_run_independently() {
     let fmu = plant();
-    let mut a = initialised(&fmu, &[("theta1_0", Value::Real(0.3))]);
-    let mut b = initialised(&fmu, &[("theta1_0", Value::Real(-0.3))]);
+    let mut a = common::initialised(&fmu, "plant", &[("theta1_0", Value::Real(0.3))]);
+    let mut b = common::initialised(&fmu, "plant", &[("theta1_0", Value::Real(-0.3))]);
     drop(fmu);
     for k in 0..10 {
         a.do_step(0.1 * k as f64, 0.1, true).unwrap();

@@ -7,7 +7,7 @@
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-use fmi2_host::{Causality, Fmu, InstanceOptions, Value};
+use fmi2_host::{Causality, Fmu, Instance, InstanceOptions, Value};
 
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -23,6 +23,23 @@ pub fn packaged(id: &str) -> PathBuf {
         path.display()
     );
     path
+}
+
+/// The packaged FMU `id`, opened.
+pub fn open(id: &str) -> Fmu {
+    Fmu::open(packaged(id)).unwrap()
+}
+
+/// An instance `name` of `fmu` with `params` set, set up at t = 0 and initialised.
+pub fn initialised(fmu: &Fmu, name: &str, params: &[(&str, Value)]) -> Instance {
+    let mut inst = fmu.instantiate(name, InstanceOptions::default()).unwrap();
+    inst.setup_experiment(None, 0.0, None).unwrap();
+    for (name, value) in params {
+        inst.set(name, value.clone()).unwrap();
+    }
+    inst.enter_initialization_mode().unwrap();
+    inst.exit_initialization_mode().unwrap();
+    inst
 }
 
 /// Copy the archive `src` to `dst`, passing each entry through `edit(name, bytes)`, which returns
