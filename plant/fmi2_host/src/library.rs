@@ -7,7 +7,7 @@ use crate::error::FmiError;
 use crate::ffi;
 
 macro_rules! functions {
-    ($($field:ident: $ty:ident = $sym:literal,)*) => {
+    ( ; $($field:ident = $sym:ident : $ty:ident,)*) => {
         /// Every FMI 2.0 Co-Simulation entry point of one loaded library.
         // All 34 are resolved so that an incomplete FMU is refused at load, as other importers
         // would refuse it; the host calls only some of them.
@@ -18,7 +18,8 @@ macro_rules! functions {
         }
 
         /// The names of the 34 functions, in the order of the standard's header.
-        pub const CO_SIMULATION_FUNCTIONS: [&str; [$($sym),*].len()] = [$($sym),*];
+        pub const CO_SIMULATION_FUNCTIONS: [&str; [$(stringify!($sym)),*].len()] =
+            [$(stringify!($sym)),*];
 
         fn resolve(lib: &libloading::Library) -> Result<Functions, Vec<&'static str>> {
             let mut missing = Vec::new();
@@ -26,9 +27,9 @@ macro_rules! functions {
                 // SAFETY: the symbol is declared by the FMI 2.0 headers with exactly this
                 // signature; the pointer is only used while `lib` stays loaded (both live in
                 // `Library`).
-                let $field = unsafe { lib.get::<ffi::$ty>($sym) }.ok().map(|s| *s);
+                let $field = unsafe { lib.get::<ffi::$ty>(stringify!($sym)) }.ok().map(|s| *s);
                 if $field.is_none() {
-                    missing.push($sym);
+                    missing.push(stringify!($sym));
                 }
             )*
             match ($($field,)*) {
@@ -39,42 +40,7 @@ macro_rules! functions {
     };
 }
 
-functions! {
-    get_types_platform: GetTypesPlatform = "fmi2GetTypesPlatform",
-    get_version: GetVersion = "fmi2GetVersion",
-    set_debug_logging: SetDebugLogging = "fmi2SetDebugLogging",
-    instantiate: Instantiate = "fmi2Instantiate",
-    free_instance: FreeInstance = "fmi2FreeInstance",
-    setup_experiment: SetupExperiment = "fmi2SetupExperiment",
-    enter_initialization_mode: ComponentCall = "fmi2EnterInitializationMode",
-    exit_initialization_mode: ComponentCall = "fmi2ExitInitializationMode",
-    terminate: ComponentCall = "fmi2Terminate",
-    reset: ComponentCall = "fmi2Reset",
-    get_real: GetReal = "fmi2GetReal",
-    get_integer: GetInteger = "fmi2GetInteger",
-    get_boolean: GetBoolean = "fmi2GetBoolean",
-    get_string: GetString = "fmi2GetString",
-    set_real: SetReal = "fmi2SetReal",
-    set_integer: SetInteger = "fmi2SetInteger",
-    set_boolean: SetBoolean = "fmi2SetBoolean",
-    set_string: SetString = "fmi2SetString",
-    get_fmu_state: GetFmuState = "fmi2GetFMUstate",
-    set_fmu_state: SetFmuState = "fmi2SetFMUstate",
-    free_fmu_state: FreeFmuState = "fmi2FreeFMUstate",
-    serialized_fmu_state_size: SerializedFmuStateSize = "fmi2SerializedFMUstateSize",
-    serialize_fmu_state: SerializeFmuState = "fmi2SerializeFMUstate",
-    de_serialize_fmu_state: DeSerializeFmuState = "fmi2DeSerializeFMUstate",
-    get_directional_derivative: GetDirectionalDerivative = "fmi2GetDirectionalDerivative",
-    set_real_input_derivatives: SetRealInputDerivatives = "fmi2SetRealInputDerivatives",
-    get_real_output_derivatives: GetRealOutputDerivatives = "fmi2GetRealOutputDerivatives",
-    do_step: DoStep = "fmi2DoStep",
-    cancel_step: ComponentCall = "fmi2CancelStep",
-    get_status: GetStatus = "fmi2GetStatus",
-    get_real_status: GetRealStatus = "fmi2GetRealStatus",
-    get_integer_status: GetIntegerStatus = "fmi2GetIntegerStatus",
-    get_boolean_status: GetBooleanStatus = "fmi2GetBooleanStatus",
-    get_string_status: GetStringStatus = "fmi2GetStringStatus",
-}
+fmi2_cs::with_cs_functions!([functions]);
 
 /// A dlopen'ed FMU binary with its resolved functions. Dropping it unloads the library, so it is
 /// kept behind the `Arc` that every instance holds.
