@@ -1,7 +1,7 @@
 //! Controller settings: the paper's defaults, validation with FMU variable names, and which settings
 //! fix the problem structure (and so cannot change after construction).
 
-use arm_model::{ArmParams, Circle, Convention};
+use arm_model::{ArmParams, Circle};
 use nalgebra::Vector2;
 
 use crate::error::NmpcError;
@@ -189,18 +189,10 @@ pub struct Settings {
 /// Default [`Settings::clearance_margin`] [m].
 pub const DEFAULT_CLEARANCE_MARGIN: f64 = 0.01;
 
-/// The paper's arm: L1 = L2 = 1 m, M1 = M2 = 1 kg, g = 9.81 m/s^2, no damping, absolute angles.
+/// The paper's arm (arm_model's default): L1 = L2 = 1 m, M1 = M2 = 1 kg, g = 9.81 m/s^2, no
+/// damping, absolute angles.
 pub fn paper_arm() -> ArmParams {
-    ArmParams {
-        l1: 1.0,
-        l2: 1.0,
-        m1: 1.0,
-        m2: 1.0,
-        g: 9.81,
-        damping1: 0.0,
-        damping2: 0.0,
-        convention: Convention::Absolute,
-    }
+    ArmParams::default()
 }
 
 /// The paper's obstacle: centre (0.75, 0) m, radius 0.4 m.
@@ -475,7 +467,7 @@ mod tests {
         assert_eq!(s.q, [1.0, 0.0, 1.0, 0.0]);
         assert_eq!(s.r, [2.0, 1.0]);
         assert_eq!(s.obstacles.len(), 1);
-        assert_eq!(s.arm.convention, Convention::Absolute);
+        assert_eq!(s.arm.convention, arm_model::Convention::Absolute);
         assert!(s.state_constraints && !s.delay_compensation);
     }
 
