@@ -425,6 +425,27 @@ fn monte_carlo(problems: usize, seed: u64, seconds: f64, threads: usize) -> (Str
         t.inexact_predicting_collision.len(),
         t.violations.len(),
     );
+    // Where the plant did enter an obstacle on an announced step: the deepest step per problem.
+    let mut deepest: Vec<(usize, usize, f64, i32)> = Vec::new();
+    for &p in &t.penetrations {
+        match deepest.iter_mut().find(|d| d.0 == p.0) {
+            Some(d) if p.2 < d.2 => *d = p,
+            Some(_) => {}
+            None => deepest.push(p),
+        }
+    }
+    deepest.sort_by(|a, b| a.2.total_cmp(&b.2));
+    let mut summary = summary;
+    summary += &format!(
+        "\nproblems whose plant entered an obstacle: {}; deepest (problem, step, clearance, status): {}",
+        deepest.len(),
+        deepest
+            .iter()
+            .take(8)
+            .map(|d| format!("({}, {}, {:.4}, {})", d.0, d.1, d.2, d.3))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
     (summary, t)
 }
 
