@@ -25,8 +25,8 @@ use crate::error::NmpcError;
 use crate::guess::{self, ConfigGrid, GuessProblem};
 use crate::model;
 use crate::ocp::{ConstraintFamily, Ocp, SlackInfo, Trajectory};
-use crate::qp::{ClarabelQp, QpData, QpSolver};
-use crate::settings::{Approach, Hessian, Mode, Settings};
+use crate::qp::{ClarabelQp, QpData, QpSolver, RiccatiQp, StageColumn};
+use crate::settings::{Approach, Hessian, Mode, QpBackend, Settings};
 use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
 
 /// Damping of the braking fallback [N m s/rad].
@@ -120,20 +120,53 @@ pub struct StepReport {
     pub planned_from: State,
 }
 
-/// Builds the QP solver for a QP pattern (called at construction and when tunable settings
-/// change; the solver is then re-solved with new values of the same pattern).
-pub type QpFactory = fn(&QpData) -> Result<Box<dyn QpSolver + Send>, NmpcError>;
+/// Builds the QP solver for a QP pattern and the stage of each of its columns (called at
+/// construction and when tunable settings change; the solver is then re-solved with new values of
+/// the same pattern).
+pub type QpFactory = fn(&QpData, &[StageColumn]) -> Result<Box<dyn QpSolver + Send>, NmpcError>;
 
-/// The default [`QpFactory`]: Clarabel.
-pub fn clarabel_factory(qp: &QpData) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+/// [`QpFactory`] of [`QpBackend::Clarabel`].
+pub fn clarabel_factory(
+    qp: &QpData,
+    _columns: &[StageColumn],
+) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
     Ok(Box::new(ClarabelQp::new(qp)?))
+}
+
+/// [`QpFactory`] of [`QpBackend::Riccati`]: an error if the QP is not stage-wise.
+pub fn riccati_factory(
+    qp: &QpData,
+    columns: &[StageColumn],
+) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+    Ok(Box::new(RiccatiQp::new(qp, columns)?))
+}
+
+/// [`QpFactory`] of [`QpBackend::Auto`]: Riccati where the structure allows, else Clarabel.
+pub fn auto_factory(
+    qp: &QpData,
+    columns: &[StageColumn],
+) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+    match RiccatiQp::new(qp, columns) {
+        Ok(s) => Ok(Box::new(s)),
+        Err(_) => clarabel_factory(qp, columns),
+    }
+}
+
+/// The factory `settings.solver.qp_solver` asks for.
+pub fn factory_for(backend: QpBackend) -> QpFactory {
+    match backend {
+        QpBackend::Auto => auto_factory,
+        QpBackend::Clarabel => clarabel_factory,
+        QpBackend::Riccati => riccati_factory,
+    }
 }
 
 /// The NMPC controller. Construction allocates everything; a warm step allocates nothing.
 pub struct Nmpc {
     settings: Settings,
     ocp: Ocp,
-    factory: QpFactory,
+    /// A factory given to [`Nmpc::with_qp_factory`] (None: the one the settings ask for).
+    factory: Option<QpFactory>,
     qp: Box<dyn QpSolver + Send>,
     ws: SqpWorkspace,
     grid: ConfigGrid,
@@ -202,23 +235,31 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
     ocp.set_problem(xt, xt);
     ocp.linearize(&traj);
     ocp.fill_qp(&traj, None);
-    factory(ocp.qp())
+    factory(ocp.qp(), &ocp.column_stages())
 }
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 4.0;
+const SNAPSHOT_VERSION: f64 = 5.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
     pub fn new(settings: Settings) -> Result<Nmpc, NmpcError> {
-        Nmpc::with_qp_factory(settings, clarabel_factory)
+        Nmpc::build(settings, None)
     }
 
     /// [`Nmpc::new`] with another QP solver (e.g. a structure-exploiting one, or a test double).
+    /// `settings.solver.qp_solver` is then ignored.
     pub fn with_qp_factory(settings: Settings, factory: QpFactory) -> Result<Nmpc, NmpcError> {
+        Nmpc::build(settings, Some(factory))
+    }
+
+    fn build(settings: Settings, factory: Option<QpFactory>) -> Result<Nmpc, NmpcError> {
         settings.validate()?;
         let mut ocp = Ocp::new(&settings);
-        let qp = build_qp(&mut ocp, factory)?;
+        let qp = build_qp(
+            &mut ocp,
+            factory.unwrap_or(factory_for(settings.solver.qp_solver)),
+        )?;
         let ws = SqpWorkspace::new(&ocp);
         let grid = build_grid(&settings)?;
         let n = settings.horizon;
@@ -284,7 +325,10 @@ impl Nmpc {
             || settings.clearance_margin != self.settings.clearance_margin;
         let mut ocp = self.ocp.clone();
         ocp.set_settings(&settings);
-        let qp = build_qp(&mut ocp, self.factory)?;
+        let factory = self
+            .factory
+            .unwrap_or(factory_for(settings.solver.qp_solver));
+        let qp = build_qp(&mut ocp, factory)?;
         let grid = if geometry_changed {
             Some(build_grid(&settings)?)
         } else {
@@ -551,6 +595,7 @@ impl Nmpc {
                 Hessian::ExactRiccati => 2.0,
             },
             f64::from(u8::from(o.second_order_correction)),
+            f64::from(o.qp_solver.index()),
         ]);
         v.push(f64::from(u8::from(self.plan_valid)));
         v.extend_from_slice(&self.target_lift);
@@ -671,6 +716,7 @@ impl Nmpc {
             _ => Hessian::ExactRiccati,
         };
         o.second_order_correction = r.take()? != 0.0;
+        o.qp_solver = QpBackend::from_index(r.take()? as i32).unwrap_or_default();
         let plan_valid = r.take()? != 0.0;
         let mut target_lift = [0.0; 2];
         r.fill(&mut target_lift)?;

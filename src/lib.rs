@@ -1,9 +1,10 @@
 //! arm_nmpc: nonlinear model-predictive control of a two-link arm (paper approaches A and B), solved by
-//! SQP over Clarabel, and its FMI 2.0 Co-Simulation binding.
+//! SQP over a Riccati interior-point QP solver (Clarabel for conic QPs), and its FMI 2.0
+//! Co-Simulation binding.
 //!
 //! Layers: [`settings`] (validated parameters), [`model`] (prediction model and Jacobians), [`ocp`]
-//! (the multiple-shooting OCP and its QP subproblem), [`qp`] (QP trait, Clarabel backend), [`sqp`]
-//! (the SQP), [`controller`] (one NMPC step: warm start, status, fallback, snapshots),
+//! (the multiple-shooting OCP and its QP subproblem), [`qp`] (QP trait, Clarabel and Riccati
+//! backends), [`sqp`] (the SQP), [`controller`] (one NMPC step: warm start, status, fallback, snapshots),
 //! [`closed_loop`] (controller + accurate plant), [`guess`] (initial-guess planner).
 #![forbid(unsafe_code)]
 
@@ -22,5 +23,5 @@ pub use arm_model::{Input, State};
 pub use controller::{Fallback, Nmpc, SolveStatus, StepReport};
 pub use error::NmpcError;
 pub use ocp::{ConstraintFamily, SlackInfo, Trajectory};
-pub use settings::{Approach, Hessian, Integrator, Mode, Settings, SolverOptions};
+pub use settings::{Approach, Hessian, Integrator, Mode, QpBackend, Settings, SolverOptions};
 pub use sqp::StopReason;

@@ -27,7 +27,7 @@ use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
 use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6};
 
 use crate::model;
-use crate::qp::{Cone, Csc, QpData};
+use crate::qp::{Cone, Csc, QpData, StageColumn};
 use crate::settings::{Approach, Hessian, Settings};
 
 /// Floor of the Riccati input block's eigenvalues in the convexification, relative to 2 min(r).
@@ -394,6 +394,49 @@ impl Ocp {
 
     pub fn qp(&self) -> &QpData {
         &self.qp
+    }
+
+    /// The stage of every QP column, for [`crate::qp::RiccatiQp`]: x_k and u_k from the layout,
+    /// each slack column the stage of the trajectory columns of a row it appears in (read from
+    /// A's pattern, so new constraint families need nothing here); a slack in no such row (the
+    /// terminal cone's) belongs to the last stage.
+    pub fn column_stages(&self) -> Vec<StageColumn> {
+        let l = &self.lay;
+        let a = &self.qp.a;
+        let mut out = vec![
+            StageColumn {
+                stage: l.n,
+                state: false
+            };
+            l.cols
+        ];
+        for k in 0..=l.n {
+            for i in 0..4 {
+                out[l.cx(k, i)] = StageColumn {
+                    stage: k,
+                    state: true,
+                };
+            }
+        }
+        for k in 0..l.n {
+            for j in 0..2 {
+                out[l.cu(k, j)].stage = k;
+            }
+        }
+        // Trajectory stage of each row (the first trajectory column seen in it).
+        let mut row_stage: Vec<Option<usize>> = vec![None; l.rows];
+        for c in 0..l.n_w() {
+            for p in a.colptr[c]..a.colptr[c + 1] {
+                row_stage[a.rowval[p]].get_or_insert(out[c].stage);
+            }
+        }
+        for c in l.n_w()..l.cols {
+            if let Some(stage) = (a.colptr[c]..a.colptr[c + 1]).find_map(|p| row_stage[a.rowval[p]])
+            {
+                out[c].stage = stage;
+            }
+        }
+        out
     }
 
     /// Set the measurement `x_0` must equal and the (equivalent) target state.

@@ -1,5 +1,6 @@
 //! Convex QP subproblems in conic form, the solver trait the SQP talks to, and a fixed-pattern
-//! sparse matrix type. The Clarabel backend lives in [`clarabel_qp`].
+//! sparse matrix type. The Clarabel backend lives in [`clarabel_qp`], the stage-wise Riccati
+//! interior-point backend in [`riccati`].
 //!
 //! ```text
 //! minimise   1/2 z' P z + q' z
@@ -10,8 +11,10 @@
 //! explicit 0.0 entries so that every entry that can ever be nonzero has a slot.
 
 pub mod clarabel_qp;
+pub mod riccati;
 
 pub use clarabel_qp::ClarabelQp;
+pub use riccati::{RiccatiOptions, RiccatiQp, StageColumn};
 
 /// Compressed sparse column matrix with a fixed pattern.
 #[derive(Debug, Clone, PartialEq)]

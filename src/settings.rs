@@ -92,6 +92,49 @@ pub enum Hessian {
     ExactRiccati,
 }
 
+/// Which QP backend solves the SQP's subproblems.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum QpBackend {
+    /// The Riccati interior-point solver when the QP is stage-wise with Zero and Nonneg cones only
+    /// (approach A), Clarabel otherwise (approach B's terminal cone). The default.
+    #[default]
+    Auto,
+    /// Clarabel (general sparse conic interior point), the reference.
+    Clarabel,
+    /// The Riccati interior-point solver ([`crate::qp::RiccatiQp`]); approach A only.
+    Riccati,
+}
+
+impl QpBackend {
+    /// Index of the FMU/CLI parameter (0 Auto, 1 Clarabel, 2 Riccati).
+    pub fn index(self) -> i32 {
+        match self {
+            QpBackend::Auto => 0,
+            QpBackend::Clarabel => 1,
+            QpBackend::Riccati => 2,
+        }
+    }
+
+    pub fn from_index(i: i32) -> Option<QpBackend> {
+        match i {
+            0 => Some(QpBackend::Auto),
+            1 => Some(QpBackend::Clarabel),
+            2 => Some(QpBackend::Riccati),
+            _ => None,
+        }
+    }
+
+    /// "auto", "clarabel" or "riccati".
+    pub fn parse(name: &str) -> Option<QpBackend> {
+        match name {
+            "auto" => Some(QpBackend::Auto),
+            "clarabel" => Some(QpBackend::Clarabel),
+            "riccati" => Some(QpBackend::Riccati),
+            _ => None,
+        }
+    }
+}
+
 /// Numerical options of the SQP. Not FMU variables; the defaults are what the tests and the FMU use.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverOptions {
@@ -120,6 +163,8 @@ pub struct SolverOptions {
     /// Try one second-order correction (one more QP) when the full step is rejected. Off by
     /// default: on the paper's closed loops it did not reduce the iteration counts.
     pub second_order_correction: bool,
+    /// QP backend.
+    pub qp_solver: QpBackend,
 }
 
 impl Default for SolverOptions {
@@ -136,6 +181,7 @@ impl Default for SolverOptions {
             regularization: 1e-6,
             hessian: Hessian::ExactRiccati,
             second_order_correction: false,
+            qp_solver: QpBackend::Auto,
         }
     }
 }
@@ -389,6 +435,14 @@ impl Settings {
         finite_positive("terminal_penalty", s.terminal_penalty)?;
         finite_positive("slack_threshold", s.slack_threshold)?;
         finite_nonnegative("regularization", s.regularization)?;
+        if s.qp_solver == QpBackend::Riccati && self.approach == Approach::B {
+            // Approach B's terminal cone is a second-order cone, which the Riccati solver lacks.
+            return Err(bad(
+                "qp_solver",
+                "0 (auto) or 1 (Clarabel) with approach B",
+                s.qp_solver.index() as f64,
+            ));
+        }
         Ok(())
     }
 

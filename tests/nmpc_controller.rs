@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use arm_nmpc::closed_loop::PLANT_SUBSTEP;
 use arm_nmpc::controller::{BRAKING_GAIN, PREDICTION_SUBSTEP, QpFactory};
-use arm_nmpc::qp::{ClarabelQp, QpData, QpOutcome, QpSolver, QpStatus};
+use arm_nmpc::qp::{ClarabelQp, QpData, QpOutcome, QpSolver, QpStatus, StageColumn};
 use arm_nmpc::{Fallback, Input, Mode, Nmpc, NmpcError, Settings, SolveStatus, State, StepReport};
 
 fn paper_x0() -> State {
@@ -260,7 +260,7 @@ impl QpSolver for Flaky {
     }
 }
 
-fn flaky(qp: &QpData) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+fn flaky(qp: &QpData, _columns: &[StageColumn]) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
     Ok(Box::new(Flaky(ClarabelQp::new(qp)?)))
 }
 

@@ -1,0 +1,1351 @@
+//! A structure-exploiting primal-dual interior-point backend of [`QpSolver`] for stage-wise QPs
+//! with Zero and Nonneg cones (the OCP's QPs of approach A): Mehrotra predictor-corrector, each
+//! Newton system solved by a Riccati recursion over the stages, so a solve costs O(N).
+//!
+//! ```text
+//! stage k:  z_k = (x_k, v_k),  v_k = (inputs with dynamics entries, then the other inputs/slacks)
+//! Zero rows:    x_0 = b (one unit entry per state of stage 0),
+//!               x_(k+1),i + (entries on stage k) = b   (one unit entry on a state of stage k + 1)
+//! Nonneg rows:  entries on the columns of one stage only
+//! P:            block diagonal by stage
+//! Newton step:  H_k = P_k + G_k' W G_k (inequality rows condensed, W = lambda / s), then
+//!               M_k = H_k + [A B]' P_(k+1) [A B],  L L' = M_vv,  Y = L^-1 M_vx,  P_k = M_xx - Y'Y
+//! ```
+//! Everything is allocated by [`RiccatiQp::new`], which validates the structure and returns an
+//! error for anything that is not stage-wise (the caller then uses Clarabel). The step's
+//! equality residuals are part of the Newton system (infeasible start), the multipliers of the
+//! Zero rows come out of the recursion as minus the cost-to-go gradients.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::{Cone, Csc, QpData, QpOutcome, QpSolver, QpStatus};
+use crate::error::NmpcError;
+
+/// Where a QP column sits in the stage-wise structure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StageColumn {
+    /// Stage 0..=N.
+    pub stage: usize,
+    /// A state of the stage (x_k); otherwise an input or slack (v_k).
+    pub state: bool,
+}
+
+/// Options of the interior-point method.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RiccatiOptions {
+    /// Interior-point iteration limit.
+    pub max_iter: u32,
+    /// Relative tolerance of the primal and dual residuals (per row / column, relative to the
+    /// magnitude of the terms that make it up) and of the duality gap.
+    pub tol: f64,
+    /// The same tolerance for `ReducedAccuracy` at the iteration limit.
+    pub reduced_tol: f64,
+    /// Fraction of the step to the boundary of the positive orthant.
+    pub step_fraction: f64,
+    /// Added to the diagonal of each input block before its Cholesky factorisation.
+    pub regularization: f64,
+}
+
+impl Default for RiccatiOptions {
+    fn default() -> Self {
+        RiccatiOptions {
+            max_iter: 100,
+            tol: 1e-10,
+            reduced_tol: 1e-6,
+            step_fraction: 0.99,
+            regularization: 1e-12,
+        }
+    }
+}
+
+/// One stage's data and the Riccati factors of the current Newton system.
+#[derive(Debug, Clone)]
+struct Stage {
+    nx: usize,
+    nv: usize,
+    /// Inputs with dynamics entries (the first `nd` of v).
+    nd: usize,
+    /// States of the next stage (0 for the last stage).
+    nx1: usize,
+    /// Global column of each local index (states, then inputs).
+    cols: Vec<usize>,
+    /// P entries on this stage: (nzval index, local row, local col).
+    p_entries: Vec<(usize, usize, usize)>,
+    /// Dynamics rows of this stage (global), in the order of the next stage's states.
+    dyn_rows: Vec<usize>,
+    /// Dynamics entries on this stage: (nzval index, local dynamics row, local col < nx + nd).
+    dyn_entries: Vec<(usize, usize, usize)>,
+    /// Nonneg rows of this stage (global) and their entries (nzval index, local col).
+    ineq_rows: Vec<usize>,
+    ineq_ptr: Vec<usize>,
+    ineq_entries: Vec<(usize, usize)>,
+    /// Condensed Hessian (nz x nz), then M of the recursion.
+    h: DMatrix<f64>,
+    /// [A B_d] of the dynamics (nx1 x (nx + nd)).
+    g: DMatrix<f64>,
+    /// P_(k+1) [A B_d] (scratch).
+    pg: DMatrix<f64>,
+    /// Cost-to-go Hessian P_k and gradient p_k.
+    pm: DMatrix<f64>,
+    pv: DVector<f64>,
+    /// Cholesky factor of M_vv (lower), Y = L^-1 M_vx, y = L^-1 r~.
+    l: DMatrix<f64>,
+    y: DMatrix<f64>,
+    yv: DVector<f64>,
+    /// Gradient of the Newton system's stage (nz), dynamics offset c (nx1), scratch (nx1).
+    gv: DVector<f64>,
+    c: DVector<f64>,
+    w: DVector<f64>,
+    /// Solution of the Newton system on this stage.
+    x: DVector<f64>,
+    v: DVector<f64>,
+}
+
+/// [`QpSolver`] by a Riccati-recursion interior-point method.
+#[derive(Debug, Clone)]
+pub struct RiccatiQp {
+    options: RiccatiOptions,
+    p_pattern: Csc,
+    a_pattern: Csc,
+    cones: Vec<Cone>,
+    stages: Vec<Stage>,
+    /// Rows fixing the states of stage 0, in the order of its local states.
+    x0_rows: Vec<usize>,
+    /// nzval indices of the unit entries of the initial-state and dynamics rows.
+    unit_entries: Vec<usize>,
+    /// Every Nonneg row.
+    ineq: Vec<usize>,
+    is_ineq: Vec<bool>,
+    z: Vec<f64>,
+    y: Vec<f64>,
+    s: Vec<f64>,
+    dz: Vec<f64>,
+    dy: Vec<f64>,
+    ds: Vec<f64>,
+    /// Dual residual (n) and its scale.
+    rd: Vec<f64>,
+    rd_scale: Vec<f64>,
+    /// Primal residual `A z + s - b` (m; s = 0 on Zero rows) and its scale.
+    rp: Vec<f64>,
+    rp_scale: Vec<f64>,
+    /// Complementarity right-hand side (m) and scratch vectors.
+    rc: Vec<f64>,
+    tn: Vec<f64>,
+    tm: Vec<f64>,
+    /// Affine step kept for the corrector.
+    ds_aff: Vec<f64>,
+    dy_aff: Vec<f64>,
+}
+
+static TRACE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+fn setup(msg: String) -> NmpcError {
+    NmpcError::Setup(format!("Riccati QP: {msg}"))
+}
+
+impl RiccatiQp {
+    /// Validate that `qp` is stage-wise under `columns` (one entry per column) and allocate
+    /// everything; an error says what is not stage-wise.
+    pub fn new(qp: &QpData, columns: &[StageColumn]) -> Result<RiccatiQp, NmpcError> {
+        RiccatiQp::with_options(qp, columns, RiccatiOptions::default())
+    }
+
+    pub fn with_options(
+        qp: &QpData,
+        columns: &[StageColumn],
+        options: RiccatiOptions,
+    ) -> Result<RiccatiQp, NmpcError> {
+        qp.check_dimensions().map_err(setup)?;
+        let n = qp.n();
+        let m = qp.m();
+        if columns.len() != n {
+            return Err(setup(format!(
+                "stage map has {} columns, the QP {n}",
+                columns.len()
+            )));
+        }
+        if qp.cones.iter().any(|c| matches!(c, Cone::Soc(_))) {
+            return Err(setup("second-order cones are not supported".into()));
+        }
+        let n_stages = columns.iter().map(|c| c.stage + 1).max().unwrap_or(0);
+        if n_stages == 0 {
+            return Err(setup("no columns".into()));
+        }
+        let mut is_ineq = vec![false; m];
+        let mut row = 0;
+        for c in &qp.cones {
+            if let Cone::Nonneg(k) = c {
+                is_ineq[row..row + k].fill(true);
+            }
+            row += c.rows();
+        }
+        // Row-wise entries: (col, nzval index).
+        let a = &qp.a;
+        let mut rows: Vec<Vec<(usize, usize)>> = vec![Vec::new(); m];
+        for j in 0..n {
+            for p in a.colptr[j]..a.colptr[j + 1] {
+                rows[a.rowval[p]].push((j, p));
+            }
+        }
+        // Zero rows: initial-state rows and dynamics rows.
+        // cover[col] = (row, nzval index) of the unit entry that defines state `col`.
+        let mut cover: Vec<Option<(usize, usize)>> = vec![None; n];
+        let mut dyn_block: Vec<Option<usize>> = vec![None; m];
+        let mut x0_rows_unordered = Vec::new();
+        for r in 0..m {
+            if is_ineq[r] {
+                continue;
+            }
+            let e = &rows[r];
+            let hi = e.iter().map(|&(j, _)| columns[j].stage).max();
+            let Some(hi) = hi else {
+                return Err(setup(format!("equality row {r} has no entries")));
+            };
+            let top: Vec<&(usize, usize)> =
+                e.iter().filter(|&&(j, _)| columns[j].stage == hi).collect();
+            let lower_ok = e
+                .iter()
+                .all(|&(j, _)| columns[j].stage == hi || (hi > 0 && columns[j].stage == hi - 1));
+            let unit = if top.len() == 1 && columns[top[0].0].state && lower_ok {
+                Some(*top[0])
+            } else {
+                None
+            };
+            let Some((col, p)) = unit else {
+                return Err(setup(format!(
+                    "equality row {r} is neither an initial-state row nor a dynamics row"
+                )));
+            };
+            if hi == 0 && e.len() != 1 {
+                return Err(setup(format!(
+                    "equality row {r} on stage 0 has {} entries, expected one",
+                    e.len()
+                )));
+            }
+            if a.nzval[p] != 1.0 {
+                return Err(setup(format!(
+                    "equality row {r}: coefficient of its state is {}, expected 1",
+                    a.nzval[p]
+                )));
+            }
+            if cover[col].is_some() {
+                return Err(setup(format!("state column {col} is defined by two rows")));
+            }
+            cover[col] = Some((r, p));
+            if hi == 0 {
+                x0_rows_unordered.push(r);
+            } else {
+                dyn_block[r] = Some(hi - 1);
+            }
+        }
+        for j in 0..n {
+            if columns[j].state && cover[j].is_none() {
+                return Err(setup(format!(
+                    "state column {j} (stage {}) has no initial-state or dynamics row",
+                    columns[j].stage
+                )));
+            }
+        }
+        // P block diagonal by stage.
+        let pm = &qp.p;
+        for j in 0..n {
+            for p in pm.colptr[j]..pm.colptr[j + 1] {
+                let i = pm.rowval[p];
+                if columns[i].stage != columns[j].stage {
+                    return Err(setup(format!(
+                        "P couples columns {i} and {j} of stages {} and {}",
+                        columns[i].stage, columns[j].stage
+                    )));
+                }
+            }
+        }
+        // Nonneg rows on one stage.
+        let mut ineq_stage = vec![0usize; m];
+        for r in 0..m {
+            if !is_ineq[r] {
+                continue;
+            }
+            let mut st = None;
+            for &(j, _) in &rows[r] {
+                match st {
+                    None => st = Some(columns[j].stage),
+                    Some(s) if s != columns[j].stage => {
+                        return Err(setup(format!(
+                            "inequality row {r} touches stages {s} and {}",
+                            columns[j].stage
+                        )));
+                    }
+                    _ => {}
+                }
+            }
+            ineq_stage[r] = st.unwrap_or(0);
+        }
+
+        // Local orderings.
+        let mut local = vec![0usize; n];
+        let mut stages = Vec::with_capacity(n_stages);
+        let mut unit_entries = Vec::new();
+        for k in 0..n_stages {
+            // States: in the order of the rows defining them.
+            let mut states: Vec<(usize, usize)> = (0..n)
+                .filter(|&j| columns[j].stage == k && columns[j].state)
+                .map(|j| (cover[j].unwrap().0, j))
+                .collect();
+            states.sort();
+            // Inputs: those in the dynamics rows of this stage first.
+            let mut dynamic = vec![false; n];
+            for r in 0..m {
+                if dyn_block[r] == Some(k) {
+                    for &(j, _) in &rows[r] {
+                        if columns[j].stage == k && !columns[j].state {
+                            dynamic[j] = true;
+                        }
+                    }
+                }
+            }
+            let inputs: Vec<usize> = (0..n)
+                .filter(|&j| columns[j].stage == k && !columns[j].state)
+                .collect();
+            let mut cols: Vec<usize> = states.iter().map(|&(_, j)| j).collect();
+            let nx = cols.len();
+            cols.extend(inputs.iter().filter(|&&j| dynamic[j]));
+            let nd = cols.len() - nx;
+            cols.extend(inputs.iter().filter(|&&j| !dynamic[j]));
+            let nv = cols.len() - nx;
+            for (i, &j) in cols.iter().enumerate() {
+                local[j] = i;
+            }
+            stages.push(Stage {
+                nx,
+                nv,
+                nd,
+                nx1: 0,
+                cols,
+                p_entries: Vec::new(),
+                dyn_rows: Vec::new(),
+                dyn_entries: Vec::new(),
+                ineq_rows: Vec::new(),
+                ineq_ptr: vec![0],
+                ineq_entries: Vec::new(),
+                h: DMatrix::zeros(0, 0),
+                g: DMatrix::zeros(0, 0),
+                pg: DMatrix::zeros(0, 0),
+                pm: DMatrix::zeros(nx, nx),
+                pv: DVector::zeros(nx),
+                l: DMatrix::zeros(nv, nv),
+                y: DMatrix::zeros(nv, nx),
+                yv: DVector::zeros(nv),
+                gv: DVector::zeros(nx + nv),
+                c: DVector::zeros(0),
+                w: DVector::zeros(0),
+                x: DVector::zeros(nx),
+                v: DVector::zeros(nv),
+            });
+        }
+        let mut x0_rows = vec![0usize; stages[0].nx];
+        for &r in &x0_rows_unordered {
+            let (j, _) = rows[r][0];
+            x0_rows[local[j]] = r;
+            unit_entries.push(rows[r][0].1);
+        }
+        for k in 0..n_stages {
+            if k + 1 < n_stages {
+                let nx1 = stages[k + 1].nx;
+                let mut dyn_rows = vec![0usize; nx1];
+                for r in 0..m {
+                    if dyn_block[r] == Some(k) {
+                        for &(j, p) in &rows[r] {
+                            if columns[j].stage == k + 1 {
+                                dyn_rows[local[j]] = r;
+                                unit_entries.push(p);
+                            }
+                        }
+                    }
+                }
+                let mut entries = Vec::new();
+                for (i, &r) in dyn_rows.iter().enumerate() {
+                    for &(j, p) in &rows[r] {
+                        if columns[j].stage == k {
+                            entries.push((p, i, local[j]));
+                        }
+                    }
+                }
+                let st = &mut stages[k];
+                let nxd = st.nx + st.nd;
+                st.nx1 = nx1;
+                st.dyn_rows = dyn_rows;
+                st.dyn_entries = entries;
+                st.g = DMatrix::zeros(nx1, nxd);
+                st.pg = DMatrix::zeros(nx1, nxd);
+                st.c = DVector::zeros(nx1);
+                st.w = DVector::zeros(nx1);
+            } else if (0..m).any(|r| dyn_block[r] == Some(k)) {
+                return Err(setup(format!("dynamics rows out of the last stage {k}")));
+            }
+        }
+        for j in 0..n {
+            for p in pm.colptr[j]..pm.colptr[j + 1] {
+                let i = pm.rowval[p];
+                let st = &mut stages[columns[j].stage];
+                st.p_entries.push((p, local[i], local[j]));
+            }
+        }
+        for r in 0..m {
+            if !is_ineq[r] {
+                continue;
+            }
+            let st = &mut stages[ineq_stage[r]];
+            st.ineq_rows.push(r);
+            for &(j, p) in &rows[r] {
+                st.ineq_entries.push((p, local[j]));
+            }
+            st.ineq_ptr.push(st.ineq_entries.len());
+        }
+        for st in &mut stages {
+            let nz = st.nx + st.nv;
+            st.h = DMatrix::zeros(nz, nz);
+        }
+        let ineq: Vec<usize> = (0..m).filter(|&r| is_ineq[r]).collect();
+        Ok(RiccatiQp {
+            options,
+            p_pattern: qp.p.clone(),
+            a_pattern: qp.a.clone(),
+            cones: qp.cones.clone(),
+            stages,
+            x0_rows,
+            unit_entries,
+            ineq,
+            is_ineq,
+            z: vec![0.0; n],
+            y: vec![0.0; m],
+            s: vec![0.0; m],
+            dz: vec![0.0; n],
+            dy: vec![0.0; m],
+            ds: vec![0.0; m],
+            rd: vec![0.0; n],
+            rd_scale: vec![0.0; n],
+            rp: vec![0.0; m],
+            rp_scale: vec![0.0; m],
+            rc: vec![0.0; m],
+            tn: vec![0.0; n],
+            tm: vec![0.0; m],
+            ds_aff: vec![0.0; m],
+            dy_aff: vec![0.0; m],
+        })
+    }
+
+    /// Residuals at (z, y, s) and their scales; returns (primal ok, dual ok, gap) for `tol`
+    /// as the largest scaled residuals.
+    fn residuals(&mut self, qp: &QpData) -> (f64, f64) {
+        let n = qp.n();
+        let p = &qp.p;
+        let a = &qp.a;
+        for j in 0..n {
+            self.rd[j] = qp.q[j];
+            self.rd_scale[j] = qp.q[j].abs();
+        }
+        for j in 0..n {
+            for k in p.colptr[j]..p.colptr[j + 1] {
+                let i = p.rowval[k];
+                let v = p.nzval[k];
+                self.rd[i] += v * self.z[j];
+                self.rd_scale[i] += (v * self.z[j]).abs();
+                if i != j {
+                    self.rd[j] += v * self.z[i];
+                    self.rd_scale[j] += (v * self.z[i]).abs();
+                }
+            }
+        }
+        for (r, v) in self.rp.iter_mut().enumerate() {
+            *v = self.s[r] - qp.b[r];
+        }
+        for (r, v) in self.rp_scale.iter_mut().enumerate() {
+            *v = self.s[r].abs() + qp.b[r].abs();
+        }
+        for j in 0..n {
+            let zj = self.z[j];
+            let mut acc = 0.0;
+            let mut acc_abs = 0.0;
+            for k in a.colptr[j]..a.colptr[j + 1] {
+                let r = a.rowval[k];
+                let v = a.nzval[k];
+                acc += v * self.y[r];
+                acc_abs += (v * self.y[r]).abs();
+                self.rp[r] += v * zj;
+                self.rp_scale[r] += (v * zj).abs();
+            }
+            self.rd[j] += acc;
+            self.rd_scale[j] += acc_abs;
+        }
+        let mut dual = 0.0f64;
+        for j in 0..n {
+            let e = self.rd[j].abs() / (1.0 + self.rd_scale[j]);
+            dual = if e.is_nan() { f64::NAN } else { dual.max(e) };
+        }
+        let mut primal = 0.0f64;
+        for r in 0..qp.m() {
+            let e = self.rp[r].abs() / (1.0 + self.rp_scale[r]);
+            primal = if e.is_nan() { f64::NAN } else { primal.max(e) };
+        }
+        (primal, dual)
+    }
+
+    /// Objective 1/2 z' P z + q' z at z.
+    fn objective(&self, qp: &QpData) -> f64 {
+        let p = &qp.p;
+        let mut f = 0.0;
+        for j in 0..qp.n() {
+            f += qp.q[j] * self.z[j];
+            for k in p.colptr[j]..p.colptr[j + 1] {
+                let i = p.rowval[k];
+                let w = if i == j { 0.5 } else { 1.0 };
+                f += w * p.nzval[k] * self.z[i] * self.z[j];
+            }
+        }
+        f
+    }
+
+    /// Build the condensed stage Hessians for W = lambda / s (`unit`: W = I) and run the matrix part of the
+    /// backward recursion. False on a non-positive pivot or a non-finite number.
+    fn factor(&mut self, qp: &QpData, unit: bool) -> bool {
+        let reg = self.options.regularization;
+        let n_stages = self.stages.len();
+        for k in (0..n_stages).rev() {
+            let (head, tail) = self.stages.split_at_mut(k + 1);
+            let st = &mut head[k];
+            let nx = st.nx;
+            let nv = st.nv;
+            st.h.fill(0.0);
+            for &(p, i, j) in &st.p_entries {
+                let v = qp.p.nzval[p];
+                st.h[(i, j)] += v;
+                if i != j {
+                    st.h[(j, i)] += v;
+                }
+            }
+            for (ri, &r) in st.ineq_rows.iter().enumerate() {
+                let w = if unit { 1.0 } else { self.y[r] / self.s[r] };
+                let e = &st.ineq_entries[st.ineq_ptr[ri]..st.ineq_ptr[ri + 1]];
+                for &(pa, la) in e {
+                    let wa = w * qp.a.nzval[pa];
+                    for &(pb, lb) in e {
+                        st.h[(la, lb)] += wa * qp.a.nzval[pb];
+                    }
+                }
+            }
+            if k + 1 < n_stages {
+                // M = H + G' P_(k+1) G on the leading (nx + nd) block.
+                let next = &tail[0];
+                st.g.fill(0.0);
+                for &(p, i, j) in &st.dyn_entries {
+                    st.g[(i, j)] = -qp.a.nzval[p];
+                }
+                st.pg.gemm(1.0, &next.pm, &st.g, 0.0);
+                let nxd = nx + st.nd;
+                let mut hv = st.h.view_mut((0, 0), (nxd, nxd));
+                hv.gemm_tr(1.0, &st.g, &st.pg, 1.0);
+            }
+            // Cholesky of M_vv into l (lower).
+            for i in 0..nv {
+                for j in 0..=i {
+                    let mut acc = st.h[(nx + i, nx + j)];
+                    for t in 0..j {
+                        acc -= st.l[(i, t)] * st.l[(j, t)];
+                    }
+                    if i == j {
+                        let d = acc + reg;
+                        if !(d > 0.0) || !d.is_finite() {
+                            return false;
+                        }
+                        st.l[(i, i)] = d.sqrt();
+                    } else {
+                        st.l[(i, j)] = acc / st.l[(j, j)];
+                    }
+                }
+            }
+            // Y = L^-1 M_vx.
+            for c in 0..nx {
+                for i in 0..nv {
+                    let mut acc = st.h[(nx + i, c)];
+                    for t in 0..i {
+                        acc -= st.l[(i, t)] * st.y[(t, c)];
+                    }
+                    st.y[(i, c)] = acc / st.l[(i, i)];
+                }
+            }
+            // P_k = M_xx - Y'Y (symmetric by construction).
+            for i in 0..nx {
+                for j in 0..=i {
+                    let mut acc = 0.5 * (st.h[(i, j)] + st.h[(j, i)]);
+                    for t in 0..nv {
+                        acc -= st.y[(t, i)] * st.y[(t, j)];
+                    }
+                    if !acc.is_finite() {
+                        return false;
+                    }
+                    st.pm[(i, j)] = acc;
+                    st.pm[(j, i)] = acc;
+                }
+            }
+        }
+        true
+    }
+
+    /// Solve the Newton system for the complementarity right-hand side `rc` (m, Nonneg rows):
+    /// writes dz, dy, ds. Uses rd, rp and the factors of [`RiccatiQp::factor`].
+    fn direction(&mut self, qp: &QpData) {
+        let a = &qp.a;
+        // t = (lambda r_i - r_c) / s on Nonneg rows; g = r_d + A' t.
+        self.tm.fill(0.0);
+        for &r in &self.ineq {
+            self.tm[r] = (self.y[r] * self.rp[r] - self.rc[r]) / self.s[r];
+        }
+        self.tn.copy_from_slice(&self.rd);
+        a.add_transpose_times(&self.tm, &mut self.tn);
+        let n_stages = self.stages.len();
+        // Backward vector pass.
+        for k in (0..n_stages).rev() {
+            let (head, tail) = self.stages.split_at_mut(k + 1);
+            let st = &mut head[k];
+            let nx = st.nx;
+            let nv = st.nv;
+            for (i, &j) in st.cols.iter().enumerate() {
+                st.gv[i] = self.tn[j];
+            }
+            if k + 1 < n_stages {
+                let next = &tail[0];
+                for (i, &r) in st.dyn_rows.iter().enumerate() {
+                    st.c[i] = -self.rp[r];
+                }
+                // w = P c + p;  g += G' w
+                st.w.copy_from(&next.pv);
+                st.w.gemv(1.0, &next.pm, &st.c, 1.0);
+                let nxd = nx + st.nd;
+                let mut gh = st.gv.rows_mut(0, nxd);
+                gh.gemv_tr(1.0, &st.g, &st.w, 1.0);
+            }
+            // y = L^-1 r~,  p_k = q~ - Y' y.
+            for i in 0..nv {
+                let mut acc = st.gv[nx + i];
+                for t in 0..i {
+                    acc -= st.l[(i, t)] * st.yv[t];
+                }
+                st.yv[i] = acc / st.l[(i, i)];
+            }
+            for i in 0..nx {
+                let mut acc = st.gv[i];
+                for t in 0..nv {
+                    acc -= st.y[(t, i)] * st.yv[t];
+                }
+                st.pv[i] = acc;
+            }
+        }
+        // Forward pass.
+        for (i, &r) in self.x0_rows.iter().enumerate() {
+            self.stages[0].x[i] = -self.rp[r];
+        }
+        for k in 0..n_stages {
+            let (head, tail) = self.stages.split_at_mut(k + 1);
+            let st = &mut head[k];
+            let nx = st.nx;
+            let nv = st.nv;
+            // v = -L^-T (Y x + y)
+            for i in 0..nv {
+                let mut acc = st.yv[i];
+                for c in 0..nx {
+                    acc += st.y[(i, c)] * st.x[c];
+                }
+                st.v[i] = acc;
+            }
+            for i in (0..nv).rev() {
+                let mut acc = -st.v[i];
+                for t in i + 1..nv {
+                    acc -= st.l[(t, i)] * st.v[t];
+                }
+                st.v[i] = acc / st.l[(i, i)];
+            }
+            for i in 0..nx {
+                self.dz[st.cols[i]] = st.x[i];
+            }
+            for i in 0..nv {
+                self.dz[st.cols[nx + i]] = st.v[i];
+            }
+            if k + 1 < n_stages {
+                let next = &mut tail[0];
+                // x_(k+1) = [A B_d] (x, v_d) + c
+                for i in 0..st.nx1 {
+                    let mut acc = st.c[i];
+                    for c in 0..nx {
+                        acc += st.g[(i, c)] * st.x[c];
+                    }
+                    for d in 0..st.nd {
+                        acc += st.g[(i, nx + d)] * st.v[d];
+                    }
+                    next.x[i] = acc;
+                }
+                // Multipliers of the dynamics rows: -(P x + p) at stage k + 1.
+                for i in 0..st.nx1 {
+                    let mut acc = next.pv[i];
+                    for c in 0..next.nx {
+                        acc += next.pm[(i, c)] * next.x[c];
+                    }
+                    self.dy[st.dyn_rows[i]] = -acc;
+                }
+            }
+        }
+        {
+            let st = &self.stages[0];
+            for (i, &r) in self.x0_rows.iter().enumerate() {
+                let mut acc = st.pv[i];
+                for c in 0..st.nx {
+                    acc += st.pm[(i, c)] * st.x[c];
+                }
+                self.dy[r] = -acc;
+            }
+        }
+        // ds = -r_i - A_i dz,  dlambda = (-r_c - lambda ds) / s
+        self.tm.fill(0.0);
+        a.add_times(&self.dz, &mut self.tm);
+        for &r in &self.ineq {
+            self.ds[r] = -self.rp[r] - self.tm[r];
+            self.dy[r] = (-self.rc[r] - self.y[r] * self.ds[r]) / self.s[r];
+        }
+    }
+
+    /// Largest step in (0, 1] keeping s and lambda nonnegative (before the fraction).
+    fn max_step(&self, ds: &[f64], dy: &[f64]) -> f64 {
+        let mut alpha = 1.0f64;
+        for &r in &self.ineq {
+            if ds[r] < 0.0 {
+                alpha = alpha.min(-self.s[r] / ds[r]);
+            }
+            if dy[r] < 0.0 {
+                alpha = alpha.min(-self.y[r] / dy[r]);
+            }
+        }
+        alpha
+    }
+
+    fn load_ok(&self, qp: &QpData) -> bool {
+        qp.p.same_pattern(&self.p_pattern)
+            && qp.a.same_pattern(&self.a_pattern)
+            && qp.cones == self.cones
+            && qp.q.len() == self.p_pattern.ncols
+            && qp.b.len() == self.a_pattern.nrows
+            && self.unit_entries.iter().all(|&p| qp.a.nzval[p] == 1.0)
+            && qp
+                .p
+                .nzval
+                .iter()
+                .chain(&qp.a.nzval)
+                .chain(&qp.q)
+                .chain(&qp.b)
+                .all(|v| v.is_finite())
+    }
+
+    /// Starting point (Mehrotra's): z and the Zero-row multipliers from
+    /// `min 1/2 z'Pz + q'z + 1/2 |A_i z - b_i|^2  s.t. A_e z = b_e` (the Newton system with W = I),
+    /// s = b_i - A_i z and lambda = -s shifted into the positive orthant, then balanced.
+    fn start(&mut self, qp: &QpData) -> bool {
+        self.z.fill(0.0);
+        self.y.fill(0.0);
+        self.s.fill(0.0);
+        for &r in &self.ineq {
+            self.s[r] = 1.0;
+        }
+        self.residuals(qp);
+        // With lambda = 0, s = 1: t = -r_c = -b on the Nonneg rows, r_e = -b_e.
+        for &r in &self.ineq {
+            self.rc[r] = qp.b[r];
+        }
+        if !self.factor(qp, true) {
+            return false;
+        }
+        self.direction(qp);
+        self.z.copy_from_slice(&self.dz);
+        for r in 0..self.y.len() {
+            if !self.is_ineq[r] {
+                self.y[r] = self.dy[r];
+            }
+        }
+        self.tm.fill(0.0);
+        qp.a.add_times(&self.z, &mut self.tm);
+        let mut min_s = f64::INFINITY;
+        for &r in &self.ineq {
+            self.s[r] = qp.b[r] - self.tm[r];
+            self.y[r] = -self.s[r];
+            min_s = min_s.min(self.s[r]).min(self.y[r]);
+        }
+        if self.ineq.is_empty() {
+            return true;
+        }
+        // s and -s: one of them is <= 0 on every row, so min_s <= 0.
+        let shift = (-1.5 * min_s).max(1.0);
+        let (mut sy, mut sum_s, mut sum_y) = (0.0, 0.0, 0.0);
+        for &r in &self.ineq {
+            self.s[r] += shift;
+            self.y[r] += shift;
+            sy += self.s[r] * self.y[r];
+            sum_s += self.s[r];
+            sum_y += self.y[r];
+        }
+        let (ds, dy) = (0.5 * sy / sum_y, 0.5 * sy / sum_s);
+        for &r in &self.ineq {
+            self.s[r] += ds;
+            self.y[r] += dy;
+        }
+        self.z
+            .iter()
+            .chain(&self.y)
+            .chain(&self.s)
+            .all(|v| v.is_finite())
+    }
+
+    fn run(&mut self, qp: &QpData) -> QpOutcome {
+        let opts = self.options;
+        let failed = |iterations| QpOutcome {
+            status: QpStatus::Failed,
+            iterations,
+        };
+        let n_ineq = self.ineq.len();
+        if !self.start(qp) {
+            return failed(0);
+        }
+        let mut iter = 0u32;
+        loop {
+            let (primal, dual) = self.residuals(qp);
+            let gap: f64 = self.ineq.iter().map(|&r| self.s[r] * self.y[r]).sum();
+            let obj = self.objective(qp);
+            let gap_rel = gap / obj.abs().max(1.0);
+            if !(primal.is_finite() && dual.is_finite() && gap_rel.is_finite()) {
+                return failed(iter);
+            }
+            let worst = primal.max(dual).max(gap_rel);
+            if TRACE.load(std::sync::atomic::Ordering::Relaxed) {
+                eprintln!(
+                    "it {iter} primal {primal:.2e} dual {dual:.2e} gap {gap_rel:.2e} obj {obj:.6e}"
+                );
+            }
+            if worst <= opts.tol {
+                return QpOutcome {
+                    status: QpStatus::Solved,
+                    iterations: iter,
+                };
+            }
+            if iter >= opts.max_iter {
+                return QpOutcome {
+                    status: if worst <= opts.reduced_tol {
+                        QpStatus::ReducedAccuracy
+                    } else {
+                        QpStatus::Failed
+                    },
+                    iterations: iter,
+                };
+            }
+            if !self.factor(qp, false) {
+                return failed(iter);
+            }
+            let mu = if n_ineq > 0 { gap / n_ineq as f64 } else { 0.0 };
+            // Predictor.
+            for &r in &self.ineq {
+                self.rc[r] = self.s[r] * self.y[r];
+            }
+            self.direction(qp);
+            let alpha_aff = self.max_step(&self.ds, &self.dy);
+            let mut gap_aff = 0.0;
+            for &r in &self.ineq {
+                gap_aff +=
+                    (self.s[r] + alpha_aff * self.ds[r]) * (self.y[r] + alpha_aff * self.dy[r]);
+            }
+            let sigma = if n_ineq > 0 && mu > 0.0 {
+                (gap_aff / n_ineq as f64 / mu).clamp(0.0, 1.0).powi(3)
+            } else {
+                0.0
+            };
+            // Corrector.
+            for &r in &self.ineq {
+                self.ds_aff[r] = self.ds[r];
+                self.dy_aff[r] = self.dy[r];
+            }
+            for &r in &self.ineq {
+                self.rc[r] = self.s[r] * self.y[r] + self.ds_aff[r] * self.dy_aff[r] - sigma * mu;
+            }
+            self.direction(qp);
+            let alpha = (opts.step_fraction * self.max_step(&self.ds, &self.dy)).min(1.0);
+            if TRACE.load(std::sync::atomic::Ordering::Relaxed) {
+                eprintln!(
+                    "   mu {mu:.2e} sigma {sigma:.2e} alpha_aff {alpha_aff:.3} alpha {alpha:.3}"
+                );
+            }
+            if !alpha.is_finite() {
+                return failed(iter);
+            }
+            for (zj, dj) in self.z.iter_mut().zip(&self.dz) {
+                *zj += alpha * dj;
+            }
+            for r in 0..self.y.len() {
+                self.y[r] += alpha * self.dy[r];
+                if self.is_ineq[r] {
+                    self.s[r] += alpha * self.ds[r];
+                }
+            }
+            iter += 1;
+        }
+    }
+}
+
+impl QpSolver for RiccatiQp {
+    fn solve(&mut self, qp: &QpData) -> QpOutcome {
+        if !self.load_ok(qp) {
+            return QpOutcome {
+                status: QpStatus::Failed,
+                iterations: 0,
+            };
+        }
+        self.run(qp)
+    }
+
+    fn primal(&self) -> &[f64] {
+        &self.z
+    }
+
+    fn dual(&self) -> &[f64] {
+        &self.y
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cell::RefCell;
+
+    use super::*;
+    use crate::closed_loop;
+    use crate::controller::Nmpc;
+    use crate::ocp::Ocp;
+    use crate::qp::ClarabelQp;
+    use crate::settings::{Approach, Integrator, Settings};
+    use arm_model::{Convention, State};
+
+    fn close(a: f64, b: f64, tol: f64) {
+        assert!((a - b).abs() <= tol, "{a} vs {b}");
+    }
+
+    /// Columns all on one stage, as inputs (no dynamics): any QP with Nonneg rows only is
+    /// stage-wise under it.
+    fn one_stage(n: usize) -> Vec<StageColumn> {
+        vec![
+            StageColumn {
+                stage: 0,
+                state: false
+            };
+            n
+        ]
+    }
+
+    #[test]
+    fn inequality_qp_solution_and_multiplier() {
+        // min 1/2 (x^2 + y^2) - x - y  s.t.  x + y <= 1: (1/2, 1/2), multiplier 1/2.
+        let qp = QpData {
+            p: Csc::upper_from_dense(&[&[1.0, 0.0], &[0.0, 1.0]]),
+            q: vec![-1.0, -1.0],
+            a: Csc::from_dense(&[&[1.0, 1.0]]),
+            b: vec![1.0],
+            cones: vec![Cone::Nonneg(1)],
+        };
+        let mut s = RiccatiQp::new(&qp, &one_stage(2)).unwrap();
+        assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+        close(s.primal()[0], 0.5, 1e-9);
+        close(s.primal()[1], 0.5, 1e-9);
+        close(s.dual()[0], 0.5, 1e-9);
+    }
+
+    #[test]
+    fn box_projection_duals_on_the_active_side() {
+        // min 1/2 |z - c|^2, -1 <= z <= 1: z = clamp(c), dual |c| - 1 on the active bound.
+        let c = [3.0, -0.25, -2.0];
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        for i in 0..3 {
+            let mut r = vec![0.0; 3];
+            r[i] = 1.0;
+            rows.push(r.clone());
+            r[i] = -1.0;
+            rows.push(r);
+        }
+        let rows_ref: Vec<&[f64]> = rows.iter().map(|r| r.as_slice()).collect();
+        let qp = QpData {
+            p: Csc::upper_from_dense(&[&[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]]),
+            q: c.iter().map(|v| -v).collect(),
+            a: Csc::from_dense(&rows_ref),
+            b: vec![1.0; 6],
+            cones: vec![Cone::Nonneg(6)],
+        };
+        let mut s = RiccatiQp::new(&qp, &one_stage(3)).unwrap();
+        assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+        for (z, want) in s.primal().iter().zip([1.0, -0.25, -1.0]) {
+            close(*z, want, 1e-9);
+        }
+        let want_y = [2.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        for (y, want) in s.dual().iter().zip(want_y) {
+            close(*y, want, 1e-8);
+        }
+    }
+
+    /// A two-stage LQ problem with a known solution: x0 = 1 (fixed), x1 = x0 + u0, cost
+    /// 1/2 (x0^2 + u0^2 + x1^2), u0 <= -0.2 not binding, then binding at u0 <= -0.8.
+    fn two_stage(bound: f64) -> (QpData, Vec<StageColumn>) {
+        // columns: x0, u0, x1
+        let qp = QpData {
+            p: Csc::upper_from_dense(&[&[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]]),
+            q: vec![0.0; 3],
+            // rows: x0 = 1; x1 - x0 - u0 = 0; u0 <= bound
+            a: Csc::from_dense(&[&[1.0, 0.0, 0.0], &[-1.0, -1.0, 1.0], &[0.0, 1.0, 0.0]]),
+            b: vec![1.0, 0.0, bound],
+            cones: vec![Cone::Zero(2), Cone::Nonneg(1)],
+        };
+        let cols = vec![
+            StageColumn {
+                stage: 0,
+                state: true,
+            },
+            StageColumn {
+                stage: 0,
+                state: false,
+            },
+            StageColumn {
+                stage: 1,
+                state: true,
+            },
+        ];
+        (qp, cols)
+    }
+
+    #[test]
+    fn two_stage_lq_with_and_without_an_active_bound() {
+        // Unconstrained: min u^2 + (1 + u)^2 -> u = -1/2, x1 = 1/2; the dynamics multiplier is
+        // -x1 (stationarity in x1: x1 + y_dyn = 0), the initial one -(x0 - y_dyn) = -(1 + 1/2).
+        let (mut qp, cols) = two_stage(0.0);
+        let mut s = RiccatiQp::new(&qp, &cols).unwrap();
+        assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+        let z = s.primal().to_vec();
+        close(z[0], 1.0, 1e-9);
+        close(z[1], -0.5, 1e-9);
+        close(z[2], 0.5, 1e-9);
+        let y = s.dual().to_vec();
+        close(y[1], -0.5, 1e-8);
+        close(y[0], -1.5, 1e-8);
+        close(y[2], 0.0, 1e-8);
+        // u0 <= -0.8: u = -0.8, x1 = 0.2, bound multiplier from u + y_dyn * (-1) + y_b = 0:
+        // y_dyn = -0.2, y_b = 0.8 - 0.2 = 0.6.
+        qp.b[2] = -0.8;
+        assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+        let z = s.primal();
+        close(z[1], -0.8, 1e-9);
+        close(z[2], 0.2, 1e-9);
+        close(s.dual()[2], 0.6, 1e-8);
+    }
+
+    #[test]
+    fn structures_that_are_not_stage_wise_are_refused() {
+        let (qp, cols) = two_stage(0.0);
+        // An inequality coupling two stages.
+        let mut coupled = qp.clone();
+        coupled.a = Csc::from_dense(&[&[1.0, 0.0, 0.0], &[-1.0, -1.0, 1.0], &[0.0, 1.0, 1.0]]);
+        let e = RiccatiQp::new(&coupled, &cols).unwrap_err().to_string();
+        assert!(e.contains("inequality row 2 touches stages 0 and 1"), "{e}");
+        // An equality that is no dynamics row (x0 + x1 = 0 has no unit entry on stage 1 alone
+        // when it also has a coefficient 2).
+        let mut eq = qp.clone();
+        eq.a = Csc::from_dense(&[&[1.0, 0.0, 0.0], &[-1.0, -1.0, 2.0], &[0.0, 1.0, 0.0]]);
+        let e = RiccatiQp::new(&eq, &cols).unwrap_err().to_string();
+        assert!(e.contains("coefficient of its state is 2"), "{e}");
+        // A Hessian coupling stages.
+        let mut hp = qp.clone();
+        hp.p = Csc::upper_from_dense(&[&[1.0, 0.0, 0.5], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]]);
+        let e = RiccatiQp::new(&hp, &cols).unwrap_err().to_string();
+        assert!(e.contains("P couples columns 0 and 2"), "{e}");
+        // A second-order cone.
+        let mut soc = qp.clone();
+        soc.cones = vec![Cone::Zero(1), Cone::Soc(2)];
+        assert!(RiccatiQp::new(&soc, &cols).is_err());
+        // A state without a defining row.
+        let mut free = qp.clone();
+        free.cones = vec![Cone::Zero(1), Cone::Nonneg(2)];
+        let e = RiccatiQp::new(&free, &cols).unwrap_err().to_string();
+        assert!(e.contains("state column 2"), "{e}");
+        // Approach B's OCP (terminal cone).
+        let s = Settings {
+            approach: Approach::B,
+            ..Settings::default()
+        };
+        let ocp = Ocp::new(&s);
+        assert!(RiccatiQp::new(ocp.qp(), &ocp.column_stages()).is_err());
+        // Approach A's is accepted.
+        let ocp = Ocp::new(&Settings::default());
+        assert!(RiccatiQp::new(ocp.qp(), &ocp.column_stages()).is_ok());
+    }
+
+    #[test]
+    fn non_finite_data_fails_without_panicking() {
+        let (mut qp, cols) = two_stage(0.0);
+        let mut s = RiccatiQp::new(&qp, &cols).unwrap();
+        qp.q[1] = f64::NAN;
+        assert_eq!(s.solve(&qp).status, QpStatus::Failed);
+        qp.q[1] = 0.0;
+        qp.p.nzval[0] = f64::INFINITY;
+        assert_eq!(s.solve(&qp).status, QpStatus::Failed);
+        qp.p.nzval[0] = 1.0;
+        assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+        // A changed unit coefficient is no longer the structure the solver was built for.
+        qp.a.nzval[qp.a.colptr[2]] = 2.0;
+        assert_eq!(s.solve(&qp).status, QpStatus::Failed);
+    }
+
+    /// Largest disagreements of Riccati with Clarabel over the QPs of a closed loop.
+    #[derive(Debug, Default, Clone)]
+    struct Agreement {
+        qps: usize,
+        status_mismatch: usize,
+        primal: f64,
+        dual: f64,
+        objective: f64,
+        /// QPs whose (Clarabel) solution has an active input bound, speed and obstacle row, and
+        /// a positive slack.
+        active: [usize; 4],
+        riccati_iterations: u64,
+        clarabel_iterations: u64,
+    }
+
+    thread_local! {
+        static AGREEMENT: RefCell<Agreement> = RefCell::new(Agreement::default());
+        static LAYOUT: RefCell<Option<crate::ocp::Layout>> = const { RefCell::new(None) };
+    }
+
+    fn objective(qp: &QpData, z: &[f64]) -> f64 {
+        let p = &qp.p;
+        let mut f = 0.0;
+        for j in 0..qp.n() {
+            f += qp.q[j] * z[j];
+            for k in p.colptr[j]..p.colptr[j + 1] {
+                let i = p.rowval[k];
+                let w = if i == j { 0.5 } else { 1.0 };
+                f += w * p.nzval[k] * z[i] * z[j];
+            }
+        }
+        f
+    }
+
+    /// Solves with both, compares, hands on Clarabel's solution (the loop follows Clarabel).
+    struct Both {
+        c: ClarabelQp,
+        r: RiccatiQp,
+    }
+
+    impl QpSolver for Both {
+        fn solve(&mut self, qp: &QpData) -> QpOutcome {
+            let oc = self.c.solve(qp);
+            let or = self.r.solve(qp);
+            if or.status != oc.status && std::env::var("RQP_ONCE").is_ok() {
+                unsafe_trace(&mut self.r, qp);
+            }
+            let l = LAYOUT.with(|l| l.borrow().unwrap());
+            AGREEMENT.with(|a| {
+                let mut a = a.borrow_mut();
+                a.qps += 1;
+                a.clarabel_iterations += u64::from(oc.iterations);
+                a.riccati_iterations += u64::from(or.iterations);
+                if oc.status != or.status {
+                    a.status_mismatch += 1;
+                }
+                if oc.status == QpStatus::Failed || or.status == QpStatus::Failed {
+                    return;
+                }
+                let (zc, zr) = (self.c.primal(), self.r.primal());
+                let (yc, yr) = (self.c.dual(), self.r.dual());
+                let zs = zc.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                let e = zc
+                    .iter()
+                    .zip(zr)
+                    .fold(0.0f64, |m, (c, r)| m.max((c - r).abs()));
+                a.primal = a.primal.max(e / zs);
+                // Each multiplier relative to its own size (the slack bounds' are ~1e6).
+                let e = yc
+                    .iter()
+                    .zip(yr)
+                    .fold(0.0f64, |m, (c, r)| m.max((c - r).abs() / c.abs().max(1.0)));
+                a.dual = a.dual.max(e);
+                let (fc, fr) = (objective(qp, zc), objective(qp, zr));
+                a.objective = a.objective.max((fc - fr).abs() / fc.abs().max(1.0));
+                let act = |r0: usize, r1: usize| yc[r0..r1].iter().any(|v| *v > 1e-6);
+                if act(l.r_in, l.r_sp) {
+                    a.active[0] += 1;
+                }
+                if act(l.r_sp, l.r_ob) {
+                    a.active[1] += 1;
+                }
+                if act(l.r_ob, l.r_sl) {
+                    a.active[2] += 1;
+                }
+                if zc[l.c_sob..l.cols].iter().any(|v| *v > 1e-6) {
+                    a.active[3] += 1;
+                }
+            });
+            oc
+        }
+        fn primal(&self) -> &[f64] {
+            self.c.primal()
+        }
+        fn dual(&self) -> &[f64] {
+            self.c.dual()
+        }
+    }
+
+    fn both(qp: &QpData, columns: &[StageColumn]) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+        Ok(Box::new(Both {
+            c: ClarabelQp::new(qp)?,
+            r: RiccatiQp::new(qp, columns)?,
+        }))
+    }
+
+    fn unsafe_trace(r: &mut RiccatiQp, qp: &QpData) {
+        static DONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+        if DONE.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            return;
+        }
+        // SAFETY-free: env toggled only in this debug path.
+        super::TRACE.store(true, std::sync::atomic::Ordering::Relaxed);
+        r.solve(qp);
+        super::TRACE.store(false, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    fn compare_closed_loop(s: &Settings, x0: State, duration: f64) -> Agreement {
+        AGREEMENT.with(|a| *a.borrow_mut() = Agreement::default());
+        LAYOUT.with(|l| *l.borrow_mut() = Some(Ocp::new(s).lay));
+        let mut nmpc = Nmpc::with_qp_factory(s.clone(), both).unwrap();
+        let config = closed_loop::ClosedLoopConfig::matching(s, duration);
+        closed_loop::run_with(&mut nmpc, x0, &config).unwrap();
+        AGREEMENT.with(|a| a.borrow().clone())
+    }
+
+    fn paper_a(horizon: usize, integrator: Integrator, convention: Convention) -> Settings {
+        let mut s = Settings {
+            horizon,
+            integrator,
+            q: [15.0, 0.0, 15.0, 0.0],
+            ..Settings::default()
+        };
+        s.arm.convention = convention;
+        s.solver.time_limit = 1e6;
+        s
+    }
+
+    fn check(name: &str, a: &Agreement, need_active: [bool; 4]) {
+        eprintln!("{name}: {a:?}");
+        assert!(a.qps > 20, "{name}: {a:?}");
+        assert_eq!(a.status_mismatch, 0, "{name}: {a:?}");
+        assert!(a.primal <= 1e-6, "{name}: {a:?}");
+        assert!(a.dual <= 1e-5, "{name}: {a:?}");
+        assert!(a.objective <= 1e-8, "{name}: {a:?}");
+        for (i, need) in need_active.iter().enumerate() {
+            assert!(
+                !need || a.active[i] > 0,
+                "{name}: family {i} never active: {a:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn agrees_with_clarabel_on_the_papers_first_ocp() {
+        let x0 = State::new(
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+        );
+        for (n, integrator, convention) in [
+            (10, Integrator::Euler, Convention::Absolute),
+            (20, Integrator::Euler, Convention::Absolute),
+            (30, Integrator::Euler, Convention::Absolute),
+            (20, Integrator::Rk4, Convention::Absolute),
+            (20, Integrator::Euler, Convention::Relative),
+            (30, Integrator::Rk4, Convention::Relative),
+        ] {
+            let s = paper_a(n, integrator, convention);
+            let a = compare_closed_loop(&s, x0, 6.0);
+            check(
+                &format!("N {n} {integrator:?} {convention:?}"),
+                &a,
+                [true, false, true, false],
+            );
+        }
+    }
+
+    #[test]
+    fn newton_direction_solves_the_linearised_kkt() {
+        let s = paper_a(3, Integrator::Euler, Convention::Absolute);
+        let mut ocp = Ocp::new(&s);
+        let x0 = State::new(1.5, 0.1, 1.4, -0.2);
+        ocp.set_problem(x0, State::new(4.7, 0.0, 4.7, 0.0));
+        let traj = crate::ocp::Trajectory {
+            xs: vec![x0; 4],
+            us: vec![arm_model::Input::new(0.3, -0.2); 3],
+        };
+        ocp.linearize(&traj);
+        ocp.fill_qp(&traj, None);
+        let qp = ocp.qp().clone();
+        let mut r = RiccatiQp::new(&qp, &ocp.column_stages()).unwrap();
+        // A random-ish interior point.
+        for j in 0..qp.n() {
+            r.z[j] = 0.1 * ((j * 7 % 5) as f64 - 2.0);
+        }
+        for i in 0..qp.m() {
+            r.y[i] = 0.3 + 0.1 * ((i * 3 % 7) as f64);
+            r.s[i] = if r.is_ineq[i] {
+                0.5 + 0.1 * ((i * 5 % 3) as f64)
+            } else {
+                0.0
+            };
+            r.rc[i] = if r.is_ineq[i] {
+                0.2 * (i % 4) as f64
+            } else {
+                0.0
+            };
+        }
+        r.residuals(&qp);
+        assert!(r.factor(&qp, false));
+        r.direction(&qp);
+        // P dz + A' dy + r_d = 0
+        let n = qp.n();
+        let mut e = r.rd.clone();
+        for j in 0..n {
+            for k in qp.p.colptr[j]..qp.p.colptr[j + 1] {
+                let i = qp.p.rowval[k];
+                e[i] += qp.p.nzval[k] * r.dz[j];
+                if i != j {
+                    e[j] += qp.p.nzval[k] * r.dz[i];
+                }
+            }
+        }
+        qp.a.add_transpose_times(&r.dy, &mut e);
+        // Relative to the residual it cancels (the slack columns' holds rho = 1e6).
+        let worst = e
+            .iter()
+            .zip(&r.rd)
+            .fold(0.0f64, |m, (v, d)| m.max(v.abs() / (1.0 + d.abs())));
+        let mut ad = vec![0.0; qp.m()];
+        qp.a.add_times(&r.dz, &mut ad);
+        let mut wp = 0.0f64;
+        let mut wc = 0.0f64;
+        for i in 0..qp.m() {
+            if r.is_ineq[i] {
+                wp = wp.max((ad[i] + r.ds[i] + r.rp[i]).abs());
+                wc = wc.max((r.y[i] * r.ds[i] + r.s[i] * r.dy[i] + r.rc[i]).abs());
+            } else {
+                wp = wp.max((ad[i] + r.rp[i]).abs());
+            }
+        }
+        assert!(
+            worst < 1e-7 && wp < 1e-9 && wc < 1e-9,
+            "dual {worst} primal {wp} comp {wc} {e:?}"
+        );
+    }
+}
