@@ -25,7 +25,7 @@ use crate::error::NmpcError;
 use crate::guess::{self, ConfigGrid, GuessProblem};
 use crate::model;
 use crate::ocp::{ConstraintFamily, Ocp, SlackInfo, Trajectory};
-use crate::qp::{ClarabelQp, QpData, QpSolver, RiccatiQp, StageColumn};
+use crate::qp::{ClarabelQp, QpData, QpSolver, RiccatiQp, RiccatiWithFallback, StageColumn};
 use crate::settings::{Approach, Hessian, Mode, QpBackend, Settings};
 use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
 
@@ -141,12 +141,13 @@ pub fn riccati_factory(
     Ok(Box::new(RiccatiQp::new(qp, columns)?))
 }
 
-/// [`QpFactory`] of [`QpBackend::Auto`]: Riccati where the structure allows, else Clarabel.
+/// [`QpFactory`] of [`QpBackend::Auto`]: Riccati where the structure allows (with Clarabel for
+/// the rare QP it fails on), else Clarabel.
 pub fn auto_factory(
     qp: &QpData,
     columns: &[StageColumn],
 ) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
-    match RiccatiQp::new(qp, columns) {
+    match RiccatiWithFallback::new(qp, columns) {
         Ok(s) => Ok(Box::new(s)),
         Err(_) => clarabel_factory(qp, columns),
     }

@@ -14,7 +14,7 @@ pub mod clarabel_qp;
 pub mod riccati;
 
 pub use clarabel_qp::ClarabelQp;
-pub use riccati::{RiccatiOptions, RiccatiQp, StageColumn};
+pub use riccati::{RiccatiOptions, RiccatiQp, RiccatiWithFallback, StageColumn};
 
 /// Compressed sparse column matrix with a fixed pattern.
 #[derive(Debug, Clone, PartialEq)]

@@ -3,7 +3,7 @@
 //! Rust around each controller step.
 //!
 //! ```text
-//! cargo run --release --bin nmpc_loop -- --scenario A20Q15 [--stop-time 30] [--integrator euler|rk4] [--mode sqp|rti] [--clearance-margin M]
+//! cargo run --release --bin nmpc_loop -- --scenario A20Q15 [--stop-time 30] [--integrator euler|rk4] [--mode sqp|rti] [--clearance-margin M] [--horizon N] [--qp-solver auto|clarabel|riccati]
 //! ```
 //!
 //! The clearance margin defaults to 0, the exact node constraint that the CasADi peer solves, so that
@@ -13,7 +13,7 @@
 use std::process::ExitCode;
 
 use arm_nmpc::closed_loop;
-use arm_nmpc::{Approach, Integrator, Mode, Settings, State};
+use arm_nmpc::{Approach, Integrator, Mode, QpBackend, Settings, State};
 
 /// The scenarios of `scripts/bench_peer.py`: (name, approach, horizon, epsilon, q1 = q3).
 const SCENARIOS: &[(&str, Approach, usize, f64, f64)] = &[
@@ -39,6 +39,7 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
     let mut mode = Mode::Sqp;
     let mut horizon = None;
     let mut clearance_margin = 0.0;
+    let mut qp_solver = QpBackend::default();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{a} needs a value"));
@@ -67,6 +68,12 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
                     other => return Err(format!("--mode must be sqp or rti, was {other}")),
                 }
             }
+            "--qp-solver" => {
+                let v = value()?;
+                qp_solver = QpBackend::parse(v).ok_or_else(|| {
+                    format!("--qp-solver must be auto, clarabel or riccati, was {v}")
+                })?
+            }
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -75,7 +82,7 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
         .iter()
         .find(|s| s.0 == name)
         .ok_or_else(|| format!("unknown scenario {name}"))?;
-    let settings = Settings {
+    let mut settings = Settings {
         approach,
         horizon: horizon.unwrap_or(n),
         epsilon: eps,
@@ -85,6 +92,7 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
         clearance_margin,
         ..Settings::default()
     };
+    settings.solver.qp_solver = qp_solver;
     Ok((name, settings, stop_time))
 }
 

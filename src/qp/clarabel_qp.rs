@@ -32,6 +32,8 @@ pub struct ClarabelOptions {
     pub iterative_refinement: bool,
     /// Repeat, with iterative refinement, a solve that did not reach full accuracy without it.
     pub refine_on_failure: bool,
+    /// Clarabel's absolute and relative gap and feasibility tolerances (its default 1e-8).
+    pub tolerance: f64,
 }
 
 impl Default for ClarabelOptions {
@@ -41,6 +43,7 @@ impl Default for ClarabelOptions {
             equilibrate: true,
             iterative_refinement: true,
             refine_on_failure: true,
+            tolerance: 1e-8,
         }
     }
 }
@@ -95,6 +98,9 @@ fn settings(options: &ClarabelOptions) -> Result<DefaultSettings<f64>, NmpcError
         .max_iter(options.max_iter)
         .equilibrate_enable(options.equilibrate)
         .iterative_refinement_enable(options.iterative_refinement)
+        .tol_gap_abs(options.tolerance)
+        .tol_gap_rel(options.tolerance)
+        .tol_feas(options.tolerance)
         .build()
         .map_err(|e| NmpcError::Setup(e.to_string()))
 }
