@@ -49,6 +49,8 @@ pub struct RiccatiOptions {
     pub reduced_tol: f64,
     /// Fraction of the step to the boundary of the positive orthant.
     pub step_fraction: f64,
+    /// The same once the centring parameter sigma is below 1e-6.
+    pub final_step_fraction: f64,
     /// Added to the diagonal of each input block before its Cholesky factorisation.
     pub regularization: f64,
 }
@@ -63,6 +65,7 @@ impl Default for RiccatiOptions {
             tol_comp: 1e-9,
             reduced_tol: 1e-6,
             step_fraction: 0.99,
+            final_step_fraction: 0.9999,
             regularization: 1e-12,
         }
     }
@@ -85,10 +88,24 @@ struct Stage {
     dyn_rows: Vec<usize>,
     /// Dynamics entries on this stage: (nzval index, local dynamics row, local col < nx + nd).
     dyn_entries: Vec<(usize, usize, usize)>,
-    /// Nonneg rows of this stage (global) and their entries (nzval index, local col).
+    /// Nonneg rows of this stage without a private slack (global) and their entries (nzval
+    /// index, local col < nx + nv).
     ineq_rows: Vec<usize>,
     ineq_ptr: Vec<usize>,
     ineq_entries: Vec<(usize, usize)>,
+    /// Private slacks (local indices nx + nv ..): inputs in Nonneg rows only, with at most a
+    /// diagonal Hessian entry, never two in one row. Eliminated before the recursion (their
+    /// rows' weights combine in a cancellation-free form), recovered after it.
+    /// Per slack: P diagonal nzval index, its rows `priv_ptr[i]..priv_ptr[i + 1]` of
+    /// `priv_rows` (global row, nzval index of the slack's coefficient).
+    priv_p: Vec<Option<usize>>,
+    priv_ptr: Vec<usize>,
+    priv_rows: Vec<(usize, usize)>,
+    /// Other entries of each of those rows (nzval index, local col < nx + nv).
+    prow_ptr: Vec<usize>,
+    prow_entries: Vec<(usize, usize)>,
+    /// Each slack's eliminated diagonal D = P_ss + sum W c^2.
+    priv_d: Vec<f64>,
     /// Condensed Hessian (nz x nz), then M of the recursion.
     h: DMatrix<f64>,
     /// [A B_d] of the dynamics (nx1 x (nx + nd)).
@@ -126,6 +143,8 @@ pub struct RiccatiQp {
     /// Every Nonneg row.
     ineq: Vec<usize>,
     is_ineq: Vec<bool>,
+    /// Barrier weights lambda / s of the current Newton system (m; Nonneg rows).
+    wt: Vec<f64>,
     z: Vec<f64>,
     y: Vec<f64>,
     s: Vec<f64>,
@@ -160,9 +179,6 @@ const MAX_WEIGHT: f64 = 1e30;
 
 /// Below this relative gap each corrector direction gets one step of iterative refinement.
 const REFINE_GAP: f64 = 1e-5;
-
-static START_PER_ROW: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-static FINAL_FRACTION: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 static TRACE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
@@ -308,6 +324,34 @@ impl RiccatiQp {
             ineq_stage[r] = st.unwrap_or(0);
         }
 
+        // Private slacks: inputs outside the dynamics, in Nonneg rows only, with no Hessian entry
+        // but their diagonal, and never two in one row.
+        let mut private = vec![false; n];
+        for j in 0..n {
+            if columns[j].state {
+                continue;
+            }
+            let in_eq = (a.colptr[j]..a.colptr[j + 1]).any(|p| !is_ineq[a.rowval[p]]);
+            let p_off = (pm.colptr[j]..pm.colptr[j + 1]).any(|p| pm.rowval[p] != j);
+            private[j] = !in_eq && !p_off && a.colptr[j + 1] > a.colptr[j];
+        }
+        for j in 0..n {
+            for p in pm.colptr[j]..pm.colptr[j + 1] {
+                let i = pm.rowval[p];
+                if i != j {
+                    private[i] = false;
+                }
+            }
+        }
+        for r in 0..m {
+            let count = rows[r].iter().filter(|&&(j, _)| private[j]).count();
+            if count > 1 {
+                for &(j, _) in &rows[r] {
+                    private[j] = false;
+                }
+            }
+        }
+
         // Local orderings.
         let mut local = vec![0usize; n];
         let mut stages = Vec::with_capacity(n_stages);
@@ -337,11 +381,14 @@ impl RiccatiQp {
             let nx = cols.len();
             cols.extend(inputs.iter().filter(|&&j| dynamic[j]));
             let nd = cols.len() - nx;
-            cols.extend(inputs.iter().filter(|&&j| !dynamic[j]));
+            cols.extend(inputs.iter().filter(|&&j| !dynamic[j] && !private[j]));
             let nv = cols.len() - nx;
+            cols.extend(inputs.iter().filter(|&&j| private[j]));
             for (i, &j) in cols.iter().enumerate() {
                 local[j] = i;
             }
+            let n_priv = cols.len() - nx - nv;
+            let n_loc = cols.len();
             stages.push(Stage {
                 nx,
                 nv,
@@ -354,6 +401,12 @@ impl RiccatiQp {
                 ineq_rows: Vec::new(),
                 ineq_ptr: vec![0],
                 ineq_entries: Vec::new(),
+                priv_p: vec![None; n_priv],
+                priv_ptr: vec![0],
+                priv_rows: Vec::new(),
+                prow_ptr: vec![0],
+                prow_entries: Vec::new(),
+                priv_d: vec![0.0; n_priv],
                 h: DMatrix::zeros(0, 0),
                 g: DMatrix::zeros(0, 0),
                 pg: DMatrix::zeros(0, 0),
@@ -362,7 +415,7 @@ impl RiccatiQp {
                 l: DMatrix::zeros(nv, nv),
                 y: DMatrix::zeros(nv, nx),
                 yv: DVector::zeros(nv),
-                gv: DVector::zeros(nx + nv),
+                gv: DVector::zeros(n_loc),
                 c: DVector::zeros(0),
                 w: DVector::zeros(0),
                 x: DVector::zeros(nx),
@@ -414,11 +467,33 @@ impl RiccatiQp {
             for p in pm.colptr[j]..pm.colptr[j + 1] {
                 let i = pm.rowval[p];
                 let st = &mut stages[columns[j].stage];
-                st.p_entries.push((p, local[i], local[j]));
+                if private[j] {
+                    st.priv_p[local[j] - st.nx - st.nv] = Some(p);
+                } else {
+                    st.p_entries.push((p, local[i], local[j]));
+                }
+            }
+        }
+        for k in 0..n_stages {
+            let (nx, nv) = (stages[k].nx, stages[k].nv);
+            let slack_cols: Vec<usize> = stages[k].cols[nx + nv..].to_vec();
+            let st = &mut stages[k];
+            for &j in &slack_cols {
+                for p in a.colptr[j]..a.colptr[j + 1] {
+                    let r = a.rowval[p];
+                    st.priv_rows.push((r, p));
+                    for &(jj, pp) in &rows[r] {
+                        if jj != j {
+                            st.prow_entries.push((pp, local[jj]));
+                        }
+                    }
+                    st.prow_ptr.push(st.prow_entries.len());
+                }
+                st.priv_ptr.push(st.priv_rows.len());
             }
         }
         for r in 0..m {
-            if !is_ineq[r] {
+            if !is_ineq[r] || rows[r].iter().any(|&(j, _)| private[j]) {
                 continue;
             }
             let st = &mut stages[ineq_stage[r]];
@@ -443,6 +518,7 @@ impl RiccatiQp {
             unit_entries,
             ineq,
             is_ineq,
+            wt: vec![0.0; m],
             z: vec![0.0; n],
             y: vec![0.0; m],
             s: vec![0.0; m],
@@ -539,32 +615,88 @@ impl RiccatiQp {
         f
     }
 
-    /// Build the condensed stage Hessians for W = lambda / s (`unit`: W = I) and run the matrix part of the
+    /// Build the condensed stage Hessians for W = lambda / s (`unit = Some(c)`: W = I and P
+    /// scaled by c) and run the matrix part of the
     /// backward recursion. False on a non-positive pivot or a non-finite number.
-    fn factor(&mut self, qp: &QpData, unit: bool) -> bool {
+    fn factor(&mut self, qp: &QpData, unit: Option<f64>) -> bool {
         let reg = self.options.regularization;
         let n_stages = self.stages.len();
+        for &r in &self.ineq {
+            // Capped: a hard row's W ~ 1e20+ cancels catastrophically in P_k = M_xx - Y'Y.
+            // The capped step is inexact; the exact residuals correct it.
+            self.wt[r] = if unit.is_some() {
+                1.0
+            } else {
+                (self.y[r] / self.s[r]).min(MAX_WEIGHT)
+            };
+        }
+        let av = &qp.a.nzval;
+        let p_scale = unit.unwrap_or(1.0);
         for k in (0..n_stages).rev() {
             let (head, tail) = self.stages.split_at_mut(k + 1);
             let st = &mut head[k];
             let nx = st.nx;
             let nv = st.nv;
             st.h.fill(0.0);
+            // The private slacks, eliminated: D = P_ss + sum_t W_t c_t^2 and, into the rest,
+            // sum_t W_t (D - W_t c_t^2) / D a_t a_t' - sum_(t != u) W_t W_u c_t c_u / D a_t a_u',
+            // with D - W_t c_t^2 summed without row t (no cancellation when W_t dominates).
+            {
+                let nz = nx + nv;
+                let h = st.h.as_mut_slice();
+                for si in 0..st.priv_d.len() {
+                    let p_ss = st.priv_p[si].map_or(0.0, |p| p_scale * qp.p.nzval[p]) + reg;
+                    let rows = st.priv_ptr[si]..st.priv_ptr[si + 1];
+                    let mut d = p_ss;
+                    for t in rows.clone() {
+                        let (r, pc) = st.priv_rows[t];
+                        d += self.wt[r] * av[pc] * av[pc];
+                    }
+                    st.priv_d[si] = d;
+                    for t in rows.clone() {
+                        let (r, pc) = st.priv_rows[t];
+                        let (w, c) = (self.wt[r], av[pc]);
+                        let mut excl = p_ss;
+                        for u in rows.clone() {
+                            if u != t {
+                                let (r2, pc2) = st.priv_rows[u];
+                                excl += self.wt[r2] * av[pc2] * av[pc2];
+                            }
+                        }
+                        let e = &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]];
+                        let coef = w * excl / d;
+                        for &(pa, la) in e {
+                            let wa = coef * av[pa];
+                            for &(pb, lb) in e {
+                                h[la + lb * nz] += wa * av[pb];
+                            }
+                        }
+                        for u in rows.clone() {
+                            if u == t {
+                                continue;
+                            }
+                            let (r2, pc2) = st.priv_rows[u];
+                            let coef = -w * self.wt[r2] * c * av[pc2] / d;
+                            let e2 = &st.prow_entries[st.prow_ptr[u]..st.prow_ptr[u + 1]];
+                            for &(pa, la) in e {
+                                let wa = coef * av[pa];
+                                for &(pb, lb) in e2 {
+                                    h[la + lb * nz] += wa * av[pb];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
             for &(p, i, j) in &st.p_entries {
-                let v = qp.p.nzval[p];
+                let v = p_scale * qp.p.nzval[p];
                 st.h[(i, j)] += v;
                 if i != j {
                     st.h[(j, i)] += v;
                 }
             }
             for (ri, &r) in st.ineq_rows.iter().enumerate() {
-                // Capped: a hard row's W ~ 1e20+ cancels catastrophically in P_k = M_xx - Y'Y.
-                // The capped step is inexact; the exact residuals correct it.
-                let w = if unit {
-                    1.0
-                } else {
-                    (self.y[r] / self.s[r]).min(MAX_WEIGHT)
-                };
+                let w = self.wt[r];
                 let e = &st.ineq_entries[st.ineq_ptr[ri]..st.ineq_ptr[ri + 1]];
                 for &(pa, la) in e {
                     let wa = w * qp.a.nzval[pa];
@@ -685,6 +817,18 @@ impl RiccatiQp {
             for (i, &j) in st.cols.iter().enumerate() {
                 st.gv[i] = self.tn[j];
             }
+            // The private slacks' gradients into the rest: g -= (sum_t W_t c_t a_t) g_s / D.
+            let av = &a.nzval;
+            for si in 0..st.priv_d.len() {
+                let gs = st.gv[nx + nv + si] / st.priv_d[si];
+                for t in st.priv_ptr[si]..st.priv_ptr[si + 1] {
+                    let (r, pc) = st.priv_rows[t];
+                    let coef = self.wt[r] * av[pc] * gs;
+                    for &(pa, la) in &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]] {
+                        st.gv[la] -= coef * av[pa];
+                    }
+                }
+            }
             if k + 1 < n_stages {
                 let next = &tail[0];
                 for (i, &r) in st.dyn_rows.iter().enumerate() {
@@ -742,6 +886,21 @@ impl RiccatiQp {
             }
             for i in 0..nv {
                 self.dz[st.cols[nx + i]] = st.v[i];
+            }
+            // The private slacks: d_s = -(g_s + sum_t W_t c_t a_t' d_rest) / D.
+            let av = &a.nzval;
+            for si in 0..st.priv_d.len() {
+                let mut acc = st.gv[nx + nv + si];
+                for t in st.priv_ptr[si]..st.priv_ptr[si + 1] {
+                    let (r, pc) = st.priv_rows[t];
+                    let mut ad = 0.0;
+                    for &(pa, la) in &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]] {
+                        let d = if la < nx { st.x[la] } else { st.v[la - nx] };
+                        ad += av[pa] * d;
+                    }
+                    acc += self.wt[r] * av[pc] * ad;
+                }
+                self.dz[st.cols[nx + nv + si]] = -acc / st.priv_d[si];
             }
             if k + 1 < n_stages {
                 let next = &mut tail[0];
@@ -868,6 +1027,14 @@ impl RiccatiQp {
     /// `min 1/2 z'Pz + q'z + 1/2 |A_i z - b_i|^2  s.t. A_e z = b_e` (the Newton system with W = I),
     /// s = b_i - A_i z and lambda = -s shifted into the positive orthant, then balanced.
     fn start(&mut self, qp: &QpData) -> bool {
+        // The objective of the start problem is scaled by c = 1 / max(1, |q|_inf, |P|_inf), as
+        // in Clarabel's equilibration: with the slack penalties (1e6) unscaled the start's
+        // slacks would be ~ -1e6 and mu ~ 1e12.
+        let big =
+            qp.q.iter()
+                .chain(&qp.p.nzval)
+                .fold(1.0f64, |m, v| m.max(v.abs()));
+        let c = 1.0 / big;
         self.z.fill(0.0);
         self.y.fill(0.0);
         self.s.fill(0.0);
@@ -875,18 +1042,21 @@ impl RiccatiQp {
             self.s[r] = 1.0;
         }
         self.residuals(qp);
+        for v in self.rd.iter_mut() {
+            *v *= c;
+        }
         // With lambda = 0, s = 1: t = -r_c = -b on the Nonneg rows, r_e = -b_e.
         for &r in &self.ineq {
             self.rc[r] = qp.b[r];
         }
-        if !self.factor(qp, true) {
+        if !self.factor(qp, Some(c)) {
             return false;
         }
         self.direction(qp);
         self.z.copy_from_slice(&self.dz);
         for r in 0..self.y.len() {
             if !self.is_ineq[r] {
-                self.y[r] = self.dy[r];
+                self.y[r] = self.dy[r] / c;
             }
         }
         self.tm.fill(0.0);
@@ -900,29 +1070,21 @@ impl RiccatiQp {
         if self.ineq.is_empty() {
             return true;
         }
-        if START_PER_ROW.load(std::sync::atomic::Ordering::Relaxed) {
-            // Per row: the side that is positive keeps its value, the other starts at 1.
-            for &r in &self.ineq {
-                let v = self.s[r];
-                self.s[r] = v.max(1.0);
-                self.y[r] = (-v).max(1.0);
-            }
-        } else {
-            // s and -s: one of them is <= 0 on every row, so min_s <= 0.
-            let shift = (-1.5 * min_s).max(1.0);
-            let (mut sy, mut sum_s, mut sum_y) = (0.0, 0.0, 0.0);
-            for &r in &self.ineq {
-                self.s[r] += shift;
-                self.y[r] += shift;
-                sy += self.s[r] * self.y[r];
-                sum_s += self.s[r];
-                sum_y += self.y[r];
-            }
-            let (ds, dy) = (0.5 * sy / sum_y, 0.5 * sy / sum_s);
-            for &r in &self.ineq {
-                self.s[r] += ds;
-                self.y[r] += dy;
-            }
+        // s and -s: one of them is <= 0 on every row, so min_s <= 0. Shifted into the orthant,
+        // balanced (Mehrotra), then the multipliers unscaled.
+        let shift = (-1.5 * min_s).max(1.0);
+        let (mut sy, mut sum_s, mut sum_y) = (0.0, 0.0, 0.0);
+        for &r in &self.ineq {
+            self.s[r] += shift;
+            self.y[r] += shift;
+            sy += self.s[r] * self.y[r];
+            sum_s += self.s[r];
+            sum_y += self.y[r];
+        }
+        let (ds, dy) = (0.5 * sy / sum_y, 0.5 * sy / sum_s);
+        for &r in &self.ineq {
+            self.s[r] += ds;
+            self.y[r] = (self.y[r] + dy) / c;
         }
         self.z
             .iter()
@@ -990,7 +1152,7 @@ impl RiccatiQp {
                 };
                 return outcome(status, iter);
             }
-            if !self.factor(qp, false) {
+            if !self.factor(qp, None) {
                 return if saved {
                     self.restore(iter)
                 } else {
@@ -1022,8 +1184,10 @@ impl RiccatiQp {
             if gap_rel < REFINE_GAP {
                 self.refine(qp);
             }
-            let tau = if FINAL_FRACTION.load(std::sync::atomic::Ordering::Relaxed) && sigma < 1e-6 {
-                0.9999
+            // Once the predictor is nearly a full step (sigma ~ 0: the end game), the fraction
+            // to the boundary is relaxed so that mu falls by 1e4 per iteration rather than 1e2.
+            let tau = if sigma < 1e-6 {
+                opts.final_step_fraction
             } else {
                 opts.step_fraction
             };
@@ -1660,7 +1824,7 @@ mod tests {
             };
         }
         r.residuals(&qp);
-        assert!(r.factor(&qp, false));
+        assert!(r.factor(&qp, None));
         r.direction(&qp);
         // P dz + A' dy + r_d = 0
         let n = qp.n();
@@ -1739,13 +1903,12 @@ mod timing {
             .unwrap();
             eprintln!("gap {tg} comp {tc}: {:?}", o.solve(&qp));
         }
-        for (a, b) in [(false, false), (true, false), (false, true), (true, true)] {
-            super::START_PER_ROW.store(a, std::sync::atomic::Ordering::Relaxed);
-            super::FINAL_FRACTION.store(b, std::sync::atomic::Ordering::Relaxed);
-            eprintln!("per-row {a} final {b}: {:?}", r.solve(&qp));
+        if std::env::var("RQP_PROFILE").is_ok() {
+            for _ in 0..3000 {
+                r.solve(&qp);
+            }
+            return;
         }
-        super::START_PER_ROW.store(false, std::sync::atomic::Ordering::Relaxed);
-        super::FINAL_FRACTION.store(false, std::sync::atomic::Ordering::Relaxed);
         let mut c = crate::qp::ClarabelQp::new(&qp).unwrap();
         let t = std::time::Instant::now();
         let mut it = 0;
@@ -1761,7 +1924,7 @@ mod timing {
         let tc = t.elapsed().as_secs_f64() / 200.0;
         let t = std::time::Instant::now();
         for _ in 0..2000 {
-            r.factor(&qp, false);
+            r.factor(&qp, None);
         }
         let tf = t.elapsed().as_secs_f64() / 2000.0;
         let t = std::time::Instant::now();
