@@ -177,6 +177,9 @@ pub struct RiccatiQp {
 /// Largest barrier weight lambda / s condensed into a stage Hessian.
 const MAX_WEIGHT: f64 = 1e30;
 
+/// Below this relative gap the scaled residuals (the convergence test) are evaluated.
+const SCALED_CHECK_GAP: f64 = 1e-5;
+
 /// Below this relative gap each corrector direction gets one step of iterative refinement.
 const REFINE_GAP: f64 = 1e-5;
 
@@ -543,47 +546,76 @@ impl RiccatiQp {
         })
     }
 
-    /// Residuals at (z, y, s) and their scales; returns (primal ok, dual ok, gap) for `tol`
-    /// as the largest scaled residuals.
-    fn residuals(&mut self, qp: &QpData) -> (f64, f64) {
+    /// Residuals `r_d`, `r_p` at (z, y, s). With `scaled`, returns the largest of each relative
+    /// to the magnitude of the terms making it up (per column / row); otherwise +inf for both
+    /// (NaN if anything is not finite). Third: 1/2 z'Pz, the scale of the duality gap (the whole
+    /// objective is dominated by the slack penalties (1e6 per unit) when a slack is positive,
+    /// and a gap relative to it would leave the trajectory inexact).
+    fn residuals(&mut self, qp: &QpData, scaled: bool) -> (f64, f64, f64) {
         let n = qp.n();
         let p = &qp.p;
         let a = &qp.a;
+        let z = &self.z;
+        let mut zpz = 0.0;
+        self.rd.copy_from_slice(&qp.q);
         for j in 0..n {
-            self.rd[j] = qp.q[j];
+            let zj = z[j];
+            for k in p.colptr[j]..p.colptr[j + 1] {
+                let i = p.rowval[k];
+                let v = p.nzval[k];
+                self.rd[i] += v * zj;
+                if i != j {
+                    self.rd[j] += v * z[i];
+                    zpz += 2.0 * v * z[i] * zj;
+                } else {
+                    zpz += v * zj * zj;
+                }
+            }
+        }
+        for r in 0..self.rp.len() {
+            self.rp[r] = self.s[r] - qp.b[r];
+        }
+        for j in 0..n {
+            let zj = z[j];
+            let mut acc = 0.0;
+            for k in a.colptr[j]..a.colptr[j + 1] {
+                let r = a.rowval[k];
+                let v = a.nzval[k];
+                acc += v * self.y[r];
+                self.rp[r] += v * zj;
+            }
+            self.rd[j] += acc;
+        }
+        if !scaled {
+            let finite = self.rd.iter().chain(&self.rp).all(|v| v.is_finite());
+            let e = if finite { f64::INFINITY } else { f64::NAN };
+            return (e, e, 0.5 * zpz);
+        }
+        for j in 0..n {
             self.rd_scale[j] = qp.q[j].abs();
         }
         for j in 0..n {
             for k in p.colptr[j]..p.colptr[j + 1] {
                 let i = p.rowval[k];
                 let v = p.nzval[k];
-                self.rd[i] += v * self.z[j];
-                self.rd_scale[i] += (v * self.z[j]).abs();
+                self.rd_scale[i] += (v * z[j]).abs();
                 if i != j {
-                    self.rd[j] += v * self.z[i];
-                    self.rd_scale[j] += (v * self.z[i]).abs();
+                    self.rd_scale[j] += (v * z[i]).abs();
                 }
             }
         }
-        for (r, v) in self.rp.iter_mut().enumerate() {
-            *v = self.s[r] - qp.b[r];
-        }
-        for (r, v) in self.rp_scale.iter_mut().enumerate() {
-            *v = self.s[r].abs() + qp.b[r].abs();
+        for r in 0..self.rp_scale.len() {
+            self.rp_scale[r] = self.s[r].abs() + qp.b[r].abs();
         }
         for j in 0..n {
-            let zj = self.z[j];
-            let mut acc = 0.0;
+            let zj = z[j];
             let mut acc_abs = 0.0;
             for k in a.colptr[j]..a.colptr[j + 1] {
                 let r = a.rowval[k];
                 let v = a.nzval[k];
-                acc += v * self.y[r];
                 acc_abs += (v * self.y[r]).abs();
-                self.rp[r] += v * zj;
                 self.rp_scale[r] += (v * zj).abs();
             }
-            self.rd[j] += acc;
             self.rd_scale[j] += acc_abs;
         }
         let mut dual = 0.0f64;
@@ -596,23 +628,7 @@ impl RiccatiQp {
             let e = self.rp[r].abs() / (1.0 + self.rp_scale[r]);
             primal = if e.is_nan() { f64::NAN } else { primal.max(e) };
         }
-        (primal, dual)
-    }
-
-    /// The quadratic part 1/2 z' P z of the objective at z: the scale of the duality gap. (The
-    /// whole objective is dominated by the slack penalties (1e6 per unit) when a slack is
-    /// positive, and a gap relative to it would leave the trajectory inexact.)
-    fn curvature_scale(&self, qp: &QpData) -> f64 {
-        let p = &qp.p;
-        let mut f = 0.0;
-        for j in 0..qp.n() {
-            for k in p.colptr[j]..p.colptr[j + 1] {
-                let i = p.rowval[k];
-                let w = if i == j { 0.5 } else { 1.0 };
-                f += w * p.nzval[k] * self.z[i] * self.z[j];
-            }
-        }
-        f
+        (primal, dual, 0.5 * zpz)
     }
 
     /// Build the condensed stage Hessians for W = lambda / s (`unit = Some(c)`: W = I and P
@@ -835,11 +851,23 @@ impl RiccatiQp {
                     st.c[i] = -self.rp[r];
                 }
                 // w = P c + p;  g += G' w
-                st.w.copy_from(&next.pv);
-                st.w.gemv(1.0, &next.pm, &st.c, 1.0);
-                let nxd = nx + st.nd;
-                let mut gh = st.gv.rows_mut(0, nxd);
-                gh.gemv_tr(1.0, &st.g, &st.w, 1.0);
+                let nx1 = st.nx1;
+                let pm = next.pm.as_slice();
+                for i in 0..nx1 {
+                    let mut acc = next.pv[i];
+                    for t in 0..nx1 {
+                        acc += pm[i + t * nx1] * st.c[t];
+                    }
+                    st.w[i] = acc;
+                }
+                let g = st.g.as_slice();
+                for j in 0..nx + st.nd {
+                    let mut acc = 0.0;
+                    for i in 0..nx1 {
+                        acc += g[i + j * nx1] * st.w[i];
+                    }
+                    st.gv[j] += acc;
+                }
             }
             // y = L^-1 r~,  p_k = q~ - Y' y.
             for i in 0..nv {
@@ -1041,7 +1069,7 @@ impl RiccatiQp {
         for &r in &self.ineq {
             self.s[r] = 1.0;
         }
-        self.residuals(qp);
+        self.residuals(qp, false);
         for v in self.rd.iter_mut() {
             *v *= c;
         }
@@ -1104,8 +1132,9 @@ impl RiccatiQp {
         // test asks for more iterations, which can break down numerically once W ~ 1e25).
         let mut saved = false;
         let mut iter = 0u32;
+        let mut prev_gap_bound = f64::INFINITY;
+        let mut primal_dual;
         loop {
-            let (primal, dual) = self.residuals(qp);
             let mut gap = 0.0;
             let mut comp = 0.0f64;
             for &r in &self.ineq {
@@ -1113,9 +1142,20 @@ impl RiccatiQp {
                 gap += sy;
                 comp = comp.max(sy / self.y[r].max(1.0));
             }
-            let obj = self.curvature_scale(qp);
+            // The scaled residuals are needed only near the end (and at the limit).
+            let near = gap <= prev_gap_bound || iter >= opts.max_iter;
+            let (primal, dual, obj) = self.residuals(qp, near);
             let gap_rel = gap / obj.abs().max(1.0);
-            let finite = primal.is_finite() && dual.is_finite() && gap_rel.is_finite();
+            prev_gap_bound = SCALED_CHECK_GAP * obj.abs().max(1.0);
+            if !near && gap_rel <= SCALED_CHECK_GAP {
+                // Just crossed: check this iterate too.
+                let (p2, d2, _) = self.residuals(qp, true);
+                primal_dual = (p2, d2);
+            } else {
+                primal_dual = (primal, dual);
+            }
+            let (primal, dual) = primal_dual;
+            let finite = !primal.is_nan() && !dual.is_nan() && gap_rel.is_finite();
             // Acceptable: within 100 times the total gap's tolerance. Kept while iterating on to the
             // full ones, which a nearly degenerate QP may not reach before W's range (1e25)
             // breaks the factorisation down.
@@ -1823,7 +1863,7 @@ mod tests {
                 0.0
             };
         }
-        r.residuals(&qp);
+        r.residuals(&qp, true);
         assert!(r.factor(&qp, None));
         r.direction(&qp);
         // P dz + A' dy + r_d = 0
@@ -1934,7 +1974,7 @@ mod timing {
         let td = t.elapsed().as_secs_f64() / 2000.0;
         let t = std::time::Instant::now();
         for _ in 0..2000 {
-            r.residuals(&qp);
+            r.residuals(&qp, true);
         }
         let tres = t.elapsed().as_secs_f64() / 2000.0;
         eprintln!(

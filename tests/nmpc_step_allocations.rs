@@ -1,0 +1,66 @@
+//! Zero heap allocations per warm controller step, counted by a counting global allocator in this
+//! test binary: the Riccati QP backend (SQP and real-time iteration) and Auto, on the A N = 20 Q15
+//! closed loop through the swing past the obstacle (active inputs, speeds, obstacle). (Clarabel
+//! itself allocates 2-100 times per step, inside its solve.)
+//!
+//! One test function: the counter is global, so nothing else may run in this binary meanwhile.
+#![cfg(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+))]
+
+mod reliability_support;
+
+use std::f64::consts::FRAC_PI_2;
+use std::sync::atomic::Ordering;
+
+use arm_model::integrate_interval;
+use arm_nmpc::{Input, Mode, Nmpc, QpBackend, Settings, State};
+use reliability_support::{CountingAlloc, TOTAL_ALLOCS};
+
+#[global_allocator]
+static ALLOC: CountingAlloc = CountingAlloc;
+
+#[test]
+fn warm_steps_allocate_nothing() {
+    for (backend, mode) in [
+        (QpBackend::Riccati, Mode::Sqp),
+        (QpBackend::Riccati, Mode::Rti),
+        (QpBackend::Auto, Mode::Sqp),
+    ] {
+        let mut s = Settings {
+            q: [15.0, 0.0, 15.0, 0.0],
+            mode,
+            ..Settings::default()
+        };
+        s.solver.time_limit = 1e6;
+        s.solver.qp_solver = backend;
+        let mut c = Nmpc::new(s.clone()).unwrap();
+        let mut x = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
+        let (mut warm, mut allocating) = (0usize, Vec::new());
+        let mut sqp_iterations = 0usize;
+        for k in 0..120 {
+            let was_warm = c.has_plan();
+            let before = TOTAL_ALLOCS.load(Ordering::SeqCst);
+            let r = c.step(&x, &Input::zeros()).unwrap();
+            let allocs = TOTAL_ALLOCS.load(Ordering::SeqCst) - before;
+            if was_warm {
+                warm += 1;
+                sqp_iterations += r.iterations;
+                if allocs > 0 {
+                    allocating.push((k, allocs));
+                }
+            }
+            x = integrate_interval(&s.arm, &x, &r.u, s.dt, &s.obstacles, 1e-3).x;
+        }
+        eprintln!(
+            "{backend:?} {mode:?}: {warm} warm steps ({sqp_iterations} SQP iterations), \
+             allocating steps (step, allocations): {allocating:?}"
+        );
+        assert!(warm >= 110, "{backend:?} {mode:?}: only {warm} warm steps");
+        assert!(
+            allocating.is_empty(),
+            "{backend:?} {mode:?}: {allocating:?}"
+        );
+    }
+}
