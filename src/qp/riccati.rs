@@ -183,8 +183,6 @@ const SCALED_CHECK_GAP: f64 = 1e-5;
 /// Below this relative gap each corrector direction gets one step of iterative refinement.
 const REFINE_GAP: f64 = 1e-5;
 
-static TRACE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
 fn setup(msg: String) -> NmpcError {
     NmpcError::Setup(format!("Riccati QP: {msg}"))
 }
@@ -1163,11 +1161,6 @@ impl RiccatiQp {
                 && primal <= opts.tol_feas
                 && dual <= opts.tol_feas
                 && gap_rel <= 1e2 * opts.tol_gap;
-            if TRACE.load(std::sync::atomic::Ordering::Relaxed) {
-                eprintln!(
-                    "it {iter} primal {primal:.2e} dual {dual:.2e} gap {gap_rel:.2e} comp {comp:.2e} obj {obj:.6e}"
-                );
-            }
             if acceptable && gap_rel <= opts.tol_gap && comp <= opts.tol_comp {
                 return outcome(QpStatus::Solved, iter);
             }
@@ -1232,12 +1225,7 @@ impl RiccatiQp {
                 opts.step_fraction
             };
             let alpha = (tau * self.max_step(&self.ds, &self.dy)).min(1.0);
-            if TRACE.load(std::sync::atomic::Ordering::Relaxed) {
-                eprintln!(
-                    "   mu {mu:.2e} sigma {sigma:.2e} alpha_aff {alpha_aff:.3} alpha {alpha:.3}"
-                );
-            }
-            if !(alpha.is_finite() && alpha > 0.0) || !self.dz.iter().all(|v| v.is_finite()) {
+            if !(alpha.is_finite() && alpha > 0.0 && self.dz.iter().all(|v| v.is_finite())) {
                 return if saved {
                     self.restore(iter)
                 } else {
@@ -1592,40 +1580,6 @@ mod tests {
         f
     }
 
-    /// (stationarity, primal infeasibility, max |complementarity|, min dual on Nonneg rows).
-    fn kkt_error(qp: &QpData, z: &[f64], y: &[f64]) -> (f64, f64, f64, f64) {
-        let mut r = qp.q.clone();
-        for j in 0..qp.n() {
-            for k in qp.p.colptr[j]..qp.p.colptr[j + 1] {
-                let i = qp.p.rowval[k];
-                r[i] += qp.p.nzval[k] * z[j];
-                if i != j {
-                    r[j] += qp.p.nzval[k] * z[i];
-                }
-            }
-        }
-        qp.a.add_transpose_times(y, &mut r);
-        let st = r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let mut az = vec![0.0; qp.m()];
-        qp.a.add_times(z, &mut az);
-        let n_eq = match qp.cones[0] {
-            Cone::Zero(k) => k,
-            _ => 0,
-        };
-        let (mut pr, mut co, mut md) = (0.0f64, 0.0f64, 0.0f64);
-        for i in 0..qp.m() {
-            let slack = qp.b[i] - az[i];
-            if i < n_eq {
-                pr = pr.max(slack.abs());
-            } else {
-                pr = pr.max((-slack).max(0.0));
-                co = co.max((slack * y[i]).abs());
-                md = md.min(y[i]);
-            }
-        }
-        (st, pr, co, md)
-    }
-
     /// Solves with both, compares, hands on Clarabel's solution (the loop follows Clarabel).
     struct Both {
         c: ClarabelQp,
@@ -1636,9 +1590,6 @@ mod tests {
         fn solve(&mut self, qp: &QpData) -> QpOutcome {
             let oc = self.c.solve(qp);
             let or = self.r.solve(qp);
-            if or.status != oc.status && std::env::var("RQP_ONCE").is_ok() {
-                unsafe_trace(&mut self.r, qp);
-            }
             let l = LAYOUT.with(|l| l.borrow().unwrap());
             AGREEMENT.with(|a| {
                 let mut a = a.borrow_mut();
@@ -1647,7 +1598,6 @@ mod tests {
                 a.riccati_iterations += u64::from(or.iterations);
                 if oc.status != or.status {
                     a.status_mismatch += 1;
-                    eprintln!("status: Clarabel {oc:?}, Riccati {or:?}");
                 }
                 if oc.status == QpStatus::Failed || or.status == QpStatus::Failed {
                     return;
@@ -1668,35 +1618,12 @@ mod tests {
                     .iter()
                     .zip(yr)
                     .fold(0.0f64, |m, (c, r)| m.max((c - r).abs() / c.abs().max(1.0)));
-                if e > a.dual && e > 1e-6 {
-                    let worst = (0..yc.len())
-                        .max_by(|&i, &j| {
-                            let ei = (yc[i] - yr[i]).abs() / yc[i].abs().max(1.0);
-                            let ej = (yc[j] - yr[j]).abs() / yc[j].abs().max(1.0);
-                            ei.total_cmp(&ej)
-                        })
-                        .unwrap();
-                    eprintln!(
-                        "dual {e:.2e} at row {worst}: {} vs {}; kkt Clarabel {:?} Riccati {:?}",
-                        yc[worst],
-                        yr[worst],
-                        kkt_error(qp, zc, yc),
-                        kkt_error(qp, zr, yr)
-                    );
-                }
                 a.dual = a.dual.max(e);
                 if e > 1e-5 {
                     a.dual_over += 1;
                 }
                 let (fc, fr) = (objective(qp, zc), objective(qp, zr));
                 let eo = (fc - fr).abs() / fc.abs().max(1.0);
-                if eo > a.objective {
-                    eprintln!(
-                        "objective {eo:.2e}: kkt Clarabel {:?} Riccati {:?}",
-                        kkt_error(qp, zc, yc),
-                        kkt_error(qp, zr, yr)
-                    );
-                }
                 a.objective = a.objective.max(eo);
                 let act = |r0: usize, r1: usize| yc[r0..r1].iter().any(|v| *v > 1e-6);
                 if act(l.r_in, l.r_sp) {
@@ -1735,15 +1662,6 @@ mod tests {
             )?,
             r: RiccatiQp::new(qp, columns)?,
         }))
-    }
-
-    fn unsafe_trace(r: &mut RiccatiQp, qp: &QpData) {
-        static DONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-        let _ = &DONE;
-        // SAFETY-free: env toggled only in this debug path.
-        super::TRACE.store(true, std::sync::atomic::Ordering::Relaxed);
-        r.solve(qp);
-        super::TRACE.store(false, std::sync::atomic::Ordering::Relaxed);
     }
 
     fn compare_closed_loop(s: &Settings, x0: State, duration: f64) -> Agreement {
@@ -1899,94 +1817,6 @@ mod tests {
         assert!(
             worst < 1e-7 && wp < 1e-9 && wc < 1e-9,
             "dual {worst} primal {wp} comp {wc} {e:?}"
-        );
-    }
-}
-#[cfg(test)]
-mod timing {
-    use super::*;
-    use crate::ocp::{Ocp, Trajectory};
-    use crate::settings::Settings;
-    use arm_model::{Input, State};
-
-    #[test]
-    #[ignore]
-    fn time_one_qp() {
-        let s = Settings {
-            q: [15.0, 0.0, 15.0, 0.0],
-            ..Settings::default()
-        };
-        let mut ocp = Ocp::new(&s);
-        let x0 = State::new(1.5707963, 0.0, 1.5707963, 0.0);
-        ocp.set_problem(x0, State::new(4.712, 0.0, 4.712, 0.0));
-        let mut traj = Trajectory::zeros(20);
-        for k in 0..=20 {
-            traj.xs[k] = x0;
-        }
-        for k in 0..20 {
-            traj.us[k] = Input::new(0.0, 0.0);
-        }
-        ocp.linearize(&traj);
-        ocp.fill_qp(&traj, None);
-        let qp = ocp.qp().clone();
-        let mut r = RiccatiQp::new(&qp, &ocp.column_stages()).unwrap();
-        for (tg, tc) in [(1e-9, 1e-9), (1e-9, 1.0), (1e-8, 1.0), (1e-8, 1e-8)] {
-            let mut o = RiccatiQp::with_options(
-                &qp,
-                &ocp.column_stages(),
-                RiccatiOptions {
-                    tol_gap: tg,
-                    tol_comp: tc,
-                    ..RiccatiOptions::default()
-                },
-            )
-            .unwrap();
-            eprintln!("gap {tg} comp {tc}: {:?}", o.solve(&qp));
-        }
-        if std::env::var("RQP_PROFILE").is_ok() {
-            for _ in 0..3000 {
-                r.solve(&qp);
-            }
-            return;
-        }
-        let mut c = crate::qp::ClarabelQp::new(&qp).unwrap();
-        let t = std::time::Instant::now();
-        let mut it = 0;
-        for _ in 0..200 {
-            it = r.solve(&qp).iterations;
-        }
-        let tr = t.elapsed().as_secs_f64() / 200.0;
-        let t = std::time::Instant::now();
-        let mut itc = 0;
-        for _ in 0..200 {
-            itc = c.solve(&qp).iterations;
-        }
-        let tc = t.elapsed().as_secs_f64() / 200.0;
-        let t = std::time::Instant::now();
-        for _ in 0..2000 {
-            r.factor(&qp, None);
-        }
-        let tf = t.elapsed().as_secs_f64() / 2000.0;
-        let t = std::time::Instant::now();
-        for _ in 0..2000 {
-            r.direction(&qp);
-        }
-        let td = t.elapsed().as_secs_f64() / 2000.0;
-        let t = std::time::Instant::now();
-        for _ in 0..2000 {
-            r.residuals(&qp, true);
-        }
-        let tres = t.elapsed().as_secs_f64() / 2000.0;
-        eprintln!(
-            "riccati {:.1} us ({it} it), clarabel {:.1} us ({itc} it); factor {:.2} us, direction {:.2} us, residuals {:.2} us; n {} m {} nnz {}",
-            tr * 1e6,
-            tc * 1e6,
-            tf * 1e6,
-            td * 1e6,
-            tres * 1e6,
-            qp.n(),
-            qp.m(),
-            qp.a.nnz()
         );
     }
 }
