@@ -121,7 +121,7 @@ fn main() -> ExitCode {
         }
         let x: Vec<String> = r.x.iter().map(|&v| json_number(v)).collect();
         out.push_str(&format!(
-            "{{\"t\": {}, \"x\": [{}], \"u\": [{}, {}], \"status\": {}, \"solve_time\": {}, \"iterations\": {}, \"cost\": {}}}",
+            "{{\"t\": {}, \"x\": [{}], \"u\": [{}, {}], \"status\": {}, \"solve_time\": {}, \"iterations\": {}, \"qp_iterations\": {}, \"cost\": {}}}",
             json_number(r.t),
             x.join(", "),
             json_number(r.u[0]),
@@ -129,6 +129,7 @@ fn main() -> ExitCode {
             r.report.status.code(),
             json_number(r.report.solve_time),
             r.report.iterations,
+            r.report.qp_iterations,
             json_number(r.report.cost)
         ));
     }

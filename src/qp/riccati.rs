@@ -104,8 +104,10 @@ struct Stage {
     /// Other entries of each of those rows (nzval index, local col < nx + nv).
     prow_ptr: Vec<usize>,
     prow_entries: Vec<(usize, usize)>,
-    /// Each slack's eliminated diagonal D = P_ss + sum W c^2.
+    /// Each slack's eliminated diagonal D = P_ss + sum W c^2, and its coupling to the rest,
+    /// h = sum_t W_t c_t a_t (dense, nx + nv per slack).
     priv_d: Vec<f64>,
+    priv_h: Vec<f64>,
     /// Condensed Hessian (nz x nz), then M of the recursion.
     h: DMatrix<f64>,
     /// [A B_d] of the dynamics (nx1 x (nx + nd)).
@@ -145,6 +147,8 @@ pub struct RiccatiQp {
     is_ineq: Vec<bool>,
     /// Barrier weights lambda / s of the current Newton system (m; Nonneg rows).
     wt: Vec<f64>,
+    /// The entries of A on Nonneg rows: (row, column, nzval index), by row.
+    ineq_nz: Vec<(usize, usize, usize)>,
     z: Vec<f64>,
     y: Vec<f64>,
     s: Vec<f64>,
@@ -408,6 +412,7 @@ impl RiccatiQp {
                 prow_ptr: vec![0],
                 prow_entries: Vec::new(),
                 priv_d: vec![0.0; n_priv],
+                priv_h: vec![0.0; n_priv * (nx + nv)],
                 h: DMatrix::zeros(0, 0),
                 g: DMatrix::zeros(0, 0),
                 pg: DMatrix::zeros(0, 0),
@@ -509,6 +514,10 @@ impl RiccatiQp {
             st.h = DMatrix::zeros(nz, nz);
         }
         let ineq: Vec<usize> = (0..m).filter(|&r| is_ineq[r]).collect();
+        let ineq_nz: Vec<(usize, usize, usize)> = ineq
+            .iter()
+            .flat_map(|&r| rows[r].iter().map(move |&(c, p)| (r, c, p)))
+            .collect();
         Ok(RiccatiQp {
             options,
             p_pattern: qp.p.clone(),
@@ -520,6 +529,7 @@ impl RiccatiQp {
             ineq,
             is_ineq,
             wt: vec![0.0; m],
+            ineq_nz,
             z: vec![0.0; n],
             y: vec![0.0; m],
             s: vec![0.0; m],
@@ -667,6 +677,15 @@ impl RiccatiQp {
                         d += self.wt[r] * av[pc] * av[pc];
                     }
                     st.priv_d[si] = d;
+                    let hs = &mut st.priv_h[si * nz..(si + 1) * nz];
+                    hs.fill(0.0);
+                    for t in rows.clone() {
+                        let (r, pc) = st.priv_rows[t];
+                        let wc = self.wt[r] * av[pc];
+                        for &(pa, la) in &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]] {
+                            hs[la] += wc * av[pa];
+                        }
+                    }
                     for t in rows.clone() {
                         let (r, pc) = st.priv_rows[t];
                         let (w, c) = (self.wt[r], av[pc]);
@@ -814,13 +833,15 @@ impl RiccatiQp {
     /// writes dz, dy, ds. Uses rd, rp and the factors of [`RiccatiQp::factor`].
     fn direction(&mut self, qp: &QpData) {
         let a = &qp.a;
-        // t = (lambda r_i - r_c) / s on Nonneg rows; g = r_d + A' t.
-        self.tm.fill(0.0);
+        // t = (lambda r_i - r_c) / s on Nonneg rows; g = r_d + A_i' t (the Nonneg rows' entries
+        // only: the dynamics rows hold half of A).
         for &r in &self.ineq {
             self.tm[r] = (self.y[r] * self.rp[r] - self.rc[r]) / self.s[r];
         }
         self.tn.copy_from_slice(&self.rd);
-        a.add_transpose_times(&self.tm, &mut self.tn);
+        for &(r, c, p) in &self.ineq_nz {
+            self.tn[c] += a.nzval[p] * self.tm[r];
+        }
         let n_stages = self.stages.len();
         // Backward vector pass.
         for k in (0..n_stages).rev() {
@@ -828,59 +849,64 @@ impl RiccatiQp {
             let st = &mut head[k];
             let nx = st.nx;
             let nv = st.nv;
+            let nz = nx + nv;
+            let gv = st.gv.as_mut_slice();
             for (i, &j) in st.cols.iter().enumerate() {
-                st.gv[i] = self.tn[j];
+                gv[i] = self.tn[j];
             }
-            // The private slacks' gradients into the rest: g -= (sum_t W_t c_t a_t) g_s / D.
-            let av = &a.nzval;
+            // The private slacks' gradients into the rest: g -= h g_s / D.
             for si in 0..st.priv_d.len() {
-                let gs = st.gv[nx + nv + si] / st.priv_d[si];
-                for t in st.priv_ptr[si]..st.priv_ptr[si + 1] {
-                    let (r, pc) = st.priv_rows[t];
-                    let coef = self.wt[r] * av[pc] * gs;
-                    for &(pa, la) in &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]] {
-                        st.gv[la] -= coef * av[pa];
-                    }
+                let gs = gv[nz + si] / st.priv_d[si];
+                let hs = &st.priv_h[si * nz..(si + 1) * nz];
+                for i in 0..nz {
+                    gv[i] -= hs[i] * gs;
                 }
             }
             if k + 1 < n_stages {
                 let next = &tail[0];
+                let c = st.c.as_mut_slice();
                 for (i, &r) in st.dyn_rows.iter().enumerate() {
-                    st.c[i] = -self.rp[r];
+                    c[i] = -self.rp[r];
                 }
                 // w = P c + p;  g += G' w
                 let nx1 = st.nx1;
                 let pm = next.pm.as_slice();
+                let pv = next.pv.as_slice();
+                let w = st.w.as_mut_slice();
                 for i in 0..nx1 {
-                    let mut acc = next.pv[i];
+                    let mut acc = pv[i];
                     for t in 0..nx1 {
-                        acc += pm[i + t * nx1] * st.c[t];
+                        acc += pm[i + t * nx1] * c[t];
                     }
-                    st.w[i] = acc;
+                    w[i] = acc;
                 }
                 let g = st.g.as_slice();
                 for j in 0..nx + st.nd {
                     let mut acc = 0.0;
                     for i in 0..nx1 {
-                        acc += g[i + j * nx1] * st.w[i];
+                        acc += g[i + j * nx1] * w[i];
                     }
-                    st.gv[j] += acc;
+                    gv[j] += acc;
                 }
             }
             // y = L^-1 r~,  p_k = q~ - Y' y.
+            let l = st.l.as_slice();
+            let y = st.y.as_slice();
+            let yv = st.yv.as_mut_slice();
             for i in 0..nv {
-                let mut acc = st.gv[nx + i];
+                let mut acc = gv[nx + i];
                 for t in 0..i {
-                    acc -= st.l[(i, t)] * st.yv[t];
+                    acc -= l[i + t * nv] * yv[t];
                 }
-                st.yv[i] = acc / st.l[(i, i)];
+                yv[i] = acc / l[i + i * nv];
             }
+            let pv = st.pv.as_mut_slice();
             for i in 0..nx {
-                let mut acc = st.gv[i];
+                let mut acc = gv[i];
                 for t in 0..nv {
-                    acc -= st.y[(t, i)] * st.yv[t];
+                    acc -= y[t + i * nv] * yv[t];
                 }
-                st.pv[i] = acc;
+                pv[i] = acc;
             }
         }
         // Forward pass.
@@ -893,59 +919,66 @@ impl RiccatiQp {
             let nx = st.nx;
             let nv = st.nv;
             // v = -L^-T (Y x + y)
+            let l = st.l.as_slice();
+            let y = st.y.as_slice();
+            let x = st.x.as_slice();
+            let v = st.v.as_mut_slice();
             for i in 0..nv {
                 let mut acc = st.yv[i];
                 for c in 0..nx {
-                    acc += st.y[(i, c)] * st.x[c];
+                    acc += y[i + c * nv] * x[c];
                 }
-                st.v[i] = acc;
+                v[i] = acc;
             }
             for i in (0..nv).rev() {
-                let mut acc = -st.v[i];
+                let mut acc = -v[i];
                 for t in i + 1..nv {
-                    acc -= st.l[(t, i)] * st.v[t];
+                    acc -= l[t + i * nv] * v[t];
                 }
-                st.v[i] = acc / st.l[(i, i)];
+                v[i] = acc / l[i + i * nv];
             }
             for i in 0..nx {
-                self.dz[st.cols[i]] = st.x[i];
+                self.dz[st.cols[i]] = x[i];
             }
             for i in 0..nv {
-                self.dz[st.cols[nx + i]] = st.v[i];
+                self.dz[st.cols[nx + i]] = v[i];
             }
-            // The private slacks: d_s = -(g_s + sum_t W_t c_t a_t' d_rest) / D.
-            let av = &a.nzval;
+            // The private slacks: d_s = -(g_s + h' d_rest) / D.
+            let nz = nx + nv;
             for si in 0..st.priv_d.len() {
-                let mut acc = st.gv[nx + nv + si];
-                for t in st.priv_ptr[si]..st.priv_ptr[si + 1] {
-                    let (r, pc) = st.priv_rows[t];
-                    let mut ad = 0.0;
-                    for &(pa, la) in &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]] {
-                        let d = if la < nx { st.x[la] } else { st.v[la - nx] };
-                        ad += av[pa] * d;
-                    }
-                    acc += self.wt[r] * av[pc] * ad;
+                let hs = &st.priv_h[si * nz..(si + 1) * nz];
+                let mut acc = st.gv[nz + si];
+                for i in 0..nx {
+                    acc += hs[i] * x[i];
                 }
-                self.dz[st.cols[nx + nv + si]] = -acc / st.priv_d[si];
+                for i in 0..nv {
+                    acc += hs[nx + i] * v[i];
+                }
+                self.dz[st.cols[nz + si]] = -acc / st.priv_d[si];
             }
             if k + 1 < n_stages {
                 let next = &mut tail[0];
+                let nx1 = st.nx1;
+                let g = st.g.as_slice();
+                let c = st.c.as_slice();
                 // x_(k+1) = [A B_d] (x, v_d) + c
-                for i in 0..st.nx1 {
-                    let mut acc = st.c[i];
-                    for c in 0..nx {
-                        acc += st.g[(i, c)] * st.x[c];
+                let xn = next.x.as_mut_slice();
+                for i in 0..nx1 {
+                    let mut acc = c[i];
+                    for j in 0..nx {
+                        acc += g[i + j * nx1] * x[j];
                     }
                     for d in 0..st.nd {
-                        acc += st.g[(i, nx + d)] * st.v[d];
+                        acc += g[i + (nx + d) * nx1] * v[d];
                     }
-                    next.x[i] = acc;
+                    xn[i] = acc;
                 }
                 // Multipliers of the dynamics rows: -(P x + p) at stage k + 1.
-                for i in 0..st.nx1 {
+                let pm = next.pm.as_slice();
+                for i in 0..nx1 {
                     let mut acc = next.pv[i];
-                    for c in 0..next.nx {
-                        acc += next.pm[(i, c)] * next.x[c];
+                    for j in 0..next.nx {
+                        acc += pm[i + j * next.nx] * xn[j];
                     }
                     self.dy[st.dyn_rows[i]] = -acc;
                 }
@@ -962,8 +995,12 @@ impl RiccatiQp {
             }
         }
         // ds = -r_i - A_i dz,  dlambda = (-r_c - lambda ds) / s
-        self.tm.fill(0.0);
-        a.add_times(&self.dz, &mut self.tm);
+        for &r in &self.ineq {
+            self.tm[r] = 0.0;
+        }
+        for &(r, c, p) in &self.ineq_nz {
+            self.tm[r] += a.nzval[p] * self.dz[c];
+        }
         for &r in &self.ineq {
             self.ds[r] = -self.rp[r] - self.tm[r];
             self.dy[r] = (-self.rc[r] - self.y[r] * self.ds[r]) / self.s[r];
