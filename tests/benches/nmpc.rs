@@ -1,6 +1,7 @@
 //! Criterion benchmarks of the NMPC: one full SQP solve and one real-time iteration (warm, from a
-//! state in the middle of the swing and from a settled one) for N = 10, 20, 30, 50, the cold first solve (planner + SQP)
-//! for N = 20, and a whole 20 s closed loop (A, N = 20, Q = diag(15, 0, 15, 0)).
+//! state in the middle of the swing and from a settled one) for N = 10, 20, 30, 50 with each QP
+//! backend (Clarabel, Riccati), one QP solve of each backend at the swing, the cold first solve
+//! (planner + SQP) for N = 20, and a whole 20 s closed loop (A, N = 20, Q = diag(15, 0, 15, 0)).
 //!
 //! Each warm measurement restores the same controller snapshot and steps once, so every sample
 //! solves the same OCP from the same warm start.
@@ -9,7 +10,9 @@ use std::f64::consts::FRAC_PI_2;
 use std::hint::black_box;
 
 use arm_nmpc::closed_loop::{self, ClosedLoopConfig};
-use arm_nmpc::{Input, Mode, Nmpc, Settings, State};
+use arm_nmpc::ocp::Ocp;
+use arm_nmpc::qp::{ClarabelQp, QpSolver, RiccatiQp};
+use arm_nmpc::{Input, Mode, Nmpc, QpBackend, Settings, State};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
 const Q15: [f64; 4] = [15.0, 0.0, 15.0, 0.0];
@@ -30,30 +33,78 @@ fn warmed(settings: &Settings, steps: usize) -> (Nmpc, Vec<f64>, State) {
 fn warm_steps(c: &mut Criterion) {
     let mut group = c.benchmark_group("warm_step");
     group.sample_size(30);
-    for mode in [Mode::Sqp, Mode::Rti] {
-        for n in [10, 20, 30, 50] {
-            let s = Settings {
-                q: Q15,
-                horizon: n,
-                mode,
-                ..Settings::default()
-            };
-            // 1.5 s into the swing (the hard part of the transition) and 25 s (settled, or for
-            // N >= 30 parked with link 1 up, see tests/nmpc_closed_loop.rs).
-            for (phase, steps) in [("swing", 15), ("settled", 250)] {
-                let (mut nmpc, snap, x) = warmed(&s, steps);
-                let name = match mode {
-                    Mode::Sqp => format!("sqp_{phase}"),
-                    Mode::Rti => format!("rti_{phase}"),
+    group.warm_up_time(std::time::Duration::from_millis(500));
+    group.measurement_time(std::time::Duration::from_secs(2));
+    for backend in [QpBackend::Clarabel, QpBackend::Riccati] {
+        for mode in [Mode::Sqp, Mode::Rti] {
+            for n in [10, 20, 30, 50] {
+                let mut s = Settings {
+                    q: Q15,
+                    horizon: n,
+                    mode,
+                    ..Settings::default()
                 };
-                group.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
-                    b.iter(|| {
-                        nmpc.restore(&snap).expect("own snapshot");
-                        black_box(nmpc.step(&x, &Input::zeros()).expect("finite"))
-                    })
-                });
+                s.solver.qp_solver = backend;
+                warm_step(&mut group, &s, backend, mode, n);
             }
         }
+    }
+    group.finish();
+}
+
+/// One warm step of `s` 1.5 s into the swing (the hard part of the transition) and at 25 s
+/// (settled, or for N >= 30 parked with link 1 up, see tests/nmpc_closed_loop.rs).
+fn warm_step(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    s: &Settings,
+    backend: QpBackend,
+    mode: Mode,
+    n: usize,
+) {
+    let backend = format!("{backend:?}").to_lowercase();
+    for (phase, steps) in [("swing", 15), ("settled", 250)] {
+        let (mut nmpc, snap, x) = warmed(s, steps);
+        let name = match mode {
+            Mode::Sqp => format!("{backend}_sqp_{phase}"),
+            Mode::Rti => format!("{backend}_rti_{phase}"),
+        };
+        group.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
+            b.iter(|| {
+                nmpc.restore(&snap).expect("own snapshot");
+                black_box(nmpc.step(&x, &Input::zeros()).expect("finite"))
+            })
+        });
+    }
+}
+
+/// One QP of the SQP (Gauss-Newton, at the plan 1.5 s into the swing) with each backend.
+fn qp_solve(c: &mut Criterion) {
+    let mut group = c.benchmark_group("qp_solve");
+    group.sample_size(30);
+    group.warm_up_time(std::time::Duration::from_millis(500));
+    group.measurement_time(std::time::Duration::from_secs(2));
+    for n in [10, 20, 30, 50] {
+        let s = Settings {
+            q: Q15,
+            horizon: n,
+            ..Settings::default()
+        };
+        let (nmpc, _, x) = warmed(&s, 15);
+        let plan = nmpc.plan().clone();
+        let mut ocp = Ocp::new(&s);
+        let target = State::new(s.target[0], 0.0, s.target[1], 0.0);
+        ocp.set_problem(x, target);
+        assert!(ocp.linearize(&plan));
+        ocp.fill_qp(&plan, None);
+        let qp = ocp.qp().clone();
+        let mut clarabel = ClarabelQp::new(&qp).expect("clarabel");
+        let mut riccati = RiccatiQp::new(&qp, &ocp.column_stages()).expect("stage-wise");
+        group.bench_with_input(BenchmarkId::new("clarabel", n), &n, |b, _| {
+            b.iter(|| black_box(clarabel.solve(&qp)))
+        });
+        group.bench_with_input(BenchmarkId::new("riccati", n), &n, |b, _| {
+            b.iter(|| black_box(riccati.solve(&qp)))
+        });
     }
     group.finish();
 }
@@ -88,5 +139,11 @@ fn closed_loop_20s(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, warm_steps, cold_first_solve, closed_loop_20s);
+criterion_group!(
+    benches,
+    qp_solve,
+    warm_steps,
+    cold_first_solve,
+    closed_loop_20s
+);
 criterion_main!(benches);
