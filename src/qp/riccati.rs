@@ -53,6 +53,9 @@ pub struct RiccatiOptions {
     pub final_step_fraction: f64,
     /// Added to the diagonal of each input block before its Cholesky factorisation.
     pub regularization: f64,
+    /// Exponent e of the start problem's objective scale c = max(1, |q|_inf, |P|_inf)^-e (0.75:
+    /// 1-3 fewer iterations than 1 or 0.5 on the OCP's QPs).
+    pub start_exponent: f64,
 }
 
 impl Default for RiccatiOptions {
@@ -67,6 +70,7 @@ impl Default for RiccatiOptions {
             step_fraction: 0.99,
             final_step_fraction: 0.9999,
             regularization: 1e-12,
+            start_exponent: 0.75,
         }
     }
 }
@@ -1090,14 +1094,14 @@ impl RiccatiQp {
     /// `min 1/2 z'Pz + q'z + 1/2 |A_i z - b_i|^2  s.t. A_e z = b_e` (the Newton system with W = I),
     /// s = b_i - A_i z and lambda = -s shifted into the positive orthant, then balanced.
     fn start(&mut self, qp: &QpData) -> bool {
-        // The objective of the start problem is scaled by c = 1 / max(1, |q|_inf, |P|_inf), as
-        // in Clarabel's equilibration: with the slack penalties (1e6) unscaled the start's
-        // slacks would be ~ -1e6 and mu ~ 1e12.
+        // The objective of the start problem is scaled by c = max(1, |q|_inf, |P|_inf)^-e, much
+        // as Clarabel's equilibration scales the cost: with the slack penalties (1e6) unscaled
+        // the start's slacks would be ~ -1e6 and mu ~ 1e12.
         let big =
             qp.q.iter()
                 .chain(&qp.p.nzval)
                 .fold(1.0f64, |m, v| m.max(v.abs()));
-        let c = 1.0 / big;
+        let c = big.powf(-self.options.start_exponent);
         self.z.fill(0.0);
         self.y.fill(0.0);
         self.s.fill(0.0);
