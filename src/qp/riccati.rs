@@ -1061,13 +1061,16 @@ impl RiccatiQp {
 
     /// Largest step in (0, 1] keeping s and lambda nonnegative (before the fraction).
     fn max_step(&self, ds: &[f64], dy: &[f64]) -> f64 {
+        // A division only where the step so far would leave the orthant.
         let mut alpha = 1.0f64;
         for &r in &self.ineq {
-            if ds[r] < 0.0 {
-                alpha = alpha.min(-self.s[r] / ds[r]);
+            let (s, d) = (self.s[r], ds[r]);
+            if s + alpha * d < 0.0 {
+                alpha = -s / d;
             }
-            if dy[r] < 0.0 {
-                alpha = alpha.min(-self.y[r] / dy[r]);
+            let (y, d) = (self.y[r], dy[r]);
+            if y + alpha * d < 0.0 {
+                alpha = -y / d;
             }
         }
         alpha
@@ -1177,9 +1180,14 @@ impl RiccatiQp {
             let mut gap = 0.0;
             let mut comp = 0.0f64;
             for &r in &self.ineq {
-                let sy = self.s[r] * self.y[r];
+                let (sr, yr) = (self.s[r], self.y[r]);
+                let sy = sr * yr;
                 gap += sy;
-                comp = comp.max(sy / self.y[r].max(1.0));
+                // s lambda / max(1, lambda)
+                let c = if yr > 1.0 { sr } else { sy };
+                if c > comp {
+                    comp = c;
+                }
             }
             // The scaled residuals are needed only near the end (and at the limit).
             let near = gap <= prev_gap_bound || iter >= opts.max_iter;
