@@ -3,7 +3,7 @@
 //! Rust around each controller step.
 //!
 //! ```text
-//! cargo run --release --bin nmpc_loop -- --scenario A20Q15 [--stop-time 30] [--integrator euler|rk4] [--mode sqp|rti] [--clearance-margin M] [--swept-clearance 0|1]
+//! cargo run --release --bin nmpc_loop -- --scenario A20Q15 [--stop-time 30] [--integrator euler|rk4] [--mode sqp|rti] [--clearance-margin M] [--swept-clearance 0|1] [--horizon N] [--qp-solver auto|clarabel|riccati]
 //! ```
 //!
 //! The clearance margin defaults to 0 and the swept clearance to off: the exact node constraint that
@@ -14,7 +14,7 @@
 use std::process::ExitCode;
 
 use arm_nmpc::closed_loop;
-use arm_nmpc::{Approach, Integrator, Mode, Settings, State};
+use arm_nmpc::{Approach, Integrator, Mode, QpBackend, Settings, State};
 
 /// The scenarios of `scripts/bench_peer.py`: (name, approach, horizon, epsilon, q1 = q3).
 const SCENARIOS: &[(&str, Approach, usize, f64, f64)] = &[
@@ -41,6 +41,7 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
     let mut horizon = None;
     let mut clearance_margin = 0.0;
     let mut swept_clearance = false;
+    let mut qp_solver = QpBackend::default();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{a} needs a value"));
@@ -76,6 +77,12 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
                     other => return Err(format!("--mode must be sqp or rti, was {other}")),
                 }
             }
+            "--qp-solver" => {
+                let v = value()?;
+                qp_solver = QpBackend::parse(v).ok_or_else(|| {
+                    format!("--qp-solver must be auto, clarabel or riccati, was {v}")
+                })?
+            }
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -84,7 +91,7 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
         .iter()
         .find(|s| s.0 == name)
         .ok_or_else(|| format!("unknown scenario {name}"))?;
-    let settings = Settings {
+    let mut settings = Settings {
         approach,
         horizon: horizon.unwrap_or(n),
         epsilon: eps,
@@ -95,6 +102,7 @@ fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
         swept_clearance,
         ..Settings::default()
     };
+    settings.solver.qp_solver = qp_solver;
     Ok((name, settings, stop_time))
 }
 
@@ -123,7 +131,7 @@ fn main() -> ExitCode {
         }
         let x: Vec<String> = r.x.iter().map(|&v| json_number(v)).collect();
         out.push_str(&format!(
-            "{{\"t\": {}, \"x\": [{}], \"u\": [{}, {}], \"status\": {}, \"solve_time\": {}, \"iterations\": {}, \"cost\": {}}}",
+            "{{\"t\": {}, \"x\": [{}], \"u\": [{}, {}], \"status\": {}, \"solve_time\": {}, \"iterations\": {}, \"qp_iterations\": {}, \"cost\": {}}}",
             json_number(r.t),
             x.join(", "),
             json_number(r.u[0]),
@@ -131,6 +139,7 @@ fn main() -> ExitCode {
             r.report.status.code(),
             json_number(r.report.solve_time),
             r.report.iterations,
+            r.report.qp_iterations,
             json_number(r.report.cost)
         ));
     }
