@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="arm_nmpc" guid="{507289a0-e451-456d-9ace-89332da1f6de}"
+<fmiModelDescription fmiVersion="2.0" modelName="arm_nmpc" guid="{db6dc134-0cca-4df9-8566-1c732d499b87}"
   description="Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over the Clarabel interior-point solver"
   generationTool="arm_nmpc" version="0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="arm_nmpc" canHandleVariableCommunicationStepSize="false" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
@@ -221,6 +221,9 @@
     </ScalarVariable>
     <ScalarVariable name="max_iterations" valueReference="7" causality="parameter" variability="tunable" description="SQP iteration limit per step (status 1 when hit)">
       <Integer start="100"/>
+    </ScalarVariable>
+    <ScalarVariable name="qp_solver" valueReference="8" causality="parameter" variability="fixed" description="QP solver of the SQP: 0 = auto (the Riccati interior-point solver where the QP is stage-wise without cones, i.e. approach A; Clarabel otherwise), 1 = Clarabel, 2 = Riccati (approach A only)">
+      <Integer start="0"/>
     </ScalarVariable>
     <ScalarVariable name="delay_compensation" valueReference="1" causality="parameter" variability="fixed" description="plan from the state predicted one step ahead with the command in flight (for Jacobi masters)">
       <Boolean start="false"/>

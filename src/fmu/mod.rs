@@ -22,11 +22,11 @@ use nalgebra::Vector2;
 use crate::controller::{Fallback, Nmpc, SolveStatus, StepReport};
 use crate::error::NmpcError;
 use crate::ocp::ConstraintFamily;
-use crate::settings::{Approach, Integrator, Mode, Settings};
+use crate::settings::{Approach, Integrator, Mode, QpBackend, Settings};
 use variables::*;
 
 /// Leading bytes of a saved controller state (format version 2).
-const STATE_TAG: &[u8] = b"arm_nmpc/3";
+const STATE_TAG: &[u8] = b"arm_nmpc/4";
 
 /// Relative tolerance on `communicationStepSize == dt`.
 const STEP_TOLERANCE: f64 = 1e-9;
@@ -45,6 +45,7 @@ struct Parameters {
     mode: i32,
     max_iterations: i32,
     obstacle_count: i32,
+    qp_solver: i32,
     obstacles: obstacles::Obstacles,
 }
 
@@ -63,6 +64,7 @@ impl Default for Parameters {
             mode: mode_index(settings.mode),
             max_iterations: settings.solver.max_iterations as i32,
             obstacle_count: settings.obstacles.len() as i32,
+            qp_solver: settings.solver.qp_solver.index(),
             obstacles,
             settings,
         }
@@ -117,6 +119,13 @@ impl Parameters {
             ));
         }
         s.solver.max_iterations = self.max_iterations as usize;
+        s.solver.qp_solver = QpBackend::from_index(self.qp_solver).ok_or_else(|| {
+            setting_error(
+                "qp_solver",
+                "0 (auto), 1 (Clarabel) or 2 (Riccati)",
+                self.qp_solver as f64,
+            )
+        })?;
         if !(0..=MAX_OBSTACLES as i32).contains(&self.obstacle_count) {
             return Err(setting_error(
                 "obstacle_count",
@@ -176,6 +185,7 @@ fn integer_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, bool
         VR_CONVENTION => ("convention", false, &mut p.convention),
         VR_OBSTACLE_COUNT => ("obstacle_count", false, &mut p.obstacle_count),
         VR_MODE => ("mode", false, &mut p.mode),
+        VR_QP_SOLVER => ("qp_solver", false, &mut p.qp_solver),
         VR_MAX_ITERATIONS => ("max_iterations", true, &mut p.max_iterations),
         _ => return None,
     })
@@ -591,7 +601,9 @@ impl Model for Controller {
             .put_i32(p.horizon)
             .put_i32(p.integrator)
             .put_i32(p.convention);
-        w.put_i32(p.mode).put_i32(p.max_iterations);
+        w.put_i32(p.mode)
+            .put_i32(p.max_iterations)
+            .put_i32(p.qp_solver);
         obstacles::put(&mut w, p.obstacle_count, &p.obstacles);
         w.put_f64_slice(&[s.epsilon, s.dt, s.solver.time_limit, s.clearance_margin]);
         w.put_f64_slice(&s.q)
@@ -623,6 +635,7 @@ impl Model for Controller {
             convention: r.get_i32()?,
             mode: r.get_i32()?,
             max_iterations: r.get_i32()?,
+            qp_solver: r.get_i32()?,
             ..Parameters::default()
         };
         (p.obstacle_count, p.obstacles) = obstacles::get(&mut r)?;

@@ -20,7 +20,7 @@ pub const MEASUREMENT_START: [f64; 4] = [
 pub use fmi2_cs::description::obstacles::{MAX_OBSTACLES, VR_OBSTACLE0};
 
 /// GUID of the model description.
-pub const GUID: &str = "{507289a0-e451-456d-9ace-89332da1f6de}";
+pub const GUID: &str = "{db6dc134-0cca-4df9-8566-1c732d499b87}";
 
 /// Category of warnings when the OCP becomes infeasible or a fallback is applied (once per change).
 pub const LOG_NMPC_STATUS: &str = "logNmpcStatus";
@@ -87,6 +87,7 @@ pub const VR_CONVENTION: u32 = 4;
 pub const VR_OBSTACLE_COUNT: u32 = 5;
 pub const VR_MODE: u32 = 6;
 pub const VR_MAX_ITERATIONS: u32 = 7;
+pub const VR_QP_SOLVER: u32 = 8;
 // Boolean value references
 pub const VR_DELAY_COMPENSATION: u32 = 1;
 pub const VR_STATE_CONSTRAINTS: u32 = 2;
@@ -346,6 +347,13 @@ pub fn model_info() -> ModelInfo {
             Tunable,
             d.solver.max_iterations as i32,
             "SQP iteration limit per step (status 1 when hit)",
+        ),
+        int(
+            "qp_solver",
+            VR_QP_SOLVER,
+            Fixed,
+            d.solver.qp_solver.index(),
+            "QP solver of the SQP: 0 = auto (the Riccati interior-point solver where the QP is stage-wise without cones, i.e. approach A; Clarabel otherwise), 1 = Clarabel, 2 = Riccati (approach A only)",
         ),
     ]);
     let boolean = |name: &str, vr, start, d: &str| {

@@ -52,6 +52,7 @@ def test_simulate_fmu_standalone_with_a_constant_measurement():
         ("M2", -1.0),
         ("obstacle_r", 0.0),
         ("max_iterations", 0),
+        ("qp_solver", 7),
     ],
 )
 def test_bad_parameter_is_refused_naming_the_variable(name, value):
@@ -66,6 +67,41 @@ def test_bad_parameter_is_refused_naming_the_variable(name, value):
         with pytest.raises(FMICallException):
             c.fmu.exitInitializationMode()
         assert name in c.messages(), c.messages()
+
+
+def test_riccati_qp_solver_is_refused_for_approach_b():
+    """The Riccati QP solver has no second-order cone: asking for it with approach B is an error."""
+    with Slave("arm_nmpc") as c:
+        c.fmu.setupExperiment(startTime=0.0)
+        c.set(approach=1, qp_solver=2)
+        c.fmu.enterInitializationMode()
+        with pytest.raises(FMICallException):
+            c.fmu.exitInitializationMode()
+        assert "qp_solver" in c.messages(), c.messages()
+
+
+@pytest.mark.parametrize("qp_solver", [0, 1, 2])
+def test_every_qp_solver_swings_the_arm_down(qp_solver):
+    """Approach A, Q15, N = 20 through the real FMUs with each QP backend: the same closed loop."""
+    with Slave("arm_nmpc") as c, Slave("two_link_arm") as p:
+        c.initialize(q1=15.0, q3=15.0, qp_solver=qp_solver)
+        p.initialize()
+        t, worst = 0.0, float("inf")
+        for _ in range(250):
+            x = p.get("theta1", "omega1", "theta2", "omega2")
+            c.set(theta1=x[0], omega1=x[1], theta2=x[2], omega2=x[3])
+            c.fmu.doStep(t, 0.1)
+            u = c.get("u1", "u2")
+            p.set(u1=u[0], u2=u[1])
+            p.fmu.doStep(t, 0.1)
+            worst = min(worst, p.get("clearance"))
+            t += 0.1
+        x = p.get("theta1", "omega1", "theta2", "omega2")
+        e = [(x[0] - 1.5 * math.pi + math.pi) % (2 * math.pi) - math.pi, x[1],
+             (x[2] - 1.5 * math.pi + math.pi) % (2 * math.pi) - math.pi, x[3]]
+        assert math.sqrt(sum(v * v for v in e)) < 0.05, f"final state {x}"
+        assert worst >= 0.0, f"clearance {worst}"
+        assert c.get("status") == 0
 
 
 def test_bad_second_obstacle_is_named():

@@ -254,6 +254,7 @@ fn every_bad_parameter_is_refused_naming_the_variable() {
         ("integrator", Value::Integer(7)),
         ("convention", Value::Integer(3)),
         ("mode", Value::Integer(2)),
+        ("qp_solver", Value::Integer(3)),
         ("obstacle_count", Value::Integer(9)),
         ("max_iterations", Value::Integer(0)),
         ("epsilon", Value::Real(-0.01)),
