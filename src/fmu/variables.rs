@@ -375,7 +375,7 @@ pub fn model_info() -> ModelInfo {
     ModelInfo {
         model_identifier: "arm_nmpc",
         guid: GUID,
-        description: "Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over the Clarabel interior-point solver",
+        description: "Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over a Riccati interior-point QP solver (approach A) or Clarabel (approach B)",
         version: env!("CARGO_PKG_VERSION"),
         log_categories: LOG_CATEGORIES,
         default_experiment: (0.0, 30.0, 0.1),
