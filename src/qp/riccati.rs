@@ -1754,7 +1754,9 @@ mod tests {
         assert!(a.primal_over * 100 <= a.qps, "{name}: {a:?}");
         assert!(a.dual <= 1e-3, "{name}: {a:?}");
         assert!(a.dual_over * 100 <= a.qps, "{name}: {a:?}");
-        assert!(a.objective <= 1e-8, "{name}: {a:?}");
+        // Primal feasibility is asked to 1e-8 and multipliers reach 1e3 here: the objectives may
+        // part by ~1e-5 absolute (measured 1.2e-8 relative with the swept-clearance rows, N = 20).
+        assert!(a.objective <= 1e-7, "{name}: {a:?}");
     }
 
     /// The SQP's QPs along closed loops of approach A (6 s each): Riccati against Clarabel at
