@@ -149,8 +149,9 @@ pub struct RiccatiQp {
     /// Every Nonneg row.
     ineq: Vec<usize>,
     is_ineq: Vec<bool>,
-    /// Barrier weights lambda / s of the current Newton system (m; Nonneg rows).
+    /// Barrier weights lambda / s of the current Newton system and 1 / s (m; Nonneg rows).
     wt: Vec<f64>,
+    inv_s: Vec<f64>,
     /// The entries of A on Nonneg rows: (row, column, nzval index), by row.
     ineq_nz: Vec<(usize, usize, usize)>,
     z: Vec<f64>,
@@ -533,6 +534,7 @@ impl RiccatiQp {
             ineq,
             is_ineq,
             wt: vec![0.0; m],
+            inv_s: vec![0.0; m],
             ineq_nz,
             z: vec![0.0; n],
             y: vec![0.0; m],
@@ -652,10 +654,15 @@ impl RiccatiQp {
         for &r in &self.ineq {
             // Capped: a hard row's W ~ 1e20+ cancels catastrophically in P_k = M_xx - Y'Y.
             // The capped step is inexact; the exact residuals correct it.
+            let inv = 1.0 / self.s[r];
+            self.inv_s[r] = inv;
+            let w = self.y[r] * inv;
             self.wt[r] = if unit.is_some() {
                 1.0
+            } else if w > MAX_WEIGHT {
+                MAX_WEIGHT
             } else {
-                (self.y[r] / self.s[r]).min(MAX_WEIGHT)
+                w
             };
         }
         let av = &qp.a.nzval;
@@ -691,6 +698,11 @@ impl RiccatiQp {
                         }
                     }
                     for t in rows.clone() {
+                        let e = &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]];
+                        if e.is_empty() {
+                            // The slack's own bound row: it only enters D.
+                            continue;
+                        }
                         let (r, pc) = st.priv_rows[t];
                         let (w, c) = (self.wt[r], av[pc]);
                         let mut excl = p_ss;
@@ -700,7 +712,6 @@ impl RiccatiQp {
                                 excl += self.wt[r2] * av[pc2] * av[pc2];
                             }
                         }
-                        let e = &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]];
                         let coef = w * excl / d;
                         for &(pa, la) in e {
                             let wa = coef * av[pa];
@@ -712,9 +723,12 @@ impl RiccatiQp {
                             if u == t {
                                 continue;
                             }
+                            let e2 = &st.prow_entries[st.prow_ptr[u]..st.prow_ptr[u + 1]];
+                            if e2.is_empty() {
+                                continue;
+                            }
                             let (r2, pc2) = st.priv_rows[u];
                             let coef = -w * self.wt[r2] * c * av[pc2] / d;
-                            let e2 = &st.prow_entries[st.prow_ptr[u]..st.prow_ptr[u + 1]];
                             for &(pa, la) in e {
                                 let wa = coef * av[pa];
                                 for &(pb, lb) in e2 {
@@ -840,7 +854,7 @@ impl RiccatiQp {
         // t = (lambda r_i - r_c) / s on Nonneg rows; g = r_d + A_i' t (the Nonneg rows' entries
         // only: the dynamics rows hold half of A).
         for &r in &self.ineq {
-            self.tm[r] = (self.y[r] * self.rp[r] - self.rc[r]) / self.s[r];
+            self.tm[r] = (self.y[r] * self.rp[r] - self.rc[r]) * self.inv_s[r];
         }
         self.tn.copy_from_slice(&self.rd);
         for &(r, c, p) in &self.ineq_nz {
@@ -1007,7 +1021,7 @@ impl RiccatiQp {
         }
         for &r in &self.ineq {
             self.ds[r] = -self.rp[r] - self.tm[r];
-            self.dy[r] = (-self.rc[r] - self.y[r] * self.ds[r]) / self.s[r];
+            self.dy[r] = (-self.rc[r] - self.y[r] * self.ds[r]) * self.inv_s[r];
         }
     }
 
