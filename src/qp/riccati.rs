@@ -3,14 +3,25 @@
 //! Newton system solved by a Riccati recursion over the stages, so a solve costs O(N).
 //!
 //! ```text
-//! stage k:  z_k = (x_k, v_k),  v_k = (inputs with dynamics entries, then the other inputs/slacks)
+//! stage k:  z_k = (x_k, v_k, s_k)   states, inputs (those in the dynamics first), private slacks
 //! Zero rows:    x_0 = b (one unit entry per state of stage 0),
 //!               x_(k+1),i + (entries on stage k) = b   (one unit entry on a state of stage k + 1)
 //! Nonneg rows:  entries on the columns of one stage only
 //! P:            block diagonal by stage
-//! Newton step:  H_k = P_k + G_k' W G_k (inequality rows condensed, W = lambda / s), then
+//! Newton step:  H_k = P_k + G_k' W G_k (inequality rows condensed, W = lambda / s), private
+//!               slacks eliminated from H_k (D = P_ss + sum W c^2, cancellation-free form), then
 //!               M_k = H_k + [A B]' P_(k+1) [A B],  L L' = M_vv,  Y = L^-1 M_vx,  P_k = M_xx - Y'Y
 //! ```
+//! A private slack is an input outside the dynamics, in Nonneg rows only, with no Hessian entry
+//! but its diagonal, never two in one row (the OCP's obstacle and speed slacks): eliminating it
+//! before the recursion keeps the input block at the true inputs and, with a positive slack whose
+//! rows' W spans 1e20, avoids the cancellation in `M_xx - Y'Y` that would otherwise lose the dual
+//! residual.
+//!
+//! The start is Mehrotra's (the Newton system with W = I and a scaled objective, shifted into the
+//! orthant); late iterations refine each direction once; the end game relaxes the fraction to the
+//! boundary; and an iterate within 100 times the gap tolerance is kept, so that a nearly
+//! degenerate QP whose factorisation breaks down before the full tolerance still returns it.
 //! Everything is allocated by [`RiccatiQp::new`], which validates the structure and returns an
 //! error for anything that is not stage-wise (the caller then uses Clarabel). The step's
 //! equality residuals are part of the Newton system (infeasible start), the multipliers of the
@@ -183,7 +194,8 @@ pub struct RiccatiQp {
     zeros: Vec<f64>,
 }
 
-/// Largest barrier weight lambda / s condensed into a stage Hessian.
+/// Largest barrier weight lambda / s condensed into a stage Hessian (an s that underflowed to 0
+/// must not make it inf).
 const MAX_WEIGHT: f64 = 1e30;
 
 /// Below this relative gap the scaled residuals (the convergence test) are evaluated.
@@ -652,8 +664,6 @@ impl RiccatiQp {
         let reg = self.options.regularization;
         let n_stages = self.stages.len();
         for &r in &self.ineq {
-            // Capped: a hard row's W ~ 1e20+ cancels catastrophically in P_k = M_xx - Y'Y.
-            // The capped step is inexact; the exact residuals correct it.
             let inv = 1.0 / self.s[r];
             self.inv_s[r] = inv;
             let w = self.y[r] * inv;
