@@ -1164,9 +1164,10 @@ impl RiccatiQp {
         if self.ineq.is_empty() {
             return true;
         }
-        // s and -s: one of them is <= 0 on every row, so min_s <= 0. Shifted into the orthant,
+        // s and -s: one of them is <= 0 on every row, so min_s <= 0. Shifted into the orthant
+        // to at least 1 (as Clarabel does; Mehrotra's 1.5 |min| took 1-2 more iterations),
         // balanced (Mehrotra), then the multipliers unscaled.
-        let shift = (-1.5 * min_s).max(1.0);
+        let shift = (-min_s).max(0.0) + 1.0;
         let (mut sy, mut sum_s, mut sum_y) = (0.0, 0.0, 0.0);
         for &r in &self.ineq {
             self.s[r] += shift;
