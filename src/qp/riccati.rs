@@ -1119,7 +1119,7 @@ impl RiccatiQp {
 
     /// Starting point (Mehrotra's): z and the Zero-row multipliers from
     /// `min 1/2 z'Pz + q'z + 1/2 |A_i z - b_i|^2  s.t. A_e z = b_e` (the Newton system with W = I),
-    /// s = b_i - A_i z and lambda = -s shifted into the positive orthant, then balanced.
+    /// s = b_i - A_i z and lambda = -s shifted into the positive orthant.
     fn start(&mut self, qp: &QpData) -> bool {
         // The objective of the start problem is scaled by c = max(1, |q|_inf, |P|_inf)^-e, much
         // as Clarabel's equilibration scales the cost: with the slack penalties (1e6) unscaled
@@ -1164,22 +1164,13 @@ impl RiccatiQp {
         if self.ineq.is_empty() {
             return true;
         }
-        // s and -s: one of them is <= 0 on every row, so min_s <= 0. Shifted into the orthant
-        // to at least 1 (as Clarabel does; Mehrotra's 1.5 |min| took 1-2 more iterations),
-        // balanced (Mehrotra), then the multipliers unscaled.
+        // s and -s: one of them is <= 0 on every row, so min_s <= 0. Both shifted into the
+        // orthant to at least 1 (as Clarabel does: Mehrotra's 1.5 |min| and his balancing step
+        // each took more iterations here), then the multipliers unscaled.
         let shift = (-min_s).max(0.0) + 1.0;
-        let (mut sy, mut sum_s, mut sum_y) = (0.0, 0.0, 0.0);
         for &r in &self.ineq {
             self.s[r] += shift;
-            self.y[r] += shift;
-            sy += self.s[r] * self.y[r];
-            sum_s += self.s[r];
-            sum_y += self.y[r];
-        }
-        let (ds, dy) = (0.5 * sy / sum_y, 0.5 * sy / sum_s);
-        for &r in &self.ineq {
-            self.s[r] += ds;
-            self.y[r] = (self.y[r] + dy) / c;
+            self.y[r] = (self.y[r] + shift) / c;
         }
         self.z
             .iter()
