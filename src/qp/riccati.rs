@@ -78,7 +78,7 @@ impl Default for RiccatiOptions {
             tol_gap: 1e-9,
             tol_comp: 1e-9,
             reduced_tol: 1e-6,
-            step_fraction: 0.99,
+            step_fraction: 0.995,
             final_step_fraction: 0.9999,
             regularization: 1e-12,
             start_exponent: 0.75,
