@@ -171,8 +171,10 @@ pub struct RiccatiQp {
     dz: Vec<f64>,
     dy: Vec<f64>,
     ds: Vec<f64>,
-    /// Dual residual (n) and its scale.
+    /// Dual residual (n) and its scale; `rd_current`: rd and rp were carried along the last step
+    /// (rather than recomputed).
     rd: Vec<f64>,
+    rd_current: bool,
     rd_scale: Vec<f64>,
     /// Primal residual `A z + s - b` (m; s = 0 on Zero rows) and its scale.
     rp: Vec<f64>,
@@ -555,6 +557,7 @@ impl RiccatiQp {
             dy: vec![0.0; m],
             ds: vec![0.0; m],
             rd: vec![0.0; n],
+            rd_current: false,
             rd_scale: vec![0.0; n],
             rp: vec![0.0; m],
             rp_scale: vec![0.0; m],
@@ -1191,7 +1194,9 @@ impl RiccatiQp {
         let mut saved = false;
         let mut iter = 0u32;
         let mut prev_gap_bound = f64::INFINITY;
+        let mut last_obj = 0.0;
         let mut primal_dual;
+        self.rd_current = false;
         loop {
             let mut gap = 0.0;
             let mut comp = 0.0f64;
@@ -1205,9 +1210,16 @@ impl RiccatiQp {
                     comp = c;
                 }
             }
-            // The scaled residuals are needed only near the end (and at the limit).
+            // The residuals are recomputed (and scaled for the convergence test) only near the
+            // end and at the limit; before, a step of length alpha scales them by 1 - alpha
+            // (the Newton equations they enter are linear).
             let near = gap <= prev_gap_bound || iter >= opts.max_iter;
-            let (primal, dual, obj) = self.residuals(qp, near);
+            let (primal, dual, obj) = if near || !self.rd_current {
+                self.residuals(qp, near)
+            } else {
+                (f64::INFINITY, f64::INFINITY, last_obj)
+            };
+            last_obj = obj;
             let gap_rel = gap / obj.abs().max(1.0);
             prev_gap_bound = SCALED_CHECK_GAP * obj.abs().max(1.0);
             if !near && gap_rel <= SCALED_CHECK_GAP {
@@ -1300,6 +1312,11 @@ impl RiccatiQp {
             for (zj, dj) in self.z.iter_mut().zip(&self.dz) {
                 *zj += alpha * dj;
             }
+            let keep = 1.0 - alpha;
+            for v in self.rd.iter_mut().chain(self.rp.iter_mut()) {
+                *v *= keep;
+            }
+            self.rd_current = true;
             for r in 0..self.y.len() {
                 self.y[r] += alpha * self.dy[r];
                 if self.is_ineq[r] {
