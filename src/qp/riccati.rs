@@ -204,7 +204,7 @@ const MAX_WEIGHT: f64 = 1e30;
 const SCALED_CHECK_GAP: f64 = 1e-5;
 
 /// Below this relative gap each corrector direction gets one step of iterative refinement.
-const REFINE_GAP: f64 = 1e-5;
+const REFINE_GAP: f64 = 1e-7;
 
 fn setup(msg: String) -> NmpcError {
     NmpcError::Setup(format!("Riccati QP: {msg}"))
