@@ -3,14 +3,25 @@
 //! Newton system solved by a Riccati recursion over the stages, so a solve costs O(N).
 //!
 //! ```text
-//! stage k:  z_k = (x_k, v_k),  v_k = (inputs with dynamics entries, then the other inputs/slacks)
+//! stage k:  z_k = (x_k, v_k, s_k)   states, inputs (those in the dynamics first), private slacks
 //! Zero rows:    x_0 = b (one unit entry per state of stage 0),
 //!               x_(k+1),i + (entries on stage k) = b   (one unit entry on a state of stage k + 1)
 //! Nonneg rows:  entries on the columns of one stage only
 //! P:            block diagonal by stage
-//! Newton step:  H_k = P_k + G_k' W G_k (inequality rows condensed, W = lambda / s), then
+//! Newton step:  H_k = P_k + G_k' W G_k (inequality rows condensed, W = lambda / s), private
+//!               slacks eliminated from H_k (D = P_ss + sum W c^2, cancellation-free form), then
 //!               M_k = H_k + [A B]' P_(k+1) [A B],  L L' = M_vv,  Y = L^-1 M_vx,  P_k = M_xx - Y'Y
 //! ```
+//! A private slack is an input outside the dynamics, in Nonneg rows only, with no Hessian entry
+//! but its diagonal, never two in one row (the OCP's obstacle and speed slacks): eliminating it
+//! before the recursion keeps the input block at the true inputs and, with a positive slack whose
+//! rows' W spans 1e20, avoids the cancellation in `M_xx - Y'Y` that would otherwise lose the dual
+//! residual.
+//!
+//! The start is Mehrotra's (the Newton system with W = I and a scaled objective, shifted into the
+//! orthant); late iterations refine each direction once; the end game relaxes the fraction to the
+//! boundary; and an iterate within 100 times the gap tolerance is kept, so that a nearly
+//! degenerate QP whose factorisation breaks down before the full tolerance still returns it.
 //! Everything is allocated by [`RiccatiQp::new`], which validates the structure and returns an
 //! error for anything that is not stage-wise (the caller then uses Clarabel). The step's
 //! equality residuals are part of the Newton system (infeasible start), the multipliers of the
@@ -67,7 +78,7 @@ impl Default for RiccatiOptions {
             tol_gap: 1e-9,
             tol_comp: 1e-9,
             reduced_tol: 1e-6,
-            step_fraction: 0.99,
+            step_fraction: 0.995,
             final_step_fraction: 0.9999,
             regularization: 1e-12,
             start_exponent: 0.75,
@@ -149,8 +160,9 @@ pub struct RiccatiQp {
     /// Every Nonneg row.
     ineq: Vec<usize>,
     is_ineq: Vec<bool>,
-    /// Barrier weights lambda / s of the current Newton system (m; Nonneg rows).
+    /// Barrier weights lambda / s of the current Newton system and 1 / s (m; Nonneg rows).
     wt: Vec<f64>,
+    inv_s: Vec<f64>,
     /// The entries of A on Nonneg rows: (row, column, nzval index), by row.
     ineq_nz: Vec<(usize, usize, usize)>,
     z: Vec<f64>,
@@ -159,8 +171,10 @@ pub struct RiccatiQp {
     dz: Vec<f64>,
     dy: Vec<f64>,
     ds: Vec<f64>,
-    /// Dual residual (n) and its scale.
+    /// Dual residual (n) and its scale; `rd_current`: rd and rp were carried along the last step
+    /// (rather than recomputed).
     rd: Vec<f64>,
+    rd_current: bool,
     rd_scale: Vec<f64>,
     /// Primal residual `A z + s - b` (m; s = 0 on Zero rows) and its scale.
     rp: Vec<f64>,
@@ -182,14 +196,15 @@ pub struct RiccatiQp {
     zeros: Vec<f64>,
 }
 
-/// Largest barrier weight lambda / s condensed into a stage Hessian.
+/// Largest barrier weight lambda / s condensed into a stage Hessian (an s that underflowed to 0
+/// must not make it inf).
 const MAX_WEIGHT: f64 = 1e30;
 
 /// Below this relative gap the scaled residuals (the convergence test) are evaluated.
 const SCALED_CHECK_GAP: f64 = 1e-5;
 
 /// Below this relative gap each corrector direction gets one step of iterative refinement.
-const REFINE_GAP: f64 = 1e-5;
+const REFINE_GAP: f64 = 1e-7;
 
 fn setup(msg: String) -> NmpcError {
     NmpcError::Setup(format!("Riccati QP: {msg}"))
@@ -533,6 +548,7 @@ impl RiccatiQp {
             ineq,
             is_ineq,
             wt: vec![0.0; m],
+            inv_s: vec![0.0; m],
             ineq_nz,
             z: vec![0.0; n],
             y: vec![0.0; m],
@@ -541,6 +557,7 @@ impl RiccatiQp {
             dy: vec![0.0; m],
             ds: vec![0.0; m],
             rd: vec![0.0; n],
+            rd_current: false,
             rd_scale: vec![0.0; n],
             rp: vec![0.0; m],
             rp_scale: vec![0.0; m],
@@ -650,12 +667,15 @@ impl RiccatiQp {
         let reg = self.options.regularization;
         let n_stages = self.stages.len();
         for &r in &self.ineq {
-            // Capped: a hard row's W ~ 1e20+ cancels catastrophically in P_k = M_xx - Y'Y.
-            // The capped step is inexact; the exact residuals correct it.
+            let inv = 1.0 / self.s[r];
+            self.inv_s[r] = inv;
+            let w = self.y[r] * inv;
             self.wt[r] = if unit.is_some() {
                 1.0
+            } else if w > MAX_WEIGHT {
+                MAX_WEIGHT
             } else {
-                (self.y[r] / self.s[r]).min(MAX_WEIGHT)
+                w
             };
         }
         let av = &qp.a.nzval;
@@ -691,6 +711,11 @@ impl RiccatiQp {
                         }
                     }
                     for t in rows.clone() {
+                        let e = &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]];
+                        if e.is_empty() {
+                            // The slack's own bound row: it only enters D.
+                            continue;
+                        }
                         let (r, pc) = st.priv_rows[t];
                         let (w, c) = (self.wt[r], av[pc]);
                         let mut excl = p_ss;
@@ -700,7 +725,6 @@ impl RiccatiQp {
                                 excl += self.wt[r2] * av[pc2] * av[pc2];
                             }
                         }
-                        let e = &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]];
                         let coef = w * excl / d;
                         for &(pa, la) in e {
                             let wa = coef * av[pa];
@@ -712,9 +736,12 @@ impl RiccatiQp {
                             if u == t {
                                 continue;
                             }
+                            let e2 = &st.prow_entries[st.prow_ptr[u]..st.prow_ptr[u + 1]];
+                            if e2.is_empty() {
+                                continue;
+                            }
                             let (r2, pc2) = st.priv_rows[u];
                             let coef = -w * self.wt[r2] * c * av[pc2] / d;
-                            let e2 = &st.prow_entries[st.prow_ptr[u]..st.prow_ptr[u + 1]];
                             for &(pa, la) in e {
                                 let wa = coef * av[pa];
                                 for &(pb, lb) in e2 {
@@ -840,7 +867,7 @@ impl RiccatiQp {
         // t = (lambda r_i - r_c) / s on Nonneg rows; g = r_d + A_i' t (the Nonneg rows' entries
         // only: the dynamics rows hold half of A).
         for &r in &self.ineq {
-            self.tm[r] = (self.y[r] * self.rp[r] - self.rc[r]) / self.s[r];
+            self.tm[r] = (self.y[r] * self.rp[r] - self.rc[r]) * self.inv_s[r];
         }
         self.tn.copy_from_slice(&self.rd);
         for &(r, c, p) in &self.ineq_nz {
@@ -1007,7 +1034,7 @@ impl RiccatiQp {
         }
         for &r in &self.ineq {
             self.ds[r] = -self.rp[r] - self.tm[r];
-            self.dy[r] = (-self.rc[r] - self.y[r] * self.ds[r]) / self.s[r];
+            self.dy[r] = (-self.rc[r] - self.y[r] * self.ds[r]) * self.inv_s[r];
         }
     }
 
@@ -1095,7 +1122,7 @@ impl RiccatiQp {
 
     /// Starting point (Mehrotra's): z and the Zero-row multipliers from
     /// `min 1/2 z'Pz + q'z + 1/2 |A_i z - b_i|^2  s.t. A_e z = b_e` (the Newton system with W = I),
-    /// s = b_i - A_i z and lambda = -s shifted into the positive orthant, then balanced.
+    /// s = b_i - A_i z and lambda = -s shifted into the positive orthant.
     fn start(&mut self, qp: &QpData) -> bool {
         // The objective of the start problem is scaled by c = max(1, |q|_inf, |P|_inf)^-e, much
         // as Clarabel's equilibration scales the cost: with the slack penalties (1e6) unscaled
@@ -1140,21 +1167,13 @@ impl RiccatiQp {
         if self.ineq.is_empty() {
             return true;
         }
-        // s and -s: one of them is <= 0 on every row, so min_s <= 0. Shifted into the orthant,
-        // balanced (Mehrotra), then the multipliers unscaled.
-        let shift = (-1.5 * min_s).max(1.0);
-        let (mut sy, mut sum_s, mut sum_y) = (0.0, 0.0, 0.0);
+        // s and -s: one of them is <= 0 on every row, so min_s <= 0. Both shifted into the
+        // orthant to at least 1 (as Clarabel does: Mehrotra's 1.5 |min| and his balancing step
+        // each took more iterations here), then the multipliers unscaled.
+        let shift = (-min_s).max(0.0) + 1.0;
         for &r in &self.ineq {
             self.s[r] += shift;
-            self.y[r] += shift;
-            sy += self.s[r] * self.y[r];
-            sum_s += self.s[r];
-            sum_y += self.y[r];
-        }
-        let (ds, dy) = (0.5 * sy / sum_y, 0.5 * sy / sum_s);
-        for &r in &self.ineq {
-            self.s[r] += ds;
-            self.y[r] = (self.y[r] + dy) / c;
+            self.y[r] = (self.y[r] + shift) / c;
         }
         self.z
             .iter()
@@ -1175,7 +1194,9 @@ impl RiccatiQp {
         let mut saved = false;
         let mut iter = 0u32;
         let mut prev_gap_bound = f64::INFINITY;
+        let mut last_obj = 0.0;
         let mut primal_dual;
+        self.rd_current = false;
         loop {
             let mut gap = 0.0;
             let mut comp = 0.0f64;
@@ -1189,9 +1210,16 @@ impl RiccatiQp {
                     comp = c;
                 }
             }
-            // The scaled residuals are needed only near the end (and at the limit).
+            // The residuals are recomputed (and scaled for the convergence test) only near the
+            // end and at the limit; before, a step of length alpha scales them by 1 - alpha
+            // (the Newton equations they enter are linear).
             let near = gap <= prev_gap_bound || iter >= opts.max_iter;
-            let (primal, dual, obj) = self.residuals(qp, near);
+            let (primal, dual, obj) = if near || !self.rd_current {
+                self.residuals(qp, near)
+            } else {
+                (f64::INFINITY, f64::INFINITY, last_obj)
+            };
+            last_obj = obj;
             let gap_rel = gap / obj.abs().max(1.0);
             prev_gap_bound = SCALED_CHECK_GAP * obj.abs().max(1.0);
             if !near && gap_rel <= SCALED_CHECK_GAP {
@@ -1284,6 +1312,11 @@ impl RiccatiQp {
             for (zj, dj) in self.z.iter_mut().zip(&self.dz) {
                 *zj += alpha * dj;
             }
+            let keep = 1.0 - alpha;
+            for v in self.rd.iter_mut().chain(self.rp.iter_mut()) {
+                *v *= keep;
+            }
+            self.rd_current = true;
             for r in 0..self.y.len() {
                 self.y[r] += alpha * self.dy[r];
                 if self.is_ineq[r] {
