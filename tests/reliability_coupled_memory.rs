@@ -20,8 +20,32 @@ use reliability_support::*;
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
 
+/// glibc's per-thread cache keeps up to 7 freed chunks of each small size and mallinfo2 counts
+/// them as in use: rebuilding the QP solver (the target switches every 500 steps) parks up to
+/// ~230 kB there with the Riccati backend, a bounded cache and no leak (flat with the cache off,
+/// valgrind: 0 bytes lost). The measured run is this test re-run with the cache off.
+const NO_TCACHE: &str = "glibc.malloc.tcache_count=0";
+
 #[test]
 fn coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported() {
+    if std::env::var("GLIBC_TUNABLES").as_deref() != Ok(NO_TCACHE) {
+        let status = std::process::Command::new(std::env::current_exe().unwrap())
+            .args([
+                "--exact",
+                "coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported",
+                "--nocapture",
+                "--test-threads",
+                "1",
+            ])
+            .env("GLIBC_TUNABLES", NO_TCACHE)
+            .status()
+            .expect("re-run the test without glibc's thread cache");
+        assert!(
+            status.success(),
+            "the run without glibc's thread cache failed: {status}"
+        );
+        return;
+    }
     let steps = env_usize("RELIABILITY_COUPLED_STEPS", 10_000).max(2000);
     let api = fmu_api!(arm_nmpc::fmu; arm_nmpc::fmu::Controller);
     let half_pi = std::f64::consts::FRAC_PI_2;
@@ -98,10 +122,8 @@ fn coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported() {
         unreported.is_empty(),
         "{summary}\nunreported collisions (step, clearance, status): {unreported:?}"
     );
-    // Exactly flat for the controller's own heap; a small constant for the process: chunks kept
-    // in glibc's per-thread cache count as in use for mallinfo2 (the whole-process figure creeps
-    // by ~9 kB over 100 000 steps with the cache, and stays within -16..64 B over 20 000 steps
-    // with GLIBC_TUNABLES=glibc.malloc.tcache_count=0).
+    // Exactly flat for the controller's own heap; a small constant for the whole process (run
+    // without glibc's thread cache, see NO_TCACHE).
     assert!(rust_samples.iter().all(|&s| s.abs() <= 256), "{summary}");
     assert!(
         malloc_samples.iter().all(|&s| s.abs() <= 64 * 1024),
