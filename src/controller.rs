@@ -162,7 +162,8 @@ pub fn factory_for(backend: QpBackend) -> QpFactory {
     }
 }
 
-/// The NMPC controller. Construction allocates everything; a warm step allocates nothing.
+/// The NMPC controller. Construction allocates everything; a warm step allocates nothing with the
+/// Riccati QP solver (`tests/nmpc_step_allocations.rs`), while Clarabel allocates inside its solve.
 pub struct Nmpc {
     settings: Settings,
     ocp: Ocp,
