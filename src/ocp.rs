@@ -937,21 +937,26 @@ impl Ocp {
             }
             let swept_intervals = if l.n_sw > 0 { n } else { 0 };
             for k in 0..swept_intervals {
-                swept_clearances(
-                    &s.arm,
-                    &s.obstacles,
-                    &trial.xs[k],
-                    &trial.us[k],
-                    s.dt,
-                    &mut self.scratch,
-                    &mut self.sw_scratch,
-                );
+                self.swept_scratch(trial, k);
                 for (j, o) in self.sw_scratch.iter().enumerate() {
                     let r = l.r_sw + k * l.n_sw + j;
                     self.qp.b[r] = ad[r] + o.value;
                 }
             }
         }
+    }
+
+    /// The swept-clearance rows of interval `k` of `traj` into `sw_scratch`.
+    fn swept_scratch(&mut self, traj: &Trajectory, k: usize) {
+        swept_clearances(
+            &self.s.arm,
+            &self.s.obstacles,
+            &traj.xs[k],
+            &traj.us[k],
+            self.s.dt,
+            &mut self.scratch,
+            &mut self.sw_scratch,
+        );
     }
 
     /// The exact cost J (DESIGN.md section 4) of `traj` against the current target.
@@ -1053,15 +1058,7 @@ impl Ocp {
             }
             if self.lay.n_sw > 0 {
                 for k in 0..n {
-                    swept_clearances(
-                        &self.s.arm,
-                        &self.s.obstacles,
-                        &traj.xs[k],
-                        &traj.us[k],
-                        self.s.dt,
-                        &mut self.scratch,
-                        &mut self.sw_scratch,
-                    );
+                    self.swept_scratch(traj, k);
                     for o in &self.sw_scratch {
                         visit(ConstraintFamily::SweptObstacle, k, (-o.value).max(0.0));
                     }
@@ -1246,15 +1243,7 @@ impl Ocp {
             .fold(f64::INFINITY, f64::min);
         if self.lay.n_sw > 0 {
             for k in 0..self.lay.n {
-                swept_clearances(
-                    &self.s.arm,
-                    &self.s.obstacles,
-                    &traj.xs[k],
-                    &traj.us[k],
-                    self.s.dt,
-                    &mut self.scratch,
-                    &mut self.sw_scratch,
-                );
+                self.swept_scratch(traj, k);
                 m = self.sw_scratch.iter().map(|o| o.value).fold(m, f64::min);
             }
         }

@@ -80,30 +80,6 @@ def test_riccati_qp_solver_is_refused_for_approach_b():
         assert "qp_solver" in c.messages(), c.messages()
 
 
-@pytest.mark.parametrize("qp_solver", [0, 1, 2])
-def test_every_qp_solver_swings_the_arm_down(qp_solver):
-    """Approach A, Q15, N = 20 through the real FMUs with each QP backend: the same closed loop."""
-    with Slave("arm_nmpc") as c, Slave("two_link_arm") as p:
-        c.initialize(q1=15.0, q3=15.0, qp_solver=qp_solver)
-        p.initialize()
-        t, worst = 0.0, float("inf")
-        for _ in range(250):
-            x = p.get("theta1", "omega1", "theta2", "omega2")
-            c.set(theta1=x[0], omega1=x[1], theta2=x[2], omega2=x[3])
-            c.fmu.doStep(t, 0.1)
-            u = c.get("u1", "u2")
-            p.set(u1=u[0], u2=u[1])
-            p.fmu.doStep(t, 0.1)
-            worst = min(worst, p.get("clearance"))
-            t += 0.1
-        x = p.get("theta1", "omega1", "theta2", "omega2")
-        e = [(x[0] - 1.5 * math.pi + math.pi) % (2 * math.pi) - math.pi, x[1],
-             (x[2] - 1.5 * math.pi + math.pi) % (2 * math.pi) - math.pi, x[3]]
-        assert math.sqrt(sum(v * v for v in e)) < 0.05, f"final state {x}"
-        assert worst >= 0.0, f"clearance {worst}"
-        assert c.get("status") == 0
-
-
 def test_bad_second_obstacle_is_named():
     with Slave("arm_nmpc") as c:
         c.fmu.setupExperiment(startTime=0.0)
@@ -232,6 +208,17 @@ def closed_loop(steps=300, **params):
             t += 0.1
             rows.append((*p.get("theta1", "omega1", "theta2", "omega2"), p.get("clearance"), c.get("status")))
         return np.array(rows)
+
+
+@pytest.mark.parametrize("qp_solver", [0, 1, 2])
+def test_every_qp_solver_swings_the_arm_down(qp_solver):
+    """Approach A, Q15, N = 20 with each QP backend (auto, Clarabel, Riccati): converged, clear."""
+    rows = closed_loop(steps=250, **Q15, qp_solver=qp_solver)
+    err = rows[-1, :4] - np.array([1.5 * math.pi, 0.0, 1.5 * math.pi, 0.0])
+    err[[0, 2]] = (err[[0, 2]] + math.pi) % (2 * math.pi) - math.pi
+    assert np.linalg.norm(err) < 0.05, f"final state {rows[-1, :4]}"
+    assert rows[:, 4].min() >= 0.0, f"clearance {rows[:, 4].min()}"
+    assert rows[-1, 5] == 0
 
 
 def test_closed_loop_with_the_plant_converges_without_touching_the_obstacle():
