@@ -7,7 +7,8 @@
 //! J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k
 //! hard:     x_0 = x_meas,  x_{k+1} = F(x_k, u_k),  |u_k| <= u_max
 //! elastic:  |omega_k| <= omega_max + s,  d - r - margin + s >= 0 (each link, circle), k = 1..N,
-//!           swept (option, default on): min_tau d - r + s >= 0 on the path of interval k = 0..N-1
+//!           swept (option, default on): min_tau d - r - m(tau) + s >= 0 on the path of interval
+//!           k = 0..N-1 (m = margin, ramped from 0 on interval 0)
 //!           (crate::swept; a function of (x_k, u_k)),
 //!           approach B: |e_N| <= sqrt(eps) + t;  every slack >= 0, penalised by rho_f * slack
 //!           (rho_s = `slack_penalty` on obstacles and speeds >> rho_t = `terminal_penalty`)
@@ -84,6 +85,19 @@ fn obstacle_rows(s: &Settings, x: &State, out: &mut Vec<ClearanceConstraint>) {
         let d = c.clearance + s.obstacles[c.circle].r;
         c.gradient /= 2.0 * d.max(MIN_DISTANCE);
         c.value = c.clearance - s.clearance_margin;
+    }
+}
+
+/// The margin ramp (m(0), m(1)) of interval k's swept rows ([`crate::swept`]): on the applied
+/// interval (k = 0) from 0 at the measurement to `clearance_margin` at its end, against the path
+/// model's error (which grows like tau^3); 0 on the predicted ones, whose nodes carry the margin
+/// (a margin there too would duplicate the node rows at tau = 0: dependent rows, multipliers
+/// without a unique split).
+fn swept_margin(s: &Settings, k: usize) -> [f64; 2] {
+    if k == 0 {
+        [0.0, s.clearance_margin]
+    } else {
+        [0.0, 0.0]
     }
 }
 
@@ -578,12 +592,14 @@ impl Ocp {
             if n_sw > 0 {
                 for k in 0..n {
                     let rows = &mut self.sw[k * n_sw..(k + 1) * n_sw];
+                    let margin = swept_margin(&self.s, k);
                     swept_clearances(
                         &self.s.arm,
                         &self.s.obstacles,
                         &traj.xs[k],
                         &traj.us[k],
                         self.s.dt,
+                        margin,
                         &mut self.scratch,
                         rows,
                     );
@@ -954,6 +970,7 @@ impl Ocp {
             &traj.xs[k],
             &traj.us[k],
             self.s.dt,
+            swept_margin(&self.s, k),
             &mut self.scratch,
             &mut self.sw_scratch,
         );
@@ -1244,7 +1261,11 @@ impl Ocp {
         if self.lay.n_sw > 0 {
             for k in 0..self.lay.n {
                 self.swept_scratch(traj, k);
-                m = self.sw_scratch.iter().map(|o| o.value).fold(m, f64::min);
+                m = self
+                    .sw_scratch
+                    .iter()
+                    .map(|o| o.clearance)
+                    .fold(m, f64::min);
             }
         }
         m

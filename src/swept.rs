@@ -15,8 +15,10 @@
 //! the best bracket, skipped where a bound on the arm's speed along the path shows that the pair
 //! stays clearer than `REFINE_BELOW` between the samples (the row is inactive); the gradient is that of `h(q(tau*))` at fixed `tau*` (envelope theorem: the
 //! derivative through `tau*` vanishes at an interior minimum and is one-sided at an end).
-//! No margin: the node rows carry `clearance_margin`; these rows ask for contact-free motion, and
-//! on interval 0 a margin would make a clear measurement closer than the margin look infeasible.
+//! The margin: `d - r >= m(tau)` with `m` affine in tau. On the interval that is applied (k = 0)
+//! the OCP ramps it from 0 at the measurement (a clear measurement closer than the margin must not
+//! look infeasible) to `clearance_margin` at its end: the path model's error grows from 0 like
+//! tau^3, and the ramp covers it. The predicted intervals use 0 (their nodes carry the margin).
 
 use arm_model::{
     ArmParams, Circle, ClearanceConstraint, Input, State, clearance_constraints, segment_clearance,
@@ -36,8 +38,10 @@ const MIN_DISTANCE: f64 = 1e-9;
 /// One swept-clearance row: the minimum of `d - r` over an interval and its gradient.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SweptClearance {
-    /// `min_tau d - r` [m]
+    /// `min_tau d - r - m(tau)` [m], the row's value (`m` the margin ramp)
     pub value: f64,
+    /// `d - r` at the minimiser [m], the clearance itself
+    pub clearance: f64,
     /// where the minimum is, in [0, 1]
     pub tau: f64,
     /// d value / d x_k
@@ -49,6 +53,7 @@ pub struct SweptClearance {
 impl SweptClearance {
     pub const EMPTY: SweptClearance = SweptClearance {
         value: 0.0,
+        clearance: 0.0,
         tau: 0.0,
         gx: Vector4::new(0.0, 0.0, 0.0, 0.0),
         gu: Vector2::new(0.0, 0.0),
@@ -131,18 +136,22 @@ fn distance_form(c: &ClearanceConstraint, r: f64) -> (f64, f64, f64) {
 
 /// The swept-clearance rows of one interval into `out` (one per (link, circle) pair, link 1
 /// first, as [`clearance_constraints`]); `scratch` is reused. `out.len()` must be `2 circles`.
+/// `margin` = (m(0), m(1)): the row asks `d - r >= m(tau)`, m affine in tau.
+#[allow(clippy::too_many_arguments)]
 pub fn swept_clearances(
     arm: &ArmParams,
     circles: &[Circle],
     x: &State,
     u: &Input,
     dt: f64,
+    margin: [f64; 2],
     scratch: &mut Vec<ClearanceConstraint>,
     out: &mut [SweptClearance],
 ) {
     let pairs = 2 * circles.len();
     debug_assert_eq!(out.len(), pairs);
     let path = Path::new(arm, x, u, dt);
+    let m = |tau: f64| margin[0] + (margin[1] - margin[0]) * tau;
     let radius = |j: usize| circles[j % circles.len()].r;
     // best sample per pair: (value, tau)
     for o in out.iter_mut() {
@@ -154,8 +163,9 @@ pub fn swept_clearances(
         clearance_constraints(arm, &path.at(tau), circles, scratch);
         for (o, c) in out.iter_mut().zip(scratch.iter()) {
             // NaN (a non-finite path) is kept, so that the caller sees it.
-            if c.clearance < o.value || c.clearance.is_nan() {
-                o.value = c.clearance;
+            let v = c.clearance - m(tau);
+            if v < o.value || v.is_nan() {
+                o.value = v;
                 o.tau = tau;
             }
         }
@@ -165,7 +175,7 @@ pub fn swept_clearances(
     for (j, o) in out.iter_mut().enumerate() {
         if o.value.is_finite() && o.value - dip < REFINE_BELOW {
             let (mut a, mut b) = ((o.tau - step).max(0.0), (o.tau + step).min(1.0));
-            let phi = |tau: f64| pair_clearance(arm, circles, &path.at(tau), j);
+            let phi = |tau: f64| pair_clearance(arm, circles, &path.at(tau), j) - m(tau);
             let g = 0.5 * (5f64.sqrt() - 1.0);
             let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
             let (mut fc, mut fd) = (phi(c), phi(d));
@@ -192,7 +202,8 @@ pub fn swept_clearances(
         }
         clearance_constraints(arm, &path.at(o.tau), circles, scratch);
         let (v, g1, g2) = distance_form(&scratch[j], radius(j));
-        o.value = v;
+        o.clearance = v;
+        o.value = v - m(o.tau);
         let (gx, gu) = path.pull_back(o.tau, g1, g2);
         o.gx = gx;
         o.gu = gu;
@@ -209,8 +220,10 @@ pub fn swept_minimum(
     scratch: &mut Vec<ClearanceConstraint>,
     out: &mut [SweptClearance],
 ) -> f64 {
-    swept_clearances(arm, circles, x, u, dt, scratch, out);
-    out.iter().map(|o| o.value).fold(f64::INFINITY, f64::min)
+    swept_clearances(arm, circles, x, u, dt, [0.0; 2], scratch, out);
+    out.iter()
+        .map(|o| o.clearance)
+        .fold(f64::INFINITY, f64::min)
 }
 
 #[cfg(test)]
@@ -229,7 +242,7 @@ mod tests {
     fn rows(arm: &ArmParams, circles: &[Circle], x: &State, u: &Input) -> Vec<SweptClearance> {
         let mut scratch = Vec::new();
         let mut out = vec![SweptClearance::EMPTY; 2 * circles.len()];
-        swept_clearances(arm, circles, x, u, 0.1, &mut scratch, &mut out);
+        swept_clearances(arm, circles, x, u, 0.1, [0.0; 2], &mut scratch, &mut out);
         out
     }
 
@@ -297,6 +310,44 @@ mod tests {
             } else {
                 assert!(ours >= brute - 1e-9);
             }
+        }
+    }
+
+    /// The row asks d - r >= m(tau): its value is the minimum of d - r - m(tau), its clearance
+    /// the true d - r there; a zero ramp at tau = 0 leaves a clear start clear.
+    #[test]
+    fn the_margin_ramp_shifts_the_value_not_the_clearance() {
+        let arm = paper_arm();
+        let circles = [paper_obstacle()];
+        let x = State::new(0.9, -2.5, 1.2, 1.5);
+        let u = Input::new(4.0, -3.0);
+        let mut scratch = Vec::new();
+        let mut plain = vec![SweptClearance::EMPTY; 2];
+        let mut ramped = vec![SweptClearance::EMPTY; 2];
+        swept_clearances(
+            &arm,
+            &circles,
+            &x,
+            &u,
+            0.1,
+            [0.0; 2],
+            &mut scratch,
+            &mut plain,
+        );
+        swept_clearances(
+            &arm,
+            &circles,
+            &x,
+            &u,
+            0.1,
+            [0.0, 0.2],
+            &mut scratch,
+            &mut ramped,
+        );
+        for (p, r) in plain.iter().zip(&ramped) {
+            assert!((r.value - (r.clearance - 0.2 * r.tau)).abs() < 1e-12);
+            assert!(r.value <= p.value + 1e-12 && r.value >= p.value - 0.2 - 1e-12);
+            assert!(r.clearance >= p.clearance - 1e-12);
         }
     }
 
