@@ -34,9 +34,11 @@ const TIME_LIMIT: f64 = 0.5;
 /// Allowed overrun of the time limit: the limit is checked between SQP iterations, and the
 /// initial-guess planner of a cold start runs before the first check.
 const TIME_SLACK: f64 = 0.25;
-/// Deepest plant penetration tolerated on a step reported 0/1: the swept rows constrain the
-/// second-order Taylor path of the held input, which leaves the plant's path by O(dt^3).
-const COLLISION_TOL: f64 = 0.02;
+/// Deepest plant penetration tolerated on a step reported 0/1 [m]: none, up to rounding. The swept
+/// rows constrain the second-order path of the held input, which leaves the plant's by O(dt^3);
+/// the margin ramp on the applied interval covers that (without it: 14 of 40 000 steps, at most
+/// 4.8 mm deep, in the 500-problem run).
+const COLLISION_TOL: f64 = 1e-4;
 /// Clearance required at the start and at the goal [m].
 const END_CLEARANCE: f64 = 0.05;
 
@@ -418,8 +420,8 @@ fn monte_carlo(problems: usize, seed: u64, seconds: f64, threads: usize) -> (Str
         reported_ok.len(),
         depth(-1e-6, -1e-3),
         depth(-1e-3, -1e-2),
-        depth(-1e-2, -COLLISION_TOL),
-        depth(-COLLISION_TOL, f64::NEG_INFINITY),
+        depth(-1e-2, -2e-2),
+        depth(-2e-2, f64::NEG_INFINITY),
         reported_ok.iter().copied().fold(0.0f64, f64::min),
         t.silent_collisions.len(),
         t.inexact_predicting_collision.len(),
