@@ -951,12 +951,13 @@ impl Ocp {
                     self.qp.b[r] = ad[r] + c.value;
                 }
             }
-            let swept_intervals = if l.n_sw > 0 { n } else { 0 };
-            for k in 0..swept_intervals {
-                self.swept_scratch(trial, k);
-                for (j, o) in self.sw_scratch.iter().enumerate() {
-                    let r = l.r_sw + k * l.n_sw + j;
-                    self.qp.b[r] = ad[r] + o.value;
+            if l.n_sw > 0 {
+                for k in 0..n {
+                    self.swept_scratch(trial, k);
+                    for (j, o) in self.sw_scratch.iter().enumerate() {
+                        let r = l.r_sw + k * l.n_sw + j;
+                        self.qp.b[r] = ad[r] + o.value;
+                    }
                 }
             }
         }
@@ -1339,34 +1340,26 @@ mod tests {
         let d = qp.primal().to_vec();
         let mut y = qp.dual().to_vec();
         ocp.original_duals(&d, &mut y);
-        // grad + H d + A' y = 0 on the trajectory columns, H the original blocks.
+        // |grad + H d + A' y|_inf on the trajectory columns, H the original blocks.
         let l = ocp.lay;
-        let mut r = ocp.grad.clone();
-        for k in 0..=l.n {
-            let (cols, m) = l.block_cols(k);
-            for a in 0..m {
-                for b in 0..m {
-                    r[cols[a]] += ocp.blocks[k][(a, b)] * d[cols[b]];
+        let stationarity = |y: &[f64]| {
+            let mut r = ocp.grad.clone();
+            for k in 0..=l.n {
+                let (cols, m) = l.block_cols(k);
+                for a in 0..m {
+                    for b in 0..m {
+                        r[cols[a]] += ocp.blocks[k][(a, b)] * d[cols[b]];
+                    }
                 }
             }
-        }
-        ocp.qp.a.add_transpose_times(&y, &mut r);
-        let worst = r[..l.n_w()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            ocp.qp.a.add_transpose_times(y, &mut r);
+            r[..l.n_w()].iter().fold(0.0f64, |m, v| m.max(v.abs()))
+        };
+        let worst = stationarity(&y);
         let scale = y.iter().fold(1.0f64, |m, v| m.max(v.abs()));
         assert!(worst < 1e-6 * scale, "stationarity {worst} (scale {scale})");
         // Without the mapping the multipliers of the dynamics rows would be off.
-        let raw = qp.dual().to_vec();
-        let mut r2 = ocp.grad.clone();
-        for k in 0..=l.n {
-            let (cols, m) = l.block_cols(k);
-            for a in 0..m {
-                for b in 0..m {
-                    r2[cols[a]] += ocp.blocks[k][(a, b)] * d[cols[b]];
-                }
-            }
-        }
-        ocp.qp.a.add_transpose_times(&raw, &mut r2);
-        let off = r2[..l.n_w()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let off = stationarity(qp.dual());
         assert!(off > 1e3 * worst, "{off} vs {worst}");
     }
 

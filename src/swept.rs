@@ -210,22 +210,6 @@ pub fn swept_clearances(
     }
 }
 
-/// Minimum clearance `d - r` [m] over one interval's predicted path (all pairs), by the same search.
-pub fn swept_minimum(
-    arm: &ArmParams,
-    circles: &[Circle],
-    x: &State,
-    u: &Input,
-    dt: f64,
-    scratch: &mut Vec<ClearanceConstraint>,
-    out: &mut [SweptClearance],
-) -> f64 {
-    swept_clearances(arm, circles, x, u, dt, [0.0; 2], scratch, out);
-    out.iter()
-        .map(|o| o.clearance)
-        .fold(f64::INFINITY, f64::min)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -240,9 +224,19 @@ mod tests {
     }
 
     fn rows(arm: &ArmParams, circles: &[Circle], x: &State, u: &Input) -> Vec<SweptClearance> {
+        ramped_rows(arm, circles, x, u, [0.0; 2])
+    }
+
+    fn ramped_rows(
+        arm: &ArmParams,
+        circles: &[Circle],
+        x: &State,
+        u: &Input,
+        margin: [f64; 2],
+    ) -> Vec<SweptClearance> {
         let mut scratch = Vec::new();
         let mut out = vec![SweptClearance::EMPTY; 2 * circles.len()];
-        swept_clearances(arm, circles, x, u, 0.1, [0.0; 2], &mut scratch, &mut out);
+        swept_clearances(arm, circles, x, u, 0.1, margin, &mut scratch, &mut out);
         out
     }
 
@@ -295,9 +289,10 @@ mod tests {
                 rnd(-5.0, 5.0),
             );
             let u = Input::new(rnd(-10.0, 10.0), rnd(-10.0, 10.0));
-            let mut scratch = Vec::new();
-            let mut out = vec![SweptClearance::EMPTY; 4];
-            let ours = swept_minimum(&arm, &circles, &x, &u, 0.1, &mut scratch, &mut out);
+            let ours = rows(&arm, &circles, &x, &u)
+                .iter()
+                .map(|o| o.clearance)
+                .fold(f64::INFINITY, f64::min);
             let brute = brute_min(&arm, &circles, &x, &u, 0.1);
             // Only the binding region matters: there the search must be exact. Deep inside a
             // circle, where a link crosses its centre, d has a cusp and the bracket's width shows.
@@ -321,29 +316,8 @@ mod tests {
         let circles = [paper_obstacle()];
         let x = State::new(0.9, -2.5, 1.2, 1.5);
         let u = Input::new(4.0, -3.0);
-        let mut scratch = Vec::new();
-        let mut plain = vec![SweptClearance::EMPTY; 2];
-        let mut ramped = vec![SweptClearance::EMPTY; 2];
-        swept_clearances(
-            &arm,
-            &circles,
-            &x,
-            &u,
-            0.1,
-            [0.0; 2],
-            &mut scratch,
-            &mut plain,
-        );
-        swept_clearances(
-            &arm,
-            &circles,
-            &x,
-            &u,
-            0.1,
-            [0.0, 0.2],
-            &mut scratch,
-            &mut ramped,
-        );
+        let plain = rows(&arm, &circles, &x, &u);
+        let ramped = ramped_rows(&arm, &circles, &x, &u, [0.0, 0.2]);
         for (p, r) in plain.iter().zip(&ramped) {
             assert!((r.value - (r.clearance - 0.2 * r.tau)).abs() < 1e-12);
             assert!(r.value <= p.value + 1e-12 && r.value >= p.value - 0.2 - 1e-12);

@@ -326,14 +326,15 @@ fn describe(t: f64, r: &StepReport) -> String {
         r.stop
     );
     if let Some(s) = r.slack {
-        let (family, place) = match s.family {
-            ConstraintFamily::Obstacle => ("obstacle clearance", format!("node {}", s.node)),
-            ConstraintFamily::SweptObstacle => (
-                "obstacle clearance",
-                format!("the path between nodes {} and {}", s.node, s.node + 1),
-            ),
-            ConstraintFamily::Speed => ("joint speed limit", format!("node {}", s.node)),
-            ConstraintFamily::Terminal => ("terminal region", format!("node {}", s.node)),
+        let family = match s.family {
+            ConstraintFamily::Obstacle | ConstraintFamily::SweptObstacle => "obstacle clearance",
+            ConstraintFamily::Speed => "joint speed limit",
+            ConstraintFamily::Terminal => "terminal region",
+        };
+        let place = if s.family == ConstraintFamily::SweptObstacle {
+            format!("the path between nodes {} and {}", s.node, s.node + 1)
+        } else {
+            format!("node {}", s.node)
         };
         m += &format!(
             ", the {family} constraint needed slack {:.3e} at {place}",
