@@ -164,3 +164,24 @@ class Slave:
 
     def __exit__(self, *exc):
         self.close()
+
+
+STATE = ("theta1", "omega1", "theta2", "omega2")
+
+
+def gauss_seidel(controller, plant, steps, dt=0.1, measure=None):
+    """Couple two initialised Slaves Gauss-Seidel for ``steps`` steps of ``dt``: the controller
+    steps from the plant's state (through ``measure``, if given), then the plant with its command.
+    Yields the command ``(u1, u2)`` after each step, so the caller reads what it records."""
+    t = 0.0
+    for _ in range(steps):
+        x = plant.get(*STATE)
+        if measure is not None:
+            x = measure(x)
+        controller.set(**dict(zip(STATE, x)))
+        controller.fmu.doStep(t, dt)
+        u = controller.get("u1", "u2")
+        plant.set(u1=u[0], u2=u[1])
+        plant.fmu.doStep(t, dt)
+        t += dt
+        yield u

@@ -9,7 +9,7 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-from fmu_tools import Slave, fmu_path
+from fmu_tools import STATE, Slave, fmu_path, gauss_seidel
 
 Q15 = dict(q1=15.0, q3=15.0)
 OUTPUTS = ("u1", "u2", "cost", "solve_time", "predicted_clearance", "terminal_error")
@@ -196,17 +196,7 @@ def closed_loop(steps=300, **params):
     with Slave("arm_nmpc") as c, Slave("two_link_arm") as p:
         c.initialize(**params)
         p.initialize()
-        rows = []
-        t = 0.0
-        for _ in range(steps):
-            x = p.get("theta1", "omega1", "theta2", "omega2")
-            c.set(theta1=x[0], omega1=x[1], theta2=x[2], omega2=x[3])
-            c.fmu.doStep(t, 0.1)
-            u = c.get("u1", "u2")
-            p.set(u1=u[0], u2=u[1])
-            p.fmu.doStep(t, 0.1)
-            t += 0.1
-            rows.append((*p.get("theta1", "omega1", "theta2", "omega2"), p.get("clearance"), c.get("status")))
+        rows = [(*p.get(*STATE), p.get("clearance"), c.get("status")) for _ in gauss_seidel(c, p, steps)]
         return np.array(rows)
 
 

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from fmu_tools import Slave
+from fmu_tools import STATE, Slave, gauss_seidel
 
 Q15 = dict(q1=15.0, q3=15.0, horizon=20)
 COLLISION_TOL = 0.02
@@ -21,32 +21,20 @@ NOISE = (0.01, 0.05)  # rad, rad/s
 def faulty_loop(steps=100, plant=None, noise_seed=None, controller=None):
     """Run the coupled FMUs; return rows (theta1, omega1, theta2, omega2, clearance, status, u1, u2,
     cost, solve_time) per step."""
-    rng = np.random.default_rng(noise_seed) if noise_seed is not None else None
+    noisy = None
+    if noise_seed is not None:
+        rng = np.random.default_rng(noise_seed)
+
+        def noisy(x):
+            return np.array(x) + rng.normal(0.0, [NOISE[0], NOISE[1], NOISE[0], NOISE[1]])
+
     with Slave("arm_nmpc") as c, Slave("two_link_arm") as p:
         c.initialize(**{**Q15, **(controller or {})})
         p.initialize(**(plant or {}))
-        rows = []
-        t = 0.0
-        for _ in range(steps):
-            x = np.array(p.get("theta1", "omega1", "theta2", "omega2"))
-            if rng is not None:
-                x = x + rng.normal(0.0, [NOISE[0], NOISE[1], NOISE[0], NOISE[1]])
-            c.set(theta1=x[0], omega1=x[1], theta2=x[2], omega2=x[3])
-            c.fmu.doStep(t, 0.1)
-            u = c.get("u1", "u2")
-            p.set(u1=u[0], u2=u[1])
-            p.fmu.doStep(t, 0.1)
-            t += 0.1
-            rows.append(
-                (
-                    *p.get("theta1", "omega1", "theta2", "omega2"),
-                    p.get("clearance"),
-                    c.get("status"),
-                    *u,
-                    c.get("cost"),
-                    c.get("solve_time"),
-                )
-            )
+        rows = [
+            (*p.get(*STATE), p.get("clearance"), c.get("status"), *u, c.get("cost"), c.get("solve_time"))
+            for u in gauss_seidel(c, p, steps, measure=noisy)
+        ]
         return np.array(rows)
 
 
