@@ -29,7 +29,7 @@
 //! SOC(5) for approach B. All 4x4 and 4x2 Jacobian blocks are in the pattern, zeros included.
 
 use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
-use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6};
+use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6, Vector6};
 
 use crate::model;
 use crate::qp::{Cone, Csc, QpData, StageColumn};
@@ -38,6 +38,46 @@ use crate::swept::{SweptClearance, swept_clearances};
 
 /// Floor of the Riccati input block's eigenvalues in the convexification, relative to 2 min(r).
 const RICCATI_FLOOR: f64 = 1e-2;
+
+/// A QP multiplier above this marks its row active for [`Ocp::augment_active`].
+const ACTIVE_DUAL: f64 = 1e-6;
+/// Curvature [`Ocp::augment_active`] adds along an active row, per unit of the row's value
+/// squared (the closed loops of `nmpc_loop` were measured with 1e2, 1e3, 1e4: 1e3 was best).
+const ACTIVE_CURVATURE: f64 = 1e3;
+/// The most negative input-block eigenvalue the Riccati convexification mirrors, relative to
+/// 2 max(r); beyond it (far from feasibility, with huge multipliers) Gauss-Newton is safer.
+const MIRROR_LIMIT: f64 = 1e2;
+
+/// How [`Ocp::fill_qp`] made the step's Hessian positive definite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Curvature {
+    /// The Gauss-Newton Hessian (cost Hessian only).
+    GaussNewton,
+    /// [`Hessian::Exact`]: each stage block projected on the PSD cone.
+    Projected,
+    /// The exact Lagrangian Hessian, convexified by the Riccati sweep.
+    Exact,
+    /// As `Exact`, plus curvature along the last QP's active rows.
+    ActiveRows,
+    /// As `ActiveRows`, plus mirrored indefinite input blocks.
+    Mirrored,
+}
+
+impl Curvature {
+    /// The QP's P and q carry the Riccati convexification.
+    fn convexified(self) -> bool {
+        matches!(
+            self,
+            Curvature::Exact | Curvature::ActiveRows | Curvature::Mirrored
+        )
+    }
+}
+
+/// Smallest eigenvalue of a symmetric 2 x 2 matrix.
+fn min_eigenvalue(m: &Matrix2<f64>) -> f64 {
+    let (a, b, d) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
+    0.5 * (a + d) - (0.25 * (a - d) * (a - d) + b * b).sqrt()
+}
 
 /// Relative step of the central differences of the analytic first derivatives.
 const FD_STEP: f64 = 1e-5;
@@ -359,6 +399,12 @@ pub struct Ocp {
     ric: Vec<Matrix4<f64>>,
     /// The convexified stage blocks (what P holds with `ExactRiccati`).
     cblocks: Vec<Matrix6<f64>>,
+    /// Curvature along the rows active at the last QP ([`Ocp::augment_active`]), per stage, and
+    /// the linear term that goes with it (per column).
+    aug: Vec<Matrix6<f64>>,
+    aug_q: Vec<f64>,
+    /// How the last [`Ocp::fill_qp`] made the step's Hessian positive definite.
+    pub(crate) curvature: Curvature,
     /// The QP's P and q are convexified: its multipliers need [`Ocp::original_duals`].
     pub(crate) convexified: bool,
 }
@@ -404,6 +450,9 @@ impl Ocp {
             blocks: vec![Matrix6::zeros(); n + 1],
             ric: vec![Matrix4::zeros(); n + 1],
             cblocks: vec![Matrix6::zeros(); n + 1],
+            aug: vec![Matrix6::zeros(); n + 1],
+            aug_q: vec![0.0; lay.cols],
+            curvature: Curvature::GaussNewton,
             convexified: false,
         };
         let (p, p_slot) = Csc::from_pattern(lay.cols, lay.cols, &lay.hessian_pattern());
@@ -729,9 +778,14 @@ impl Ocp {
             }
             self.blocks[k] = h;
         }
-        self.convexified = hessian == Hessian::ExactRiccati && y.is_some() && self.convexify(traj);
+        self.curvature = match (hessian, y) {
+            (Hessian::ExactRiccati, Some(y)) => self.convexify(traj, y),
+            (Hessian::Exact, Some(_)) => Curvature::Projected,
+            _ => Curvature::GaussNewton,
+        };
+        self.convexified = self.curvature.convexified();
         if hessian == Hessian::ExactRiccati && !self.convexified {
-            // The reduced Hessian is not positive definite here: Gauss-Newton for this step.
+            // The reduced Hessian is far from positive definite here: Gauss-Newton for this step.
             for k in 0..=n {
                 let m = if k < n { 6 } else { 4 };
                 let mut h = Matrix6::<f64>::zeros();
@@ -825,22 +879,118 @@ impl Ocp {
         self.qp.a.nzval = nz;
     }
 
-    /// The backward sweep of the Riccati convexification ([`Hessian::ExactRiccati`]):
-    /// ```text
-    /// P_N = H_N - reg I,   M_k = H_k + G_k' P_(k+1) G_k,   G_k = [F_x F_u]  (k = N-1..0)
-    /// needs M_uu >= floor (else false: the caller falls back to Gauss-Newton for this QP),
-    /// P_k = M_xx - M_xu M_uu^-1 M_ux - reg I
-    /// stage block k <- M_k - blkdiag(P_k, 0),   q_k <- q_k + G_k' P_(k+1) c_k,   c_k = F_k - x_(k+1)
-    /// ```
-    /// It adds `T(d) = sum_k 1/2 (G_k d_k + c_k)' P_(k+1) (G_k d_k + c_k) - 1/2 d_x(k+1)' P_(k+1)
-    /// d_x(k+1) - 1/2 d_x0' P_0 d_x0` to the QP's objective, which is constant wherever the
-    /// linearised dynamics and `x_0` hold: the same QP, with positive semi-definite stage blocks.
-    /// Its multipliers of those rows move by `P d` ([`Ocp::original_duals`]).
-    fn convexify(&mut self, traj: &Trajectory) -> bool {
+    /// Curvature along the inequality rows that were active at the last QP (multiplier above
+    /// `ACTIVE_DUAL`, and below half the slack penalty on elastic rows, so that their slack was 0):
+    /// each such stage-local row `a' d <= b` adds `gamma / 2 (a' d - b)^2` to the QP's objective
+    /// (`gamma = ACTIVE_CURVATURE / |a|^2`) into `aug` and `aug_q`. The term and its gradient vanish
+    /// where the row holds with equality, so a QP solution with the same active set keeps its step
+    /// and its multipliers; the reduced Hessian gains curvature along the directions those rows
+    /// block. Returns whether any row was active.
+    fn augment_active(&mut self, traj: &Trajectory, y: &[f64]) -> bool {
+        let l = self.lay;
+        let n = l.n;
+        self.aug.iter_mut().for_each(|a| *a = Matrix6::zeros());
+        self.aug_q.fill(0.0);
+        let mut any = false;
+        let mut add =
+            |aug: &mut [Matrix6<f64>], q: &mut [f64], k: usize, a: Vector6<f64>, b: f64| {
+                let a2 = a.norm_squared();
+                if a2 > 0.0 {
+                    let g = ACTIVE_CURVATURE / a2;
+                    aug[k] += a * a.transpose() * g;
+                    let (cols, m) = l.block_cols(k);
+                    for i in 0..m {
+                        q[cols[i]] -= g * b * a[i];
+                    }
+                    any = true;
+                }
+            };
+        let (aug, aug_q) = (&mut self.aug, &mut self.aug_q);
+        let s = &self.s;
+        for k in 0..n {
+            for j in 0..2 {
+                let row = l.r_in + 4 * k + 2 * j;
+                let mut e = Vector6::zeros();
+                e[4 + j] = 1.0;
+                if y[row] > ACTIVE_DUAL {
+                    add(aug, aug_q, k, e, s.u_max[j] - traj.us[k][j]);
+                }
+                if y[row + 1] > ACTIVE_DUAL {
+                    add(aug, aug_q, k, -e, s.u_max[j] + traj.us[k][j]);
+                }
+            }
+        }
+        if l.sc {
+            let rho_half = 0.5 * s.solver.slack_penalty;
+            let active = |v: f64| v > ACTIVE_DUAL && v < rho_half;
+            for k in 1..=n {
+                for i in 0..2 {
+                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
+                    let w = traj.xs[k][2 * i + 1];
+                    let mut e = Vector6::zeros();
+                    e[2 * i + 1] = 1.0;
+                    if active(y[row]) {
+                        add(aug, aug_q, k, e, s.omega_max[i] - w);
+                    }
+                    if active(y[row + 1]) {
+                        add(aug, aug_q, k, -e, s.omega_max[i] + w);
+                    }
+                }
+                for j in 0..l.n_ob {
+                    let o = &self.obs[(k - 1) * l.n_ob + j];
+                    if active(y[l.r_ob + (k - 1) * l.n_ob + j]) {
+                        let g = o.gradient;
+                        let a = -Vector6::new(g[0], g[1], g[2], g[3], 0.0, 0.0);
+                        add(aug, aug_q, k, a, o.value);
+                    }
+                }
+            }
+            for k in 0..n {
+                for j in 0..l.n_sw {
+                    let o = &self.sw[k * l.n_sw + j];
+                    if active(y[l.r_sw + k * l.n_sw + j]) {
+                        let (gx, gu) = (o.gx, o.gu);
+                        let a = -Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1]);
+                        add(aug, aug_q, k, a, o.value);
+                    }
+                }
+            }
+        }
+        any
+    }
+
+    /// The Riccati convexification ([`Hessian::ExactRiccati`]) of the exact stage blocks, by the
+    /// first of these that makes every input block of the backward sweep
+    /// ([`Ocp::riccati_sweep`]) positive definite:
+    /// 1. the exact blocks ([`Curvature::Exact`]);
+    /// 2. plus the curvature along the last QP's active rows ([`Ocp::augment_active`],
+    ///    [`Curvature::ActiveRows`]), which the swing's saturated torques and speed limits need;
+    /// 3. plus, where an input block is still indefinite by less than `MIRROR_LIMIT` times the
+    ///    input weight, that block with its eigenvalues mirrored (`|lambda|`, at least the floor:
+    ///    [`Curvature::Mirrored`]), a change of this stage's model only, as in acados' `MIRROR`
+    ///    regularisation applied to the reduced Hessian;
+    /// 4. else [`Curvature::GaussNewton`] for this QP (the caller then replaces the blocks).
+    ///
+    /// On success `qp.q` gains the convexification's (and the active rows') linear terms. The
+    /// active rows' curvature stays out of `blocks`, the model of the predicted reduction: on
+    /// a row that stays active it cancels against its linear term there.
+    fn convexify(&mut self, traj: &Trajectory, y: &[f64]) -> Curvature {
         let n = self.lay.n;
         let floor = RICCATI_FLOOR * (2.0 * self.s.r[0]).min(2.0 * self.s.r[1]);
-        if !self.riccati_sweep(floor) {
-            return false;
+        let mirror_limit = MIRROR_LIMIT * (2.0 * self.s.r[0]).max(2.0 * self.s.r[1]);
+        self.aug.iter_mut().for_each(|a| *a = Matrix6::zeros());
+        let mut curvature = Curvature::Exact;
+        if !self.riccati_sweep(floor, None) {
+            curvature = Curvature::ActiveRows;
+            if !self.augment_active(traj, y) || !self.riccati_sweep(floor, None) {
+                curvature = Curvature::Mirrored;
+                if !self.riccati_sweep(floor, Some(mirror_limit)) {
+                    return Curvature::GaussNewton;
+                }
+            }
+            for (q, a) in self.qp.q.iter_mut().zip(&self.aug_q) {
+                *q += a;
+            }
         }
         let l = self.lay;
         for k in 0..n {
@@ -856,16 +1006,29 @@ impl Ocp {
                 self.qp.q[l.cu(k, j)] += gq[4 + j];
             }
         }
-        true
+        curvature
     }
 
-    /// The backward sweep; false as soon as an input block's smallest eigenvalue is below
-    /// `floor` (the reduced Hessian is not safely positive definite).
-    fn riccati_sweep(&mut self, floor: f64) -> bool {
+    /// The backward sweep on the blocks `blocks + aug`:
+    /// ```text
+    /// P_N = H_N - reg I,   M_k = H_k + G_k' P_(k+1) G_k,   G_k = [F_x F_u]  (k = N-1..0)
+    /// needs M_uu >= floor (else false),
+    /// P_k = M_xx - M_xu M_uu^-1 M_ux - reg I
+    /// stage block k <- M_k - blkdiag(P_k, 0),   q_k <- q_k + G_k' P_(k+1) c_k,   c_k = F_k - x_(k+1)
+    /// ```
+    /// It adds `T(d) = sum_k 1/2 (G_k d_k + c_k)' P_(k+1) (G_k d_k + c_k) - 1/2 d_x(k+1)' P_(k+1)
+    /// d_x(k+1) - 1/2 d_x0' P_0 d_x0` to the QP's objective, which is constant wherever the
+    /// linearised dynamics and `x_0` hold: the same QP, with positive semi-definite stage blocks.
+    /// Its multipliers of those rows move by `P d` ([`Ocp::original_duals`]).
+    /// With `mirror = Some(limit)`, an M_uu whose smallest eigenvalue is in `[-limit, floor)` has
+    /// its eigenvalues replaced by `max(|lambda|, floor)`; the change is added to `blocks` (the
+    /// stage's model changes; on failure the caller replaces the blocks).
+    fn riccati_sweep(&mut self, floor: f64, mirror: Option<f64>) -> bool {
         let n = self.lay.n;
         let reg = self.s.solver.regularization;
         let eye = Matrix4::<f64>::identity();
-        let mut p: Matrix4<f64> = self.blocks[n].fixed_view::<4, 4>(0, 0).into_owned() - eye * reg;
+        let last = self.blocks[n] + self.aug[n];
+        let mut p: Matrix4<f64> = last.fixed_view::<4, 4>(0, 0).into_owned() - eye * reg;
         self.ric[n] = p;
         let mut last = Matrix6::zeros();
         last.fixed_view_mut::<4, 4>(0, 0).copy_from(&(eye * reg));
@@ -874,14 +1037,31 @@ impl Ocp {
             let mut g = Matrix4x6::<f64>::zeros();
             g.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.fx[k]);
             g.fixed_view_mut::<4, 2>(0, 4).copy_from(&self.fu[k]);
-            let mut m = self.blocks[k] + g.transpose() * p * g;
+            let mut m = self.blocks[k] + self.aug[k] + g.transpose() * p * g;
             m = (m + m.transpose()) * 0.5;
-            let (a, b, d) = (m[(4, 4)], m[(4, 5)], m[(5, 5)]);
-            let eig_min = 0.5 * (a + d) - (0.25 * (a - d) * (a - d) + b * b).sqrt();
-            if eig_min.is_nan() || eig_min < floor {
+            let muu = m.fixed_view::<2, 2>(4, 4).into_owned();
+            let eig_min = min_eigenvalue(&muu);
+            if eig_min.is_nan() {
                 return false;
             }
-            let muu = Matrix2::new(a, b, b, d);
+            if eig_min < floor {
+                match mirror {
+                    Some(limit) if -eig_min <= limit => {
+                        let mut e = nalgebra::SymmetricEigen::new(muu);
+                        for v in e.eigenvalues.iter_mut() {
+                            *v = v.abs().max(floor);
+                        }
+                        let mut change = Matrix6::zeros();
+                        change
+                            .fixed_view_mut::<2, 2>(4, 4)
+                            .copy_from(&(e.recompose() - muu));
+                        self.blocks[k] += change;
+                        m += change;
+                    }
+                    _ => return false,
+                }
+            }
+            let muu = m.fixed_view::<2, 2>(4, 4).into_owned();
             let inv = muu.try_inverse().unwrap_or_else(Matrix2::zeros);
             let mxu = m.fixed_view::<4, 2>(0, 4).into_owned();
             let mut pk = m.fixed_view::<4, 4>(0, 0) - mxu * inv * mxu.transpose() - eye * reg;
@@ -1361,6 +1541,67 @@ mod tests {
         // Without the mapping the multipliers of the dynamics rows would be off.
         let off = stationarity(qp.dual());
         assert!(off > 1e3 * worst, "{off} vs {worst}");
+    }
+
+    /// The active rows' curvature changes neither the step nor the multipliers of a QP solution
+    /// whose active rows stay active: its gradient `aug d + aug_q` vanishes there.
+    #[test]
+    fn active_rows_curvature_vanishes_at_the_qp_solution() {
+        use crate::qp::{ClarabelQp, QpSolver, QpStatus};
+        let s = Settings {
+            horizon: 10,
+            q: [15.0, 0.0, 15.0, 0.0],
+            u_max: [3.0, 1.0],
+            ..Settings::default()
+        };
+        let mut ocp = Ocp::new(&s);
+        // Straight up, at rest, with weak motors: the first inputs saturate.
+        let x0 = State::new(
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+        );
+        let xt = State::new(4.712, 0.0, 4.712, 0.0);
+        ocp.set_problem(x0, xt);
+        let mut traj = Trajectory::zeros(10);
+        for x in traj.xs.iter_mut() {
+            *x = x0;
+        }
+        for u in traj.us.iter_mut() {
+            *u = Input::new(0.5, -0.3);
+        }
+        assert!(ocp.linearize(&traj));
+        ocp.fill_qp(&traj, None);
+        let mut qp = ClarabelQp::new(ocp.qp()).unwrap();
+        assert_eq!(qp.solve(ocp.qp()).status, QpStatus::Solved);
+        let d = qp.primal().to_vec();
+        let y = qp.dual().to_vec();
+        assert!(ocp.augment_active(&traj, &y), "some rows are active");
+        let l = ocp.lay;
+        let active_inputs = (0..l.n)
+            .filter(|&k| {
+                y[l.r_in + 4 * k..l.r_in + 4 * k + 4]
+                    .iter()
+                    .any(|v| *v > ACTIVE_DUAL)
+            })
+            .count();
+        assert!(active_inputs > 0);
+        let mut worst = 0.0f64;
+        let mut size = 0.0f64;
+        for k in 0..=l.n {
+            let (cols, m) = l.block_cols(k);
+            for a in 0..m {
+                let mut g = ocp.aug_q[cols[a]];
+                for b in 0..m {
+                    g += ocp.aug[k][(a, b)] * d[cols[b]];
+                }
+                worst = worst.max(g.abs());
+                size = size.max(ocp.aug_q[cols[a]].abs());
+            }
+        }
+        assert!(size > 1.0, "the linear term is there: {size}");
+        assert!(worst < 1e-5 * size, "gradient {worst} against {size}");
     }
 
     #[test]

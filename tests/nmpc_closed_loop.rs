@@ -60,6 +60,18 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
     assert_converges_clear(&run);
     // The overshoot passes close to the obstacle (DESIGN.md section 2).
     assert!(run.min_plant_clearance() < 0.1, "{}", describe(&run));
+    // The swing's indefinite reduced Hessians are convexified along the active rows or mirrored
+    // instead of handed to Gauss-Newton: every step converges, far from the iteration limit
+    // (with Gauss-Newton there: one step at the limit of 100, 1288 SQP iterations in all; now 39
+    // at most, 788).
+    assert_eq!(
+        steps_with(&run, SolveStatus::Solved),
+        run.records.len(),
+        "{}",
+        describe(&run)
+    );
+    let most = run.records.iter().map(|r| r.report.iterations).max();
+    assert!(most.is_some_and(|m| m <= 50), "{most:?}");
 }
 
 /// DESIGN.md section 2 says N = 30 converges too. It does not, with this OCP (Euler model): the
