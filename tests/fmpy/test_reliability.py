@@ -61,15 +61,19 @@ CASES = {
     "masses +20 %": dict(plant=dict(M1=1.2, M2=1.2)),
     "damping 0.5": dict(plant=dict(damping1=0.5, damping2=0.5)),
     "noise seed 1": dict(noise_seed=1),
-    # Regression of bug C2 (node-only clearance constraints): with this noise the swing takes link
+    # Regression of bug C2 (node-only clearance constraints): with this noise the swing took link
     # 2 through the gap at omega2 = -4.8 rad/s; every node was clear (predicted 0.044 m at
     # t = 0.8 s) but between the nodes the plant cut 5.8 cm into the obstacle with status 0. The
     # swept-clearance rows (default) keep the path clear.
     "noise seed 2": dict(noise_seed=2),
+    # Since the swing's indefinite Hessians are convexified without Gauss-Newton (ocp.rs,
+    # `Curvature`), the node-only OCP announces seed 2's collision (status 2); with seed 9 it cuts
+    # 3.6 cm into the obstacle at step 8 with status 0, while the swept rows keep it clear (0.005 m).
+    "noise seed 9": dict(noise_seed=9),
     # The same run with the paper's node-only OCP shows the bug is real, and still announced as
     # fine: kept as a strict xfail so that the regression above keeps its meaning.
-    "noise seed 2, node-only OCP": pytest.param(
-        dict(noise_seed=2, controller=dict(swept_clearance=False, clearance_margin=0.0)),
+    "noise seed 9, node-only OCP": pytest.param(
+        dict(noise_seed=9, controller=dict(swept_clearance=False, clearance_margin=0.0)),
         marks=pytest.mark.xfail(strict=True, reason="BUG C2 without swept_clearance: collision between nodes, status 0"),
     ),
     "all at once": dict(
