@@ -392,6 +392,7 @@ def build_ocp(
         "solver_cold": cold,
         "cost_fn": cost_fn,
         "gravity": gravity,
+        "step": step,
         "lbx": np.array(lbw),
         "ubx": np.array(ubw),
         "lbg": np.array(lbg),
@@ -456,14 +457,28 @@ def interpolation_guess(setup, x0):
     return xs, us
 
 
+# arm_nmpc's controller::BRAKING_GAIN [N m s/rad]: the warm start's new last stage is the same.
+BRAKING_GAIN = 2.0
+
+
+def braking_input(setup, x):
+    """Holding torque at x minus BRAKING_GAIN * omega, clipped to the limits (arm_nmpc's)."""
+    hold = np.asarray(setup["gravity"](x)).ravel()
+    return np.clip(hold - BRAKING_GAIN * np.array([x[1], x[3]]), -setup["u_max"], setup["u_max"])
+
+
 def _shift(setup, w, lam_x, lam_g):
-    """Shift primal and duals one stage forward, repeating the last stage."""
+    """Shift primal and duals one stage forward, as arm_nmpc does: the new last input is the braking
+    input at the old terminal state and the new terminal state is F of it; the duals repeat the last
+    stage's."""
     N, nb = setup["N"], setup["g_block"]
     w_new = np.empty_like(w)
     w_new[: 6 * (N - 1)] = w[6 : 6 * N]
-    w_new[6 * (N - 1) : 6 * (N - 1) + 4] = w[6 * N : 6 * N + 4]
-    w_new[6 * (N - 1) + 4 : 6 * N] = w[6 * (N - 1) + 4 : 6 * N]
-    w_new[6 * N :] = w[6 * N :]
+    x_end = w[6 * N : 6 * N + 4]
+    u_end = braking_input(setup, x_end)
+    w_new[6 * (N - 1) : 6 * (N - 1) + 4] = x_end
+    w_new[6 * (N - 1) + 4 : 6 * N] = u_end
+    w_new[6 * N :] = np.asarray(setup["step"](x_end, u_end)).ravel()
     lx = np.empty_like(lam_x)
     lx[: 6 * (N - 1)] = lam_x[6 : 6 * N]
     lx[6 * (N - 1) : 6 * (N - 1) + 4] = lam_x[6 * N : 6 * N + 4]

@@ -5,8 +5,8 @@
 //! 1. Refuse a non-finite measurement (and in-flight command, with delay compensation).
 //! 2. With delay compensation, predict the state one `dt` ahead with the command in flight
 //!    (`arm_model::integrate_interval`, RK4 substeps of 1 ms) and plan from there.
-//! 3. Warm start: the previous plan shifted by one stage (last input = holding input at the old
-//!    terminal state, clipped; last state = `F` of it), `x_0` = the (predicted) measurement; the
+//! 3. Warm start: the previous plan shifted by one stage (last input = the braking input at the
+//!    old terminal state; last state = `F` of it), `x_0` = the (predicted) measurement; the
 //!    equivalent target per joint is the lift `target + 2 pi k` nearest to the warm start's terminal
 //!    state. Without a plan (first step, after `reset`, after a failure) the initial guess planner
 //!    (`guess::plan_with_grid`) supplies the trajectory and the lift its path ends at.
@@ -19,7 +19,7 @@
 
 use std::time::Instant;
 
-use arm_model::{Input, State, integrate_interval, nearest_equivalent, wrap_angle};
+use arm_model::{ArmParams, Input, State, integrate_interval, nearest_equivalent, wrap_angle};
 
 use crate::error::NmpcError;
 use crate::guess::{self, ConfigGrid, GuessProblem};
@@ -198,6 +198,12 @@ fn clip(u: &Input, u_max: &[f64; 2]) -> Input {
         u[0].clamp(-u_max[0], u_max[0]),
         u[1].clamp(-u_max[1], u_max[1]),
     )
+}
+
+/// The holding input at `x` minus `BRAKING_GAIN * omega`, clipped to the limits.
+fn braking_input(arm: &ArmParams, x: &State, u_max: &[f64; 2]) -> Input {
+    let hold = arm.holding_input(x);
+    clip(&(hold - Input::new(x[1], x[3]) * BRAKING_GAIN), u_max)
 }
 
 /// |x - x_target| with the angles wrapped mod 2 pi (Euclidean over the 4 components).
@@ -467,9 +473,7 @@ impl Nmpc {
                     age: self.last_good_age,
                 });
             } else {
-                let hold = self.settings.arm.holding_input(x);
-                let brake = hold - Input::new(x[1], x[3]) * BRAKING_GAIN;
-                report.u = clip(&brake, &u_max);
+                report.u = braking_input(&self.settings.arm, x, &u_max);
                 report.fallback = Some(Fallback::Braking);
             }
         }
@@ -533,7 +537,11 @@ impl Nmpc {
         let old_terminal = self.traj.xs[n];
         self.traj.xs.copy_within(1.., 0);
         self.traj.us.copy_within(1.., 0);
-        let u_last = clip(&s.arm.holding_input(&old_terminal), &s.u_max);
+        // The braking input, not the holding one: plans usually end moving, and held there the
+        // arm runs on (Coriolis terms included) past the speed limit or into the obstacle. A, N = 30,
+        // Q15: the held tail's speed slack of 2.9 rad/s at node N cost 5 SQP iterations every step
+        // of the parked phase (and the plan stayed parked); braked, the loop converges at 8.4 s.
+        let u_last = braking_input(&s.arm, &old_terminal, &s.u_max);
         self.traj.us[n - 1] = u_last;
         self.traj.xs[n] = model::step(&s.arm, s.integrator, &old_terminal, &u_last, s.dt);
         if !self.traj.xs[n].iter().all(|v| v.is_finite()) {

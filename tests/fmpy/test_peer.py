@@ -81,16 +81,21 @@ def test_closed_loop_first_steps_turn_theta1_counter_clockwise():
     assert not steps[0]["warm_duals"] and steps[1]["warm_duals"]
 
 
-def test_shift_moves_one_stage_and_repeats_the_last():
+def test_shift_moves_one_stage_and_appends_the_braking_stage():
     setup = pc.build_ocp("A", N=4)
-    xs = np.arange(5 * 4, dtype=float).reshape(5, 4)
+    xs = np.arange(5 * 4, dtype=float).reshape(5, 4) * 0.1
     us = -np.arange(4 * 2, dtype=float).reshape(4, 2) - 1
     w = pc.pack(setup, xs, us)
     assert np.array_equal(np.vstack(pc.unpack(setup, w)[0]), xs)
     w2, _, _ = pc._shift(setup, w, w.copy(), np.zeros(setup["n_g"]))
     xs2, us2 = pc.unpack(setup, w2)
-    assert np.array_equal(xs2[:4], xs[1:]) and np.array_equal(xs2[4], xs[4])
-    assert np.array_equal(us2[:3], us[1:]) and np.array_equal(us2[3], us[3])
+    assert np.array_equal(xs2[:4], xs[1:]) and np.array_equal(us2[:3], us[1:])
+    # arm_nmpc's tail: holding torque minus 2 omega, clipped, then one step of the model
+    hold = np.asarray(setup["gravity"](xs[4])).ravel()
+    expected = np.clip(hold - 2.0 * xs[4][[1, 3]], -setup["u_max"], setup["u_max"])
+    assert np.allclose(us2[3], expected) and not np.allclose(us2[3], us[3])
+    assert np.allclose(xs2[4], np.asarray(setup["step"](xs[4], expected)).ravel())
+    assert not np.allclose(xs2[4], xs[4])
 
 
 def test_equivalent_target_and_wrap():
