@@ -1076,6 +1076,28 @@ impl Ocp {
         p.iter().all(|v| v.is_finite())
     }
 
+    /// Replace the states by the model's rollout of the inputs from the measurement when every
+    /// defect (`x_0 - x_meas`, `F(x_k, u_k) - x_(k+1)`) is at most `max_defect`: near convergence
+    /// the step leaves defects of the order of the linearisation error, which the rollout closes
+    /// for free while moving the states by as little.
+    pub(crate) fn close_defects(&mut self, traj: &mut Trajectory, max_defect: f64) -> bool {
+        let n = self.lay.n;
+        let s = &self.s;
+        let mut worst = (traj.xs[0] - self.x_meas).abs().max();
+        for k in 0..n {
+            let f = model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt);
+            worst = worst.max((f - traj.xs[k + 1]).abs().max());
+        }
+        if worst.is_nan() || worst > max_defect || worst == 0.0 {
+            return false;
+        }
+        traj.xs[0] = self.x_meas;
+        for k in 0..n {
+            traj.xs[k + 1] = model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt);
+        }
+        true
+    }
+
     /// Turn the multipliers `y` of a convexified QP, whose step was `d`, into those of the
     /// original QP (no-op otherwise): `y_x0 -= P_0 d_x0`, `y_dyn(k) -= P_(k+1) d_x(k+1)`.
     pub(crate) fn original_duals(&self, d: &[f64], y: &mut [f64]) {
@@ -1602,6 +1624,41 @@ mod tests {
         }
         assert!(size > 1.0, "the linear term is there: {size}");
         assert!(worst < 1e-5 * size, "gradient {worst} against {size}");
+    }
+
+    /// Small defects are closed by the rollout, which moves the states by little; larger ones
+    /// are left to the next QP.
+    #[test]
+    fn close_defects_rolls_out_small_defects_only() {
+        let s = Settings::default();
+        let mut ocp = Ocp::new(&s);
+        let x0 = State::new(1.6, 0.3, 1.7, -0.2);
+        ocp.set_problem(x0, State::new(4.712, 0.0, 4.712, 0.0));
+        let mut exact = Trajectory::zeros(s.horizon);
+        exact.xs[0] = x0;
+        for k in 0..s.horizon {
+            exact.us[k] = Input::new(1.0 - 0.1 * k as f64, -0.5);
+            exact.xs[k + 1] = model::step(&s.arm, s.integrator, &exact.xs[k], &exact.us[k], s.dt);
+        }
+        let parts = |ocp: &mut Ocp, t: &Trajectory| ocp.merit_parts(t).eq_l1;
+        for (size, closes) in [(1e-7, true), (1e-4, false)] {
+            let mut t = exact.clone();
+            for (k, x) in t.xs.iter_mut().enumerate() {
+                x[k % 4] += size;
+            }
+            assert!(parts(&mut ocp, &t) > 0.0);
+            assert_eq!(ocp.close_defects(&mut t, 1e-6), closes, "defects of {size}");
+            if closes {
+                assert!(parts(&mut ocp, &t) < 1e-14);
+                let moved = t.xs.iter().zip(&exact.xs).map(|(a, b)| (a - b).abs().max());
+                assert!(
+                    moved.fold(0.0f64, f64::max) < 1e-12,
+                    "back on the exact rollout"
+                );
+            } else {
+                assert!(parts(&mut ocp, &t) > 1e-4);
+            }
+        }
     }
 
     #[test]

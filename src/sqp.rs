@@ -104,6 +104,10 @@ pub struct SqpLimits {
 
 const ARMIJO: f64 = 1e-4;
 const MIN_STEP: f64 = 1.0 / 65536.0;
+/// Largest defect (`|x_0 - x_meas|`, `|F(x_k, u_k) - x_(k+1)|`, max norm) that an accepted step's
+/// rollout closes ([`Ocp::close_defects`]); above it the rollout could drift (1e-4 and 1e-2 broke
+/// convergence on the paper's closed loops).
+const CLOSE_DEFECTS: f64 = 1e-6;
 
 fn converged(k: &KktResiduals, tol: f64, feas_tol: f64) -> bool {
     k.stationarity <= tol * k.scale && k.complementarity <= tol * k.scale && k.equality <= feas_tol
@@ -239,6 +243,10 @@ pub fn solve(
             }
         }
         traj.copy_from(&ws.trial);
+        // Near convergence the step leaves defects of the order of the linearisation error, just
+        // above the feasibility tolerance: the model's rollout closes them without another QP
+        // (A N=30 Q15: 1 instead of 2 iterations on most steps of the loop's second half).
+        ocp.close_defects(traj, CLOSE_DEFECTS);
         summary.iterations += 1;
         if !ocp.linearize(traj) {
             summary.stop = StopReason::NonFinite;

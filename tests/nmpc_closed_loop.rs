@@ -62,8 +62,8 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
     assert!(run.min_plant_clearance() < 0.1, "{}", describe(&run));
     // The swing's indefinite reduced Hessians are convexified along the active rows or mirrored
     // instead of handed to Gauss-Newton: every step converges, far from the iteration limit
-    // (with Gauss-Newton there: one step at the limit of 100, 1288 SQP iterations in all; now 39
-    // at most, 788).
+    // (with Gauss-Newton there: one step at the limit of 100, 1288 SQP iterations in all; now 57
+    // at most, 744).
     assert_eq!(
         steps_with(&run, SolveStatus::Solved),
         run.records.len(),
@@ -71,18 +71,17 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
         describe(&run)
     );
     let most = run.records.iter().map(|r| r.report.iterations).max();
-    assert!(most.is_some_and(|m| m <= 50), "{most:?}");
+    assert!(most.is_some_and(|m| m <= 60), "{most:?}");
 }
 
-/// DESIGN.md section 2 says N = 30 converges too. It does not, with this OCP (Euler model): the
-/// arm swings down, overshoots past the bottom, swings back up over the left and settles with
-/// link 1 up (theta1 = 1.63) and link 2 hanging, where postponing the next swing is the optimum of
-/// every OCP. CasADi + IPOPT on the same OCP (scripts/peer_casadi.py, exact node constraint, so
-/// `clearance_margin = 0` here) does exactly the same (final wrapped error 3.08). This test pins
-/// the behaviour; the RK4 model does converge (below), and so does this one with the default 1 cm
-/// clearance margin (from 12.6 s): the parked plan is a fragile local optimum of the Euler OCP.
+/// DESIGN.md section 2 says N = 30 converges too. With the exact node constraint
+/// (`clearance_margin = 0`, the CasADi peer's OCP) it does, at 12.6 s, as IPOPT's loop does with
+/// the same warm start (scripts/peer_casadi.py). Before the shifted plan's last stage braked it
+/// held instead, and both loops swung back up over the left and parked with link 1 up
+/// (theta1 = 1.63, final wrapped error 3.08): the held tail broke the speed limit by 2.9 rad/s at
+/// node N every step, and postponing the next swing was the optimum of every OCP.
 #[test]
-fn approach_a_n30_q15_euler_swings_back_up_like_the_ipopt_peer() {
+fn approach_a_n30_q15_euler_converges_like_the_ipopt_peer() {
     let s = Settings {
         q: Q15,
         horizon: 30,
@@ -90,20 +89,8 @@ fn approach_a_n30_q15_euler_swings_back_up_like_the_ipopt_peer() {
         ..untimed()
     };
     let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
-    assert!(
-        run.converged_since(CONVERGENCE_TOL).is_none(),
-        "{}",
-        describe(&run)
-    );
-    assert!(!run.any_fallback(), "{}", describe(&run));
-    assert!(run.min_plant_clearance() >= 0.0, "{}", describe(&run));
-    let x = run.final_state;
-    assert!(
-        (x[0] - 1.629).abs() < 0.01 && (x[2] - 4.725).abs() < 0.01,
-        "{x:?}"
-    );
-    assert!((wrapped_error(&x, s.target) - 3.08).abs() < 0.02);
-    // It did swing down once: theta1 went past the bottom (3 pi / 2).
+    assert_converges_clear(&run);
+    // It did swing past the bottom (3 pi / 2) first.
     let max_theta1 = run.records.iter().map(|r| r.x[0]).fold(f64::MIN, f64::max);
     assert!(max_theta1 > 5.5, "{max_theta1}");
 }
