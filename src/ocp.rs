@@ -48,6 +48,9 @@ const ACTIVE_CURVATURE: f64 = 1e3;
 /// 2 max(r); beyond it (far from feasibility, with huge multipliers) Gauss-Newton is safer.
 const MIRROR_LIMIT: f64 = 1e2;
 
+/// How far [`Ocp::close_defects`] may move a state, relative to the largest defect it closes.
+const ROLLOUT_MOVE: f64 = 10.0;
+
 /// How [`Ocp::fill_qp`] made the step's Hessian positive definite.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Curvature {
@@ -1077,9 +1080,11 @@ impl Ocp {
     }
 
     /// Replace the states by the model's rollout of the inputs from the measurement when every
-    /// defect (`x_0 - x_meas`, `F(x_k, u_k) - x_(k+1)`) is at most `max_defect`: near convergence
-    /// the step leaves defects of the order of the linearisation error, which the rollout closes
-    /// for free while moving the states by as little.
+    /// defect (`x_0 - x_meas`, `F(x_k, u_k) - x_(k+1)`, max norm) is at most `max_defect` and
+    /// the rollout moves no state by more than `ROLLOUT_MOVE * max_defect` (else `traj` is left
+    /// as it was): near convergence the step leaves defects of the order of the linearisation
+    /// error, which the rollout closes for free. The move bound keeps it from drifting where
+    /// the dynamics amplify the defects.
     pub(crate) fn close_defects(&mut self, traj: &mut Trajectory, max_defect: f64) -> bool {
         let n = self.lay.n;
         let s = &self.s;
@@ -1089,6 +1094,15 @@ impl Ocp {
             worst = worst.max((f - traj.xs[k + 1]).abs().max());
         }
         if worst.is_nan() || worst > max_defect || worst == 0.0 {
+            return false;
+        }
+        let mut x = self.x_meas;
+        let mut moved = (x - traj.xs[0]).abs().max();
+        for k in 0..n {
+            x = model::step(&s.arm, s.integrator, &x, &traj.us[k], s.dt);
+            moved = moved.max((x - traj.xs[k + 1]).abs().max());
+        }
+        if moved.is_nan() || moved > ROLLOUT_MOVE * max_defect {
             return false;
         }
         traj.xs[0] = self.x_meas;

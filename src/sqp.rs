@@ -243,11 +243,28 @@ pub fn solve(
             }
         }
         traj.copy_from(&ws.trial);
+        summary.iterations += 1;
         // Near convergence the step leaves defects of the order of the linearisation error, just
         // above the feasibility tolerance: the model's rollout closes them without another QP
-        // (A N=30 Q15: 1 instead of 2 iterations on most steps of the loop's second half).
-        ocp.close_defects(traj, CLOSE_DEFECTS);
-        summary.iterations += 1;
+        // (A N=30 Q15: 1 instead of 2 iterations on most steps of the loop's second half). It is
+        // kept only if the rolled-out plan is converged: where the multipliers are large (approach
+        // B's first OCP) the states' move costs more stationarity than the QP step gained.
+        if ocp.close_defects(traj, CLOSE_DEFECTS) {
+            if ocp.linearize(traj) {
+                ocp.fill_qp(traj, Some(&ws.y));
+                let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
+                if converged(&k, tol, feas) {
+                    record(&mut summary, &k);
+                    summary.stop = if last_qp_reduced {
+                        StopReason::ReducedAccuracy
+                    } else {
+                        StopReason::Converged
+                    };
+                    return summary;
+                }
+            }
+            traj.copy_from(&ws.trial);
+        }
         if !ocp.linearize(traj) {
             summary.stop = StopReason::NonFinite;
             return summary;
