@@ -385,10 +385,13 @@ impl Nmpc {
         } else {
             self.shift_plan(&x_start);
         }
-        let s = &self.settings;
-        let n = s.horizon;
         let xt = State::new(self.target_lift[0], 0.0, self.target_lift[1], 0.0);
         self.ocp.set_problem(x_start, xt);
+        if !cold {
+            self.choose_tail();
+        }
+        let s = &self.settings;
+        let n = s.horizon;
         let rti = s.mode == Mode::Rti && !cold;
         let limits = SqpLimits {
             max_iterations: if rti { 1 } else { s.solver.max_iterations },
@@ -530,6 +533,35 @@ impl Nmpc {
         }
     }
 
+    /// Of the two last stages a shifted plan can end with, braking or holding at the old
+    /// terminal state (now `xs[N-1]`), keep the one whose plan has the lower cost plus
+    /// penalties (both follow the model, so the defects are the same). Braking wins where the
+    /// held arm runs on past the speed limit or into the obstacle (A, N = 30, Q15: a speed slack
+    /// of 2.9 rad/s at node N every step of a parked phase, and the plan stayed parked); holding
+    /// wins where braking strands the plan short of approach B's terminal region (B, N = 10: the
+    /// braked plans never swung down).
+    fn choose_tail(&mut self) {
+        let s = &self.settings;
+        let n = s.horizon;
+        let x_end = self.traj.xs[n - 1];
+        let hold = clip(&s.arm.holding_input(&x_end), &s.u_max);
+        let x_hold = model::step(&s.arm, s.integrator, &x_end, &hold, s.dt);
+        if !x_hold.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let braked = self.ocp.merit_parts(&self.traj);
+        let (u_brake, x_brake) = (self.traj.us[n - 1], self.traj.xs[n]);
+        self.traj.us[n - 1] = hold;
+        self.traj.xs[n] = x_hold;
+        let held = self.ocp.merit_parts(&self.traj);
+        let keep_held = held.finite
+            && (!braked.finite || held.cost + held.penalty < braked.cost + braked.penalty);
+        if !keep_held {
+            self.traj.us[n - 1] = u_brake;
+            self.traj.xs[n] = x_brake;
+        }
+    }
+
     /// Shift the plan one stage in place and pick the equivalent target.
     fn shift_plan(&mut self, x0: &State) {
         let s = &self.settings;
@@ -537,10 +569,7 @@ impl Nmpc {
         let old_terminal = self.traj.xs[n];
         self.traj.xs.copy_within(1.., 0);
         self.traj.us.copy_within(1.., 0);
-        // The braking input, not the holding one: plans usually end moving, and held there the
-        // arm runs on (Coriolis terms included) past the speed limit or into the obstacle. A, N = 30,
-        // Q15: the held tail's speed slack of 2.9 rad/s at node N cost 5 SQP iterations every step
-        // of the parked phase (and the plan stayed parked); braked, the loop converges at 8.4 s.
+        // The braking input; [`Nmpc::choose_tail`] may switch to the holding one.
         let u_last = braking_input(&s.arm, &old_terminal, &s.u_max);
         self.traj.us[n - 1] = u_last;
         self.traj.xs[n] = model::step(&s.arm, s.integrator, &old_terminal, &u_last, s.dt);
