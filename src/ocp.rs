@@ -882,6 +882,20 @@ impl Ocp {
         self.qp.a.nzval = nz;
     }
 
+    /// A slack was positive at the last QP: the multiplier of its bound row (`rho - y` of its
+    /// constraint's) is below half the slack's penalty.
+    fn slack_was_positive(&self, y: &[f64]) -> bool {
+        let l = &self.lay;
+        (l.c_sob..l.cols).any(|c| {
+            let rho = if l.terminal && c == l.c_t {
+                self.s.solver.terminal_penalty
+            } else {
+                self.s.solver.slack_penalty
+            };
+            y[l.r_sl + (c - l.c_sob)] < 0.5 * rho
+        })
+    }
+
     /// Curvature along the inequality rows that were active at the last QP (multiplier above
     /// `ACTIVE_DUAL`, and below half the slack penalty on elastic rows, so that their slack was 0):
     /// each such stage-local row `a' d <= b` adds `gamma / 2 (a' d - b)^2` to the QP's objective
@@ -984,6 +998,13 @@ impl Ocp {
         self.aug.iter_mut().for_each(|a| *a = Matrix6::zeros());
         let mut curvature = Curvature::Exact;
         if !self.riccati_sweep(floor, None) {
+            if self.slack_was_positive(y) {
+                // Elastic mode (a constraint needed slack in the last QP): its multipliers sit at
+                // the penalties and the active set moves from one QP to the next, where the
+                // active rows' curvature and the mirrored blocks misled the SQP (B, N = 10, paper
+                // Q: every step Infeasible at the iteration limit, against 20 with Gauss-Newton).
+                return Curvature::GaussNewton;
+            }
             curvature = Curvature::ActiveRows;
             if !self.augment_active(traj, y) || !self.riccati_sweep(floor, None) {
                 curvature = Curvature::Mirrored;

@@ -210,6 +210,30 @@ fn approach_b_n10_eps001_is_infeasible_at_t0() {
     assert!(run.min_plant_clearance() >= 0.0);
 }
 
+/// B, N = 10, eps = 0.01, paper Q over 30 s: infeasible at first, the elastic SQP swings down and
+/// its terminal constraint becomes feasible on the way. With the active rows' curvature and the
+/// mirrored blocks applied in elastic mode every one of the 300 steps ended Infeasible at the
+/// iteration limit (cost 97 000); with Gauss-Newton there 20 do (cost 8 900).
+#[test]
+fn approach_b_n10_eps001_swings_down_and_reaches_its_terminal_region() {
+    let s = Settings {
+        approach: Approach::B,
+        horizon: 10,
+        epsilon: 0.01,
+        ..untimed()
+    };
+    let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
+    let infeasible = steps_with(&run, SolveStatus::Infeasible);
+    assert!(
+        infeasible <= 40,
+        "{infeasible} infeasible steps: {}",
+        describe(&run)
+    );
+    let x = run.final_state;
+    assert!(wrapped_error(&x, s.target) < 0.15, "{}", describe(&run));
+    assert!(run.min_plant_clearance() >= 0.0, "{}", describe(&run));
+}
+
 /// B, N = 20, eps = 0.01, Q = diag(15, 0, 15, 0) (bench_peer's B20eps001): the terminal region is
 /// out of reach on some steps. The obstacle and speed slacks are priced far above the terminal
 /// slack, so the plant never touches the obstacle (it went through it, -0.38 m, when all slacks

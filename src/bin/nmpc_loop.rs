@@ -23,6 +23,7 @@ const SCENARIOS: &[(&str, Approach, usize, f64, f64)] = &[
     ("B20eps001", Approach::B, 20, 0.01, 15.0),
     ("A20Q1", Approach::A, 20, 0.1, 1.0),
     ("B20eps001Q1", Approach::B, 20, 0.01, 1.0),
+    ("B10eps001Q1", Approach::B, 10, 0.01, 1.0),
 ];
 
 fn json_number(v: f64) -> String {
