@@ -884,7 +884,7 @@ impl Ocp {
 
     /// A slack was positive at the last QP: the multiplier of its bound row (`rho - y` of its
     /// constraint's) is below half the slack's penalty.
-    fn slack_was_positive(&self, y: &[f64]) -> bool {
+    pub(crate) fn slack_was_positive(&self, y: &[f64]) -> bool {
         let l = &self.lay;
         (l.c_sob..l.cols).any(|c| {
             let rho = if l.terminal && c == l.c_t {

@@ -249,7 +249,7 @@ pub fn solve(
         // (A N=30 Q15: 1 instead of 2 iterations on most steps of the loop's second half). It is
         // kept only if the rolled-out plan is converged: where the multipliers are large (approach
         // B's first OCP) the states' move costs more stationarity than the QP step gained.
-        if ocp.close_defects(traj, CLOSE_DEFECTS) {
+        if !ocp.slack_was_positive(&ws.y) && ocp.close_defects(traj, CLOSE_DEFECTS) {
             if ocp.linearize(traj) {
                 ocp.fill_qp(traj, Some(&ws.y));
                 let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
