@@ -467,18 +467,55 @@ def braking_input(setup, x):
     return np.clip(hold - BRAKING_GAIN * np.array([x[1], x[3]]), -setup["u_max"], setup["u_max"])
 
 
+# arm_nmpc's SolverOptions::slack_penalty and terminal_penalty: the tail choice prices violations so.
+SLACK_PENALTY = 1e6
+TERMINAL_PENALTY = 1e5
+
+
+def _tail_score(setup, u, x_new, x_ref):
+    """arm_nmpc's Nmpc::choose_tail score of a new last stage: the cost terms it changes (u' R u of
+    the last input, e' Q e of the new terminal state) plus the penalised violations at the new
+    terminal node (speed, each link-circle pair, approach B's terminal cone)."""
+    e = x_new - x_ref
+    score = float(u @ (setup["r"] * u) + e @ (setup["q"] * e))
+    if setup["state_constraints"]:
+        over = np.maximum(np.abs(x_new[[1, 3]]) - setup["omega_max"], 0.0).sum()
+        for circle in setup["obstacles"]:
+            l1, l2 = setup["params"]["L1"], setup["params"]["L2"]
+            phi1 = x_new[0]
+            phi2 = x_new[2] if setup["convention"] == "absolute" else x_new[0] + x_new[2]
+            e1, e2 = np.array([np.cos(phi1), np.sin(phi1)]), np.array([np.cos(phi2), np.sin(phi2)])
+            c = np.array(circle[:2])
+            for p0, ed, length in ((np.zeros(2), e1, l1), (l1 * e1, e2, l2)):
+                t = np.clip((c - p0) @ ed, 0.0, length)
+                over += max(circle[2] - np.linalg.norm(p0 + t * ed - c), 0.0)
+        score += SLACK_PENALTY * over
+    if setup["approach"] == "B":
+        score += TERMINAL_PENALTY * max(np.linalg.norm(e) - math.sqrt(setup["eps"]), 0.0)
+    return score
+
+
 def _shift(setup, w, lam_x, lam_g):
-    """Shift primal and duals one stage forward, as arm_nmpc does: the new last input is the braking
-    input at the old terminal state and the new terminal state is F of it; the duals repeat the last
-    stage's."""
+    """Shift primal and duals one stage forward, as arm_nmpc does: the new last stage is the braking
+    or the holding input at the old terminal state, whichever scores lower (``_tail_score``; ties
+    brake), and the new terminal state is F of it; the duals repeat the last stage's."""
     N, nb = setup["N"], setup["g_block"]
     w_new = np.empty_like(w)
     w_new[: 6 * (N - 1)] = w[6 : 6 * N]
     x_end = w[6 * N : 6 * N + 4]
-    u_end = braking_input(setup, x_end)
+    u_brake = braking_input(setup, x_end)
+    x_brake = np.asarray(setup["step"](x_end, u_brake)).ravel()
+    x_ref = equivalent_target(setup["target"], x_brake)
+    u_end, x_new = u_brake, x_brake
+    u_hold = np.clip(np.asarray(setup["gravity"](x_end)).ravel(), -setup["u_max"], setup["u_max"])
+    x_hold = np.asarray(setup["step"](x_end, u_hold)).ravel()
+    if np.all(np.isfinite(x_hold)) and _tail_score(setup, u_hold, x_hold, x_ref) < _tail_score(
+        setup, u_brake, x_brake, x_ref
+    ):
+        u_end, x_new = u_hold, x_hold
     w_new[6 * (N - 1) : 6 * (N - 1) + 4] = x_end
     w_new[6 * (N - 1) + 4 : 6 * N] = u_end
-    w_new[6 * N :] = np.asarray(setup["step"](x_end, u_end)).ravel()
+    w_new[6 * N :] = x_new
     lx = np.empty_like(lam_x)
     lx[: 6 * (N - 1)] = lam_x[6 : 6 * N]
     lx[6 * (N - 1) : 6 * (N - 1) + 4] = lam_x[6 * N : 6 * N + 4]

@@ -81,7 +81,7 @@ def test_closed_loop_first_steps_turn_theta1_counter_clockwise():
     assert not steps[0]["warm_duals"] and steps[1]["warm_duals"]
 
 
-def test_shift_moves_one_stage_and_appends_the_braking_stage():
+def test_shift_moves_one_stage_and_appends_the_better_of_braking_and_holding():
     setup = pc.build_ocp("A", N=4)
     xs = np.arange(5 * 4, dtype=float).reshape(5, 4) * 0.1
     us = -np.arange(4 * 2, dtype=float).reshape(4, 2) - 1
@@ -90,12 +90,26 @@ def test_shift_moves_one_stage_and_appends_the_braking_stage():
     w2, _, _ = pc._shift(setup, w, w.copy(), np.zeros(setup["n_g"]))
     xs2, us2 = pc.unpack(setup, w2)
     assert np.array_equal(xs2[:4], xs[1:]) and np.array_equal(us2[:3], us[1:])
-    # arm_nmpc's tail: holding torque minus 2 omega, clipped, then one step of the model
-    hold = np.asarray(setup["gravity"](xs[4])).ravel()
-    expected = np.clip(hold - 2.0 * xs[4][[1, 3]], -setup["u_max"], setup["u_max"])
-    assert np.allclose(us2[3], expected) and not np.allclose(us2[3], us[3])
-    assert np.allclose(xs2[4], np.asarray(setup["step"](xs[4], expected)).ravel())
-    assert not np.allclose(xs2[4], xs[4])
+    # arm_nmpc's tail: holding torque minus 2 omega (clipped), or holding, whichever scores lower
+    hold = np.clip(np.asarray(setup["gravity"](xs[4])).ravel(), -setup["u_max"], setup["u_max"])
+    brake = np.clip(hold - 2.0 * xs[4][[1, 3]], -setup["u_max"], setup["u_max"])
+    step = lambda u: np.asarray(setup["step"](xs[4], u)).ravel()  # noqa: E731
+    x_ref = pc.equivalent_target(setup["target"], step(brake))
+    scores = [pc._tail_score(setup, u, step(u), x_ref) for u in (brake, hold)]
+    assert scores[0] != scores[1]
+    chosen = (brake, hold)[int(scores[1] < scores[0])]
+    assert np.allclose(us2[3], chosen) and not np.allclose(us2[3], us[3])
+    assert np.allclose(xs2[4], step(chosen))
+
+
+def test_tail_score_prices_a_speed_violation():
+    setup = pc.build_ocp("A", N=4)
+    x_ref = np.array(setup["target"], dtype=float)
+    u = np.zeros(2)
+    slow = x_ref + np.array([0.0, 1.0, 0.0, 0.0])
+    fast = x_ref + np.array([0.0, setup["omega_max"][0] + 1.0, 0.0, 0.0])
+    gap = pc._tail_score(setup, u, fast, x_ref) - pc._tail_score(setup, u, slow, x_ref)
+    assert gap == pytest.approx(pc.SLACK_PENALTY, rel=1e-3)
 
 
 def test_equivalent_target_and_wrap():
