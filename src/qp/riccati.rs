@@ -123,9 +123,13 @@ struct Stage {
     /// h = sum_t W_t c_t a_t (dense, nx + nv per slack).
     priv_d: Vec<f64>,
     priv_h: Vec<f64>,
+    /// W c^2 of each row of `priv_rows` (scratch of the elimination).
+    priv_wc2: Vec<f64>,
     /// Condensed Hessian (nz x nz), then M of the recursion.
     h: DMatrix<f64>,
-    /// [A B_d] of the dynamics (nx1 x (nx + nd)).
+    /// The stage's P block (nz x nz, both triangles), loaded once per solve.
+    hp: DMatrix<f64>,
+    /// [A B_d] of the dynamics (nx1 x (nx + nd)), loaded once per solve.
     g: DMatrix<f64>,
     /// P_(k+1) [A B_d] (scratch).
     pg: DMatrix<f64>,
@@ -205,6 +209,46 @@ const SCALED_CHECK_GAP: f64 = 1e-5;
 
 /// Below this relative gap each corrector direction gets one step of iterative refinement.
 const REFINE_GAP: f64 = 1e-7;
+
+/// `h[..nxd, ..nxd] += G' P G` (h with leading dimension `nz`; G: nx1 x nxd, P: nx1 x nx1,
+/// column-major; `pg` scratch for P G). Plain loops: nalgebra's gemm packs its operands, which
+/// costs more than these 4 x 6 products themselves; inlined so that a constant `nx1` unrolls.
+#[inline(always)]
+fn add_gpg(
+    nx1: usize,
+    nxd: usize,
+    nz: usize,
+    pm: &[f64],
+    g: &[f64],
+    pg: &mut [f64],
+    h: &mut [f64],
+) {
+    let pm = &pm[..nx1 * nx1];
+    let g = &g[..nx1 * nxd];
+    let pg = &mut pg[..nx1 * nxd];
+    for (pgc, gc) in pg.chunks_exact_mut(nx1).zip(g.chunks_exact(nx1)) {
+        pgc.fill(0.0);
+        for (pmc, &gt) in pm.chunks_exact(nx1).zip(gc) {
+            for (o, &pv) in pgc.iter_mut().zip(pmc) {
+                *o += pv * gt;
+            }
+        }
+    }
+    for b in 0..nxd {
+        let pgc = &pg[b * nx1..(b + 1) * nx1];
+        for a in 0..=b {
+            let gc = &g[a * nx1..(a + 1) * nx1];
+            let mut acc = 0.0;
+            for (&x, &y) in gc.iter().zip(pgc) {
+                acc += x * y;
+            }
+            h[a + b * nz] += acc;
+            if a != b {
+                h[b + a * nz] += acc;
+            }
+        }
+    }
+}
 
 fn setup(msg: String) -> NmpcError {
     NmpcError::Setup(format!("Riccati QP: {msg}"))
@@ -432,7 +476,9 @@ impl RiccatiQp {
                 prow_entries: Vec::new(),
                 priv_d: vec![0.0; n_priv],
                 priv_h: vec![0.0; n_priv * (nx + nv)],
+                priv_wc2: Vec::new(),
                 h: DMatrix::zeros(0, 0),
+                hp: DMatrix::zeros(0, 0),
                 g: DMatrix::zeros(0, 0),
                 pg: DMatrix::zeros(0, 0),
                 pm: DMatrix::zeros(nx, nx),
@@ -531,6 +577,8 @@ impl RiccatiQp {
         for st in &mut stages {
             let nz = st.nx + st.nv;
             st.h = DMatrix::zeros(nz, nz);
+            st.hp = DMatrix::zeros(nz, nz);
+            st.priv_wc2 = vec![0.0; st.priv_rows.len()];
         }
         let ineq: Vec<usize> = (0..m).filter(|&r| is_ineq[r]).collect();
         let ineq_nz: Vec<(usize, usize, usize)> = ineq
@@ -685,20 +733,35 @@ impl RiccatiQp {
             let st = &mut head[k];
             let nx = st.nx;
             let nv = st.nv;
-            st.h.fill(0.0);
+            // H starts from P (P_k scaled by c for the start problem).
+            {
+                let h = st.h.as_mut_slice();
+                let hp = st.hp.as_slice();
+                match unit {
+                    None => h.copy_from_slice(hp),
+                    Some(c) => {
+                        for (hv, &pv) in h.iter_mut().zip(hp) {
+                            *hv = c * pv;
+                        }
+                    }
+                }
+            }
             // The private slacks, eliminated: D = P_ss + sum_t W_t c_t^2 and, into the rest,
             // sum_t W_t (D - W_t c_t^2) / D a_t a_t' - sum_(t != u) W_t W_u c_t c_u / D a_t a_u',
             // with D - W_t c_t^2 summed without row t (no cancellation when W_t dominates).
             {
                 let nz = nx + nv;
                 let h = st.h.as_mut_slice();
+                let wc2 = st.priv_wc2.as_mut_slice();
                 for si in 0..st.priv_d.len() {
                     let p_ss = st.priv_p[si].map_or(0.0, |p| p_scale * qp.p.nzval[p]) + reg;
                     let rows = st.priv_ptr[si]..st.priv_ptr[si + 1];
                     let mut d = p_ss;
                     for t in rows.clone() {
                         let (r, pc) = st.priv_rows[t];
-                        d += self.wt[r] * av[pc] * av[pc];
+                        let v = self.wt[r] * av[pc] * av[pc];
+                        wc2[t] = v;
+                        d += v;
                     }
                     st.priv_d[si] = d;
                     let hs = &mut st.priv_h[si * nz..(si + 1) * nz];
@@ -721,8 +784,7 @@ impl RiccatiQp {
                         let mut excl = p_ss;
                         for u in rows.clone() {
                             if u != t {
-                                let (r2, pc2) = st.priv_rows[u];
-                                excl += self.wt[r2] * av[pc2] * av[pc2];
+                                excl += wc2[u];
                             }
                         }
                         let coef = w * excl / d;
@@ -751,60 +813,43 @@ impl RiccatiQp {
                         }
                     }
                 }
-            }
-            for &(p, i, j) in &st.p_entries {
-                let v = p_scale * qp.p.nzval[p];
-                st.h[(i, j)] += v;
-                if i != j {
-                    st.h[(j, i)] += v;
-                }
-            }
-            for (ri, &r) in st.ineq_rows.iter().enumerate() {
-                let w = self.wt[r];
-                let e = &st.ineq_entries[st.ineq_ptr[ri]..st.ineq_ptr[ri + 1]];
-                for &(pa, la) in e {
-                    let wa = w * qp.a.nzval[pa];
-                    for &(pb, lb) in e {
-                        st.h[(la, lb)] += wa * qp.a.nzval[pb];
+                for (ri, &r) in st.ineq_rows.iter().enumerate() {
+                    let w = self.wt[r];
+                    let e = &st.ineq_entries[st.ineq_ptr[ri]..st.ineq_ptr[ri + 1]];
+                    for &(pa, la) in e {
+                        let wa = w * av[pa];
+                        for &(pb, lb) in e {
+                            h[la + lb * nz] += wa * av[pb];
+                        }
                     }
                 }
             }
             if k + 1 < n_stages {
                 // M = H + G' P_(k+1) G on the leading (nx + nd) block.
                 let next = &tail[0];
-                st.g.fill(0.0);
-                for &(p, i, j) in &st.dyn_entries {
-                    st.g[(i, j)] = -qp.a.nzval[p];
-                }
-                // Plain loops: nalgebra's gemm packs its operands, which costs more than these
-                // 4 x 6 products themselves.
                 let nxd = nx + st.nd;
-                let nx1 = st.nx1;
                 let nz = nx + nv;
-                let pm = next.pm.as_slice();
-                let g = st.g.as_slice();
-                let pg = st.pg.as_mut_slice();
-                for j in 0..nxd {
-                    for i in 0..nx1 {
-                        let mut acc = 0.0;
-                        for t in 0..nx1 {
-                            acc += pm[i + t * nx1] * g[t + j * nx1];
-                        }
-                        pg[i + j * nx1] = acc;
-                    }
-                }
-                let h = st.h.as_mut_slice();
-                for b in 0..nxd {
-                    for a in 0..=b {
-                        let mut acc = 0.0;
-                        for i in 0..nx1 {
-                            acc += g[i + a * nx1] * pg[i + b * nx1];
-                        }
-                        h[a + b * nz] += acc;
-                        if a != b {
-                            h[b + a * nz] += acc;
-                        }
-                    }
+                if st.nx1 == 4 {
+                    // The arm's stages: the constant size lets the products unroll.
+                    add_gpg(
+                        4,
+                        nxd,
+                        nz,
+                        next.pm.as_slice(),
+                        st.g.as_slice(),
+                        st.pg.as_mut_slice(),
+                        st.h.as_mut_slice(),
+                    );
+                } else {
+                    add_gpg(
+                        st.nx1,
+                        nxd,
+                        nz,
+                        next.pm.as_slice(),
+                        st.g.as_slice(),
+                        st.pg.as_mut_slice(),
+                        st.h.as_mut_slice(),
+                    );
                 }
             }
             // Cholesky of M_vv into l (lower), then Y = L^-1 M_vx and P_k = M_xx - Y'Y, on the
@@ -1103,6 +1148,25 @@ impl RiccatiQp {
         alpha
     }
 
+    /// The stage blocks that stay fixed during a solve: each stage's P block and its dynamics
+    /// block G = [A B_d] (minus the entries of the dynamics rows).
+    fn load_blocks(&mut self, qp: &QpData) {
+        for st in &mut self.stages {
+            st.hp.fill(0.0);
+            for &(p, i, j) in &st.p_entries {
+                let v = qp.p.nzval[p];
+                st.hp[(i, j)] += v;
+                if i != j {
+                    st.hp[(j, i)] += v;
+                }
+            }
+            st.g.fill(0.0);
+            for &(p, i, j) in &st.dyn_entries {
+                st.g[(i, j)] = -qp.a.nzval[p];
+            }
+        }
+    }
+
     fn load_ok(&self, qp: &QpData) -> bool {
         qp.p.same_pattern(&self.p_pattern)
             && qp.a.same_pattern(&self.a_pattern)
@@ -1346,6 +1410,7 @@ impl QpSolver for RiccatiQp {
                 iterations: 0,
             };
         }
+        self.load_blocks(qp);
         self.run(qp)
     }
 
@@ -1869,6 +1934,7 @@ mod tests {
             };
         }
         r.residuals(&qp, true);
+        r.load_blocks(&qp);
         assert!(r.factor(&qp, None));
         r.direction(&qp);
         // P dz + A' dy + r_d = 0
