@@ -161,8 +161,9 @@ pub struct RiccatiQp {
     x0_rows: Vec<usize>,
     /// nzval indices of the unit entries of the initial-state and dynamics rows.
     unit_entries: Vec<usize>,
-    /// Every Nonneg row.
+    /// Every Nonneg row, and the same as ranges `lo..hi` (one per Nonneg cone).
     ineq: Vec<usize>,
+    ineq_ranges: Vec<(usize, usize)>,
     is_ineq: Vec<bool>,
     /// Barrier weights lambda / s of the current Newton system and 1 / s (m; Nonneg rows).
     wt: Vec<f64>,
@@ -246,6 +247,220 @@ fn add_gpg(
             if a != b {
                 h[b + a * nz] += acc;
             }
+        }
+    }
+}
+
+/// Cholesky of M_vv (in `h`, nz = nx + nv) into `l` (lower), then Y = L^-1 M_vx and
+/// P_k = M_xx - Y'Y; false on a non-finite number. Inlined so that constant sizes unroll.
+#[inline(always)]
+fn factor_tail(
+    nx: usize,
+    nv: usize,
+    reg: f64,
+    h: &DMatrix<f64>,
+    l: &mut DMatrix<f64>,
+    y: &mut DMatrix<f64>,
+    pm: &mut DMatrix<f64>,
+) -> bool {
+    // Cholesky of M_vv into l (lower), then Y = L^-1 M_vx and P_k = M_xx - Y'Y, on the
+    // column-major slices.
+    let nz = nx + nv;
+    let h = &h.as_slice()[..nz * nz];
+    let l = &mut l.as_mut_slice()[..nv * nv];
+    for j in 0..nv {
+        for i in j..nv {
+            let mut acc = h[(nx + i) + (nx + j) * nz];
+            for t in 0..j {
+                acc -= l[i + t * nv] * l[j + t * nv];
+            }
+            if i == j {
+                if !acc.is_finite() {
+                    return false;
+                }
+                // A tiny or negative pivot (cancellation once W spans 1e20) is replaced:
+                // the step is then inexact, which the exact residuals of the next
+                // iteration correct.
+                let floor = reg * (1.0 + h[(nx + i) + (nx + i) * nz].abs());
+                l[i + i * nv] = (acc + reg).max(floor).sqrt();
+            } else {
+                l[i + j * nv] = acc / l[j + j * nv];
+            }
+        }
+    }
+    let y = &mut y.as_mut_slice()[..nv * nx];
+    for c in 0..nx {
+        for i in 0..nv {
+            let mut acc = h[(nx + i) + c * nz];
+            for t in 0..i {
+                acc -= l[i + t * nv] * y[t + c * nv];
+            }
+            y[i + c * nv] = acc / l[i + i * nv];
+        }
+    }
+    let pm = &mut pm.as_mut_slice()[..nx * nx];
+    for j in 0..nx {
+        for i in j..nx {
+            let mut acc = 0.5 * (h[i + j * nz] + h[j + i * nz]);
+            for t in 0..nv {
+                acc -= y[t + i * nv] * y[t + j * nv];
+            }
+            if !acc.is_finite() {
+                return false;
+            }
+            pm[i + j * nx] = acc;
+            pm[j + i * nx] = acc;
+        }
+    }
+    true
+}
+
+/// The backward vector pass of the Newton system on one stage (sizes passed in so that the
+/// call with constants unrolls): gather its gradient from `tn`, eliminate the private slacks,
+/// add the cost-to-go of `next` through the dynamics, then y = L^-1 r~, p_k = q~ - Y' y.
+#[inline(always)]
+fn backward_stage(
+    st: &mut Stage,
+    next: Option<&Stage>,
+    nx: usize,
+    nv: usize,
+    nd: usize,
+    nx1: usize,
+    tn: &[f64],
+    rp: &[f64],
+) {
+    let nz = nx + nv;
+    let gv = st.gv.as_mut_slice();
+    for (o, &j) in gv.iter_mut().zip(&st.cols) {
+        *o = tn[j];
+    }
+    // The private slacks' gradients into the rest: g -= h g_s / D.
+    for (si, hs) in st.priv_h.chunks_exact(nz).enumerate() {
+        let gs = gv[nz + si] / st.priv_d[si];
+        for (o, &hv) in gv[..nz].iter_mut().zip(hs) {
+            *o -= hv * gs;
+        }
+    }
+    if let Some(next) = next {
+        let c = &mut st.c.as_mut_slice()[..nx1];
+        for (o, &r) in c.iter_mut().zip(&st.dyn_rows) {
+            *o = -rp[r];
+        }
+        // w = P c + p;  g += G' w
+        let pm = &next.pm.as_slice()[..nx1 * nx1];
+        let w = &mut st.w.as_mut_slice()[..nx1];
+        w.copy_from_slice(&next.pv.as_slice()[..nx1]);
+        for (pmc, &ct) in pm.chunks_exact(nx1).zip(c.iter()) {
+            for (o, &pv) in w.iter_mut().zip(pmc) {
+                *o += pv * ct;
+            }
+        }
+        let g = &st.g.as_slice()[..nx1 * (nx + nd)];
+        for (o, gc) in gv[..nx + nd].iter_mut().zip(g.chunks_exact(nx1)) {
+            let mut acc = 0.0;
+            for (&gi, &wi) in gc.iter().zip(w.iter()) {
+                acc += gi * wi;
+            }
+            *o += acc;
+        }
+    }
+    // y = L^-1 r~,  p_k = q~ - Y' y.
+    let l = &st.l.as_slice()[..nv * nv];
+    let y = &st.y.as_slice()[..nv * nx];
+    let yv = &mut st.yv.as_mut_slice()[..nv];
+    for i in 0..nv {
+        let mut acc = gv[nx + i];
+        for t in 0..i {
+            acc -= l[i + t * nv] * yv[t];
+        }
+        yv[i] = acc / l[i + i * nv];
+    }
+    let pv = &mut st.pv.as_mut_slice()[..nx];
+    if nv == 0 {
+        pv.copy_from_slice(&gv[..nx]);
+        return;
+    }
+    for ((o, yc), &gi) in pv.iter_mut().zip(y.chunks_exact(nv)).zip(gv.iter()) {
+        let mut acc = gi;
+        for (&yt, &vt) in yc.iter().zip(yv.iter()) {
+            acc -= yt * vt;
+        }
+        *o = acc;
+    }
+}
+
+/// The forward pass on one stage: its inputs from its states, the private slacks, the next
+/// stage's states and the multipliers of the dynamics rows (sizes as in [`backward_stage`]).
+#[inline(always)]
+fn forward_stage(
+    st: &mut Stage,
+    next: Option<&mut Stage>,
+    nx: usize,
+    nv: usize,
+    nd: usize,
+    nx1: usize,
+    dz: &mut [f64],
+    dy: &mut [f64],
+) {
+    // v = -L^-T (Y x + y)
+    let l = &st.l.as_slice()[..nv * nv];
+    let y = &st.y.as_slice()[..nv * nx];
+    let x = &st.x.as_slice()[..nx];
+    let v = &mut st.v.as_mut_slice()[..nv];
+    v.copy_from_slice(&st.yv.as_slice()[..nv]);
+    if nv > 0 {
+        for (yc, &xc) in y.chunks_exact(nv).zip(x) {
+            for (o, &yi) in v.iter_mut().zip(yc) {
+                *o += yi * xc;
+            }
+        }
+    }
+    for i in (0..nv).rev() {
+        let mut acc = -v[i];
+        for t in i + 1..nv {
+            acc -= l[t + i * nv] * v[t];
+        }
+        v[i] = acc / l[i + i * nv];
+    }
+    for (&j, &xv) in st.cols.iter().zip(x) {
+        dz[j] = xv;
+    }
+    for (&j, &vv) in st.cols[nx..].iter().zip(v.iter()) {
+        dz[j] = vv;
+    }
+    // The private slacks: d_s = -(g_s + h' d_rest) / D.
+    let nz = nx + nv;
+    for (si, hs) in st.priv_h.chunks_exact(nz).enumerate() {
+        let mut acc = st.gv[nz + si];
+        for (&hv, &xv) in hs.iter().zip(x) {
+            acc += hv * xv;
+        }
+        for (&hv, &vv) in hs[nx..].iter().zip(v.iter()) {
+            acc += hv * vv;
+        }
+        dz[st.cols[nz + si]] = -acc / st.priv_d[si];
+    }
+    if let Some(next) = next {
+        let g = &st.g.as_slice()[..nx1 * (nx + nd)];
+        // x_(k+1) = [A B_d] (x, v_d) + c
+        let xn = &mut next.x.as_mut_slice()[..nx1];
+        xn.copy_from_slice(&st.c.as_slice()[..nx1]);
+        for (gc, &xv) in g.chunks_exact(nx1).zip(x.iter().chain(&v[..nd])) {
+            for (o, &gi) in xn.iter_mut().zip(gc) {
+                *o += gi * xv;
+            }
+        }
+        // Multipliers of the dynamics rows: -(P x + p) at stage k + 1.
+        let pm = &next.pm.as_slice()[..nx1 * nx1];
+        let acc = &mut st.w.as_mut_slice()[..nx1];
+        acc.copy_from_slice(&next.pv.as_slice()[..nx1]);
+        for (pmc, &xv) in pm.chunks_exact(nx1).zip(xn.iter()) {
+            for (o, &pv) in acc.iter_mut().zip(pmc) {
+                *o += pv * xv;
+            }
+        }
+        for (&r, &a) in st.dyn_rows.iter().zip(acc.iter()) {
+            dy[r] = -a;
         }
     }
 }
@@ -581,6 +796,13 @@ impl RiccatiQp {
             st.priv_wc2 = vec![0.0; st.priv_rows.len()];
         }
         let ineq: Vec<usize> = (0..m).filter(|&r| is_ineq[r]).collect();
+        let mut ineq_ranges: Vec<(usize, usize)> = Vec::new();
+        for &r in &ineq {
+            match ineq_ranges.last_mut() {
+                Some(last) if last.1 == r => last.1 = r + 1,
+                _ => ineq_ranges.push((r, r + 1)),
+            }
+        }
         let ineq_nz: Vec<(usize, usize, usize)> = ineq
             .iter()
             .flat_map(|&r| rows[r].iter().map(move |&(c, p)| (r, c, p)))
@@ -594,6 +816,7 @@ impl RiccatiQp {
             x0_rows,
             unit_entries,
             ineq,
+            ineq_ranges,
             is_ineq,
             wt: vec![0.0; m],
             inv_s: vec![0.0; m],
@@ -852,54 +1075,14 @@ impl RiccatiQp {
                     );
                 }
             }
-            // Cholesky of M_vv into l (lower), then Y = L^-1 M_vx and P_k = M_xx - Y'Y, on the
-            // column-major slices.
-            let nz = nx + nv;
-            let h = st.h.as_slice();
-            let l = st.l.as_mut_slice();
-            for j in 0..nv {
-                for i in j..nv {
-                    let mut acc = h[(nx + i) + (nx + j) * nz];
-                    for t in 0..j {
-                        acc -= l[i + t * nv] * l[j + t * nv];
-                    }
-                    if i == j {
-                        if !acc.is_finite() {
-                            return false;
-                        }
-                        // A tiny or negative pivot (cancellation once W spans 1e20) is replaced:
-                        // the step is then inexact, which the exact residuals of the next
-                        // iteration correct.
-                        let floor = reg * (1.0 + h[(nx + i) + (nx + i) * nz].abs());
-                        l[i + i * nv] = (acc + reg).max(floor).sqrt();
-                    } else {
-                        l[i + j * nv] = acc / l[j + j * nv];
-                    }
-                }
-            }
-            let y = st.y.as_mut_slice();
-            for c in 0..nx {
-                for i in 0..nv {
-                    let mut acc = h[(nx + i) + c * nz];
-                    for t in 0..i {
-                        acc -= l[i + t * nv] * y[t + c * nv];
-                    }
-                    y[i + c * nv] = acc / l[i + i * nv];
-                }
-            }
-            let pm = st.pm.as_mut_slice();
-            for j in 0..nx {
-                for i in j..nx {
-                    let mut acc = 0.5 * (h[i + j * nz] + h[j + i * nz]);
-                    for t in 0..nv {
-                        acc -= y[t + i * nv] * y[t + j * nv];
-                    }
-                    if !acc.is_finite() {
-                        return false;
-                    }
-                    pm[i + j * nx] = acc;
-                    pm[j + i * nx] = acc;
-                }
+            let ok = if (nx, nv) == (4, 2) {
+                // The arm's stages: the constant sizes let the small loops unroll.
+                factor_tail(4, 2, reg, &st.h, &mut st.l, &mut st.y, &mut st.pm)
+            } else {
+                factor_tail(nx, nv, reg, &st.h, &mut st.l, &mut st.y, &mut st.pm)
+            };
+            if !ok {
+                return false;
             }
         }
         true
@@ -911,8 +1094,17 @@ impl RiccatiQp {
         let a = &qp.a;
         // t = (lambda r_i - r_c) / s on Nonneg rows; g = r_d + A_i' t (the Nonneg rows' entries
         // only: the dynamics rows hold half of A).
-        for &r in &self.ineq {
-            self.tm[r] = (self.y[r] * self.rp[r] - self.rc[r]) * self.inv_s[r];
+        for &(lo, hi) in &self.ineq_ranges {
+            let rows = lo..hi;
+            for ((((t, &y), &rp), &rc), &is) in self.tm[rows.clone()]
+                .iter_mut()
+                .zip(&self.y[rows.clone()])
+                .zip(&self.rp[rows.clone()])
+                .zip(&self.rc[rows.clone()])
+                .zip(&self.inv_s[rows])
+            {
+                *t = (y * rp - rc) * is;
+            }
         }
         self.tn.copy_from_slice(&self.rd);
         for &(r, c, p) in &self.ineq_nz {
@@ -923,66 +1115,13 @@ impl RiccatiQp {
         for k in (0..n_stages).rev() {
             let (head, tail) = self.stages.split_at_mut(k + 1);
             let st = &mut head[k];
-            let nx = st.nx;
-            let nv = st.nv;
-            let nz = nx + nv;
-            let gv = st.gv.as_mut_slice();
-            for (i, &j) in st.cols.iter().enumerate() {
-                gv[i] = self.tn[j];
-            }
-            // The private slacks' gradients into the rest: g -= h g_s / D.
-            for si in 0..st.priv_d.len() {
-                let gs = gv[nz + si] / st.priv_d[si];
-                let hs = &st.priv_h[si * nz..(si + 1) * nz];
-                for i in 0..nz {
-                    gv[i] -= hs[i] * gs;
-                }
-            }
-            if k + 1 < n_stages {
-                let next = &tail[0];
-                let c = st.c.as_mut_slice();
-                for (i, &r) in st.dyn_rows.iter().enumerate() {
-                    c[i] = -self.rp[r];
-                }
-                // w = P c + p;  g += G' w
-                let nx1 = st.nx1;
-                let pm = next.pm.as_slice();
-                let pv = next.pv.as_slice();
-                let w = st.w.as_mut_slice();
-                for i in 0..nx1 {
-                    let mut acc = pv[i];
-                    for t in 0..nx1 {
-                        acc += pm[i + t * nx1] * c[t];
-                    }
-                    w[i] = acc;
-                }
-                let g = st.g.as_slice();
-                for j in 0..nx + st.nd {
-                    let mut acc = 0.0;
-                    for i in 0..nx1 {
-                        acc += g[i + j * nx1] * w[i];
-                    }
-                    gv[j] += acc;
-                }
-            }
-            // y = L^-1 r~,  p_k = q~ - Y' y.
-            let l = st.l.as_slice();
-            let y = st.y.as_slice();
-            let yv = st.yv.as_mut_slice();
-            for i in 0..nv {
-                let mut acc = gv[nx + i];
-                for t in 0..i {
-                    acc -= l[i + t * nv] * yv[t];
-                }
-                yv[i] = acc / l[i + i * nv];
-            }
-            let pv = st.pv.as_mut_slice();
-            for i in 0..nx {
-                let mut acc = gv[i];
-                for t in 0..nv {
-                    acc -= y[t + i * nv] * yv[t];
-                }
-                pv[i] = acc;
+            let next = tail.first();
+            if (st.nx, st.nv, st.nd, st.nx1) == (4, 2, 2, 4) {
+                // The arm's stages: the constant sizes let the small loops unroll.
+                backward_stage(st, next, 4, 2, 2, 4, &self.tn, &self.rp);
+            } else {
+                let (nx, nv, nd, nx1) = (st.nx, st.nv, st.nd, st.nx1);
+                backward_stage(st, next, nx, nv, nd, nx1, &self.tn, &self.rp);
             }
         }
         // Forward pass.
@@ -992,72 +1131,12 @@ impl RiccatiQp {
         for k in 0..n_stages {
             let (head, tail) = self.stages.split_at_mut(k + 1);
             let st = &mut head[k];
-            let nx = st.nx;
-            let nv = st.nv;
-            // v = -L^-T (Y x + y)
-            let l = st.l.as_slice();
-            let y = st.y.as_slice();
-            let x = st.x.as_slice();
-            let v = st.v.as_mut_slice();
-            for i in 0..nv {
-                let mut acc = st.yv[i];
-                for c in 0..nx {
-                    acc += y[i + c * nv] * x[c];
-                }
-                v[i] = acc;
-            }
-            for i in (0..nv).rev() {
-                let mut acc = -v[i];
-                for t in i + 1..nv {
-                    acc -= l[t + i * nv] * v[t];
-                }
-                v[i] = acc / l[i + i * nv];
-            }
-            for i in 0..nx {
-                self.dz[st.cols[i]] = x[i];
-            }
-            for i in 0..nv {
-                self.dz[st.cols[nx + i]] = v[i];
-            }
-            // The private slacks: d_s = -(g_s + h' d_rest) / D.
-            let nz = nx + nv;
-            for si in 0..st.priv_d.len() {
-                let hs = &st.priv_h[si * nz..(si + 1) * nz];
-                let mut acc = st.gv[nz + si];
-                for i in 0..nx {
-                    acc += hs[i] * x[i];
-                }
-                for i in 0..nv {
-                    acc += hs[nx + i] * v[i];
-                }
-                self.dz[st.cols[nz + si]] = -acc / st.priv_d[si];
-            }
-            if k + 1 < n_stages {
-                let next = &mut tail[0];
-                let nx1 = st.nx1;
-                let g = st.g.as_slice();
-                let c = st.c.as_slice();
-                // x_(k+1) = [A B_d] (x, v_d) + c
-                let xn = next.x.as_mut_slice();
-                for i in 0..nx1 {
-                    let mut acc = c[i];
-                    for j in 0..nx {
-                        acc += g[i + j * nx1] * x[j];
-                    }
-                    for d in 0..st.nd {
-                        acc += g[i + (nx + d) * nx1] * v[d];
-                    }
-                    xn[i] = acc;
-                }
-                // Multipliers of the dynamics rows: -(P x + p) at stage k + 1.
-                let pm = next.pm.as_slice();
-                for i in 0..nx1 {
-                    let mut acc = next.pv[i];
-                    for j in 0..next.nx {
-                        acc += pm[i + j * next.nx] * xn[j];
-                    }
-                    self.dy[st.dyn_rows[i]] = -acc;
-                }
+            let next = tail.first_mut();
+            if (st.nx, st.nv, st.nd, st.nx1) == (4, 2, 2, 4) {
+                forward_stage(st, next, 4, 2, 2, 4, &mut self.dz, &mut self.dy);
+            } else {
+                let (nx, nv, nd, nx1) = (st.nx, st.nv, st.nd, st.nx1);
+                forward_stage(st, next, nx, nv, nd, nx1, &mut self.dz, &mut self.dy);
             }
         }
         {
@@ -1071,15 +1150,25 @@ impl RiccatiQp {
             }
         }
         // ds = -r_i - A_i dz,  dlambda = (-r_c - lambda ds) / s
-        for &r in &self.ineq {
-            self.tm[r] = 0.0;
+        for &(lo, hi) in &self.ineq_ranges {
+            self.tm[lo..hi].fill(0.0);
         }
         for &(r, c, p) in &self.ineq_nz {
             self.tm[r] += a.nzval[p] * self.dz[c];
         }
-        for &r in &self.ineq {
-            self.ds[r] = -self.rp[r] - self.tm[r];
-            self.dy[r] = (-self.rc[r] - self.y[r] * self.ds[r]) * self.inv_s[r];
+        for &(lo, hi) in &self.ineq_ranges {
+            let rows = lo..hi;
+            for (((((ds, dy), &t), &rp), &rc), (&y, &is)) in self.ds[rows.clone()]
+                .iter_mut()
+                .zip(&mut self.dy[rows.clone()])
+                .zip(&self.tm[rows.clone()])
+                .zip(&self.rp[rows.clone()])
+                .zip(&self.rc[rows.clone()])
+                .zip(self.y[rows.clone()].iter().zip(&self.inv_s[rows]))
+            {
+                *ds = -rp - t;
+                *dy = (-rc - y * *ds) * is;
+            }
         }
     }
 
