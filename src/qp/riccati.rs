@@ -168,8 +168,16 @@ pub struct RiccatiQp {
     /// Barrier weights lambda / s of the current Newton system and 1 / s (m; Nonneg rows).
     wt: Vec<f64>,
     inv_s: Vec<f64>,
-    /// The entries of A on Nonneg rows: (row, column, nzval index), by row.
-    ineq_nz: Vec<(usize, usize, usize)>,
+    /// The entries of A on Nonneg rows by row (in the order of `ineq`): `(column, nzval index)`
+    /// of row `ineq[i]` at `ineq_row_ptr[i]..ineq_row_ptr[i + 1]`, their values (loaded once
+    /// per solve); and the same by column (`(row, nzval index)`, rows increasing), so that
+    /// both products with A_i accumulate in registers in the order of a row-wise pass.
+    ineq_row_ptr: Vec<usize>,
+    ineq_row_ent: Vec<(usize, usize)>,
+    ineq_row_val: Vec<f64>,
+    ineq_col_ptr: Vec<usize>,
+    ineq_col_ent: Vec<(usize, usize)>,
+    ineq_col_val: Vec<f64>,
     z: Vec<f64>,
     y: Vec<f64>,
     s: Vec<f64>,
@@ -803,10 +811,24 @@ impl RiccatiQp {
                 _ => ineq_ranges.push((r, r + 1)),
             }
         }
-        let ineq_nz: Vec<(usize, usize, usize)> = ineq
-            .iter()
-            .flat_map(|&r| rows[r].iter().map(move |&(c, p)| (r, c, p)))
-            .collect();
+        let mut ineq_row_ptr = vec![0usize];
+        let mut ineq_row_ent = Vec::new();
+        let mut by_col: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
+        for &r in &ineq {
+            for &(c, p) in &rows[r] {
+                ineq_row_ent.push((c, p));
+                by_col[c].push((r, p));
+            }
+            ineq_row_ptr.push(ineq_row_ent.len());
+        }
+        let mut ineq_col_ptr = vec![0usize];
+        let mut ineq_col_ent = Vec::new();
+        for col in &by_col {
+            ineq_col_ent.extend_from_slice(col);
+            ineq_col_ptr.push(ineq_col_ent.len());
+        }
+        let ineq_row_val = vec![0.0; ineq_row_ent.len()];
+        let ineq_col_val = vec![0.0; ineq_col_ent.len()];
         Ok(RiccatiQp {
             options,
             p_pattern: qp.p.clone(),
@@ -820,7 +842,12 @@ impl RiccatiQp {
             is_ineq,
             wt: vec![0.0; m],
             inv_s: vec![0.0; m],
-            ineq_nz,
+            ineq_row_ptr,
+            ineq_row_ent,
+            ineq_row_val,
+            ineq_col_ptr,
+            ineq_col_ent,
+            ineq_col_val,
             z: vec![0.0; n],
             y: vec![0.0; m],
             s: vec![0.0; m],
@@ -937,17 +964,25 @@ impl RiccatiQp {
     fn factor(&mut self, qp: &QpData, unit: Option<f64>) -> bool {
         let reg = self.options.regularization;
         let n_stages = self.stages.len();
-        for &r in &self.ineq {
-            let inv = 1.0 / self.s[r];
-            self.inv_s[r] = inv;
-            let w = self.y[r] * inv;
-            self.wt[r] = if unit.is_some() {
-                1.0
-            } else if w > MAX_WEIGHT {
-                MAX_WEIGHT
-            } else {
-                w
-            };
+        for &(lo, hi) in &self.ineq_ranges {
+            let rows = lo..hi;
+            for (((is, wt), &s), &y) in self.inv_s[rows.clone()]
+                .iter_mut()
+                .zip(&mut self.wt[rows.clone()])
+                .zip(&self.s[rows.clone()])
+                .zip(&self.y[rows])
+            {
+                let inv = 1.0 / s;
+                *is = inv;
+                let w = y * inv;
+                *wt = if unit.is_some() {
+                    1.0
+                } else if w > MAX_WEIGHT {
+                    MAX_WEIGHT
+                } else {
+                    w
+                };
+            }
         }
         let av = &qp.a.nzval;
         let p_scale = unit.unwrap_or(1.0);
@@ -1090,8 +1125,7 @@ impl RiccatiQp {
 
     /// Solve the Newton system for the complementarity right-hand side `rc` (m, Nonneg rows):
     /// writes dz, dy, ds. Uses rd, rp and the factors of [`RiccatiQp::factor`].
-    fn direction(&mut self, qp: &QpData) {
-        let a = &qp.a;
+    fn direction(&mut self) {
         // t = (lambda r_i - r_c) / s on Nonneg rows; g = r_d + A_i' t (the Nonneg rows' entries
         // only: the dynamics rows hold half of A).
         for &(lo, hi) in &self.ineq_ranges {
@@ -1106,9 +1140,16 @@ impl RiccatiQp {
                 *t = (y * rp - rc) * is;
             }
         }
-        self.tn.copy_from_slice(&self.rd);
-        for &(r, c, p) in &self.ineq_nz {
-            self.tn[c] += a.nzval[p] * self.tm[r];
+        for (j, (o, &rd)) in self.tn.iter_mut().zip(&self.rd).enumerate() {
+            let span = self.ineq_col_ptr[j]..self.ineq_col_ptr[j + 1];
+            let mut acc = rd;
+            for (&(r, _), &v) in self.ineq_col_ent[span.clone()]
+                .iter()
+                .zip(&self.ineq_col_val[span])
+            {
+                acc += v * self.tm[r];
+            }
+            *o = acc;
         }
         let n_stages = self.stages.len();
         // Backward vector pass.
@@ -1150,11 +1191,16 @@ impl RiccatiQp {
             }
         }
         // ds = -r_i - A_i dz,  dlambda = (-r_c - lambda ds) / s
-        for &(lo, hi) in &self.ineq_ranges {
-            self.tm[lo..hi].fill(0.0);
-        }
-        for &(r, c, p) in &self.ineq_nz {
-            self.tm[r] += a.nzval[p] * self.dz[c];
+        for (i, &r) in self.ineq.iter().enumerate() {
+            let span = self.ineq_row_ptr[i]..self.ineq_row_ptr[i + 1];
+            let mut acc = 0.0;
+            for (&(c, _), &v) in self.ineq_row_ent[span.clone()]
+                .iter()
+                .zip(&self.ineq_row_val[span])
+            {
+                acc += v * self.dz[c];
+            }
+            self.tm[r] = acc;
         }
         for &(lo, hi) in &self.ineq_ranges {
             let rows = lo..hi;
@@ -1205,7 +1251,7 @@ impl RiccatiQp {
         std::mem::swap(&mut self.rd, &mut self.e_n);
         std::mem::swap(&mut self.rp, &mut self.e_m);
         std::mem::swap(&mut self.rc, &mut self.zeros);
-        self.direction(qp);
+        self.direction();
         std::mem::swap(&mut self.rd, &mut self.e_n);
         std::mem::swap(&mut self.rp, &mut self.e_m);
         std::mem::swap(&mut self.rc, &mut self.zeros);
@@ -1224,14 +1270,20 @@ impl RiccatiQp {
     fn max_step(&self, ds: &[f64], dy: &[f64]) -> f64 {
         // A division only where the step so far would leave the orthant.
         let mut alpha = 1.0f64;
-        for &r in &self.ineq {
-            let (s, d) = (self.s[r], ds[r]);
-            if s + alpha * d < 0.0 {
-                alpha = -s / d;
-            }
-            let (y, d) = (self.y[r], dy[r]);
-            if y + alpha * d < 0.0 {
-                alpha = -y / d;
+        for &(lo, hi) in &self.ineq_ranges {
+            let rows = lo..hi;
+            for (((&s, &dsr), &y), &dyr) in self.s[rows.clone()]
+                .iter()
+                .zip(&ds[rows.clone()])
+                .zip(&self.y[rows.clone()])
+                .zip(&dy[rows])
+            {
+                if s + alpha * dsr < 0.0 {
+                    alpha = -s / dsr;
+                }
+                if y + alpha * dyr < 0.0 {
+                    alpha = -y / dyr;
+                }
             }
         }
         alpha
@@ -1253,6 +1305,12 @@ impl RiccatiQp {
             for &(p, i, j) in &st.dyn_entries {
                 st.g[(i, j)] = -qp.a.nzval[p];
             }
+        }
+        for (v, &(_, p)) in self.ineq_row_val.iter_mut().zip(&self.ineq_row_ent) {
+            *v = qp.a.nzval[p];
+        }
+        for (v, &(_, p)) in self.ineq_col_val.iter_mut().zip(&self.ineq_col_ent) {
+            *v = qp.a.nzval[p];
         }
     }
 
@@ -1302,7 +1360,7 @@ impl RiccatiQp {
         if !self.factor(qp, Some(c)) {
             return false;
         }
-        self.direction(qp);
+        self.direction();
         self.z.copy_from_slice(&self.dz);
         for r in 0..self.y.len() {
             if !self.is_ineq[r] {
@@ -1353,14 +1411,15 @@ impl RiccatiQp {
         loop {
             let mut gap = 0.0;
             let mut comp = 0.0f64;
-            for &r in &self.ineq {
-                let (sr, yr) = (self.s[r], self.y[r]);
-                let sy = sr * yr;
-                gap += sy;
-                // s lambda / max(1, lambda)
-                let c = if yr > 1.0 { sr } else { sy };
-                if c > comp {
-                    comp = c;
+            for &(lo, hi) in &self.ineq_ranges {
+                for (&sr, &yr) in self.s[lo..hi].iter().zip(&self.y[lo..hi]) {
+                    let sy = sr * yr;
+                    gap += sy;
+                    // s lambda / max(1, lambda)
+                    let c = if yr > 1.0 { sr } else { sy };
+                    if c > comp {
+                        comp = c;
+                    }
                 }
             }
             // The residuals are recomputed (and scaled for the convergence test) only near the
@@ -1424,15 +1483,27 @@ impl RiccatiQp {
             }
             let mu = if n_ineq > 0 { gap / n_ineq as f64 } else { 0.0 };
             // Predictor.
-            for &r in &self.ineq {
-                self.rc[r] = self.s[r] * self.y[r];
+            for &(lo, hi) in &self.ineq_ranges {
+                for ((rc, &sr), &yr) in self.rc[lo..hi]
+                    .iter_mut()
+                    .zip(&self.s[lo..hi])
+                    .zip(&self.y[lo..hi])
+                {
+                    *rc = sr * yr;
+                }
             }
-            self.direction(qp);
+            self.direction();
             let alpha_aff = self.max_step(&self.ds, &self.dy);
             let mut gap_aff = 0.0;
-            for &r in &self.ineq {
-                gap_aff +=
-                    (self.s[r] + alpha_aff * self.ds[r]) * (self.y[r] + alpha_aff * self.dy[r]);
+            for &(lo, hi) in &self.ineq_ranges {
+                for (((&sr, &dsr), &yr), &dyr) in self.s[lo..hi]
+                    .iter()
+                    .zip(&self.ds[lo..hi])
+                    .zip(&self.y[lo..hi])
+                    .zip(&self.dy[lo..hi])
+                {
+                    gap_aff += (sr + alpha_aff * dsr) * (yr + alpha_aff * dyr);
+                }
             }
             let sigma = if n_ineq > 0 && mu > 0.0 {
                 (gap_aff / n_ineq as f64 / mu).clamp(0.0, 1.0).powi(3)
@@ -1440,10 +1511,18 @@ impl RiccatiQp {
                 0.0
             };
             // Corrector.
-            for &r in &self.ineq {
-                self.rc[r] = self.s[r] * self.y[r] + self.ds[r] * self.dy[r] - sigma * mu;
+            for &(lo, hi) in &self.ineq_ranges {
+                for ((((rc, &sr), &yr), &dsr), &dyr) in self.rc[lo..hi]
+                    .iter_mut()
+                    .zip(&self.s[lo..hi])
+                    .zip(&self.y[lo..hi])
+                    .zip(&self.ds[lo..hi])
+                    .zip(&self.dy[lo..hi])
+                {
+                    *rc = sr * yr + dsr * dyr - sigma * mu;
+                }
             }
-            self.direction(qp);
+            self.direction();
             if gap_rel < REFINE_GAP {
                 self.refine(qp);
             }
@@ -1466,14 +1545,19 @@ impl RiccatiQp {
                 *zj += alpha * dj;
             }
             let keep = 1.0 - alpha;
-            for v in self.rd.iter_mut().chain(self.rp.iter_mut()) {
+            for v in self.rd.iter_mut() {
+                *v *= keep;
+            }
+            for v in self.rp.iter_mut() {
                 *v *= keep;
             }
             self.rd_current = true;
-            for r in 0..self.y.len() {
-                self.y[r] += alpha * self.dy[r];
-                if self.is_ineq[r] {
-                    self.s[r] += alpha * self.ds[r];
+            for (yr, &dyr) in self.y.iter_mut().zip(&self.dy) {
+                *yr += alpha * dyr;
+            }
+            for &(lo, hi) in &self.ineq_ranges {
+                for (sr, &dsr) in self.s[lo..hi].iter_mut().zip(&self.ds[lo..hi]) {
+                    *sr += alpha * dsr;
                 }
             }
             iter += 1;
@@ -2025,7 +2109,7 @@ mod tests {
         r.residuals(&qp, true);
         r.load_blocks(&qp);
         assert!(r.factor(&qp, None));
-        r.direction(&qp);
+        r.direction();
         // P dz + A' dy + r_d = 0
         let n = qp.n();
         let mut e = r.rd.clone();
