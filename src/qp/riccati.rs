@@ -123,8 +123,24 @@ struct Stage {
     /// h = sum_t W_t c_t a_t (dense, nx + nv per slack).
     priv_d: Vec<f64>,
     priv_h: Vec<f64>,
-    /// W c^2 of each row of `priv_rows` (scratch of the elimination).
+    /// W c^2 and W of each row of `priv_rows` (scratch of the elimination).
     priv_wc2: Vec<f64>,
+    priv_w: Vec<f64>,
+    /// Values loaded once per solve: each slack row's coefficient of its slack (by row of
+    /// `priv_rows`) and of its other entries (by entry of `prow_entries`).
+    priv_c: Vec<f64>,
+    prow_val: Vec<f64>,
+    /// The elimination's rank-one updates of H flattened: per slack its blocks
+    /// `pblk_ptr[i]..pblk_ptr[i + 1]` of `pblk` (rows t, u of `priv_rows` and the end of the
+    /// block's pairs), each pair `(index into h, a, b)` adding `coef a b`; the nzval indices of
+    /// a and b in `pair_nz`. The same for the other Nonneg rows (`ineq_blk`: row, end).
+    pblk_ptr: Vec<usize>,
+    pblk: Vec<(usize, usize, usize)>,
+    pairs: Vec<(usize, f64, f64)>,
+    pair_nz: Vec<(usize, usize)>,
+    ineq_blk: Vec<(usize, usize)>,
+    ineq_pairs: Vec<(usize, f64, f64)>,
+    ineq_pair_nz: Vec<(usize, usize)>,
     /// Condensed Hessian (nz x nz), then M of the recursion.
     h: DMatrix<f64>,
     /// The stage's P block (nz x nz, both triangles), loaded once per solve.
@@ -700,6 +716,16 @@ impl RiccatiQp {
                 priv_d: vec![0.0; n_priv],
                 priv_h: vec![0.0; n_priv * (nx + nv)],
                 priv_wc2: Vec::new(),
+                priv_w: Vec::new(),
+                priv_c: Vec::new(),
+                prow_val: Vec::new(),
+                pblk_ptr: vec![0],
+                pblk: Vec::new(),
+                pairs: Vec::new(),
+                pair_nz: Vec::new(),
+                ineq_blk: Vec::new(),
+                ineq_pairs: Vec::new(),
+                ineq_pair_nz: Vec::new(),
                 h: DMatrix::zeros(0, 0),
                 hp: DMatrix::zeros(0, 0),
                 g: DMatrix::zeros(0, 0),
@@ -802,6 +828,44 @@ impl RiccatiQp {
             st.h = DMatrix::zeros(nz, nz);
             st.hp = DMatrix::zeros(nz, nz);
             st.priv_wc2 = vec![0.0; st.priv_rows.len()];
+            st.priv_w = vec![0.0; st.priv_rows.len()];
+            st.priv_c = vec![0.0; st.priv_rows.len()];
+            st.prow_val = vec![0.0; st.prow_entries.len()];
+            // In the order of a row-by-row elimination (see `factor`).
+            for si in 0..st.priv_d.len() {
+                let rows = st.priv_ptr[si]..st.priv_ptr[si + 1];
+                for t in rows.clone() {
+                    let e = &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]];
+                    if e.is_empty() {
+                        continue;
+                    }
+                    let others = rows.clone().filter(|&u| u != t);
+                    for u in std::iter::once(t).chain(others) {
+                        let e2 = &st.prow_entries[st.prow_ptr[u]..st.prow_ptr[u + 1]];
+                        if e2.is_empty() {
+                            continue;
+                        }
+                        for &(pa, la) in e {
+                            for &(pb, lb) in e2 {
+                                st.pairs.push((la + lb * nz, 0.0, 0.0));
+                                st.pair_nz.push((pa, pb));
+                            }
+                        }
+                        st.pblk.push((t, u, st.pairs.len()));
+                    }
+                }
+                st.pblk_ptr.push(st.pblk.len());
+            }
+            for (ri, &r) in st.ineq_rows.iter().enumerate() {
+                let e = &st.ineq_entries[st.ineq_ptr[ri]..st.ineq_ptr[ri + 1]];
+                for &(pa, la) in e {
+                    for &(pb, lb) in e {
+                        st.ineq_pairs.push((la + lb * nz, 0.0, 0.0));
+                        st.ineq_pair_nz.push((pa, pb));
+                    }
+                }
+                st.ineq_blk.push((r, st.ineq_pairs.len()));
+            }
         }
         let ineq: Vec<usize> = (0..m).filter(|&r| is_ineq[r]).collect();
         let mut ineq_ranges: Vec<(usize, usize)> = Vec::new();
@@ -984,7 +1048,6 @@ impl RiccatiQp {
                 };
             }
         }
-        let av = &qp.a.nzval;
         let p_scale = unit.unwrap_or(1.0);
         for k in (0..n_stages).rev() {
             let (head, tail) = self.stages.split_at_mut(k + 1);
@@ -1011,13 +1074,17 @@ impl RiccatiQp {
                 let nz = nx + nv;
                 let h = st.h.as_mut_slice();
                 let wc2 = st.priv_wc2.as_mut_slice();
+                let wr = st.priv_w.as_mut_slice();
+                let cr = st.priv_c.as_slice();
                 for si in 0..st.priv_d.len() {
                     let p_ss = st.priv_p[si].map_or(0.0, |p| p_scale * qp.p.nzval[p]) + reg;
                     let rows = st.priv_ptr[si]..st.priv_ptr[si + 1];
                     let mut d = p_ss;
                     for t in rows.clone() {
-                        let (r, pc) = st.priv_rows[t];
-                        let v = self.wt[r] * av[pc] * av[pc];
+                        let w = self.wt[st.priv_rows[t].0];
+                        let c = cr[t];
+                        let v = w * c * c;
+                        wr[t] = w;
                         wc2[t] = v;
                         d += v;
                     }
@@ -1025,61 +1092,44 @@ impl RiccatiQp {
                     let hs = &mut st.priv_h[si * nz..(si + 1) * nz];
                     hs.fill(0.0);
                     for t in rows.clone() {
-                        let (r, pc) = st.priv_rows[t];
-                        let wc = self.wt[r] * av[pc];
-                        for &(pa, la) in &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]] {
-                            hs[la] += wc * av[pa];
+                        let wc = wr[t] * cr[t];
+                        let span = st.prow_ptr[t]..st.prow_ptr[t + 1];
+                        for (&(_, la), &a) in
+                            st.prow_entries[span.clone()].iter().zip(&st.prow_val[span])
+                        {
+                            hs[la] += wc * a;
                         }
                     }
-                    for t in rows.clone() {
-                        let e = &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]];
-                        if e.is_empty() {
-                            // The slack's own bound row: it only enters D.
-                            continue;
-                        }
-                        let (r, pc) = st.priv_rows[t];
-                        let (w, c) = (self.wt[r], av[pc]);
-                        let mut excl = p_ss;
-                        for u in rows.clone() {
-                            if u != t {
-                                excl += wc2[u];
-                            }
-                        }
-                        let coef = w * excl / d;
-                        for &(pa, la) in e {
-                            let wa = coef * av[pa];
-                            for &(pb, lb) in e {
-                                h[la + lb * nz] += wa * av[pb];
-                            }
-                        }
-                        for u in rows.clone() {
-                            if u == t {
-                                continue;
-                            }
-                            let e2 = &st.prow_entries[st.prow_ptr[u]..st.prow_ptr[u + 1]];
-                            if e2.is_empty() {
-                                continue;
-                            }
-                            let (r2, pc2) = st.priv_rows[u];
-                            let coef = -w * self.wt[r2] * c * av[pc2] / d;
-                            for &(pa, la) in e {
-                                let wa = coef * av[pa];
-                                for &(pb, lb) in e2 {
-                                    h[la + lb * nz] += wa * av[pb];
+                    let mut q = if st.pblk_ptr[si] > 0 {
+                        st.pblk[st.pblk_ptr[si] - 1].2
+                    } else {
+                        0
+                    };
+                    for &(t, u, end) in &st.pblk[st.pblk_ptr[si]..st.pblk_ptr[si + 1]] {
+                        let coef = if t == u {
+                            let mut excl = p_ss;
+                            for u2 in rows.clone() {
+                                if u2 != t {
+                                    excl += wc2[u2];
                                 }
                             }
+                            wr[t] * excl / d
+                        } else {
+                            -wr[t] * wr[u] * cr[t] * cr[u] / d
+                        };
+                        for &(idx, a, b) in &st.pairs[q..end] {
+                            h[idx] += coef * a * b;
                         }
+                        q = end;
                     }
                 }
-                for (ri, &r) in st.ineq_rows.iter().enumerate() {
+                let mut q = 0;
+                for &(r, end) in &st.ineq_blk {
                     let w = self.wt[r];
-                    let e = &st.ineq_entries[st.ineq_ptr[ri]..st.ineq_ptr[ri + 1]];
-                    for &(pa, la) in e {
-                        let wa = w * av[pa];
-                        for &(pb, lb) in e {
-                            h[la + lb * nz] += wa * av[pb];
-                        }
+                    for &(idx, a, b) in &st.ineq_pairs[q..end] {
+                        h[idx] += w * a * b;
                     }
+                    q = end;
                 }
             }
             if k + 1 < n_stages {
@@ -1304,6 +1354,19 @@ impl RiccatiQp {
             st.g.fill(0.0);
             for &(p, i, j) in &st.dyn_entries {
                 st.g[(i, j)] = -qp.a.nzval[p];
+            }
+            let av = &qp.a.nzval;
+            for (c, &(_, pc)) in st.priv_c.iter_mut().zip(&st.priv_rows) {
+                *c = av[pc];
+            }
+            for (v, &(pa, _)) in st.prow_val.iter_mut().zip(&st.prow_entries) {
+                *v = av[pa];
+            }
+            for (q, &(pa, pb)) in st.pairs.iter_mut().zip(&st.pair_nz) {
+                (q.1, q.2) = (av[pa], av[pb]);
+            }
+            for (q, &(pa, pb)) in st.ineq_pairs.iter_mut().zip(&st.ineq_pair_nz) {
+                (q.1, q.2) = (av[pa], av[pb]);
             }
         }
         for (v, &(_, p)) in self.ineq_row_val.iter_mut().zip(&self.ineq_row_ent) {
