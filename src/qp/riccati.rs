@@ -489,6 +489,23 @@ fn forward_stage(
     }
 }
 
+/// The largest `|r_i| / (1 + scale_i)`, NaN as `f64::max` and a NaN test on each quotient
+/// leave it (a NaN quotient makes it NaN, a later number replaces that). The division is
+/// skipped where the quotient is certainly below the running maximum.
+fn max_scaled(r: &[f64], scale: &[f64]) -> f64 {
+    let mut m = 0.0f64;
+    for (&ri, &sc) in r.iter().zip(scale) {
+        let (num, den) = (ri.abs(), 1.0 + sc);
+        // Also false for NaN operands, which then take the full path.
+        if num < m * den * (1.0 - 1e-12) {
+            continue;
+        }
+        let e = num / den;
+        m = if e.is_nan() { f64::NAN } else { m.max(e) };
+    }
+    m
+}
+
 fn setup(msg: String) -> NmpcError {
     NmpcError::Setup(format!("Riccati QP: {msg}"))
 }
@@ -946,80 +963,89 @@ impl RiccatiQp {
         let n = qp.n();
         let p = &qp.p;
         let a = &qp.a;
-        let z = &self.z;
+        let z = &self.z[..n];
+        let y = &self.y[..];
+        let rd = &mut self.rd[..n];
+        let rp = &mut self.rp[..];
         let mut zpz = 0.0;
-        self.rd.copy_from_slice(&qp.q);
+        rd.copy_from_slice(&qp.q);
+        for ((o, &s), &b) in rp.iter_mut().zip(&self.s).zip(&qp.b) {
+            *o = s - b;
+        }
+        if !scaled {
+            for j in 0..n {
+                let zj = z[j];
+                let span = p.colptr[j]..p.colptr[j + 1];
+                for (&i, &v) in p.rowval[span.clone()].iter().zip(&p.nzval[span]) {
+                    rd[i] += v * zj;
+                    if i != j {
+                        rd[j] += v * z[i];
+                        zpz += 2.0 * v * z[i] * zj;
+                    } else {
+                        zpz += v * zj * zj;
+                    }
+                }
+            }
+            for j in 0..n {
+                let zj = z[j];
+                let mut acc = 0.0;
+                let span = a.colptr[j]..a.colptr[j + 1];
+                for (&r, &v) in a.rowval[span.clone()].iter().zip(&a.nzval[span]) {
+                    acc += v * y[r];
+                    rp[r] += v * zj;
+                }
+                rd[j] += acc;
+            }
+            let finite = rd.iter().chain(rp.iter()).all(|v| v.is_finite());
+            let e = if finite { f64::INFINITY } else { f64::NAN };
+            return (e, e, 0.5 * zpz);
+        }
+        // The residuals and their scales in one pass (each sum in the order of separate ones).
+        let rd_scale = &mut self.rd_scale[..n];
+        let rp_scale = &mut self.rp_scale[..];
+        for (o, &q) in rd_scale.iter_mut().zip(&qp.q) {
+            *o = q.abs();
+        }
+        for ((o, &s), &b) in rp_scale.iter_mut().zip(&self.s).zip(&qp.b) {
+            *o = s.abs() + b.abs();
+        }
         for j in 0..n {
             let zj = z[j];
-            for k in p.colptr[j]..p.colptr[j + 1] {
-                let i = p.rowval[k];
-                let v = p.nzval[k];
-                self.rd[i] += v * zj;
+            let span = p.colptr[j]..p.colptr[j + 1];
+            for (&i, &v) in p.rowval[span.clone()].iter().zip(&p.nzval[span]) {
+                rd[i] += v * zj;
+                rd_scale[i] += (v * zj).abs();
                 if i != j {
-                    self.rd[j] += v * z[i];
-                    zpz += 2.0 * v * z[i] * zj;
+                    let zi = z[i];
+                    rd[j] += v * zi;
+                    zpz += 2.0 * v * zi * zj;
+                    rd_scale[j] += (v * zi).abs();
                 } else {
                     zpz += v * zj * zj;
                 }
             }
         }
-        for r in 0..self.rp.len() {
-            self.rp[r] = self.s[r] - qp.b[r];
-        }
         for j in 0..n {
             let zj = z[j];
             let mut acc = 0.0;
-            for k in a.colptr[j]..a.colptr[j + 1] {
-                let r = a.rowval[k];
-                let v = a.nzval[k];
-                acc += v * self.y[r];
-                self.rp[r] += v * zj;
-            }
-            self.rd[j] += acc;
-        }
-        if !scaled {
-            let finite = self.rd.iter().chain(&self.rp).all(|v| v.is_finite());
-            let e = if finite { f64::INFINITY } else { f64::NAN };
-            return (e, e, 0.5 * zpz);
-        }
-        for j in 0..n {
-            self.rd_scale[j] = qp.q[j].abs();
-        }
-        for j in 0..n {
-            for k in p.colptr[j]..p.colptr[j + 1] {
-                let i = p.rowval[k];
-                let v = p.nzval[k];
-                self.rd_scale[i] += (v * z[j]).abs();
-                if i != j {
-                    self.rd_scale[j] += (v * z[i]).abs();
-                }
-            }
-        }
-        for r in 0..self.rp_scale.len() {
-            self.rp_scale[r] = self.s[r].abs() + qp.b[r].abs();
-        }
-        for j in 0..n {
-            let zj = z[j];
             let mut acc_abs = 0.0;
-            for k in a.colptr[j]..a.colptr[j + 1] {
-                let r = a.rowval[k];
-                let v = a.nzval[k];
-                acc_abs += (v * self.y[r]).abs();
-                self.rp_scale[r] += (v * zj).abs();
+            let span = a.colptr[j]..a.colptr[j + 1];
+            for (&r, &v) in a.rowval[span.clone()].iter().zip(&a.nzval[span]) {
+                let vy = v * y[r];
+                let vz = v * zj;
+                acc += vy;
+                acc_abs += vy.abs();
+                rp[r] += vz;
+                rp_scale[r] += vz.abs();
             }
-            self.rd_scale[j] += acc_abs;
+            rd[j] += acc;
+            rd_scale[j] += acc_abs;
         }
-        let mut dual = 0.0f64;
-        for j in 0..n {
-            let e = self.rd[j].abs() / (1.0 + self.rd_scale[j]);
-            dual = if e.is_nan() { f64::NAN } else { dual.max(e) };
-        }
-        let mut primal = 0.0f64;
-        for r in 0..qp.m() {
-            let e = self.rp[r].abs() / (1.0 + self.rp_scale[r]);
-            primal = if e.is_nan() { f64::NAN } else { primal.max(e) };
-        }
-        (primal, dual, 0.5 * zpz)
+        (
+            max_scaled(rp, rp_scale),
+            max_scaled(rd, rd_scale),
+            0.5 * zpz,
+        )
     }
 
     /// Build the condensed stage Hessians for W = lambda / s (`unit = Some(c)`: W = I and P
