@@ -129,18 +129,24 @@ struct Stage {
     /// Values loaded once per solve: each slack row's coefficient of its slack (by row of
     /// `priv_rows`) and of its other entries (by entry of `prow_entries`).
     priv_c: Vec<f64>,
-    prow_val: Vec<f64>,
-    /// The elimination's rank-one updates of H flattened: per slack its blocks
-    /// `pblk_ptr[i]..pblk_ptr[i + 1]` of `pblk` (rows t, u of `priv_rows` and the end of the
-    /// block's pairs), each pair `(index into h, a, b)` adding `coef a b`; the nzval indices of
-    /// a and b in `pair_nz`. The same for the other Nonneg rows (`ineq_blk`: row, end).
+    /// Each slack's h by entry: per slack its groups `hs_grp_ptr[i]..[i + 1]` of `hs_grp`
+    /// (local index, end of its terms), each term `(row t of priv_rows, a)` adding W_t c_t a;
+    /// nzval indices of a in `hs_term_nz`. Entries outside the groups stay 0.
+    hs_grp_ptr: Vec<usize>,
+    hs_grp: Vec<(usize, usize)>,
+    hs_term: Vec<(usize, f64)>,
+    hs_term_nz: Vec<usize>,
+    /// The elimination's and the other Nonneg rows' rank-one updates of H: the coefficient
+    /// blocks (per slack `pblk_ptr[i]..[i + 1]` of `pblk`, rows t, u of `priv_rows`; then one
+    /// per row of `ineq_rows`) with their coefficients `blk_coef` (scratch), and the terms by
+    /// entry of H: groups `(index into h, end of its terms)`, terms `(block, a, b)` adding
+    /// `coef a b`, in the order of a row-by-row elimination; nzval indices in `hterm_nz`.
     pblk_ptr: Vec<usize>,
-    pblk: Vec<(usize, usize, usize)>,
-    pairs: Vec<(usize, f64, f64)>,
-    pair_nz: Vec<(usize, usize)>,
-    ineq_blk: Vec<(usize, usize)>,
-    ineq_pairs: Vec<(usize, f64, f64)>,
-    ineq_pair_nz: Vec<(usize, usize)>,
+    pblk: Vec<(usize, usize)>,
+    blk_coef: Vec<f64>,
+    hgrp: Vec<(usize, usize)>,
+    hterm: Vec<(usize, f64, f64)>,
+    hterm_nz: Vec<(usize, usize)>,
     /// Condensed Hessian (nz x nz), then M of the recursion.
     h: DMatrix<f64>,
     /// The stage's P block (nz x nz, both triangles), loaded once per solve.
@@ -735,14 +741,16 @@ impl RiccatiQp {
                 priv_wc2: Vec::new(),
                 priv_w: Vec::new(),
                 priv_c: Vec::new(),
-                prow_val: Vec::new(),
+                hs_grp_ptr: vec![0],
+                hs_grp: Vec::new(),
+                hs_term: Vec::new(),
+                hs_term_nz: Vec::new(),
                 pblk_ptr: vec![0],
                 pblk: Vec::new(),
-                pairs: Vec::new(),
-                pair_nz: Vec::new(),
-                ineq_blk: Vec::new(),
-                ineq_pairs: Vec::new(),
-                ineq_pair_nz: Vec::new(),
+                blk_coef: Vec::new(),
+                hgrp: Vec::new(),
+                hterm: Vec::new(),
+                hterm_nz: Vec::new(),
                 h: DMatrix::zeros(0, 0),
                 hp: DMatrix::zeros(0, 0),
                 g: DMatrix::zeros(0, 0),
@@ -847,10 +855,27 @@ impl RiccatiQp {
             st.priv_wc2 = vec![0.0; st.priv_rows.len()];
             st.priv_w = vec![0.0; st.priv_rows.len()];
             st.priv_c = vec![0.0; st.priv_rows.len()];
-            st.prow_val = vec![0.0; st.prow_entries.len()];
-            // In the order of a row-by-row elimination (see `factor`).
+            // The terms of H in the order of a row-by-row elimination (see `factor`):
+            // (index into h, block, nzval of a, nzval of b).
+            let mut terms: Vec<(usize, usize, usize, usize)> = Vec::new();
             for si in 0..st.priv_d.len() {
                 let rows = st.priv_ptr[si]..st.priv_ptr[si + 1];
+                let mut hs_terms: Vec<(usize, usize, usize)> = Vec::new();
+                for t in rows.clone() {
+                    for &(pa, la) in &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]] {
+                        hs_terms.push((la, t, pa));
+                    }
+                }
+                // Stable: each entry's terms stay in row order.
+                hs_terms.sort_by_key(|e| e.0);
+                for (i, &(la, t, pa)) in hs_terms.iter().enumerate() {
+                    st.hs_term.push((t, 0.0));
+                    st.hs_term_nz.push(pa);
+                    if hs_terms.get(i + 1).is_none_or(|e| e.0 != la) {
+                        st.hs_grp.push((la, st.hs_term.len()));
+                    }
+                }
+                st.hs_grp_ptr.push(st.hs_grp.len());
                 for t in rows.clone() {
                     let e = &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]];
                     if e.is_empty() {
@@ -862,26 +887,35 @@ impl RiccatiQp {
                         if e2.is_empty() {
                             continue;
                         }
+                        let b = st.pblk.len();
                         for &(pa, la) in e {
                             for &(pb, lb) in e2 {
-                                st.pairs.push((la + lb * nz, 0.0, 0.0));
-                                st.pair_nz.push((pa, pb));
+                                terms.push((la + lb * nz, b, pa, pb));
                             }
                         }
-                        st.pblk.push((t, u, st.pairs.len()));
+                        st.pblk.push((t, u));
                     }
                 }
                 st.pblk_ptr.push(st.pblk.len());
             }
-            for (ri, &r) in st.ineq_rows.iter().enumerate() {
+            for ri in 0..st.ineq_rows.len() {
+                let b = st.pblk.len() + ri;
                 let e = &st.ineq_entries[st.ineq_ptr[ri]..st.ineq_ptr[ri + 1]];
                 for &(pa, la) in e {
                     for &(pb, lb) in e {
-                        st.ineq_pairs.push((la + lb * nz, 0.0, 0.0));
-                        st.ineq_pair_nz.push((pa, pb));
+                        terms.push((la + lb * nz, b, pa, pb));
                     }
                 }
-                st.ineq_blk.push((r, st.ineq_pairs.len()));
+            }
+            st.blk_coef = vec![0.0; st.pblk.len() + st.ineq_rows.len()];
+            // Stable: each entry's terms stay in elimination order.
+            terms.sort_by_key(|e| e.0);
+            for (i, &(idx, b, pa, pb)) in terms.iter().enumerate() {
+                st.hterm.push((b, 0.0, 0.0));
+                st.hterm_nz.push((pa, pb));
+                if terms.get(i + 1).is_none_or(|e| e.0 != idx) {
+                    st.hgrp.push((idx, st.hterm.len()));
+                }
             }
         }
         let ineq: Vec<usize> = (0..m).filter(|&r| is_ineq[r]).collect();
@@ -1102,6 +1136,7 @@ impl RiccatiQp {
                 let wc2 = st.priv_wc2.as_mut_slice();
                 let wr = st.priv_w.as_mut_slice();
                 let cr = st.priv_c.as_slice();
+                let mut q_hs = 0;
                 for si in 0..st.priv_d.len() {
                     let p_ss = st.priv_p[si].map_or(0.0, |p| p_scale * qp.p.nzval[p]) + reg;
                     let rows = st.priv_ptr[si]..st.priv_ptr[si + 1];
@@ -1116,23 +1151,17 @@ impl RiccatiQp {
                     }
                     st.priv_d[si] = d;
                     let hs = &mut st.priv_h[si * nz..(si + 1) * nz];
-                    hs.fill(0.0);
-                    for t in rows.clone() {
-                        let wc = wr[t] * cr[t];
-                        let span = st.prow_ptr[t]..st.prow_ptr[t + 1];
-                        for (&(_, la), &a) in
-                            st.prow_entries[span.clone()].iter().zip(&st.prow_val[span])
-                        {
-                            hs[la] += wc * a;
+                    for &(la, end) in &st.hs_grp[st.hs_grp_ptr[si]..st.hs_grp_ptr[si + 1]] {
+                        let mut acc = 0.0;
+                        for &(t, a) in &st.hs_term[q_hs..end] {
+                            acc += wr[t] * cr[t] * a;
                         }
+                        hs[la] = acc;
+                        q_hs = end;
                     }
-                    let mut q = if st.pblk_ptr[si] > 0 {
-                        st.pblk[st.pblk_ptr[si] - 1].2
-                    } else {
-                        0
-                    };
-                    for &(t, u, end) in &st.pblk[st.pblk_ptr[si]..st.pblk_ptr[si + 1]] {
-                        let coef = if t == u {
+                    for b in st.pblk_ptr[si]..st.pblk_ptr[si + 1] {
+                        let (t, u) = st.pblk[b];
+                        st.blk_coef[b] = if t == u {
                             let mut excl = p_ss;
                             for u2 in rows.clone() {
                                 if u2 != t {
@@ -1143,18 +1172,20 @@ impl RiccatiQp {
                         } else {
                             -wr[t] * wr[u] * cr[t] * cr[u] / d
                         };
-                        for &(idx, a, b) in &st.pairs[q..end] {
-                            h[idx] += coef * a * b;
-                        }
-                        q = end;
                     }
                 }
+                let nb = st.pblk.len();
+                for (o, &r) in st.blk_coef[nb..].iter_mut().zip(&st.ineq_rows) {
+                    *o = self.wt[r];
+                }
+                let coef = st.blk_coef.as_slice();
                 let mut q = 0;
-                for &(r, end) in &st.ineq_blk {
-                    let w = self.wt[r];
-                    for &(idx, a, b) in &st.ineq_pairs[q..end] {
-                        h[idx] += w * a * b;
+                for &(idx, end) in &st.hgrp {
+                    let mut acc = h[idx];
+                    for &(b, a, bb) in &st.hterm[q..end] {
+                        acc += coef[b] * a * bb;
                     }
+                    h[idx] = acc;
                     q = end;
                 }
             }
@@ -1385,13 +1416,10 @@ impl RiccatiQp {
             for (c, &(_, pc)) in st.priv_c.iter_mut().zip(&st.priv_rows) {
                 *c = av[pc];
             }
-            for (v, &(pa, _)) in st.prow_val.iter_mut().zip(&st.prow_entries) {
-                *v = av[pa];
+            for (q, &pa) in st.hs_term.iter_mut().zip(&st.hs_term_nz) {
+                q.1 = av[pa];
             }
-            for (q, &(pa, pb)) in st.pairs.iter_mut().zip(&st.pair_nz) {
-                (q.1, q.2) = (av[pa], av[pb]);
-            }
-            for (q, &(pa, pb)) in st.ineq_pairs.iter_mut().zip(&st.ineq_pair_nz) {
+            for (q, &(pa, pb)) in st.hterm.iter_mut().zip(&st.hterm_nz) {
                 (q.1, q.2) = (av[pa], av[pb]);
             }
         }
