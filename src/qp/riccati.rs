@@ -123,9 +123,35 @@ struct Stage {
     /// h = sum_t W_t c_t a_t (dense, nx + nv per slack).
     priv_d: Vec<f64>,
     priv_h: Vec<f64>,
+    /// W c^2 and W of each row of `priv_rows` (scratch of the elimination).
+    priv_wc2: Vec<f64>,
+    priv_w: Vec<f64>,
+    /// Values loaded once per solve: each slack row's coefficient of its slack (by row of
+    /// `priv_rows`) and of its other entries (by entry of `prow_entries`).
+    priv_c: Vec<f64>,
+    /// Each slack's h by entry: per slack its groups `hs_grp_ptr[i]..[i + 1]` of `hs_grp`
+    /// (local index, end of its terms), each term `(row t of priv_rows, a)` adding W_t c_t a;
+    /// nzval indices of a in `hs_term_nz`. Entries outside the groups stay 0.
+    hs_grp_ptr: Vec<usize>,
+    hs_grp: Vec<(usize, usize)>,
+    hs_term: Vec<(usize, f64)>,
+    hs_term_nz: Vec<usize>,
+    /// The elimination's and the other Nonneg rows' rank-one updates of H: the coefficient
+    /// blocks (per slack `pblk_ptr[i]..[i + 1]` of `pblk`, rows t, u of `priv_rows`; then one
+    /// per row of `ineq_rows`) with their coefficients `blk_coef` (scratch), and the terms by
+    /// entry of H: groups `(index into h, end of its terms)`, terms `(block, a, b)` adding
+    /// `coef a b`, in the order of a row-by-row elimination; nzval indices in `hterm_nz`.
+    pblk_ptr: Vec<usize>,
+    pblk: Vec<(usize, usize)>,
+    blk_coef: Vec<f64>,
+    hgrp: Vec<(usize, usize)>,
+    hterm: Vec<(usize, f64, f64)>,
+    hterm_nz: Vec<(usize, usize)>,
     /// Condensed Hessian (nz x nz), then M of the recursion.
     h: DMatrix<f64>,
-    /// [A B_d] of the dynamics (nx1 x (nx + nd)).
+    /// The stage's P block (nz x nz, both triangles), loaded once per solve.
+    hp: DMatrix<f64>,
+    /// [A B_d] of the dynamics (nx1 x (nx + nd)), loaded once per solve.
     g: DMatrix<f64>,
     /// P_(k+1) [A B_d] (scratch).
     pg: DMatrix<f64>,
@@ -157,14 +183,23 @@ pub struct RiccatiQp {
     x0_rows: Vec<usize>,
     /// nzval indices of the unit entries of the initial-state and dynamics rows.
     unit_entries: Vec<usize>,
-    /// Every Nonneg row.
+    /// Every Nonneg row, and the same as ranges `lo..hi` (one per Nonneg cone).
     ineq: Vec<usize>,
+    ineq_ranges: Vec<(usize, usize)>,
     is_ineq: Vec<bool>,
     /// Barrier weights lambda / s of the current Newton system and 1 / s (m; Nonneg rows).
     wt: Vec<f64>,
     inv_s: Vec<f64>,
-    /// The entries of A on Nonneg rows: (row, column, nzval index), by row.
-    ineq_nz: Vec<(usize, usize, usize)>,
+    /// The entries of A on Nonneg rows by row (in the order of `ineq`): `(column, nzval index)`
+    /// of row `ineq[i]` at `ineq_row_ptr[i]..ineq_row_ptr[i + 1]`, their values (loaded once
+    /// per solve); and the same by column (`(row, nzval index)`, rows increasing), so that
+    /// both products with A_i accumulate in registers in the order of a row-wise pass.
+    ineq_row_ptr: Vec<usize>,
+    ineq_row_ent: Vec<(usize, usize)>,
+    ineq_row_val: Vec<f64>,
+    ineq_col_ptr: Vec<usize>,
+    ineq_col_ent: Vec<(usize, usize)>,
+    ineq_col_val: Vec<f64>,
     z: Vec<f64>,
     y: Vec<f64>,
     s: Vec<f64>,
@@ -205,6 +240,277 @@ const SCALED_CHECK_GAP: f64 = 1e-5;
 
 /// Below this relative gap each corrector direction gets one step of iterative refinement.
 const REFINE_GAP: f64 = 1e-7;
+
+/// `h[..nxd, ..nxd] += G' P G` (h with leading dimension `nz`; G: nx1 x nxd, P: nx1 x nx1,
+/// column-major; `pg` scratch for P G). Plain loops: nalgebra's gemm packs its operands, which
+/// costs more than these 4 x 6 products themselves; inlined so that a constant `nx1` unrolls.
+#[inline(always)]
+fn add_gpg(
+    nx1: usize,
+    nxd: usize,
+    nz: usize,
+    pm: &[f64],
+    g: &[f64],
+    pg: &mut [f64],
+    h: &mut [f64],
+) {
+    let pm = &pm[..nx1 * nx1];
+    let g = &g[..nx1 * nxd];
+    let pg = &mut pg[..nx1 * nxd];
+    for (pgc, gc) in pg.chunks_exact_mut(nx1).zip(g.chunks_exact(nx1)) {
+        pgc.fill(0.0);
+        for (pmc, &gt) in pm.chunks_exact(nx1).zip(gc) {
+            for (o, &pv) in pgc.iter_mut().zip(pmc) {
+                *o += pv * gt;
+            }
+        }
+    }
+    for b in 0..nxd {
+        let pgc = &pg[b * nx1..(b + 1) * nx1];
+        for a in 0..=b {
+            let gc = &g[a * nx1..(a + 1) * nx1];
+            let mut acc = 0.0;
+            for (&x, &y) in gc.iter().zip(pgc) {
+                acc += x * y;
+            }
+            h[a + b * nz] += acc;
+            if a != b {
+                h[b + a * nz] += acc;
+            }
+        }
+    }
+}
+
+/// Cholesky of M_vv (in `h`, nz = nx + nv) into `l` (lower), then Y = L^-1 M_vx and
+/// P_k = M_xx - Y'Y; false on a non-finite number. Inlined so that constant sizes unroll.
+#[inline(always)]
+fn factor_tail(
+    nx: usize,
+    nv: usize,
+    reg: f64,
+    h: &DMatrix<f64>,
+    l: &mut DMatrix<f64>,
+    y: &mut DMatrix<f64>,
+    pm: &mut DMatrix<f64>,
+) -> bool {
+    // Cholesky of M_vv into l (lower), then Y = L^-1 M_vx and P_k = M_xx - Y'Y, on the
+    // column-major slices.
+    let nz = nx + nv;
+    let h = &h.as_slice()[..nz * nz];
+    let l = &mut l.as_mut_slice()[..nv * nv];
+    for j in 0..nv {
+        for i in j..nv {
+            let mut acc = h[(nx + i) + (nx + j) * nz];
+            for t in 0..j {
+                acc -= l[i + t * nv] * l[j + t * nv];
+            }
+            if i == j {
+                if !acc.is_finite() {
+                    return false;
+                }
+                // A tiny or negative pivot (cancellation once W spans 1e20) is replaced:
+                // the step is then inexact, which the exact residuals of the next
+                // iteration correct.
+                let floor = reg * (1.0 + h[(nx + i) + (nx + i) * nz].abs());
+                l[i + i * nv] = (acc + reg).max(floor).sqrt();
+            } else {
+                l[i + j * nv] = acc / l[j + j * nv];
+            }
+        }
+    }
+    let y = &mut y.as_mut_slice()[..nv * nx];
+    for c in 0..nx {
+        for i in 0..nv {
+            let mut acc = h[(nx + i) + c * nz];
+            for t in 0..i {
+                acc -= l[i + t * nv] * y[t + c * nv];
+            }
+            y[i + c * nv] = acc / l[i + i * nv];
+        }
+    }
+    let pm = &mut pm.as_mut_slice()[..nx * nx];
+    for j in 0..nx {
+        for i in j..nx {
+            let mut acc = 0.5 * (h[i + j * nz] + h[j + i * nz]);
+            for t in 0..nv {
+                acc -= y[t + i * nv] * y[t + j * nv];
+            }
+            if !acc.is_finite() {
+                return false;
+            }
+            pm[i + j * nx] = acc;
+            pm[j + i * nx] = acc;
+        }
+    }
+    true
+}
+
+/// The backward vector pass of the Newton system on one stage (sizes passed in so that the
+/// call with constants unrolls): gather its gradient from `tn`, eliminate the private slacks,
+/// add the cost-to-go of `next` through the dynamics, then y = L^-1 r~, p_k = q~ - Y' y.
+#[inline(always)]
+fn backward_stage(
+    st: &mut Stage,
+    next: Option<&Stage>,
+    nx: usize,
+    nv: usize,
+    nd: usize,
+    nx1: usize,
+    tn: &[f64],
+    rp: &[f64],
+) {
+    let nz = nx + nv;
+    let gv = st.gv.as_mut_slice();
+    for (o, &j) in gv.iter_mut().zip(&st.cols) {
+        *o = tn[j];
+    }
+    // The private slacks' gradients into the rest: g -= h g_s / D.
+    for (si, hs) in st.priv_h.chunks_exact(nz).enumerate() {
+        let gs = gv[nz + si] / st.priv_d[si];
+        for (o, &hv) in gv[..nz].iter_mut().zip(hs) {
+            *o -= hv * gs;
+        }
+    }
+    if let Some(next) = next {
+        let c = &mut st.c.as_mut_slice()[..nx1];
+        for (o, &r) in c.iter_mut().zip(&st.dyn_rows) {
+            *o = -rp[r];
+        }
+        // w = P c + p;  g += G' w
+        let pm = &next.pm.as_slice()[..nx1 * nx1];
+        let w = &mut st.w.as_mut_slice()[..nx1];
+        w.copy_from_slice(&next.pv.as_slice()[..nx1]);
+        for (pmc, &ct) in pm.chunks_exact(nx1).zip(c.iter()) {
+            for (o, &pv) in w.iter_mut().zip(pmc) {
+                *o += pv * ct;
+            }
+        }
+        let g = &st.g.as_slice()[..nx1 * (nx + nd)];
+        for (o, gc) in gv[..nx + nd].iter_mut().zip(g.chunks_exact(nx1)) {
+            let mut acc = 0.0;
+            for (&gi, &wi) in gc.iter().zip(w.iter()) {
+                acc += gi * wi;
+            }
+            *o += acc;
+        }
+    }
+    // y = L^-1 r~,  p_k = q~ - Y' y.
+    let l = &st.l.as_slice()[..nv * nv];
+    let y = &st.y.as_slice()[..nv * nx];
+    let yv = &mut st.yv.as_mut_slice()[..nv];
+    for i in 0..nv {
+        let mut acc = gv[nx + i];
+        for t in 0..i {
+            acc -= l[i + t * nv] * yv[t];
+        }
+        yv[i] = acc / l[i + i * nv];
+    }
+    let pv = &mut st.pv.as_mut_slice()[..nx];
+    if nv == 0 {
+        pv.copy_from_slice(&gv[..nx]);
+        return;
+    }
+    for ((o, yc), &gi) in pv.iter_mut().zip(y.chunks_exact(nv)).zip(gv.iter()) {
+        let mut acc = gi;
+        for (&yt, &vt) in yc.iter().zip(yv.iter()) {
+            acc -= yt * vt;
+        }
+        *o = acc;
+    }
+}
+
+/// The forward pass on one stage: its inputs from its states, the private slacks, the next
+/// stage's states and the multipliers of the dynamics rows (sizes as in [`backward_stage`]).
+#[inline(always)]
+fn forward_stage(
+    st: &mut Stage,
+    next: Option<&mut Stage>,
+    nx: usize,
+    nv: usize,
+    nd: usize,
+    nx1: usize,
+    dz: &mut [f64],
+    dy: &mut [f64],
+) {
+    // v = -L^-T (Y x + y)
+    let l = &st.l.as_slice()[..nv * nv];
+    let y = &st.y.as_slice()[..nv * nx];
+    let x = &st.x.as_slice()[..nx];
+    let v = &mut st.v.as_mut_slice()[..nv];
+    v.copy_from_slice(&st.yv.as_slice()[..nv]);
+    if nv > 0 {
+        for (yc, &xc) in y.chunks_exact(nv).zip(x) {
+            for (o, &yi) in v.iter_mut().zip(yc) {
+                *o += yi * xc;
+            }
+        }
+    }
+    for i in (0..nv).rev() {
+        let mut acc = -v[i];
+        for t in i + 1..nv {
+            acc -= l[t + i * nv] * v[t];
+        }
+        v[i] = acc / l[i + i * nv];
+    }
+    for (&j, &xv) in st.cols.iter().zip(x) {
+        dz[j] = xv;
+    }
+    for (&j, &vv) in st.cols[nx..].iter().zip(v.iter()) {
+        dz[j] = vv;
+    }
+    // The private slacks: d_s = -(g_s + h' d_rest) / D.
+    let nz = nx + nv;
+    for (si, hs) in st.priv_h.chunks_exact(nz).enumerate() {
+        let mut acc = st.gv[nz + si];
+        for (&hv, &xv) in hs.iter().zip(x) {
+            acc += hv * xv;
+        }
+        for (&hv, &vv) in hs[nx..].iter().zip(v.iter()) {
+            acc += hv * vv;
+        }
+        dz[st.cols[nz + si]] = -acc / st.priv_d[si];
+    }
+    if let Some(next) = next {
+        let g = &st.g.as_slice()[..nx1 * (nx + nd)];
+        // x_(k+1) = [A B_d] (x, v_d) + c
+        let xn = &mut next.x.as_mut_slice()[..nx1];
+        xn.copy_from_slice(&st.c.as_slice()[..nx1]);
+        for (gc, &xv) in g.chunks_exact(nx1).zip(x.iter().chain(&v[..nd])) {
+            for (o, &gi) in xn.iter_mut().zip(gc) {
+                *o += gi * xv;
+            }
+        }
+        // Multipliers of the dynamics rows: -(P x + p) at stage k + 1.
+        let pm = &next.pm.as_slice()[..nx1 * nx1];
+        let acc = &mut st.w.as_mut_slice()[..nx1];
+        acc.copy_from_slice(&next.pv.as_slice()[..nx1]);
+        for (pmc, &xv) in pm.chunks_exact(nx1).zip(xn.iter()) {
+            for (o, &pv) in acc.iter_mut().zip(pmc) {
+                *o += pv * xv;
+            }
+        }
+        for (&r, &a) in st.dyn_rows.iter().zip(acc.iter()) {
+            dy[r] = -a;
+        }
+    }
+}
+
+/// The largest `|r_i| / (1 + scale_i)`, NaN as `f64::max` and a NaN test on each quotient
+/// leave it (a NaN quotient makes it NaN, a later number replaces that). The division is
+/// skipped where the quotient is certainly below the running maximum.
+fn max_scaled(r: &[f64], scale: &[f64]) -> f64 {
+    let mut m = 0.0f64;
+    for (&ri, &sc) in r.iter().zip(scale) {
+        let (num, den) = (ri.abs(), 1.0 + sc);
+        // Also false for NaN operands, which then take the full path.
+        if num < m * den * (1.0 - 1e-12) {
+            continue;
+        }
+        let e = num / den;
+        m = if e.is_nan() { f64::NAN } else { m.max(e) };
+    }
+    m
+}
 
 fn setup(msg: String) -> NmpcError {
     NmpcError::Setup(format!("Riccati QP: {msg}"))
@@ -432,7 +738,21 @@ impl RiccatiQp {
                 prow_entries: Vec::new(),
                 priv_d: vec![0.0; n_priv],
                 priv_h: vec![0.0; n_priv * (nx + nv)],
+                priv_wc2: Vec::new(),
+                priv_w: Vec::new(),
+                priv_c: Vec::new(),
+                hs_grp_ptr: vec![0],
+                hs_grp: Vec::new(),
+                hs_term: Vec::new(),
+                hs_term_nz: Vec::new(),
+                pblk_ptr: vec![0],
+                pblk: Vec::new(),
+                blk_coef: Vec::new(),
+                hgrp: Vec::new(),
+                hterm: Vec::new(),
+                hterm_nz: Vec::new(),
                 h: DMatrix::zeros(0, 0),
+                hp: DMatrix::zeros(0, 0),
                 g: DMatrix::zeros(0, 0),
                 pg: DMatrix::zeros(0, 0),
                 pm: DMatrix::zeros(nx, nx),
@@ -531,12 +851,99 @@ impl RiccatiQp {
         for st in &mut stages {
             let nz = st.nx + st.nv;
             st.h = DMatrix::zeros(nz, nz);
+            st.hp = DMatrix::zeros(nz, nz);
+            st.priv_wc2 = vec![0.0; st.priv_rows.len()];
+            st.priv_w = vec![0.0; st.priv_rows.len()];
+            st.priv_c = vec![0.0; st.priv_rows.len()];
+            // The terms of H in the order of a row-by-row elimination (see `factor`):
+            // (index into h, block, nzval of a, nzval of b).
+            let mut terms: Vec<(usize, usize, usize, usize)> = Vec::new();
+            for si in 0..st.priv_d.len() {
+                let rows = st.priv_ptr[si]..st.priv_ptr[si + 1];
+                let mut hs_terms: Vec<(usize, usize, usize)> = Vec::new();
+                for t in rows.clone() {
+                    for &(pa, la) in &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]] {
+                        hs_terms.push((la, t, pa));
+                    }
+                }
+                // Stable: each entry's terms stay in row order.
+                hs_terms.sort_by_key(|e| e.0);
+                for (i, &(la, t, pa)) in hs_terms.iter().enumerate() {
+                    st.hs_term.push((t, 0.0));
+                    st.hs_term_nz.push(pa);
+                    if hs_terms.get(i + 1).is_none_or(|e| e.0 != la) {
+                        st.hs_grp.push((la, st.hs_term.len()));
+                    }
+                }
+                st.hs_grp_ptr.push(st.hs_grp.len());
+                for t in rows.clone() {
+                    let e = &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]];
+                    if e.is_empty() {
+                        continue;
+                    }
+                    let others = rows.clone().filter(|&u| u != t);
+                    for u in std::iter::once(t).chain(others) {
+                        let e2 = &st.prow_entries[st.prow_ptr[u]..st.prow_ptr[u + 1]];
+                        if e2.is_empty() {
+                            continue;
+                        }
+                        let b = st.pblk.len();
+                        for &(pa, la) in e {
+                            for &(pb, lb) in e2 {
+                                terms.push((la + lb * nz, b, pa, pb));
+                            }
+                        }
+                        st.pblk.push((t, u));
+                    }
+                }
+                st.pblk_ptr.push(st.pblk.len());
+            }
+            for ri in 0..st.ineq_rows.len() {
+                let b = st.pblk.len() + ri;
+                let e = &st.ineq_entries[st.ineq_ptr[ri]..st.ineq_ptr[ri + 1]];
+                for &(pa, la) in e {
+                    for &(pb, lb) in e {
+                        terms.push((la + lb * nz, b, pa, pb));
+                    }
+                }
+            }
+            st.blk_coef = vec![0.0; st.pblk.len() + st.ineq_rows.len()];
+            // Stable: each entry's terms stay in elimination order.
+            terms.sort_by_key(|e| e.0);
+            for (i, &(idx, b, pa, pb)) in terms.iter().enumerate() {
+                st.hterm.push((b, 0.0, 0.0));
+                st.hterm_nz.push((pa, pb));
+                if terms.get(i + 1).is_none_or(|e| e.0 != idx) {
+                    st.hgrp.push((idx, st.hterm.len()));
+                }
+            }
         }
         let ineq: Vec<usize> = (0..m).filter(|&r| is_ineq[r]).collect();
-        let ineq_nz: Vec<(usize, usize, usize)> = ineq
-            .iter()
-            .flat_map(|&r| rows[r].iter().map(move |&(c, p)| (r, c, p)))
-            .collect();
+        let mut ineq_ranges: Vec<(usize, usize)> = Vec::new();
+        for &r in &ineq {
+            match ineq_ranges.last_mut() {
+                Some(last) if last.1 == r => last.1 = r + 1,
+                _ => ineq_ranges.push((r, r + 1)),
+            }
+        }
+        let mut ineq_row_ptr = vec![0usize];
+        let mut ineq_row_ent = Vec::new();
+        let mut by_col: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
+        for &r in &ineq {
+            for &(c, p) in &rows[r] {
+                ineq_row_ent.push((c, p));
+                by_col[c].push((r, p));
+            }
+            ineq_row_ptr.push(ineq_row_ent.len());
+        }
+        let mut ineq_col_ptr = vec![0usize];
+        let mut ineq_col_ent = Vec::new();
+        for col in &by_col {
+            ineq_col_ent.extend_from_slice(col);
+            ineq_col_ptr.push(ineq_col_ent.len());
+        }
+        let ineq_row_val = vec![0.0; ineq_row_ent.len()];
+        let ineq_col_val = vec![0.0; ineq_col_ent.len()];
         Ok(RiccatiQp {
             options,
             p_pattern: qp.p.clone(),
@@ -546,10 +953,16 @@ impl RiccatiQp {
             x0_rows,
             unit_entries,
             ineq,
+            ineq_ranges,
             is_ineq,
             wt: vec![0.0; m],
             inv_s: vec![0.0; m],
-            ineq_nz,
+            ineq_row_ptr,
+            ineq_row_ent,
+            ineq_row_val,
+            ineq_col_ptr,
+            ineq_col_ent,
+            ineq_col_val,
             z: vec![0.0; n],
             y: vec![0.0; m],
             s: vec![0.0; m],
@@ -584,80 +997,89 @@ impl RiccatiQp {
         let n = qp.n();
         let p = &qp.p;
         let a = &qp.a;
-        let z = &self.z;
+        let z = &self.z[..n];
+        let y = &self.y[..];
+        let rd = &mut self.rd[..n];
+        let rp = &mut self.rp[..];
         let mut zpz = 0.0;
-        self.rd.copy_from_slice(&qp.q);
+        rd.copy_from_slice(&qp.q);
+        for ((o, &s), &b) in rp.iter_mut().zip(&self.s).zip(&qp.b) {
+            *o = s - b;
+        }
+        if !scaled {
+            for j in 0..n {
+                let zj = z[j];
+                let span = p.colptr[j]..p.colptr[j + 1];
+                for (&i, &v) in p.rowval[span.clone()].iter().zip(&p.nzval[span]) {
+                    rd[i] += v * zj;
+                    if i != j {
+                        rd[j] += v * z[i];
+                        zpz += 2.0 * v * z[i] * zj;
+                    } else {
+                        zpz += v * zj * zj;
+                    }
+                }
+            }
+            for j in 0..n {
+                let zj = z[j];
+                let mut acc = 0.0;
+                let span = a.colptr[j]..a.colptr[j + 1];
+                for (&r, &v) in a.rowval[span.clone()].iter().zip(&a.nzval[span]) {
+                    acc += v * y[r];
+                    rp[r] += v * zj;
+                }
+                rd[j] += acc;
+            }
+            let finite = rd.iter().chain(rp.iter()).all(|v| v.is_finite());
+            let e = if finite { f64::INFINITY } else { f64::NAN };
+            return (e, e, 0.5 * zpz);
+        }
+        // The residuals and their scales in one pass (each sum in the order of separate ones).
+        let rd_scale = &mut self.rd_scale[..n];
+        let rp_scale = &mut self.rp_scale[..];
+        for (o, &q) in rd_scale.iter_mut().zip(&qp.q) {
+            *o = q.abs();
+        }
+        for ((o, &s), &b) in rp_scale.iter_mut().zip(&self.s).zip(&qp.b) {
+            *o = s.abs() + b.abs();
+        }
         for j in 0..n {
             let zj = z[j];
-            for k in p.colptr[j]..p.colptr[j + 1] {
-                let i = p.rowval[k];
-                let v = p.nzval[k];
-                self.rd[i] += v * zj;
+            let span = p.colptr[j]..p.colptr[j + 1];
+            for (&i, &v) in p.rowval[span.clone()].iter().zip(&p.nzval[span]) {
+                rd[i] += v * zj;
+                rd_scale[i] += (v * zj).abs();
                 if i != j {
-                    self.rd[j] += v * z[i];
-                    zpz += 2.0 * v * z[i] * zj;
+                    let zi = z[i];
+                    rd[j] += v * zi;
+                    zpz += 2.0 * v * zi * zj;
+                    rd_scale[j] += (v * zi).abs();
                 } else {
                     zpz += v * zj * zj;
                 }
             }
         }
-        for r in 0..self.rp.len() {
-            self.rp[r] = self.s[r] - qp.b[r];
-        }
         for j in 0..n {
             let zj = z[j];
             let mut acc = 0.0;
-            for k in a.colptr[j]..a.colptr[j + 1] {
-                let r = a.rowval[k];
-                let v = a.nzval[k];
-                acc += v * self.y[r];
-                self.rp[r] += v * zj;
-            }
-            self.rd[j] += acc;
-        }
-        if !scaled {
-            let finite = self.rd.iter().chain(&self.rp).all(|v| v.is_finite());
-            let e = if finite { f64::INFINITY } else { f64::NAN };
-            return (e, e, 0.5 * zpz);
-        }
-        for j in 0..n {
-            self.rd_scale[j] = qp.q[j].abs();
-        }
-        for j in 0..n {
-            for k in p.colptr[j]..p.colptr[j + 1] {
-                let i = p.rowval[k];
-                let v = p.nzval[k];
-                self.rd_scale[i] += (v * z[j]).abs();
-                if i != j {
-                    self.rd_scale[j] += (v * z[i]).abs();
-                }
-            }
-        }
-        for r in 0..self.rp_scale.len() {
-            self.rp_scale[r] = self.s[r].abs() + qp.b[r].abs();
-        }
-        for j in 0..n {
-            let zj = z[j];
             let mut acc_abs = 0.0;
-            for k in a.colptr[j]..a.colptr[j + 1] {
-                let r = a.rowval[k];
-                let v = a.nzval[k];
-                acc_abs += (v * self.y[r]).abs();
-                self.rp_scale[r] += (v * zj).abs();
+            let span = a.colptr[j]..a.colptr[j + 1];
+            for (&r, &v) in a.rowval[span.clone()].iter().zip(&a.nzval[span]) {
+                let vy = v * y[r];
+                let vz = v * zj;
+                acc += vy;
+                acc_abs += vy.abs();
+                rp[r] += vz;
+                rp_scale[r] += vz.abs();
             }
-            self.rd_scale[j] += acc_abs;
+            rd[j] += acc;
+            rd_scale[j] += acc_abs;
         }
-        let mut dual = 0.0f64;
-        for j in 0..n {
-            let e = self.rd[j].abs() / (1.0 + self.rd_scale[j]);
-            dual = if e.is_nan() { f64::NAN } else { dual.max(e) };
-        }
-        let mut primal = 0.0f64;
-        for r in 0..qp.m() {
-            let e = self.rp[r].abs() / (1.0 + self.rp_scale[r]);
-            primal = if e.is_nan() { f64::NAN } else { primal.max(e) };
-        }
-        (primal, dual, 0.5 * zpz)
+        (
+            max_scaled(rp, rp_scale),
+            max_scaled(rd, rd_scale),
+            0.5 * zpz,
+        )
     }
 
     /// Build the condensed stage Hessians for W = lambda / s (`unit = Some(c)`: W = I and P
@@ -666,195 +1088,143 @@ impl RiccatiQp {
     fn factor(&mut self, qp: &QpData, unit: Option<f64>) -> bool {
         let reg = self.options.regularization;
         let n_stages = self.stages.len();
-        for &r in &self.ineq {
-            let inv = 1.0 / self.s[r];
-            self.inv_s[r] = inv;
-            let w = self.y[r] * inv;
-            self.wt[r] = if unit.is_some() {
-                1.0
-            } else if w > MAX_WEIGHT {
-                MAX_WEIGHT
-            } else {
-                w
-            };
+        for &(lo, hi) in &self.ineq_ranges {
+            let rows = lo..hi;
+            for (((is, wt), &s), &y) in self.inv_s[rows.clone()]
+                .iter_mut()
+                .zip(&mut self.wt[rows.clone()])
+                .zip(&self.s[rows.clone()])
+                .zip(&self.y[rows])
+            {
+                let inv = 1.0 / s;
+                *is = inv;
+                let w = y * inv;
+                *wt = if unit.is_some() {
+                    1.0
+                } else if w > MAX_WEIGHT {
+                    MAX_WEIGHT
+                } else {
+                    w
+                };
+            }
         }
-        let av = &qp.a.nzval;
         let p_scale = unit.unwrap_or(1.0);
         for k in (0..n_stages).rev() {
             let (head, tail) = self.stages.split_at_mut(k + 1);
             let st = &mut head[k];
             let nx = st.nx;
             let nv = st.nv;
-            st.h.fill(0.0);
+            // H starts from P (P_k scaled by c for the start problem).
+            {
+                let h = st.h.as_mut_slice();
+                let hp = st.hp.as_slice();
+                match unit {
+                    None => h.copy_from_slice(hp),
+                    Some(c) => {
+                        for (hv, &pv) in h.iter_mut().zip(hp) {
+                            *hv = c * pv;
+                        }
+                    }
+                }
+            }
             // The private slacks, eliminated: D = P_ss + sum_t W_t c_t^2 and, into the rest,
             // sum_t W_t (D - W_t c_t^2) / D a_t a_t' - sum_(t != u) W_t W_u c_t c_u / D a_t a_u',
             // with D - W_t c_t^2 summed without row t (no cancellation when W_t dominates).
             {
                 let nz = nx + nv;
                 let h = st.h.as_mut_slice();
+                let wc2 = st.priv_wc2.as_mut_slice();
+                let wr = st.priv_w.as_mut_slice();
+                let cr = st.priv_c.as_slice();
+                let mut q_hs = 0;
                 for si in 0..st.priv_d.len() {
                     let p_ss = st.priv_p[si].map_or(0.0, |p| p_scale * qp.p.nzval[p]) + reg;
                     let rows = st.priv_ptr[si]..st.priv_ptr[si + 1];
                     let mut d = p_ss;
                     for t in rows.clone() {
-                        let (r, pc) = st.priv_rows[t];
-                        d += self.wt[r] * av[pc] * av[pc];
+                        let w = self.wt[st.priv_rows[t].0];
+                        let c = cr[t];
+                        let v = w * c * c;
+                        wr[t] = w;
+                        wc2[t] = v;
+                        d += v;
                     }
                     st.priv_d[si] = d;
                     let hs = &mut st.priv_h[si * nz..(si + 1) * nz];
-                    hs.fill(0.0);
-                    for t in rows.clone() {
-                        let (r, pc) = st.priv_rows[t];
-                        let wc = self.wt[r] * av[pc];
-                        for &(pa, la) in &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]] {
-                            hs[la] += wc * av[pa];
+                    for &(la, end) in &st.hs_grp[st.hs_grp_ptr[si]..st.hs_grp_ptr[si + 1]] {
+                        let mut acc = 0.0;
+                        for &(t, a) in &st.hs_term[q_hs..end] {
+                            acc += wr[t] * cr[t] * a;
                         }
+                        hs[la] = acc;
+                        q_hs = end;
                     }
-                    for t in rows.clone() {
-                        let e = &st.prow_entries[st.prow_ptr[t]..st.prow_ptr[t + 1]];
-                        if e.is_empty() {
-                            // The slack's own bound row: it only enters D.
-                            continue;
-                        }
-                        let (r, pc) = st.priv_rows[t];
-                        let (w, c) = (self.wt[r], av[pc]);
-                        let mut excl = p_ss;
-                        for u in rows.clone() {
-                            if u != t {
-                                let (r2, pc2) = st.priv_rows[u];
-                                excl += self.wt[r2] * av[pc2] * av[pc2];
-                            }
-                        }
-                        let coef = w * excl / d;
-                        for &(pa, la) in e {
-                            let wa = coef * av[pa];
-                            for &(pb, lb) in e {
-                                h[la + lb * nz] += wa * av[pb];
-                            }
-                        }
-                        for u in rows.clone() {
-                            if u == t {
-                                continue;
-                            }
-                            let e2 = &st.prow_entries[st.prow_ptr[u]..st.prow_ptr[u + 1]];
-                            if e2.is_empty() {
-                                continue;
-                            }
-                            let (r2, pc2) = st.priv_rows[u];
-                            let coef = -w * self.wt[r2] * c * av[pc2] / d;
-                            for &(pa, la) in e {
-                                let wa = coef * av[pa];
-                                for &(pb, lb) in e2 {
-                                    h[la + lb * nz] += wa * av[pb];
+                    for b in st.pblk_ptr[si]..st.pblk_ptr[si + 1] {
+                        let (t, u) = st.pblk[b];
+                        st.blk_coef[b] = if t == u {
+                            let mut excl = p_ss;
+                            for u2 in rows.clone() {
+                                if u2 != t {
+                                    excl += wc2[u2];
                                 }
                             }
-                        }
+                            wr[t] * excl / d
+                        } else {
+                            -wr[t] * wr[u] * cr[t] * cr[u] / d
+                        };
                     }
                 }
-            }
-            for &(p, i, j) in &st.p_entries {
-                let v = p_scale * qp.p.nzval[p];
-                st.h[(i, j)] += v;
-                if i != j {
-                    st.h[(j, i)] += v;
+                let nb = st.pblk.len();
+                for (o, &r) in st.blk_coef[nb..].iter_mut().zip(&st.ineq_rows) {
+                    *o = self.wt[r];
                 }
-            }
-            for (ri, &r) in st.ineq_rows.iter().enumerate() {
-                let w = self.wt[r];
-                let e = &st.ineq_entries[st.ineq_ptr[ri]..st.ineq_ptr[ri + 1]];
-                for &(pa, la) in e {
-                    let wa = w * qp.a.nzval[pa];
-                    for &(pb, lb) in e {
-                        st.h[(la, lb)] += wa * qp.a.nzval[pb];
+                let coef = st.blk_coef.as_slice();
+                let mut q = 0;
+                for &(idx, end) in &st.hgrp {
+                    let mut acc = h[idx];
+                    for &(b, a, bb) in &st.hterm[q..end] {
+                        acc += coef[b] * a * bb;
                     }
+                    h[idx] = acc;
+                    q = end;
                 }
             }
             if k + 1 < n_stages {
                 // M = H + G' P_(k+1) G on the leading (nx + nd) block.
                 let next = &tail[0];
-                st.g.fill(0.0);
-                for &(p, i, j) in &st.dyn_entries {
-                    st.g[(i, j)] = -qp.a.nzval[p];
-                }
-                // Plain loops: nalgebra's gemm packs its operands, which costs more than these
-                // 4 x 6 products themselves.
                 let nxd = nx + st.nd;
-                let nx1 = st.nx1;
                 let nz = nx + nv;
-                let pm = next.pm.as_slice();
-                let g = st.g.as_slice();
-                let pg = st.pg.as_mut_slice();
-                for j in 0..nxd {
-                    for i in 0..nx1 {
-                        let mut acc = 0.0;
-                        for t in 0..nx1 {
-                            acc += pm[i + t * nx1] * g[t + j * nx1];
-                        }
-                        pg[i + j * nx1] = acc;
-                    }
-                }
-                let h = st.h.as_mut_slice();
-                for b in 0..nxd {
-                    for a in 0..=b {
-                        let mut acc = 0.0;
-                        for i in 0..nx1 {
-                            acc += g[i + a * nx1] * pg[i + b * nx1];
-                        }
-                        h[a + b * nz] += acc;
-                        if a != b {
-                            h[b + a * nz] += acc;
-                        }
-                    }
+                if st.nx1 == 4 {
+                    // The arm's stages: the constant size lets the products unroll.
+                    add_gpg(
+                        4,
+                        nxd,
+                        nz,
+                        next.pm.as_slice(),
+                        st.g.as_slice(),
+                        st.pg.as_mut_slice(),
+                        st.h.as_mut_slice(),
+                    );
+                } else {
+                    add_gpg(
+                        st.nx1,
+                        nxd,
+                        nz,
+                        next.pm.as_slice(),
+                        st.g.as_slice(),
+                        st.pg.as_mut_slice(),
+                        st.h.as_mut_slice(),
+                    );
                 }
             }
-            // Cholesky of M_vv into l (lower), then Y = L^-1 M_vx and P_k = M_xx - Y'Y, on the
-            // column-major slices.
-            let nz = nx + nv;
-            let h = st.h.as_slice();
-            let l = st.l.as_mut_slice();
-            for j in 0..nv {
-                for i in j..nv {
-                    let mut acc = h[(nx + i) + (nx + j) * nz];
-                    for t in 0..j {
-                        acc -= l[i + t * nv] * l[j + t * nv];
-                    }
-                    if i == j {
-                        if !acc.is_finite() {
-                            return false;
-                        }
-                        // A tiny or negative pivot (cancellation once W spans 1e20) is replaced:
-                        // the step is then inexact, which the exact residuals of the next
-                        // iteration correct.
-                        let floor = reg * (1.0 + h[(nx + i) + (nx + i) * nz].abs());
-                        l[i + i * nv] = (acc + reg).max(floor).sqrt();
-                    } else {
-                        l[i + j * nv] = acc / l[j + j * nv];
-                    }
-                }
-            }
-            let y = st.y.as_mut_slice();
-            for c in 0..nx {
-                for i in 0..nv {
-                    let mut acc = h[(nx + i) + c * nz];
-                    for t in 0..i {
-                        acc -= l[i + t * nv] * y[t + c * nv];
-                    }
-                    y[i + c * nv] = acc / l[i + i * nv];
-                }
-            }
-            let pm = st.pm.as_mut_slice();
-            for j in 0..nx {
-                for i in j..nx {
-                    let mut acc = 0.5 * (h[i + j * nz] + h[j + i * nz]);
-                    for t in 0..nv {
-                        acc -= y[t + i * nv] * y[t + j * nv];
-                    }
-                    if !acc.is_finite() {
-                        return false;
-                    }
-                    pm[i + j * nx] = acc;
-                    pm[j + i * nx] = acc;
-                }
+            let ok = if (nx, nv) == (4, 2) {
+                // The arm's stages: the constant sizes let the small loops unroll.
+                factor_tail(4, 2, reg, &st.h, &mut st.l, &mut st.y, &mut st.pm)
+            } else {
+                factor_tail(nx, nv, reg, &st.h, &mut st.l, &mut st.y, &mut st.pm)
+            };
+            if !ok {
+                return false;
             }
         }
         true
@@ -862,82 +1232,44 @@ impl RiccatiQp {
 
     /// Solve the Newton system for the complementarity right-hand side `rc` (m, Nonneg rows):
     /// writes dz, dy, ds. Uses rd, rp and the factors of [`RiccatiQp::factor`].
-    fn direction(&mut self, qp: &QpData) {
-        let a = &qp.a;
+    fn direction(&mut self) {
         // t = (lambda r_i - r_c) / s on Nonneg rows; g = r_d + A_i' t (the Nonneg rows' entries
         // only: the dynamics rows hold half of A).
-        for &r in &self.ineq {
-            self.tm[r] = (self.y[r] * self.rp[r] - self.rc[r]) * self.inv_s[r];
+        for &(lo, hi) in &self.ineq_ranges {
+            let rows = lo..hi;
+            for ((((t, &y), &rp), &rc), &is) in self.tm[rows.clone()]
+                .iter_mut()
+                .zip(&self.y[rows.clone()])
+                .zip(&self.rp[rows.clone()])
+                .zip(&self.rc[rows.clone()])
+                .zip(&self.inv_s[rows])
+            {
+                *t = (y * rp - rc) * is;
+            }
         }
-        self.tn.copy_from_slice(&self.rd);
-        for &(r, c, p) in &self.ineq_nz {
-            self.tn[c] += a.nzval[p] * self.tm[r];
+        for (j, (o, &rd)) in self.tn.iter_mut().zip(&self.rd).enumerate() {
+            let span = self.ineq_col_ptr[j]..self.ineq_col_ptr[j + 1];
+            let mut acc = rd;
+            for (&(r, _), &v) in self.ineq_col_ent[span.clone()]
+                .iter()
+                .zip(&self.ineq_col_val[span])
+            {
+                acc += v * self.tm[r];
+            }
+            *o = acc;
         }
         let n_stages = self.stages.len();
         // Backward vector pass.
         for k in (0..n_stages).rev() {
             let (head, tail) = self.stages.split_at_mut(k + 1);
             let st = &mut head[k];
-            let nx = st.nx;
-            let nv = st.nv;
-            let nz = nx + nv;
-            let gv = st.gv.as_mut_slice();
-            for (i, &j) in st.cols.iter().enumerate() {
-                gv[i] = self.tn[j];
-            }
-            // The private slacks' gradients into the rest: g -= h g_s / D.
-            for si in 0..st.priv_d.len() {
-                let gs = gv[nz + si] / st.priv_d[si];
-                let hs = &st.priv_h[si * nz..(si + 1) * nz];
-                for i in 0..nz {
-                    gv[i] -= hs[i] * gs;
-                }
-            }
-            if k + 1 < n_stages {
-                let next = &tail[0];
-                let c = st.c.as_mut_slice();
-                for (i, &r) in st.dyn_rows.iter().enumerate() {
-                    c[i] = -self.rp[r];
-                }
-                // w = P c + p;  g += G' w
-                let nx1 = st.nx1;
-                let pm = next.pm.as_slice();
-                let pv = next.pv.as_slice();
-                let w = st.w.as_mut_slice();
-                for i in 0..nx1 {
-                    let mut acc = pv[i];
-                    for t in 0..nx1 {
-                        acc += pm[i + t * nx1] * c[t];
-                    }
-                    w[i] = acc;
-                }
-                let g = st.g.as_slice();
-                for j in 0..nx + st.nd {
-                    let mut acc = 0.0;
-                    for i in 0..nx1 {
-                        acc += g[i + j * nx1] * w[i];
-                    }
-                    gv[j] += acc;
-                }
-            }
-            // y = L^-1 r~,  p_k = q~ - Y' y.
-            let l = st.l.as_slice();
-            let y = st.y.as_slice();
-            let yv = st.yv.as_mut_slice();
-            for i in 0..nv {
-                let mut acc = gv[nx + i];
-                for t in 0..i {
-                    acc -= l[i + t * nv] * yv[t];
-                }
-                yv[i] = acc / l[i + i * nv];
-            }
-            let pv = st.pv.as_mut_slice();
-            for i in 0..nx {
-                let mut acc = gv[i];
-                for t in 0..nv {
-                    acc -= y[t + i * nv] * yv[t];
-                }
-                pv[i] = acc;
+            let next = tail.first();
+            if (st.nx, st.nv, st.nd, st.nx1) == (4, 2, 2, 4) {
+                // The arm's stages: the constant sizes let the small loops unroll.
+                backward_stage(st, next, 4, 2, 2, 4, &self.tn, &self.rp);
+            } else {
+                let (nx, nv, nd, nx1) = (st.nx, st.nv, st.nd, st.nx1);
+                backward_stage(st, next, nx, nv, nd, nx1, &self.tn, &self.rp);
             }
         }
         // Forward pass.
@@ -947,72 +1279,12 @@ impl RiccatiQp {
         for k in 0..n_stages {
             let (head, tail) = self.stages.split_at_mut(k + 1);
             let st = &mut head[k];
-            let nx = st.nx;
-            let nv = st.nv;
-            // v = -L^-T (Y x + y)
-            let l = st.l.as_slice();
-            let y = st.y.as_slice();
-            let x = st.x.as_slice();
-            let v = st.v.as_mut_slice();
-            for i in 0..nv {
-                let mut acc = st.yv[i];
-                for c in 0..nx {
-                    acc += y[i + c * nv] * x[c];
-                }
-                v[i] = acc;
-            }
-            for i in (0..nv).rev() {
-                let mut acc = -v[i];
-                for t in i + 1..nv {
-                    acc -= l[t + i * nv] * v[t];
-                }
-                v[i] = acc / l[i + i * nv];
-            }
-            for i in 0..nx {
-                self.dz[st.cols[i]] = x[i];
-            }
-            for i in 0..nv {
-                self.dz[st.cols[nx + i]] = v[i];
-            }
-            // The private slacks: d_s = -(g_s + h' d_rest) / D.
-            let nz = nx + nv;
-            for si in 0..st.priv_d.len() {
-                let hs = &st.priv_h[si * nz..(si + 1) * nz];
-                let mut acc = st.gv[nz + si];
-                for i in 0..nx {
-                    acc += hs[i] * x[i];
-                }
-                for i in 0..nv {
-                    acc += hs[nx + i] * v[i];
-                }
-                self.dz[st.cols[nz + si]] = -acc / st.priv_d[si];
-            }
-            if k + 1 < n_stages {
-                let next = &mut tail[0];
-                let nx1 = st.nx1;
-                let g = st.g.as_slice();
-                let c = st.c.as_slice();
-                // x_(k+1) = [A B_d] (x, v_d) + c
-                let xn = next.x.as_mut_slice();
-                for i in 0..nx1 {
-                    let mut acc = c[i];
-                    for j in 0..nx {
-                        acc += g[i + j * nx1] * x[j];
-                    }
-                    for d in 0..st.nd {
-                        acc += g[i + (nx + d) * nx1] * v[d];
-                    }
-                    xn[i] = acc;
-                }
-                // Multipliers of the dynamics rows: -(P x + p) at stage k + 1.
-                let pm = next.pm.as_slice();
-                for i in 0..nx1 {
-                    let mut acc = next.pv[i];
-                    for j in 0..next.nx {
-                        acc += pm[i + j * next.nx] * xn[j];
-                    }
-                    self.dy[st.dyn_rows[i]] = -acc;
-                }
+            let next = tail.first_mut();
+            if (st.nx, st.nv, st.nd, st.nx1) == (4, 2, 2, 4) {
+                forward_stage(st, next, 4, 2, 2, 4, &mut self.dz, &mut self.dy);
+            } else {
+                let (nx, nv, nd, nx1) = (st.nx, st.nv, st.nd, st.nx1);
+                forward_stage(st, next, nx, nv, nd, nx1, &mut self.dz, &mut self.dy);
             }
         }
         {
@@ -1026,15 +1298,30 @@ impl RiccatiQp {
             }
         }
         // ds = -r_i - A_i dz,  dlambda = (-r_c - lambda ds) / s
-        for &r in &self.ineq {
-            self.tm[r] = 0.0;
+        for (i, &r) in self.ineq.iter().enumerate() {
+            let span = self.ineq_row_ptr[i]..self.ineq_row_ptr[i + 1];
+            let mut acc = 0.0;
+            for (&(c, _), &v) in self.ineq_row_ent[span.clone()]
+                .iter()
+                .zip(&self.ineq_row_val[span])
+            {
+                acc += v * self.dz[c];
+            }
+            self.tm[r] = acc;
         }
-        for &(r, c, p) in &self.ineq_nz {
-            self.tm[r] += a.nzval[p] * self.dz[c];
-        }
-        for &r in &self.ineq {
-            self.ds[r] = -self.rp[r] - self.tm[r];
-            self.dy[r] = (-self.rc[r] - self.y[r] * self.ds[r]) * self.inv_s[r];
+        for &(lo, hi) in &self.ineq_ranges {
+            let rows = lo..hi;
+            for (((((ds, dy), &t), &rp), &rc), (&y, &is)) in self.ds[rows.clone()]
+                .iter_mut()
+                .zip(&mut self.dy[rows.clone()])
+                .zip(&self.tm[rows.clone()])
+                .zip(&self.rp[rows.clone()])
+                .zip(&self.rc[rows.clone()])
+                .zip(self.y[rows.clone()].iter().zip(&self.inv_s[rows]))
+            {
+                *ds = -rp - t;
+                *dy = (-rc - y * *ds) * is;
+            }
         }
     }
 
@@ -1071,7 +1358,7 @@ impl RiccatiQp {
         std::mem::swap(&mut self.rd, &mut self.e_n);
         std::mem::swap(&mut self.rp, &mut self.e_m);
         std::mem::swap(&mut self.rc, &mut self.zeros);
-        self.direction(qp);
+        self.direction();
         std::mem::swap(&mut self.rd, &mut self.e_n);
         std::mem::swap(&mut self.rp, &mut self.e_m);
         std::mem::swap(&mut self.rc, &mut self.zeros);
@@ -1090,17 +1377,58 @@ impl RiccatiQp {
     fn max_step(&self, ds: &[f64], dy: &[f64]) -> f64 {
         // A division only where the step so far would leave the orthant.
         let mut alpha = 1.0f64;
-        for &r in &self.ineq {
-            let (s, d) = (self.s[r], ds[r]);
-            if s + alpha * d < 0.0 {
-                alpha = -s / d;
-            }
-            let (y, d) = (self.y[r], dy[r]);
-            if y + alpha * d < 0.0 {
-                alpha = -y / d;
+        for &(lo, hi) in &self.ineq_ranges {
+            let rows = lo..hi;
+            for (((&s, &dsr), &y), &dyr) in self.s[rows.clone()]
+                .iter()
+                .zip(&ds[rows.clone()])
+                .zip(&self.y[rows.clone()])
+                .zip(&dy[rows])
+            {
+                if s + alpha * dsr < 0.0 {
+                    alpha = -s / dsr;
+                }
+                if y + alpha * dyr < 0.0 {
+                    alpha = -y / dyr;
+                }
             }
         }
         alpha
+    }
+
+    /// The stage blocks that stay fixed during a solve: each stage's P block and its dynamics
+    /// block G = [A B_d] (minus the entries of the dynamics rows).
+    fn load_blocks(&mut self, qp: &QpData) {
+        for st in &mut self.stages {
+            st.hp.fill(0.0);
+            for &(p, i, j) in &st.p_entries {
+                let v = qp.p.nzval[p];
+                st.hp[(i, j)] += v;
+                if i != j {
+                    st.hp[(j, i)] += v;
+                }
+            }
+            st.g.fill(0.0);
+            for &(p, i, j) in &st.dyn_entries {
+                st.g[(i, j)] = -qp.a.nzval[p];
+            }
+            let av = &qp.a.nzval;
+            for (c, &(_, pc)) in st.priv_c.iter_mut().zip(&st.priv_rows) {
+                *c = av[pc];
+            }
+            for (q, &pa) in st.hs_term.iter_mut().zip(&st.hs_term_nz) {
+                q.1 = av[pa];
+            }
+            for (q, &(pa, pb)) in st.hterm.iter_mut().zip(&st.hterm_nz) {
+                (q.1, q.2) = (av[pa], av[pb]);
+            }
+        }
+        for (v, &(_, p)) in self.ineq_row_val.iter_mut().zip(&self.ineq_row_ent) {
+            *v = qp.a.nzval[p];
+        }
+        for (v, &(_, p)) in self.ineq_col_val.iter_mut().zip(&self.ineq_col_ent) {
+            *v = qp.a.nzval[p];
+        }
     }
 
     fn load_ok(&self, qp: &QpData) -> bool {
@@ -1149,7 +1477,7 @@ impl RiccatiQp {
         if !self.factor(qp, Some(c)) {
             return false;
         }
-        self.direction(qp);
+        self.direction();
         self.z.copy_from_slice(&self.dz);
         for r in 0..self.y.len() {
             if !self.is_ineq[r] {
@@ -1200,14 +1528,15 @@ impl RiccatiQp {
         loop {
             let mut gap = 0.0;
             let mut comp = 0.0f64;
-            for &r in &self.ineq {
-                let (sr, yr) = (self.s[r], self.y[r]);
-                let sy = sr * yr;
-                gap += sy;
-                // s lambda / max(1, lambda)
-                let c = if yr > 1.0 { sr } else { sy };
-                if c > comp {
-                    comp = c;
+            for &(lo, hi) in &self.ineq_ranges {
+                for (&sr, &yr) in self.s[lo..hi].iter().zip(&self.y[lo..hi]) {
+                    let sy = sr * yr;
+                    gap += sy;
+                    // s lambda / max(1, lambda)
+                    let c = if yr > 1.0 { sr } else { sy };
+                    if c > comp {
+                        comp = c;
+                    }
                 }
             }
             // The residuals are recomputed (and scaled for the convergence test) only near the
@@ -1271,15 +1600,27 @@ impl RiccatiQp {
             }
             let mu = if n_ineq > 0 { gap / n_ineq as f64 } else { 0.0 };
             // Predictor.
-            for &r in &self.ineq {
-                self.rc[r] = self.s[r] * self.y[r];
+            for &(lo, hi) in &self.ineq_ranges {
+                for ((rc, &sr), &yr) in self.rc[lo..hi]
+                    .iter_mut()
+                    .zip(&self.s[lo..hi])
+                    .zip(&self.y[lo..hi])
+                {
+                    *rc = sr * yr;
+                }
             }
-            self.direction(qp);
+            self.direction();
             let alpha_aff = self.max_step(&self.ds, &self.dy);
             let mut gap_aff = 0.0;
-            for &r in &self.ineq {
-                gap_aff +=
-                    (self.s[r] + alpha_aff * self.ds[r]) * (self.y[r] + alpha_aff * self.dy[r]);
+            for &(lo, hi) in &self.ineq_ranges {
+                for (((&sr, &dsr), &yr), &dyr) in self.s[lo..hi]
+                    .iter()
+                    .zip(&self.ds[lo..hi])
+                    .zip(&self.y[lo..hi])
+                    .zip(&self.dy[lo..hi])
+                {
+                    gap_aff += (sr + alpha_aff * dsr) * (yr + alpha_aff * dyr);
+                }
             }
             let sigma = if n_ineq > 0 && mu > 0.0 {
                 (gap_aff / n_ineq as f64 / mu).clamp(0.0, 1.0).powi(3)
@@ -1287,10 +1628,18 @@ impl RiccatiQp {
                 0.0
             };
             // Corrector.
-            for &r in &self.ineq {
-                self.rc[r] = self.s[r] * self.y[r] + self.ds[r] * self.dy[r] - sigma * mu;
+            for &(lo, hi) in &self.ineq_ranges {
+                for ((((rc, &sr), &yr), &dsr), &dyr) in self.rc[lo..hi]
+                    .iter_mut()
+                    .zip(&self.s[lo..hi])
+                    .zip(&self.y[lo..hi])
+                    .zip(&self.ds[lo..hi])
+                    .zip(&self.dy[lo..hi])
+                {
+                    *rc = sr * yr + dsr * dyr - sigma * mu;
+                }
             }
-            self.direction(qp);
+            self.direction();
             if gap_rel < REFINE_GAP {
                 self.refine(qp);
             }
@@ -1313,14 +1662,19 @@ impl RiccatiQp {
                 *zj += alpha * dj;
             }
             let keep = 1.0 - alpha;
-            for v in self.rd.iter_mut().chain(self.rp.iter_mut()) {
+            for v in self.rd.iter_mut() {
+                *v *= keep;
+            }
+            for v in self.rp.iter_mut() {
                 *v *= keep;
             }
             self.rd_current = true;
-            for r in 0..self.y.len() {
-                self.y[r] += alpha * self.dy[r];
-                if self.is_ineq[r] {
-                    self.s[r] += alpha * self.ds[r];
+            for (yr, &dyr) in self.y.iter_mut().zip(&self.dy) {
+                *yr += alpha * dyr;
+            }
+            for &(lo, hi) in &self.ineq_ranges {
+                for (sr, &dsr) in self.s[lo..hi].iter_mut().zip(&self.ds[lo..hi]) {
+                    *sr += alpha * dsr;
                 }
             }
             iter += 1;
@@ -1346,6 +1700,7 @@ impl QpSolver for RiccatiQp {
                 iterations: 0,
             };
         }
+        self.load_blocks(qp);
         self.run(qp)
     }
 
@@ -1869,8 +2224,9 @@ mod tests {
             };
         }
         r.residuals(&qp, true);
+        r.load_blocks(&qp);
         assert!(r.factor(&qp, None));
-        r.direction(&qp);
+        r.direction();
         // P dz + A' dy + r_d = 0
         let n = qp.n();
         let mut e = r.rd.clone();
