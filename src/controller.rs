@@ -535,7 +535,8 @@ impl Nmpc {
 
     /// Of the two last stages a shifted plan can end with, braking or holding at the old
     /// terminal state (now `xs[N-1]`), keep the one whose plan has the lower cost plus
-    /// penalties (both follow the model, so the defects are the same). Braking wins where the
+    /// penalties ([`Ocp::tail_score`]: both follow the model, so the defects are the same, and
+    /// the rest of the plan is). Braking wins where the
     /// held arm runs on past the speed limit or into the obstacle (A, N = 30, Q15: a speed slack
     /// of 2.9 rad/s at node N every step of a parked phase, and the plan stayed parked); holding
     /// wins where braking strands the plan short of approach B's terminal region (B, N = 10: the
@@ -549,13 +550,12 @@ impl Nmpc {
         if !x_hold.iter().all(|v| v.is_finite()) {
             return;
         }
-        let braked = self.ocp.merit_parts(&self.traj);
+        let braked = self.ocp.tail_score(&self.traj);
         let (u_brake, x_brake) = (self.traj.us[n - 1], self.traj.xs[n]);
         self.traj.us[n - 1] = hold;
         self.traj.xs[n] = x_hold;
-        let held = self.ocp.merit_parts(&self.traj);
-        let keep_held = held.finite
-            && (!braked.finite || held.cost + held.penalty < braked.cost + braked.penalty);
+        let held = self.ocp.tail_score(&self.traj);
+        let keep_held = held.is_finite() && (!braked.is_finite() || held < braked);
         if !keep_held {
             self.traj.us[n - 1] = u_brake;
             self.traj.xs[n] = x_brake;

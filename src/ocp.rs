@@ -1230,6 +1230,30 @@ impl Ocp {
         j
     }
 
+    /// The terms of the merit function that the last stage (`u_(N-1)`, `x_N`) alone changes,
+    /// with the dynamics defects left out: the last input's and the terminal state's cost and
+    /// the penalised violations at node N, on interval N-1 and of the terminal cone.
+    pub(crate) fn tail_score(&mut self, traj: &Trajectory) -> f64 {
+        let n = self.lay.n;
+        let s = &self.s;
+        let e = traj.xs[n] - self.x_target;
+        let u = traj.us[n - 1];
+        let mut score = s.r[0] * u[0] * u[0] + s.r[1] * u[1] * u[1];
+        for i in 0..4 {
+            score += s.q[i] * e[i] * e[i];
+        }
+        let rho_s = self.penalty(ConstraintFamily::Obstacle);
+        let rho_t = self.penalty(ConstraintFamily::Terminal);
+        self.for_each_violation_from(traj, n - 1, |family, _, v| {
+            score += v * if family == ConstraintFamily::Terminal {
+                rho_t
+            } else {
+                rho_s
+            };
+        });
+        score
+    }
+
     /// Merit parts at `traj`, evaluating the model (no Jacobians) and the clearances afresh.
     pub(crate) fn merit_parts(&mut self, traj: &Trajectory) -> MeritParts {
         let n = self.lay.n;
@@ -1296,11 +1320,22 @@ impl Ocp {
     fn for_each_violation(
         &mut self,
         traj: &Trajectory,
+        visit: impl FnMut(ConstraintFamily, usize, f64),
+    ) {
+        self.for_each_violation_from(traj, 0, visit);
+    }
+
+    /// [`Ocp::for_each_violation`] restricted to the nodes after stage `first` and the intervals
+    /// from `first` on (and the terminal cone).
+    fn for_each_violation_from(
+        &mut self,
+        traj: &Trajectory,
+        first: usize,
         mut visit: impl FnMut(ConstraintFamily, usize, f64),
     ) {
         let n = self.lay.n;
         if self.lay.sc {
-            for k in 1..=n {
+            for k in first + 1..=n {
                 let x = &traj.xs[k];
                 for i in 0..2 {
                     let v = (x[2 * i + 1].abs() - self.s.omega_max[i]).max(0.0);
@@ -1312,7 +1347,7 @@ impl Ocp {
                 }
             }
             if self.lay.n_sw > 0 {
-                for k in 0..n {
+                for k in first..n {
                     self.swept_scratch(traj, k);
                     for o in &self.sw_scratch {
                         visit(ConstraintFamily::SweptObstacle, k, (-o.value).max(0.0));
@@ -1694,6 +1729,38 @@ mod tests {
                 assert!(parts(&mut ocp, &t) > 1e-4);
             }
         }
+    }
+
+    /// Two plans that differ in their last stage only differ in the merit's cost and penalty by
+    /// the difference of their tail scores.
+    #[test]
+    fn tail_score_differences_are_merit_differences() {
+        let s = Settings {
+            approach: Approach::B,
+            epsilon: 0.01,
+            ..Settings::default()
+        };
+        let mut ocp = Ocp::new(&s);
+        let x0 = State::new(1.6, 0.3, 1.7, -0.2);
+        ocp.set_problem(x0, State::new(4.712, 0.0, 4.712, 0.0));
+        let n = s.horizon;
+        let mut a = Trajectory::zeros(n);
+        a.xs[0] = x0;
+        for k in 0..n {
+            a.us[k] = Input::new(8.0 - 0.5 * k as f64, -6.0);
+            a.xs[k + 1] = model::step(&s.arm, s.integrator, &a.xs[k], &a.us[k], s.dt);
+        }
+        let mut b = a.clone();
+        b.us[n - 1] = Input::new(-9.0, 9.0);
+        b.xs[n] = model::step(&s.arm, s.integrator, &b.xs[n - 1], &b.us[n - 1], s.dt);
+        let (ma, mb) = (ocp.merit_parts(&a), ocp.merit_parts(&b));
+        let full = (mb.cost + mb.penalty) - (ma.cost + ma.penalty);
+        let tail = ocp.tail_score(&b) - ocp.tail_score(&a);
+        assert!(full.abs() > 1.0, "the tails differ: {full}");
+        assert!(
+            (full - tail).abs() <= 1e-9 * full.abs().max(1.0),
+            "{full} vs {tail}"
+        );
     }
 
     #[test]

@@ -16,7 +16,7 @@
 
 use std::time::Instant;
 
-use crate::ocp::{KktResiduals, Ocp, Trajectory};
+use crate::ocp::{KktResiduals, MeritParts, Ocp, Trajectory};
 use crate::qp::{QpSolver, QpStatus};
 
 /// Why an SQP run stopped.
@@ -149,6 +149,7 @@ pub fn solve(
     }
     ocp.fill_qp(traj, None);
     let mut nu = 0.0f64;
+    let mut here_cache: Option<MeritParts> = None;
     let mut last_qp_reduced = false;
     loop {
         if summary.iterations > 0 {
@@ -197,17 +198,21 @@ pub fn solve(
         if limits.full_step {
             step_to(&mut ws.trial, traj, &ws.d, alpha, n_w, n);
         } else {
-            let here = ocp.merit_parts(traj);
+            // The merit at `traj` is the last accepted trial's when `traj` is that trial.
+            let here = match here_cache.take() {
+                Some(parts) => parts,
+                None => ocp.merit_parts(traj),
+            };
             let phi0 = here.merit(nu);
             let pred = ocp
                 .predicted_reduction(traj, &ws.d, here.eq_l1, here.penalty, nu)
                 .max(0.0);
             let mut corrected = false;
-            loop {
+            let accepted = loop {
                 step_to(&mut ws.trial, traj, &ws.d, alpha, n_w, n);
                 let p = ocp.merit_parts(&ws.trial);
                 if p.finite && p.merit(nu) <= phi0 - ARMIJO * alpha * pred {
-                    break;
+                    break p;
                 }
                 if alpha == 1.0 && !corrected && opts.second_order_correction {
                     // Second-order correction: the full step is re-solved with the constraint
@@ -221,7 +226,7 @@ pub fn solve(
                         step_to(&mut ws.trial, traj, qp.primal(), 1.0, n_w, n);
                         let p = ocp.merit_parts(&ws.trial);
                         if p.finite && p.merit(nu) <= phi0 - ARMIJO * pred {
-                            break;
+                            break p;
                         }
                     }
                 }
@@ -240,7 +245,8 @@ pub fn solve(
                     };
                     return summary;
                 }
-            }
+            };
+            here_cache = Some(accepted);
         }
         traj.copy_from(&ws.trial);
         summary.iterations += 1;
@@ -248,7 +254,10 @@ pub fn solve(
         // above the feasibility tolerance: the model's rollout closes them without another QP
         // (A N=30 Q15: 1 instead of 2 iterations on most steps of the loop's second half). It is
         // kept only if the rolled-out plan is converged: where the multipliers are large (approach
-        // B's first OCP) the states' move costs more stationarity than the QP step gained.
+        // B's first OCP) the states' move costs more stationarity than the QP step gained. Not in
+        // elastic mode (a slack positive at the last QP): there the rolled-out plans that passed
+        // led the next steps astray (B N=10 paper Q in the FMU: 179 instead of 34 steps with
+        // slack, median 81 instead of 1.3 ms).
         if !ocp.slack_was_positive(&ws.y) && ocp.close_defects(traj, CLOSE_DEFECTS) {
             if ocp.linearize(traj) {
                 ocp.fill_qp(traj, Some(&ws.y));
