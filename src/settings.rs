@@ -84,10 +84,12 @@ pub enum Hessian {
     /// dynamics (Riccati convexification, Verschueren et al. 2017): the cost-to-go of each stage
     /// is moved into the stage before it, so that every stage block is positive semi-definite
     /// whenever the reduced Hessian is positive definite (the Riccati recursion's input blocks
-    /// `R + B' P B` are). Where it is not, that QP uses the Gauss-Newton Hessian. Newton steps
-    /// near a solution, Gauss-Newton's robustness away from one: on A, N = 30 the SQP takes 5
-    /// iterations per step at the median instead of 41 (its linear rate with Gauss-Newton is 0.75
-    /// there; with `Exact`'s block projection 0.43). The default.
+    /// `R + B' P B` are). Where it is not, curvature along the last QP's active rows is added,
+    /// then the input blocks still indefinite are mirrored; only beyond that, or with a slack
+    /// positive at the last QP, that QP uses the Gauss-Newton Hessian (`crate::ocp::Curvature`).
+    /// Newton steps near a solution, Gauss-Newton's robustness away from one: on A, N = 30 the
+    /// SQP takes 5 iterations per step at the median instead of 41 (its linear rate with
+    /// Gauss-Newton is 0.75 there; with `Exact`'s block projection 0.43). The default.
     #[default]
     ExactRiccati,
 }

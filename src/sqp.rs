@@ -1,5 +1,6 @@
-//! SQP for the OCP: Gauss-Newton QP subproblems through [`QpSolver`], globalised by a backtracking
-//! line search on the l1 merit function, stopped on KKT residuals or a limit.
+//! SQP for the OCP: QP subproblems (their Hessian as `solver.hessian` says) through
+//! [`QpSolver`], globalised by a backtracking line search on the l1 merit function, stopped on KKT
+//! residuals or a limit.
 //!
 //! ```text
 //! phi(w) = J(w) + nu |c_eq(w)|_1 + sum_j rho_j max(0, -c_j(w))   (elastic constraints, slacks eliminated)
