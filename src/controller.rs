@@ -569,6 +569,7 @@ impl Nmpc {
         let old_terminal = self.traj.xs[n];
         self.traj.xs.copy_within(1.., 0);
         self.traj.us.copy_within(1.., 0);
+        self.ocp.shift_swept_cache();
         // The braking input; [`Nmpc::choose_tail`] may switch to the holding one.
         let u_last = braking_input(&s.arm, &old_terminal, &s.u_max);
         self.traj.us[n - 1] = u_last;

@@ -389,6 +389,10 @@ pub struct Ocp {
     /// swept-clearance rows of intervals 0..N-1, `n_sw` each
     sw: Vec<SweptClearance>,
     sw_scratch: Vec<SweptClearance>,
+    /// The rows of interval k last computed, for the `(x_k, u_k)` in `sw_key[k]`: the merit
+    /// evaluation of the accepted trial and the linearisation at it share them.
+    sw_cache: Vec<SweptClearance>,
+    sw_key: Vec<Option<(State, Input)>>,
     scratch: Vec<ClearanceConstraint>,
     grad_scratch: Vec<[f64; 2]>,
     pub(crate) x_meas: State,
@@ -444,6 +448,8 @@ impl Ocp {
             obs: vec![EMPTY_CONSTRAINT; n * lay.n_ob],
             sw: vec![SweptClearance::EMPTY; n * lay.n_sw],
             sw_scratch: vec![SweptClearance::EMPTY; lay.n_sw],
+            sw_cache: vec![SweptClearance::EMPTY; n * lay.n_sw],
+            sw_key: vec![None; n],
             scratch: Vec::with_capacity(2 * settings.obstacles.len()),
             grad_scratch: vec![[0.0; 2]; 2 * settings.obstacles.len()],
             x_meas: State::zeros(),
@@ -479,6 +485,8 @@ impl Ocp {
     pub(crate) fn set_settings(&mut self, settings: &Settings) {
         self.s.clone_from(settings);
         self.sqrt_eps = settings.epsilon.sqrt();
+        // The margin (tunable) shapes the swept rows.
+        self.sw_key.fill(None);
     }
 
     pub fn settings(&self) -> &Settings {
@@ -643,18 +651,9 @@ impl Ocp {
             let n_sw = self.lay.n_sw;
             if n_sw > 0 {
                 for k in 0..n {
+                    self.swept_scratch(traj, k);
                     let rows = &mut self.sw[k * n_sw..(k + 1) * n_sw];
-                    let margin = swept_margin(&self.s, k);
-                    swept_clearances(
-                        &self.s.arm,
-                        &self.s.obstacles,
-                        &traj.xs[k],
-                        &traj.us[k],
-                        self.s.dt,
-                        margin,
-                        &mut self.scratch,
-                        rows,
-                    );
+                    rows.copy_from_slice(&self.sw_scratch);
                     finite &= rows.iter().all(|o| {
                         o.value.is_finite()
                             && o.gx.iter().all(|v| v.is_finite())
@@ -1200,8 +1199,29 @@ impl Ocp {
         }
     }
 
-    /// The swept-clearance rows of interval `k` of `traj` into `sw_scratch`.
+    /// Move the swept rows' cache one interval down, as the plan is shifted: interval k of the
+    /// shifted plan is interval k + 1 of the last one (the key still decides what is reused).
+    pub(crate) fn shift_swept_cache(&mut self) {
+        let (n, n_sw) = (self.lay.n, self.lay.n_sw);
+        if n_sw == 0 || n < 2 {
+            self.sw_key.fill(None);
+            return;
+        }
+        self.sw_cache.copy_within(n_sw.., 0);
+        self.sw_key.copy_within(1.., 0);
+        self.sw_key[n - 1] = None;
+    }
+
+    /// The swept-clearance rows of interval `k` of `traj` into `sw_scratch`, from `sw_cache` when
+    /// they were last computed for the same `(x_k, u_k)` (bit for bit; NaN never matches).
     fn swept_scratch(&mut self, traj: &Trajectory, k: usize) {
+        let key = (traj.xs[k], traj.us[k]);
+        let n_sw = self.lay.n_sw;
+        let cached = &mut self.sw_cache[k * n_sw..(k + 1) * n_sw];
+        if self.sw_key[k] == Some(key) {
+            self.sw_scratch.copy_from_slice(cached);
+            return;
+        }
         swept_clearances(
             &self.s.arm,
             &self.s.obstacles,
@@ -1212,6 +1232,8 @@ impl Ocp {
             &mut self.scratch,
             &mut self.sw_scratch,
         );
+        cached.copy_from_slice(&self.sw_scratch);
+        self.sw_key[k] = Some(key);
     }
 
     /// The exact cost J (DESIGN.md section 4) of `traj` against the current target.
@@ -1761,6 +1783,43 @@ mod tests {
             (full - tail).abs() <= 1e-9 * full.abs().max(1.0),
             "{full} vs {tail}"
         );
+    }
+
+    /// The swept rows' cache gives the rows a fresh computation gives, and forgets them when the
+    /// settings (the margin) change.
+    #[test]
+    fn swept_cache_matches_a_fresh_computation() {
+        let s = Settings::default();
+        assert!(s.swept_clearance);
+        let x0 = State::new(1.6, 0.3, 1.7, -4.0);
+        let mut traj = Trajectory::zeros(s.horizon);
+        traj.xs[0] = x0;
+        for k in 0..s.horizon {
+            traj.us[k] = Input::new(8.0 - 0.5 * k as f64, -6.0);
+            traj.xs[k + 1] = model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt);
+        }
+        let xt = State::new(4.712, 0.0, 4.712, 0.0);
+        let mut warm = Ocp::new(&s);
+        warm.set_problem(x0, xt);
+        warm.merit_parts(&traj);
+        assert!(
+            warm.sw_key.iter().all(|k| k.is_some()),
+            "the merit filled the cache"
+        );
+        assert!(warm.linearize(&traj));
+        let mut fresh = Ocp::new(&s);
+        fresh.set_problem(x0, xt);
+        assert!(fresh.linearize(&traj));
+        assert_eq!(warm.sw, fresh.sw);
+        let mut wider = s.clone();
+        wider.clearance_margin = 0.05;
+        warm.set_settings(&wider);
+        assert!(warm.linearize(&traj));
+        let mut fresh_wider = Ocp::new(&wider);
+        fresh_wider.set_problem(x0, xt);
+        assert!(fresh_wider.linearize(&traj));
+        assert_eq!(warm.sw, fresh_wider.sw);
+        assert_ne!(warm.sw, fresh.sw, "the margin moved the rows");
     }
 
     #[test]
