@@ -62,8 +62,8 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
     assert!(run.min_plant_clearance() < 0.1, "{}", describe(&run));
     // The swing's indefinite reduced Hessians are convexified along the active rows or mirrored
     // instead of handed to Gauss-Newton: every step converges, far from the iteration limit
-    // (with Gauss-Newton there: one step at the limit of 100, 1288 SQP iterations in all; now 57
-    // at most, 744).
+    // (with Gauss-Newton there: one step at the limit of 100, 1288 SQP iterations in all; now 39
+    // at most, 721).
     assert_eq!(
         steps_with(&run, SolveStatus::Solved),
         run.records.len(),
