@@ -67,8 +67,9 @@ pub(crate) enum Curvature {
 }
 
 impl Curvature {
-    /// The QP's P and q carry the Riccati convexification.
-    fn convexified(self) -> bool {
+    /// The QP's P and q carry the Riccati convexification: its multipliers need
+    /// [`Ocp::original_duals`].
+    pub(crate) fn convexified(self) -> bool {
         matches!(
             self,
             Curvature::Exact | Curvature::ActiveRows | Curvature::Mirrored
@@ -412,8 +413,6 @@ pub struct Ocp {
     aug_q: Vec<f64>,
     /// How the last [`Ocp::fill_qp`] made the step's Hessian positive definite.
     pub(crate) curvature: Curvature,
-    /// The QP's P and q are convexified: its multipliers need [`Ocp::original_duals`].
-    pub(crate) convexified: bool,
 }
 
 const EMPTY_CONSTRAINT: ClearanceConstraint = ClearanceConstraint {
@@ -462,7 +461,6 @@ impl Ocp {
             aug: vec![Matrix6::zeros(); n + 1],
             aug_q: vec![0.0; lay.cols],
             curvature: Curvature::GaussNewton,
-            convexified: false,
         };
         let (p, p_slot) = Csc::from_pattern(lay.cols, lay.cols, &lay.hessian_pattern());
         ocp.qp.p = p;
@@ -785,8 +783,7 @@ impl Ocp {
             (Hessian::Exact, Some(_)) => Curvature::Projected,
             _ => Curvature::GaussNewton,
         };
-        self.convexified = self.curvature.convexified();
-        if hessian == Hessian::ExactRiccati && !self.convexified {
+        if hessian == Hessian::ExactRiccati && !self.curvature.convexified() {
             // The reduced Hessian is far from positive definite here: Gauss-Newton for this step.
             for k in 0..=n {
                 let m = if k < n { 6 } else { 4 };
@@ -807,7 +804,7 @@ impl Ocp {
         let mut next = 0;
         for k in 0..=n {
             let m = if k < n { 6 } else { 4 };
-            let h = if self.convexified {
+            let h = if self.curvature.convexified() {
                 self.cblocks[k]
             } else {
                 self.blocks[k]
@@ -1135,7 +1132,7 @@ impl Ocp {
     /// Turn the multipliers `y` of a convexified QP, whose step was `d`, into those of the
     /// original QP (no-op otherwise): `y_x0 -= P_0 d_x0`, `y_dyn(k) -= P_(k+1) d_x(k+1)`.
     pub(crate) fn original_duals(&self, d: &[f64], y: &mut [f64]) {
-        if !self.convexified {
+        if !self.curvature.convexified() {
             return;
         }
         let l = &self.lay;
@@ -1264,16 +1261,7 @@ impl Ocp {
         for i in 0..4 {
             score += s.q[i] * e[i] * e[i];
         }
-        let rho_s = self.penalty(ConstraintFamily::Obstacle);
-        let rho_t = self.penalty(ConstraintFamily::Terminal);
-        self.for_each_violation_from(traj, n - 1, |family, _, v| {
-            score += v * if family == ConstraintFamily::Terminal {
-                rho_t
-            } else {
-                rho_s
-            };
-        });
-        score
+        score + self.penalty_sum_from(traj, n - 1)
     }
 
     /// Merit parts at `traj`, evaluating the model (no Jacobians) and the clearances afresh.
@@ -1311,10 +1299,15 @@ impl Ocp {
     }
 
     fn penalty_sum(&mut self, traj: &Trajectory) -> f64 {
+        self.penalty_sum_from(traj, 0)
+    }
+
+    /// [`Ocp::penalty_sum`] over the violations [`Ocp::for_each_violation_from`] visits.
+    fn penalty_sum_from(&mut self, traj: &Trajectory, first: usize) -> f64 {
         let rho_s = self.penalty(ConstraintFamily::Obstacle);
         let rho_t = self.penalty(ConstraintFamily::Terminal);
         let mut v = 0.0;
-        self.for_each_violation(traj, |family, _, x| {
+        self.for_each_violation_from(traj, first, |family, _, x| {
             v += x * if family == ConstraintFamily::Terminal {
                 rho_t
             } else {
@@ -1622,7 +1615,7 @@ mod tests {
         let y0 = qp.dual().to_vec();
         ocp.fill_qp(&traj, Some(&y0));
         assert!(
-            ocp.convexified,
+            ocp.curvature.convexified(),
             "the reduced Hessian is positive definite here"
         );
         let curved = ocp

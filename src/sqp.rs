@@ -114,6 +114,16 @@ fn converged(k: &KktResiduals, tol: f64, feas_tol: f64) -> bool {
     k.stationarity <= tol * k.scale && k.complementarity <= tol * k.scale && k.equality <= feas_tol
 }
 
+/// The stop of a run whose residuals are within tolerance: `ReducedAccuracy` when its last QP was
+/// solved to reduced accuracy only.
+fn converged_stop(last_qp_reduced: bool) -> StopReason {
+    if last_qp_reduced {
+        StopReason::ReducedAccuracy
+    } else {
+        StopReason::Converged
+    }
+}
+
 /// Run the SQP from `traj` (overwritten by the result). The OCP's measurement and target must be
 /// set. Allocates nothing.
 pub fn solve(
@@ -157,11 +167,7 @@ pub fn solve(
             let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
             record(&mut summary, &k);
             if converged(&k, tol, feas) {
-                summary.stop = if last_qp_reduced {
-                    StopReason::ReducedAccuracy
-                } else {
-                    StopReason::Converged
-                };
+                summary.stop = converged_stop(last_qp_reduced);
                 return summary;
             }
             if summary.iterations >= limits.max_iterations {
@@ -265,11 +271,7 @@ pub fn solve(
                 let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
                 if converged(&k, tol, feas) {
                     record(&mut summary, &k);
-                    summary.stop = if last_qp_reduced {
-                        StopReason::ReducedAccuracy
-                    } else {
-                        StopReason::Converged
-                    };
+                    summary.stop = converged_stop(last_qp_reduced);
                     return summary;
                 }
             }
