@@ -231,25 +231,30 @@ def clearance_sq_sx(x, obstacles, params=PAPER_PARAMS, convention="absolute"):
     return ca.vertcat(*out)
 
 
-def clearance_np(xs, obstacles, params=PAPER_PARAMS, convention="absolute"):
-    """Whole-body clearance d - r [m] (min over both links and all circles) for states xs (n x 4)."""
+def pair_clearances_np(xs, obstacles, params=PAPER_PARAMS, convention="absolute"):
+    """Clearance d - r [m] of each (circle, link) pair for states xs (n x 4): an n x 2*circles array."""
     xs = np.atleast_2d(np.asarray(xs, dtype=float))
-    if not obstacles:
-        return np.full(xs.shape[0], np.inf)
     l1, l2 = params["L1"], params["L2"]
     phi1 = xs[:, 0]
     phi2 = xs[:, 2] if convention == "absolute" else xs[:, 0] + xs[:, 2]
     e1 = np.stack([np.cos(phi1), np.sin(phi1)], axis=1)
     e2 = np.stack([np.cos(phi2), np.sin(phi2)], axis=1)
     elbow = l1 * e1
-    best = np.full(xs.shape[0], np.inf)
+    out = []
     for cx, cy, rad in obstacles:
         c = np.array([cx, cy])
         for p, e, length in ((np.zeros_like(elbow), e1, l1), (elbow, e2, l2)):
             s = np.clip(np.sum((c - p) * e, axis=1), 0.0, length)
-            d = np.linalg.norm(p + s[:, None] * e - c, axis=1) - rad
-            best = np.minimum(best, d)
-    return best
+            out.append(np.linalg.norm(p + s[:, None] * e - c, axis=1) - rad)
+    return np.stack(out, axis=1) if out else np.zeros((xs.shape[0], 0))
+
+
+def clearance_np(xs, obstacles, params=PAPER_PARAMS, convention="absolute"):
+    """Whole-body clearance d - r [m] (min over both links and all circles) for states xs (n x 4)."""
+    xs = np.atleast_2d(np.asarray(xs, dtype=float))
+    if not obstacles:
+        return np.full(xs.shape[0], np.inf)
+    return pair_clearances_np(xs, obstacles, params, convention).min(axis=1)
 
 
 # --------------------------------------------------------------------------- OCP
@@ -480,15 +485,8 @@ def _tail_score(setup, u, x_new, x_ref):
     score = float(u @ (setup["r"] * u) + e @ (setup["q"] * e))
     if setup["state_constraints"]:
         over = np.maximum(np.abs(x_new[[1, 3]]) - setup["omega_max"], 0.0).sum()
-        for circle in setup["obstacles"]:
-            l1, l2 = setup["params"]["L1"], setup["params"]["L2"]
-            phi1 = x_new[0]
-            phi2 = x_new[2] if setup["convention"] == "absolute" else x_new[0] + x_new[2]
-            e1, e2 = np.array([np.cos(phi1), np.sin(phi1)]), np.array([np.cos(phi2), np.sin(phi2)])
-            c = np.array(circle[:2])
-            for p0, ed, length in ((np.zeros(2), e1, l1), (l1 * e1, e2, l2)):
-                t = np.clip((c - p0) @ ed, 0.0, length)
-                over += max(circle[2] - np.linalg.norm(p0 + t * ed - c), 0.0)
+        pairs = pair_clearances_np(x_new, setup["obstacles"], setup["params"], setup["convention"])
+        over += np.maximum(-pairs, 0.0).sum()
         score += SLACK_PENALTY * over
     if setup["approach"] == "B":
         score += TERMINAL_PENALTY * max(np.linalg.norm(e) - math.sqrt(setup["eps"]), 0.0)
