@@ -35,6 +35,9 @@ pub(crate) struct SearchResult {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Entry {
+    /// `dist + heuristic`: the A* key.
+    key: f64,
+    /// the cost from the start when pushed
     cost: f64,
     idx: usize,
 }
@@ -43,8 +46,8 @@ impl Ord for Entry {
     // Min-heap on cost, ties by index, so the search order (and the result) is deterministic.
     fn cmp(&self, other: &Self) -> Ordering {
         other
-            .cost
-            .total_cmp(&self.cost)
+            .key
+            .total_cmp(&self.key)
             .then_with(|| other.idx.cmp(&self.idx))
     }
 }
@@ -61,12 +64,23 @@ pub(crate) fn step_cost(d: [f64; 2], w: [f64; 2]) -> f64 {
     a.max(b) + TIE_BREAK * a.hypot(b)
 }
 
-/// Search from `start` (unwrapped) to any lift of `target` with joint speed limits `w`.
+/// Search from `start` (unwrapped) to any lift of `target` with joint speed limits `w` (A*).
 pub(crate) fn search(
     grid: &ConfigGrid,
     start: [f64; 2],
     target: [f64; 2],
     w: [f64; 2],
+) -> SearchResult {
+    search_with(grid, start, target, w, true)
+}
+
+/// [`search`] as A* (`astar`) or as plain Dijkstra (the reference the tests compare A* with).
+fn search_with(
+    grid: &ConfigGrid,
+    start: [f64; 2],
+    target: [f64; 2],
+    w: [f64; 2],
+    astar: bool,
 ) -> SearchResult {
     let margin = grid.margin();
     let h = grid.cell();
@@ -140,6 +154,21 @@ pub(crate) fn search(
         return no_path(start_in_collision);
     }
 
+    // A* heuristic: the time metric's cost of the torus-wrapped straight line to the target, a
+    // lower bound on any path's (the metric is a norm and grid moves are straight), and consistent
+    // (the triangle inequality); shrunk by 1e-9 against rounding. It cuts the nodes expanded on
+    // the paper's case about fivefold (plan 1.28 -> 0.27 ms, `cold_first_solve` bench).
+    let heuristic = |l: [i64; 2]| {
+        if !astar {
+            return 0.0;
+        }
+        let q = node_config(l, h);
+        let d = [
+            nearest_equivalent(target[0], q[0]) - q[0],
+            nearest_equivalent(target[1], q[1]) - q[1],
+        ];
+        step_cost(d, w) * (1.0 - 1e-9)
+    };
     let mut dist = vec![f64::INFINITY; n * n];
     let mut parent = vec![usize::MAX; n * n];
     let mut lift = vec![[0i64; 2]; n * n];
@@ -149,16 +178,20 @@ pub(crate) fn search(
         if c < dist[idx] {
             dist[idx] = c;
             lift[idx] = l;
-            heap.push(Entry { cost: c, idx });
+            heap.push(Entry {
+                key: c + heuristic(l),
+                cost: c,
+                idx,
+            });
         }
     }
     let moves = MOVES.map(|d| step_cost([d[0] as f64 * h, d[1] as f64 * h], w));
     let mut best: Option<(usize, f64)> = None;
-    while let Some(Entry { cost, idx }) = heap.pop() {
+    while let Some(Entry { key, cost, idx }) = heap.pop() {
         if cost > dist[idx] {
             continue;
         }
-        if best.is_some_and(|(_, b)| cost >= b) {
+        if best.is_some_and(|(_, b)| key >= b) {
             break;
         }
         let total = cost + goal_cost[idx];
@@ -179,6 +212,7 @@ pub(crate) fn search(
                 parent[nidx] = idx;
                 lift[nidx] = nl;
                 heap.push(Entry {
+                    key: nc + heuristic(nl),
                     cost: nc,
                     idx: nidx,
                 });
@@ -270,6 +304,54 @@ mod tests {
             assert!(g.config_clearance(*v) >= 0.02);
             assert!(v[0] >= FRAC_PI_2 - 1e-9 && v[0] <= 1.5 * PI + 1e-9, "{v:?}");
         }
+    }
+
+    fn path_cost(r: &SearchResult, w: [f64; 2]) -> f64 {
+        r.vertices
+            .windows(2)
+            .map(|p| step_cost(sub(p[1], p[0]), w))
+            .sum()
+    }
+
+    #[test]
+    fn astar_finds_paths_as_fast_as_dijkstra() {
+        let arm = ArmParams::default();
+        let mut seed = 11u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut found = 0;
+        for _ in 0..30 {
+            let obs: Vec<Circle> = (0..1 + (rnd() * 3.0) as usize)
+                .map(|_| {
+                    let (ang, d) = (rnd() * TAU, 0.5 + rnd() * 1.6);
+                    Circle {
+                        center: Vector2::new(d * ang.cos(), d * ang.sin()),
+                        r: 0.1 + rnd() * 0.4,
+                    }
+                })
+                .collect();
+            let g = ConfigGrid::new(&arm, &obs, 90, 0.02).unwrap();
+            let start = [(rnd() - 0.5) * 20.0, (rnd() - 0.5) * 20.0];
+            let target = [(rnd() - 0.5) * 20.0, (rnd() - 0.5) * 20.0];
+            let w = [1.0 + 4.0 * rnd(), 1.0 + 4.0 * rnd()];
+            let a = search_with(&g, start, target, w, true);
+            let d = search_with(&g, start, target, w, false);
+            assert_eq!(a.found, d.found);
+            assert_eq!(a.start_in_collision, d.start_in_collision);
+            if a.found {
+                found += 1;
+                let (ca, cd) = (path_cost(&a, w), path_cost(&d, w));
+                assert!(
+                    (ca - cd).abs() <= 1e-9 * cd.max(1.0),
+                    "A* {ca} vs Dijkstra {cd}"
+                );
+            }
+        }
+        assert!(found >= 10, "only {found} scenes had a path");
     }
 
     #[test]
