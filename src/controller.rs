@@ -247,7 +247,7 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
 }
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 5.0;
+const SNAPSHOT_VERSION: f64 = 6.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
@@ -635,6 +635,7 @@ impl Nmpc {
                 Hessian::ExactRiccati => 2.0,
             },
             f64::from(u8::from(o.second_order_correction)),
+            f64::from(u8::from(o.filter_line_search)),
             f64::from(o.qp_solver.index()),
         ]);
         v.push(f64::from(u8::from(self.plan_valid)));
@@ -756,6 +757,7 @@ impl Nmpc {
             _ => Hessian::ExactRiccati,
         };
         o.second_order_correction = r.take()? != 0.0;
+        o.filter_line_search = r.take()? != 0.0;
         o.qp_solver = QpBackend::from_index(r.take()? as i32).unwrap_or_default();
         let plan_valid = r.take()? != 0.0;
         let mut target_lift = [0.0; 2];

@@ -165,6 +165,12 @@ pub struct SolverOptions {
     /// Try one second-order correction (one more QP) when the full step is rejected. Off by
     /// default: on the paper's closed loops it did not reduce the iteration counts.
     pub second_order_correction: bool,
+    /// Also accept a trial step that the filter of the SQP run accepts (Fletcher-Leyffer, with
+    /// the switching and Armijo rules of Waechter and Biegler's IPOPT), not only one that
+    /// decreases the l1 merit function enough. On by default: the merit test alone cut the
+    /// steps of curved constraints to 1/16 (Maratos effect; A N=30 Q15 cold start: 69 instead
+    /// of 22 SQP iterations).
+    pub filter_line_search: bool,
     /// QP backend.
     pub qp_solver: QpBackend,
 }
@@ -183,6 +189,7 @@ impl Default for SolverOptions {
             regularization: 1e-6,
             hessian: Hessian::ExactRiccati,
             second_order_correction: false,
+            filter_line_search: true,
             qp_solver: QpBackend::Auto,
         }
     }

@@ -6,6 +6,7 @@
 //! phi(w) = J(w) + nu |c_eq(w)|_1 + sum_j rho_j max(0, -c_j(w))   (elastic constraints, slacks eliminated)
 //! nu     = max(nu, 1.2 |y_eq|_inf)                                 (per solve, never decreases)
 //! accept alpha in {1, 1/2, ...} once phi(w + alpha d) <= phi(w) - 1e-4 alpha pred(d)
+//!        or (outside elastic mode) once the run's filter of (|c_eq|_1, J + penalties) accepts it
 //! pred   = -(grad J' d + 1/2 d' H d) + nu |c_eq|_1 + sum_j rho_j (viol_j(w) - viol_linearised_j(w, d))
 //! stop   stationarity |grad J + A' y|_inf <= kkt_tol s,  complementarity <= kkt_tol s,
 //!        hard equalities |c_eq|_inf <= feasibility_tol,  s = max(1, |grad J|_inf, |y|_inf)
@@ -71,6 +72,7 @@ pub struct SqpWorkspace {
     tmp: Vec<f64>,
     b_saved: Vec<f64>,
     ad: Vec<f64>,
+    filter: Filter,
 }
 
 impl SqpWorkspace {
@@ -83,12 +85,92 @@ impl SqpWorkspace {
             tmp: vec![0.0; ocp.lay.cols],
             b_saved: vec![0.0; ocp.lay.rows],
             ad: vec![0.0; ocp.lay.rows],
+            filter: Filter::new(),
         }
     }
 
     /// Multipliers of the last QP.
     pub fn multipliers(&self) -> &[f64] {
         &self.y
+    }
+}
+
+/// The filter of one SQP run (Fletcher and Leyffer; the acceptance rules are those of Waechter
+/// and Biegler's line-search filter, IPOPT's): pairs `(theta, f)` of the hard-equality violation
+/// `theta = |c_eq|_1` and the elastic objective `f = J + sum_j rho_j max(0, -c_j)` that a trial
+/// point must improve on in one of the two.
+#[derive(Debug, Clone)]
+struct Filter {
+    entries: Vec<(f64, f64)>,
+    /// Trial points with `theta` above this are rejected.
+    theta_max: f64,
+    /// Below this `theta`, a step along which the model decreases `f` must decrease it enough.
+    theta_min: f64,
+}
+
+/// Entries kept (allocated once); beyond it the oldest is dropped.
+const FILTER_CAPACITY: usize = 256;
+/// Margins of the filter entries and of the sufficient-decrease test (IPOPT's defaults).
+const GAMMA_THETA: f64 = 1e-5;
+const GAMMA_F: f64 = 1e-8;
+/// Exponents of the switching condition `alpha pred_f^S_F > theta^S_THETA` (IPOPT's defaults).
+const S_THETA: f64 = 1.1;
+const S_F: f64 = 2.3;
+
+impl Filter {
+    fn new() -> Filter {
+        Filter {
+            entries: Vec::with_capacity(FILTER_CAPACITY),
+            theta_max: f64::INFINITY,
+            theta_min: 0.0,
+        }
+    }
+
+    /// Empty, with the bounds from the first iterate's violation.
+    fn reset(&mut self, theta0: f64) {
+        self.entries.clear();
+        self.theta_max = 1e4 * theta0.max(1.0);
+        self.theta_min = 1e-4 * theta0.max(1.0);
+    }
+
+    /// Remember the current iterate `(theta, f)` (with the margins) as one to improve on.
+    fn add(&mut self, theta: f64, f: f64) {
+        let (t, g) = ((1.0 - GAMMA_THETA) * theta, f - GAMMA_F * theta);
+        self.entries.retain(|&(et, ef)| et < t || ef < g);
+        if self.entries.len() == self.entries.capacity() {
+            self.entries.remove(0);
+        }
+        self.entries.push((t, g));
+    }
+
+    /// Whether the trial `(theta_t, f_t)` at step length `alpha` from `(theta, f)`, along which
+    /// the QP model predicts the decrease `pred_f` of `f`, is accepted, and whether the filter is
+    /// to remember `(theta, f)` (not after an `f`-type step, as in IPOPT).
+    fn accepts(
+        &self,
+        theta: f64,
+        f: f64,
+        pred_f: f64,
+        alpha: f64,
+        trial: (f64, f64),
+    ) -> Option<bool> {
+        let (theta_t, f_t) = trial;
+        if theta_t.is_nan()
+            || theta_t > self.theta_max
+            || self
+                .entries
+                .iter()
+                .any(|&(et, ef)| theta_t >= et && f_t >= ef)
+        {
+            return None;
+        }
+        let switching = pred_f > 0.0 && alpha * pred_f.powf(S_F) > theta.powf(S_THETA);
+        if theta <= self.theta_min && switching {
+            // f-type: Armijo on f.
+            (f_t <= f - ARMIJO * alpha * pred_f).then_some(false)
+        } else {
+            (theta_t <= (1.0 - GAMMA_THETA) * theta || f_t <= f - GAMMA_F * theta).then_some(true)
+        }
     }
 }
 
@@ -162,6 +244,8 @@ pub fn solve(
     let mut nu = 0.0f64;
     let mut here_cache: Option<MeritParts> = None;
     let mut last_qp_reduced = false;
+    let filter_on = opts.filter_line_search;
+    let mut filter_ready = false;
     loop {
         if summary.iterations > 0 {
             let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
@@ -215,11 +299,34 @@ pub fn solve(
                 .predicted_reduction(traj, &ws.d, here.eq_l1, here.penalty, nu)
                 .max(0.0);
             let mut corrected = false;
+            let (theta0, f0) = (here.eq_l1, here.cost + here.penalty);
+            if !filter_ready {
+                ws.filter.reset(theta0);
+                filter_ready = true;
+            }
+            // The model's decrease of f alone (the l1 merit's without the equality part).
+            let pred_f = ocp.predicted_reduction(traj, &ws.d, here.eq_l1, here.penalty, 0.0);
+            // Not in elastic mode (a slack positive at this QP): there the filter's steps kept
+            // approach B (N = 10, paper Q) out of its terminal region (300 of 300 steps
+            // Infeasible, against 76 with the merit test alone).
+            let elastic = ocp.slack_was_positive(&ws.y);
             let accepted = loop {
                 step_to(&mut ws.trial, traj, &ws.d, alpha, n_w, n);
                 let p = ocp.merit_parts(&ws.trial);
                 if p.finite && p.merit(nu) <= phi0 - ARMIJO * alpha * pred {
+                    if filter_on {
+                        ws.filter.add(theta0, f0);
+                    }
                     break p;
+                }
+                if filter_on && !elastic && p.finite {
+                    let trial = (p.eq_l1, p.cost + p.penalty);
+                    if let Some(remember) = ws.filter.accepts(theta0, f0, pred_f, alpha, trial) {
+                        if remember {
+                            ws.filter.add(theta0, f0);
+                        }
+                        break p;
+                    }
                 }
                 if alpha == 1.0 && !corrected && opts.second_order_correction {
                     // Second-order correction: the full step is re-solved with the constraint
@@ -298,5 +405,51 @@ fn step_to(out: &mut Trajectory, traj: &Trajectory, d: &[f64], alpha: f64, n_w: 
         for j in 0..2 {
             out.us[k][j] = traj.us[k][j] + alpha * d[c_u + 2 * k + j];
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn filter_rejects_dominated_trials_and_takes_improvements() {
+        let mut f = Filter::new();
+        f.reset(1.0);
+        f.add(1.0, 10.0);
+        // Worse in both than a remembered point: rejected.
+        assert_eq!(f.accepts(1.0, 10.0, 0.0, 1.0, (1.0, 10.0)), None);
+        // Less violation, more cost: an h-type step, remembered.
+        assert_eq!(f.accepts(1.0, 10.0, 0.0, 1.0, (0.5, 12.0)), Some(true));
+        // Less cost, more violation (within theta_max): accepted too.
+        assert_eq!(f.accepts(1.0, 10.0, 0.0, 1.0, (1.5, 9.0)), Some(true));
+        // Above theta_max: rejected whatever the cost.
+        assert_eq!(f.accepts(1.0, 10.0, 0.0, 1.0, (2e4, -1e9)), None);
+        assert_eq!(f.accepts(1.0, 10.0, 0.0, 1.0, (f64::NAN, 0.0)), None);
+    }
+
+    #[test]
+    fn nearly_feasible_descent_steps_need_armijo_on_the_cost() {
+        let mut f = Filter::new();
+        f.reset(1.0);
+        // theta = 0 <= theta_min and the model predicts a decrease of 1: f-type.
+        assert_eq!(f.accepts(0.0, 10.0, 1.0, 1.0, (0.0, 9.5)), Some(false));
+        // Less violation would not do: the cost must fall by 1e-4 alpha pred_f.
+        assert_eq!(f.accepts(0.0, 10.0, 1.0, 1.0, (0.0, 10.0)), None);
+        assert_eq!(f.accepts(1e-5, 10.0, 1.0, 0.5, (0.0, 10.0 - 1e-5)), None);
+    }
+
+    #[test]
+    fn filter_keeps_only_non_dominated_entries_within_its_capacity() {
+        let mut f = Filter::new();
+        f.reset(1.0);
+        f.add(2.0, 5.0);
+        f.add(1.0, 4.0); // dominates the first
+        assert_eq!(f.entries.len(), 1);
+        for i in 0..2 * FILTER_CAPACITY {
+            f.add(1.0 / (i as f64 + 2.0), 4.0 + i as f64);
+        }
+        assert_eq!(f.entries.len(), FILTER_CAPACITY);
+        assert_eq!(f.entries.capacity(), FILTER_CAPACITY);
     }
 }

@@ -62,8 +62,8 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
     assert!(run.min_plant_clearance() < 0.1, "{}", describe(&run));
     // The swing's indefinite reduced Hessians are convexified along the active rows or mirrored
     // instead of handed to Gauss-Newton: every step converges, far from the iteration limit
-    // (with Gauss-Newton there: one step at the limit of 100, 1288 SQP iterations in all; now 39
-    // at most, 721).
+    // (with Gauss-Newton there: one step at the limit of 100, 1288 SQP iterations in all; then 17
+    // at most, 694 with the merit test alone; now 9, 665 with the filter line search).
     assert_eq!(
         steps_with(&run, SolveStatus::Solved),
         run.records.len(),
@@ -71,7 +71,7 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
         describe(&run)
     );
     let most = run.records.iter().map(|r| r.report.iterations).max();
-    assert!(most.is_some_and(|m| m <= 60), "{most:?}");
+    assert!(most.is_some_and(|m| m <= 12), "{most:?}");
 }
 
 /// DESIGN.md section 2 says N = 30 converges too. With the exact node constraint
@@ -93,6 +93,10 @@ fn approach_a_n30_q15_euler_converges_like_the_ipopt_peer() {
     // It did swing past the bottom (3 pi / 2) first.
     let max_theta1 = run.records.iter().map(|r| r.x[0]).fold(f64::MIN, f64::max);
     assert!(max_theta1 > 5.5, "{max_theta1}");
+    // The cold first solve: 22 SQP iterations with the filter line search, 69 with the l1 merit
+    // test alone (steps cut to 1/16 along the curved dynamics and obstacle rows).
+    let first = run.records[0].report.iterations;
+    assert!(first <= 30, "first solve: {first} SQP iterations");
 }
 
 #[test]
