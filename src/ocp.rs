@@ -42,8 +42,9 @@ const RICCATI_FLOOR: f64 = 1e-2;
 /// A QP multiplier above this marks its row active for [`Ocp::augment_active`].
 const ACTIVE_DUAL: f64 = 1e-6;
 /// Curvature [`Ocp::augment_active`] adds along an active row, per unit of the row's value
-/// squared (the closed loops of `nmpc_loop` were measured with 1e2, 1e3, 1e4: 1e3 was best).
-const ACTIVE_CURVATURE: f64 = 1e3;
+/// squared (the closed loops of `nmpc_loop` A N=20/30 Q15 were measured with 1e3, 1e4, 1e5: at
+/// most 10/69, 9/25, 17/26 SQP iterations a step).
+const ACTIVE_CURVATURE: f64 = 1e4;
 /// The most negative input-block eigenvalue the Riccati convexification mirrors, relative to
 /// 2 max(r); beyond it (far from feasibility, with huge multipliers) Gauss-Newton is safer.
 const MIRROR_LIMIT: f64 = 1e2;
@@ -408,9 +409,11 @@ pub struct Ocp {
     /// The convexified stage blocks (what P holds with `ExactRiccati`).
     cblocks: Vec<Matrix6<f64>>,
     /// Curvature along the rows active at the last QP ([`Ocp::augment_active`]), per stage, and
-    /// the linear term that goes with it (per column).
+    /// those rows, (row, stage, gamma, a), in the first `n_aug` entries (a fixed length, so that
+    /// a clone keeps the room and stepping never allocates).
     aug: Vec<Matrix6<f64>>,
-    aug_q: Vec<f64>,
+    aug_rows: Vec<(usize, usize, f64, Vector6<f64>)>,
+    n_aug: usize,
     /// How the last [`Ocp::fill_qp`] made the step's Hessian positive definite.
     pub(crate) curvature: Curvature,
 }
@@ -459,7 +462,8 @@ impl Ocp {
             ric: vec![Matrix4::zeros(); n + 1],
             cblocks: vec![Matrix6::zeros(); n + 1],
             aug: vec![Matrix6::zeros(); n + 1],
-            aug_q: vec![0.0; lay.cols],
+            aug_rows: vec![(0, 0, 0.0, Vector6::zeros()); lay.rows],
+            n_aug: 0,
             curvature: Curvature::GaussNewton,
         };
         let (p, p_slot) = Csc::from_pattern(lay.cols, lay.cols, &lay.hessian_pattern());
@@ -894,31 +898,35 @@ impl Ocp {
 
     /// Curvature along the inequality rows that were active at the last QP (multiplier above
     /// `ACTIVE_DUAL`, and below half the slack penalty on elastic rows, so that their slack was 0):
-    /// each such stage-local row `a' d <= b` adds `gamma / 2 (a' d - b)^2` to the QP's objective
-    /// (`gamma = ACTIVE_CURVATURE / |a|^2`) into `aug` and `aug_q`. The term and its gradient vanish
-    /// where the row holds with equality, so a QP solution with the same active set keeps its step
-    /// and its multipliers; the reduced Hessian gains curvature along the directions those rows
-    /// block. Returns whether any row was active.
-    fn augment_active(&mut self, traj: &Trajectory, y: &[f64]) -> bool {
+    /// each such stage-local row `a' d <= b` adds the proximal term `gamma / 2 (a' d)^2` to the
+    /// QP's objective (`gamma = ACTIVE_CURVATURE / |a|^2`, into `aug`; the rows into `aug_rows`).
+    /// The term vanishes with the step, so the SQP's fixed points are the OCP's KKT points; on a
+    /// row that stays active (`a' d = b`) it is constant, so the step is the one without it and
+    /// only the row's multiplier moves, by `-gamma b` ([`Ocp::original_duals`] puts it back). The
+    /// reduced Hessian gains curvature along the directions those rows block, and a row that
+    /// leaves the active set is left slowly. (`gamma / 2 (a' d - b)^2`, the form that keeps the
+    /// multipliers, pulls the step onto the row even when the row leaves the active set; with
+    /// gamma = 1e4 that made fixed points that are not KKT points: A N=30 Q15 at t = 1 s stalled at
+    /// stationarity 0.7 for 26 iterations.) Returns whether any row was active.
+    fn augment_active(&mut self, y: &[f64]) -> bool {
         let l = self.lay;
         let n = l.n;
         self.aug.iter_mut().for_each(|a| *a = Matrix6::zeros());
-        self.aug_q.fill(0.0);
-        let mut any = false;
-        let mut add =
-            |aug: &mut [Matrix6<f64>], q: &mut [f64], k: usize, a: Vector6<f64>, b: f64| {
-                let a2 = a.norm_squared();
-                if a2 > 0.0 {
-                    let g = ACTIVE_CURVATURE / a2;
-                    aug[k] += a * a.transpose() * g;
-                    let (cols, m) = l.block_cols(k);
-                    for i in 0..m {
-                        q[cols[i]] -= g * b * a[i];
-                    }
-                    any = true;
-                }
-            };
-        let (aug, aug_q) = (&mut self.aug, &mut self.aug_q);
+        let mut count = 0;
+        let mut add = |aug: &mut [Matrix6<f64>],
+                       rows: &mut [(usize, usize, f64, Vector6<f64>)],
+                       row: usize,
+                       k: usize,
+                       a: Vector6<f64>| {
+            let a2 = a.norm_squared();
+            if a2 > 0.0 {
+                let g = ACTIVE_CURVATURE / a2;
+                aug[k] += a * a.transpose() * g;
+                rows[count] = (row, k, g, a);
+                count += 1;
+            }
+        };
+        let (aug, rows) = (&mut self.aug, &mut self.aug_rows);
         let s = &self.s;
         for k in 0..n {
             for j in 0..2 {
@@ -926,10 +934,10 @@ impl Ocp {
                 let mut e = Vector6::zeros();
                 e[4 + j] = 1.0;
                 if y[row] > ACTIVE_DUAL {
-                    add(aug, aug_q, k, e, s.u_max[j] - traj.us[k][j]);
+                    add(aug, rows, row, k, e);
                 }
                 if y[row + 1] > ACTIVE_DUAL {
-                    add(aug, aug_q, k, -e, s.u_max[j] + traj.us[k][j]);
+                    add(aug, rows, row + 1, k, -e);
                 }
             }
         }
@@ -939,37 +947,39 @@ impl Ocp {
             for k in 1..=n {
                 for i in 0..2 {
                     let row = l.r_sp + 4 * (k - 1) + 2 * i;
-                    let w = traj.xs[k][2 * i + 1];
                     let mut e = Vector6::zeros();
                     e[2 * i + 1] = 1.0;
                     if active(y[row]) {
-                        add(aug, aug_q, k, e, s.omega_max[i] - w);
+                        add(aug, rows, row, k, e);
                     }
                     if active(y[row + 1]) {
-                        add(aug, aug_q, k, -e, s.omega_max[i] + w);
+                        add(aug, rows, row + 1, k, -e);
                     }
                 }
                 for j in 0..l.n_ob {
                     let o = &self.obs[(k - 1) * l.n_ob + j];
-                    if active(y[l.r_ob + (k - 1) * l.n_ob + j]) {
+                    let row = l.r_ob + (k - 1) * l.n_ob + j;
+                    if active(y[row]) {
                         let g = o.gradient;
                         let a = -Vector6::new(g[0], g[1], g[2], g[3], 0.0, 0.0);
-                        add(aug, aug_q, k, a, o.value);
+                        add(aug, rows, row, k, a);
                     }
                 }
             }
             for k in 0..n {
                 for j in 0..l.n_sw {
                     let o = &self.sw[k * l.n_sw + j];
-                    if active(y[l.r_sw + k * l.n_sw + j]) {
+                    let row = l.r_sw + k * l.n_sw + j;
+                    if active(y[row]) {
                         let (gx, gu) = (o.gx, o.gu);
                         let a = -Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1]);
-                        add(aug, aug_q, k, a, o.value);
+                        add(aug, rows, row, k, a);
                     }
                 }
             }
         }
-        any
+        self.n_aug = count;
+        count > 0
     }
 
     /// The Riccati convexification ([`Hessian::ExactRiccati`]) of the exact stage blocks, by the
@@ -984,9 +994,9 @@ impl Ocp {
     ///    regularisation applied to the reduced Hessian;
     /// 4. else [`Curvature::GaussNewton`] for this QP (the caller then replaces the blocks).
     ///
-    /// On success `qp.q` gains the convexification's (and the active rows') linear terms. The
-    /// active rows' curvature stays out of `blocks`, the model of the predicted reduction: on
-    /// a row that stays active it cancels against its linear term there.
+    /// On success `qp.q` gains the convexification's linear terms. The active rows' proximal
+    /// curvature stays out of `blocks`, the model of the predicted reduction: on a row that stays
+    /// active it is constant.
     fn convexify(&mut self, traj: &Trajectory, y: &[f64]) -> Curvature {
         let n = self.lay.n;
         let floor = RICCATI_FLOOR * (2.0 * self.s.r[0]).min(2.0 * self.s.r[1]);
@@ -1002,14 +1012,11 @@ impl Ocp {
                 return Curvature::GaussNewton;
             }
             curvature = Curvature::ActiveRows;
-            if !self.augment_active(traj, y) || !self.riccati_sweep(floor, None) {
+            if !self.augment_active(y) || !self.riccati_sweep(floor, None) {
                 curvature = Curvature::Mirrored;
                 if !self.riccati_sweep(floor, Some(mirror_limit)) {
                     return Curvature::GaussNewton;
                 }
-            }
-            for (q, a) in self.qp.q.iter_mut().zip(&self.aug_q) {
-                *q += a;
             }
         }
         let l = self.lay;
@@ -1130,12 +1137,24 @@ impl Ocp {
     }
 
     /// Turn the multipliers `y` of a convexified QP, whose step was `d`, into those of the
-    /// original QP (no-op otherwise): `y_x0 -= P_0 d_x0`, `y_dyn(k) -= P_(k+1) d_x(k+1)`.
+    /// original QP (no-op otherwise): `y_x0 -= P_0 d_x0`, `y_dyn(k) -= P_(k+1) d_x(k+1)`, and on each
+    /// row of [`Ocp::augment_active`] `y_row += gamma a' d`.
     pub(crate) fn original_duals(&self, d: &[f64], y: &mut [f64]) {
         if !self.curvature.convexified() {
             return;
         }
         let l = &self.lay;
+        if matches!(self.curvature, Curvature::ActiveRows | Curvature::Mirrored) {
+            // The proximal terms' gradients `gamma a (a' d)` back onto their rows, where these are
+            // still active (on a row the step left, the original QP's multiplier is 0).
+            for &(row, k, g, a) in &self.aug_rows[..self.n_aug] {
+                let (cols, m) = l.block_cols(k);
+                let ad: f64 = (0..m).map(|i| a[i] * d[cols[i]]).sum();
+                if y[row] > ACTIVE_DUAL {
+                    y[row] += g * ad;
+                }
+            }
+        }
         for k in 0..=l.n {
             let dx = State::from_column_slice(&d[l.cx(k, 0)..l.cx(k, 0) + 4]);
             let shift = self.ric[k] * dx;
@@ -1650,10 +1669,12 @@ mod tests {
         assert!(off > 1e3 * worst, "{off} vs {worst}");
     }
 
-    /// The active rows' curvature changes neither the step nor the multipliers of a QP solution
-    /// whose active rows stay active: its gradient `aug d + aug_q` vanishes there.
+    /// The active rows' proximal term (`augment_active`) on the QP of the next iterate, whose
+    /// saturated inputs sit 1e-4 inside their bounds: each row's `a` is its row of A on the
+    /// stage's columns, the augmented QP keeps the step, and `original_duals` gives back its
+    /// multipliers (which the term moved by gamma 1e-4 = 1 on the saturated inputs' rows).
     #[test]
-    fn active_rows_curvature_vanishes_at_the_qp_solution() {
+    fn active_rows_term_keeps_the_step_and_gives_back_the_multipliers() {
         use crate::qp::{ClarabelQp, QpSolver, QpStatus};
         let s = Settings {
             horizon: 10,
@@ -1672,43 +1693,97 @@ mod tests {
         let xt = State::new(4.712, 0.0, 4.712, 0.0);
         ocp.set_problem(x0, xt);
         let mut traj = Trajectory::zeros(10);
-        for x in traj.xs.iter_mut() {
-            *x = x0;
-        }
-        for u in traj.us.iter_mut() {
-            *u = Input::new(0.5, -0.3);
-        }
-        assert!(ocp.linearize(&traj));
-        ocp.fill_qp(&traj, None);
-        let mut qp = ClarabelQp::new(ocp.qp()).unwrap();
-        assert_eq!(qp.solve(ocp.qp()).status, QpStatus::Solved);
-        let d = qp.primal().to_vec();
-        let y = qp.dual().to_vec();
-        assert!(ocp.augment_active(&traj, &y), "some rows are active");
+        traj.xs.fill(x0);
+        traj.us.fill(Input::new(0.5, -0.3));
+        let solve = |ocp: &mut Ocp, traj: &Trajectory| {
+            assert!(ocp.linearize(traj));
+            ocp.fill_qp(traj, None);
+            let mut qp = ClarabelQp::new(ocp.qp()).unwrap();
+            assert_eq!(qp.solve(ocp.qp()).status, QpStatus::Solved);
+            (qp.primal().to_vec(), qp.dual().to_vec())
+        };
+        let (d, y) = solve(&mut ocp, &traj);
         let l = ocp.lay;
-        let active_inputs = (0..l.n)
-            .filter(|&k| {
-                y[l.r_in + 4 * k..l.r_in + 4 * k + 4]
-                    .iter()
-                    .any(|v| *v > ACTIVE_DUAL)
-            })
-            .count();
-        assert!(active_inputs > 0);
-        let mut worst = 0.0f64;
-        let mut size = 0.0f64;
-        for k in 0..=l.n {
-            let (cols, m) = l.block_cols(k);
-            for a in 0..m {
-                let mut g = ocp.aug_q[cols[a]];
-                for b in 0..m {
-                    g += ocp.aug[k][(a, b)] * d[cols[b]];
-                }
-                worst = worst.max(g.abs());
-                size = size.max(ocp.aug_q[cols[a]].abs());
+        // The next iterate, with the saturated inputs 1e-4 inside their bounds.
+        for k in 0..l.n {
+            for j in 0..2 {
+                let u = traj.us[k][j] + d[l.cu(k, j)];
+                traj.us[k][j] = u.clamp(-s.u_max[j] + 1e-4, s.u_max[j] - 1e-4);
             }
         }
-        assert!(size > 1.0, "the linear term is there: {size}");
-        assert!(worst < 1e-5 * size, "gradient {worst} against {size}");
+        for k in 0..=l.n {
+            for i in 0..4 {
+                traj.xs[k][i] += d[l.cx(k, i)];
+            }
+        }
+        let (d1, y1) = solve(&mut ocp, &traj);
+        assert!(ocp.augment_active(&y), "some rows are active");
+        let rows = ocp.aug_rows[..ocp.n_aug].to_vec();
+        let saturated = rows.iter().filter(|r| r.0 < l.r_sp).count();
+        assert!(saturated > 0);
+        // Each row's a is its row of A on the stage's columns.
+        for &(row, k, _, a) in &rows {
+            let (cols, m) = l.block_cols(k);
+            for i in 0..m {
+                let c = cols[i];
+                let mut v = 0.0;
+                for p in ocp.qp.a.colptr[c]..ocp.qp.a.colptr[c + 1] {
+                    if ocp.qp.a.rowval[p] == row {
+                        v = ocp.qp.a.nzval[p];
+                    }
+                }
+                assert_eq!(v, a[i], "row {row} column {c}");
+            }
+        }
+        // The augmented QP: P + aug on the stage blocks (in fill_qp's slot order).
+        let mut aug_qp = ocp.qp().clone();
+        let mut next = 0;
+        for k in 0..=l.n {
+            let m = if k < l.n { 6 } else { 4 };
+            for a in 0..m {
+                for b in a..m {
+                    aug_qp.p.nzval[ocp.p_slot[next]] += ocp.aug[k][(a, b)];
+                    next += 1;
+                }
+            }
+        }
+        let mut qp = ClarabelQp::new(&aug_qp).unwrap();
+        assert_eq!(qp.solve(&aug_qp).status, QpStatus::Solved);
+        let d2 = qp.primal().to_vec();
+        let mut y2 = qp.dual().to_vec();
+        let step = d1[..l.n_w()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let moved = d1[..l.n_w()]
+            .iter()
+            .zip(&d2)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            moved <= 1e-5 * step.max(1.0),
+            "step moved by {moved} (step {step})"
+        );
+        // Its multipliers of the active rows are off by -gamma b; original_duals puts that back.
+        ocp.curvature = Curvature::ActiveRows;
+        ocp.ric.fill(Matrix4::zeros());
+        let off = rows
+            .iter()
+            .fold(0.0f64, |m, r| m.max((y2[r.0] - y1[r.0]).abs()));
+        assert!(off > 0.5, "the term moved the multipliers by {off} only");
+        ocp.original_duals(&d2, &mut y2);
+        let ymax = y1.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let err = y1
+            .iter()
+            .zip(&y2)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            err <= 1e-5 * ymax,
+            "multipliers differ by {err} (max {ymax}, before {off})"
+        );
+        let err_rows = rows
+            .iter()
+            .fold(0.0f64, |m, r| m.max((y2[r.0] - y1[r.0]).abs()));
+        assert!(
+            err_rows <= 1e-3 * off,
+            "active rows' multipliers differ by {err_rows} ({off} before)"
+        );
     }
 
     /// Small defects are closed by the rollout, which moves the states by little; larger ones

@@ -101,7 +101,9 @@ impl SqpWorkspace {
 /// point must improve on in one of the two.
 #[derive(Debug, Clone)]
 struct Filter {
+    /// The first `len` entries of a fixed-length buffer (a clone keeps the room).
     entries: Vec<(f64, f64)>,
+    len: usize,
     /// Trial points with `theta` above this are rejected.
     theta_max: f64,
     /// Below this `theta`, a step along which the model decreases `f` must decrease it enough.
@@ -120,7 +122,8 @@ const S_F: f64 = 2.3;
 impl Filter {
     fn new() -> Filter {
         Filter {
-            entries: Vec::with_capacity(FILTER_CAPACITY),
+            entries: vec![(0.0, 0.0); FILTER_CAPACITY],
+            len: 0,
             theta_max: f64::INFINITY,
             theta_min: 0.0,
         }
@@ -128,7 +131,7 @@ impl Filter {
 
     /// Empty, with the bounds from the first iterate's violation.
     fn reset(&mut self, theta0: f64) {
-        self.entries.clear();
+        self.len = 0;
         self.theta_max = 1e4 * theta0.max(1.0);
         self.theta_min = 1e-4 * theta0.max(1.0);
     }
@@ -136,11 +139,21 @@ impl Filter {
     /// Remember the current iterate `(theta, f)` (with the margins) as one to improve on.
     fn add(&mut self, theta: f64, f: f64) {
         let (t, g) = ((1.0 - GAMMA_THETA) * theta, f - GAMMA_F * theta);
-        self.entries.retain(|&(et, ef)| et < t || ef < g);
-        if self.entries.len() == self.entries.capacity() {
-            self.entries.remove(0);
+        // Drop the entries the new one dominates, then the oldest if full.
+        let mut kept = 0;
+        for i in 0..self.len {
+            let (et, ef) = self.entries[i];
+            if et < t || ef < g {
+                self.entries[kept] = (et, ef);
+                kept += 1;
+            }
         }
-        self.entries.push((t, g));
+        if kept == FILTER_CAPACITY {
+            self.entries.copy_within(1..kept, 0);
+            kept -= 1;
+        }
+        self.entries[kept] = (t, g);
+        self.len = kept + 1;
     }
 
     /// Whether the trial `(theta_t, f_t)` at step length `alpha` from `(theta, f)`, along which
@@ -157,8 +170,7 @@ impl Filter {
         let (theta_t, f_t) = trial;
         if theta_t.is_nan()
             || theta_t > self.theta_max
-            || self
-                .entries
+            || self.entries[..self.len]
                 .iter()
                 .any(|&(et, ef)| theta_t >= et && f_t >= ef)
         {
@@ -445,11 +457,19 @@ mod tests {
         f.reset(1.0);
         f.add(2.0, 5.0);
         f.add(1.0, 4.0); // dominates the first
-        assert_eq!(f.entries.len(), 1);
+        assert_eq!(f.len, 1);
         for i in 0..2 * FILTER_CAPACITY {
             f.add(1.0 / (i as f64 + 2.0), 4.0 + i as f64);
         }
+        assert_eq!(f.len, FILTER_CAPACITY);
         assert_eq!(f.entries.len(), FILTER_CAPACITY);
-        assert_eq!(f.entries.capacity(), FILTER_CAPACITY);
+        // The oldest went: the newest is last, the first is the (FILTER_CAPACITY + 1)-th added.
+        let last = 2 * FILTER_CAPACITY - 1;
+        assert_eq!(
+            f.entries[FILTER_CAPACITY - 1].1,
+            4.0 + last as f64 - GAMMA_F / (last as f64 + 2.0)
+        );
+        let clone = f.clone();
+        assert_eq!(clone.entries.len(), FILTER_CAPACITY);
     }
 }

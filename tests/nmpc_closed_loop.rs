@@ -62,8 +62,8 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
     assert!(run.min_plant_clearance() < 0.1, "{}", describe(&run));
     // The swing's indefinite reduced Hessians are convexified along the active rows or mirrored
     // instead of handed to Gauss-Newton: every step converges, far from the iteration limit
-    // (with Gauss-Newton there: one step at the limit of 100, 1288 SQP iterations in all; then 17
-    // at most, 694 with the merit test alone; now 9, 665 with the filter line search).
+    // (with Gauss-Newton there: one step at the limit of 100, 1288 SQP iterations in all; now 14
+    // at most, 674, with the filter line search and the active rows' proximal curvature).
     assert_eq!(
         steps_with(&run, SolveStatus::Solved),
         run.records.len(),
@@ -71,7 +71,7 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
         describe(&run)
     );
     let most = run.records.iter().map(|r| r.report.iterations).max();
-    assert!(most.is_some_and(|m| m <= 12), "{most:?}");
+    assert!(most.is_some_and(|m| m <= 20), "{most:?}");
 }
 
 /// DESIGN.md section 2 says N = 30 converges too. With the exact node constraint
@@ -97,6 +97,17 @@ fn approach_a_n30_q15_euler_converges_like_the_ipopt_peer() {
     // test alone (steps cut to 1/16 along the curved dynamics and obstacle rows).
     let first = run.records[0].report.iterations;
     assert!(first <= 30, "first solve: {first} SQP iterations");
+    // Every step converges: the one at t = 0.6 s, where the reduced Hessian stays indefinite
+    // until two more rows become active, took 100 (the limit) with the active rows' curvature
+    // 1e3 and its pull onto the rows, 68 with the filter, 25 with the proximal curvature 1e4.
+    assert_eq!(
+        steps_with(&run, SolveStatus::Solved),
+        run.records.len(),
+        "{}",
+        describe(&run)
+    );
+    let most = run.records.iter().map(|r| r.report.iterations).max();
+    assert!(most.is_some_and(|m| m <= 40), "{most:?}");
 }
 
 #[test]

@@ -2143,8 +2143,11 @@ mod tests {
         // The swept row of interval k at tau = 1 and the node row of k + 1 are nearly dependent
         // (with Euler they differ by the margin and the 1/2 dt^2 qdd term): where both are active
         // the split of their multipliers is ill-determined (2.4e-3 relative on 2 of 821 QPs).
+        // The active rows' proximal curvature (1e4 per unit row, `Ocp::augment_active`) makes the
+        // augmented blocks stiffer: 5 of 257 QPs part by more than 1e-5 (at most 3.1e-4) on the
+        // first closed loop below.
         assert!(a.dual <= 1e-2, "{name}: {a:?}");
-        assert!(a.dual_over * 100 <= a.qps, "{name}: {a:?}");
+        assert!(a.dual_over * 50 <= a.qps, "{name}: {a:?}");
         // Primal feasibility is asked to 1e-8 and multipliers reach 1e3 here: the objectives may
         // part by ~1e-5 absolute (measured 1.2e-8 relative with the swept-clearance rows, N = 20).
         assert!(a.objective <= 1e-7, "{name}: {a:?}");
