@@ -2,7 +2,7 @@
 //! path from the measured state to the cheapest lift of the target, timed within speed and
 //! acceleration limits, sampled at the OCP's step and completed with inverse-dynamics inputs.
 //!
-//! Pipeline: [`ConfigGrid`] (occupancy of the torus, certified along grid edges) -> Dijkstra with
+//! Pipeline: [`ConfigGrid`] (occupancy of the torus, certified along grid edges) -> A* with
 //! winding tracking and time edge costs `max(|d1|/w1, |d2|/w2)` (`search`) -> shortcut with
 //! certified-clear straight segments -> trapezoidal timing along the path ([`TimedPath`]) ->
 //! states `x_k` at `k dt` and inputs `u_k = ID(x_k, (omega_{k+1} - omega_k)/dt)` clipped to

@@ -1,4 +1,4 @@
-//! Time-optimal grid search on the torus with winding tracking: Dijkstra over the 8-connected free
+//! Time-optimal grid search on the torus with winding tracking: A* over the 8-connected free
 //! nodes of a [`ConfigGrid`], from the (unwrapped) start to whichever lift `target + 2 pi k` the
 //! cheapest collision-free path reaches.
 //!
