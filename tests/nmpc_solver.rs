@@ -237,6 +237,42 @@ fn exact_hessian_and_second_order_correction_reach_the_same_optimum() {
     }
 }
 
+/// The filter line search is an option: off, the first OCP of A N=30 Q15 (the peer's exact node
+/// constraint) reaches the same optimum with the l1 merit test alone, in more iterations (60
+/// against 19 at 397da39).
+#[test]
+fn the_filter_line_search_can_be_switched_off_and_saves_iterations() {
+    let base = Settings {
+        q: [15.0, 0.0, 15.0, 0.0],
+        horizon: 30,
+        clearance_margin: 0.0,
+        swept_clearance: false,
+        ..untimed()
+    };
+    assert!(base.solver.filter_line_search, "on by default");
+    let mut on = Nmpc::new(base.clone()).unwrap();
+    let r_on = on.step(&paper_x0(), &Input::zeros()).unwrap();
+    let mut off_settings = base.clone();
+    off_settings.solver.filter_line_search = false;
+    let mut off = Nmpc::new(off_settings).unwrap();
+    let r_off = off.step(&paper_x0(), &Input::zeros()).unwrap();
+    for r in [&r_on, &r_off] {
+        assert_eq!(r.status, SolveStatus::Solved, "{r:?}");
+    }
+    assert!(
+        (r_on.cost - r_off.cost).abs() < 1e-3 * r_on.cost,
+        "{} vs {}",
+        r_on.cost,
+        r_off.cost
+    );
+    assert!(
+        2 * r_on.iterations <= r_off.iterations,
+        "filter {} against merit alone {} SQP iterations",
+        r_on.iterations,
+        r_off.iterations
+    );
+}
+
 #[test]
 fn kkt_residual_below_tolerance_with_rk4_and_with_the_relative_convention() {
     let s = Settings {
