@@ -168,8 +168,9 @@ pub struct SolverOptions {
     /// Also accept a trial step that the filter of the SQP run accepts (Fletcher-Leyffer, with
     /// the switching and Armijo rules of Waechter and Biegler's IPOPT), not only one that
     /// decreases the l1 merit function enough. On by default: the merit test alone cut the
-    /// steps of curved constraints to 1/16 (Maratos effect; A N=30 Q15 cold start: 69 instead
-    /// of 22 SQP iterations).
+    /// steps of curved constraints to 1/16 (Maratos effect; A N=30 Q15 cold start: 60 instead
+    /// of 19 SQP iterations, `tests/nmpc_solver.rs`). Never in elastic mode (a slack positive at
+    /// the last QP), where the merit test alone decides.
     pub filter_line_search: bool,
     /// QP backend.
     pub qp_solver: QpBackend,
