@@ -242,6 +242,9 @@ pub trait QpSolver {
     /// Dual solution `y` of the last solve (length m), in the dual cone, with
     /// `P z + q + A' y = 0` at the optimum.
     fn dual(&self) -> &[f64];
+    /// Ask the following solves for relative residuals, gap and complementarity within `tol`
+    /// instead of the solver's own (tighter) defaults. A solver may ignore it (the default).
+    fn set_accuracy(&mut self, _tol: f64) {}
 }
 
 #[cfg(test)]

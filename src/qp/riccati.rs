@@ -1693,6 +1693,16 @@ impl RiccatiQp {
 }
 
 impl QpSolver for RiccatiQp {
+    /// Feasibility, gap and complementarity tolerances `tol`, but never looser than the reduced
+    /// accuracy (`reduced_tol`) nor tighter than the defaults.
+    fn set_accuracy(&mut self, tol: f64) {
+        let d = RiccatiOptions::default();
+        let t = tol.min(self.options.reduced_tol);
+        self.options.tol_feas = t.max(d.tol_feas);
+        self.options.tol_gap = t.max(d.tol_gap);
+        self.options.tol_comp = t.max(d.tol_comp);
+    }
+
     fn solve(&mut self, qp: &QpData) -> QpOutcome {
         if !self.load_ok(qp) {
             return QpOutcome {
@@ -1738,6 +1748,11 @@ impl RiccatiWithFallback {
 }
 
 impl QpSolver for RiccatiWithFallback {
+    /// The Riccati solver's; Clarabel, the fallback for QPs Riccati fails on, keeps its own.
+    fn set_accuracy(&mut self, tol: f64) {
+        self.riccati.set_accuracy(tol);
+    }
+
     fn solve(&mut self, qp: &QpData) -> QpOutcome {
         let first = self.riccati.solve(qp);
         self.fell_back = first.status == QpStatus::Failed;
@@ -2151,6 +2166,69 @@ mod tests {
         // Primal feasibility is asked to 1e-8 and multipliers reach 1e3 here: the objectives may
         // part by ~1e-5 absolute (measured 1.2e-8 relative with the swept-clearance rows, N = 20).
         assert!(a.objective <= 1e-7, "{name}: {a:?}");
+    }
+
+    /// `set_accuracy` loosens the tolerances within [defaults, reduced_tol]; on the paper's first
+    /// QP the looser solve takes no more iterations and lands within its tolerance of the tight one.
+    #[test]
+    fn set_accuracy_loosens_within_bounds_and_keeps_the_solution() {
+        let s = paper_a(20, Integrator::Euler, Convention::Absolute);
+        let mut ocp = Ocp::new(&s);
+        let top = State::new(
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+        );
+        let xt = State::new(
+            1.5 * std::f64::consts::PI,
+            0.0,
+            1.5 * std::f64::consts::PI,
+            0.0,
+        );
+        ocp.set_problem(top, xt);
+        let traj = crate::ocp::Trajectory {
+            xs: vec![top; 21],
+            us: vec![arm_model::Input::new(1.0, -0.5); 20],
+        };
+        assert!(ocp.linearize(&traj));
+        ocp.fill_qp(&traj, None);
+        let columns = ocp.column_stages();
+        let mut tight = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+        let mut loose = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+        loose.set_accuracy(1e-7);
+        assert_eq!(loose.options.tol_gap, 1e-7);
+        assert_eq!(loose.options.tol_feas, 1e-7);
+        let a = tight.solve(ocp.qp());
+        let b = loose.solve(ocp.qp());
+        assert_eq!(a.status, QpStatus::Solved);
+        assert_eq!(b.status, QpStatus::Solved);
+        assert!(
+            b.iterations <= a.iterations,
+            "{} vs {}",
+            b.iterations,
+            a.iterations
+        );
+        let size = tight.primal().iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let gap = tight
+            .primal()
+            .iter()
+            .zip(loose.primal())
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        assert!(gap <= 1e-4 * size, "{gap} (size {size})");
+        // Clamped: never looser than the reduced accuracy, never tighter than the defaults.
+        loose.set_accuracy(1.0);
+        assert_eq!(loose.options.tol_gap, loose.options.reduced_tol);
+        loose.set_accuracy(1e-15);
+        let d = RiccatiOptions::default();
+        assert_eq!(
+            (
+                loose.options.tol_feas,
+                loose.options.tol_gap,
+                loose.options.tol_comp
+            ),
+            (d.tol_feas, d.tol_gap, d.tol_comp)
+        );
     }
 
     /// The SQP's QPs along closed loops of approach A (6 s each): Riccati against Clarabel at
