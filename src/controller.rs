@@ -244,14 +244,17 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
     ocp.linearize(&traj);
     ocp.fill_qp(&traj, None);
     let mut qp = factory(ocp.qp(), &ocp.column_stages())?;
-    qp.set_accuracy(QP_ACCURACY * s.solver.kkt_tol);
+    if s.mode == Mode::Sqp {
+        qp.set_accuracy(QP_ACCURACY * s.solver.kkt_tol);
+    }
     Ok(qp)
 }
 
-/// The QPs are solved one decade tighter than the SQP's KKT tolerance (where the solver lets the
-/// caller choose: the Riccati solver; its own defaults are 1e-8 / 1e-9): measured on A N=30 Q15
-/// (`nmpc_loop`), 3 % fewer interior-point iterations and a worst step of 21 instead of 25 SQP
-/// iterations, the same closed loops.
+/// In SQP mode the QPs are solved one decade tighter than the SQP's KKT tolerance (where the
+/// solver lets the caller choose: the Riccati solver; its own defaults are 1e-8 / 1e-9), since the
+/// next iteration corrects what a QP leaves: measured on A N=30 Q15 (`nmpc_loop`), 3 % fewer
+/// interior-point iterations and a worst step of 21 instead of 25 SQP iterations, the same closed
+/// loops. In RTI mode the one QP is the whole solve and keeps the solver's defaults.
 const QP_ACCURACY: f64 = 0.1;
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
