@@ -1148,9 +1148,9 @@ impl Ocp {
             // The proximal terms' gradients `gamma a (a' d)` back onto their rows, where these are
             // still active (on a row the step left, the original QP's multiplier is 0).
             for &(row, k, g, a) in &self.aug_rows[..self.n_aug] {
-                let (cols, m) = l.block_cols(k);
-                let ad: f64 = (0..m).map(|i| a[i] * d[cols[i]]).sum();
                 if y[row] > ACTIVE_DUAL {
+                    let (cols, m) = l.block_cols(k);
+                    let ad: f64 = (0..m).map(|i| a[i] * d[cols[i]]).sum();
                     y[row] += g * ad;
                 }
             }
@@ -1414,18 +1414,12 @@ impl Ocp {
         v
     }
 
-    /// Predicted change of the merit function's model for the step `d` (QP primal, trajectory
-    /// part): `-(grad J' d + 1/2 d' H d) + nu |c_eq|_1 + penalty - penalty_linearised(d)`, the
-    /// penalty being `sum_f rho_f viol_f` over the elastic families.
+    /// Predicted decrease of the elastic objective `f = J + penalty` for the step `d` (QP primal,
+    /// trajectory part): `-(grad J' d + 1/2 d' H d) + penalty - penalty_linearised(d)`, the
+    /// penalty being `sum_f rho_f viol_f` over the elastic families. The l1 merit function's adds
+    /// `nu |c_eq|_1` (the linearised equalities hold after the step).
     /// Uses the linearisation and QP data at the current trajectory.
-    pub(crate) fn predicted_reduction(
-        &self,
-        traj: &Trajectory,
-        d: &[f64],
-        eq_l1: f64,
-        penalty: f64,
-        nu: f64,
-    ) -> f64 {
+    pub(crate) fn predicted_reduction(&self, traj: &Trajectory, d: &[f64], penalty: f64) -> f64 {
         let l = &self.lay;
         let n = l.n;
         // The model of the original QP (the convexified one differs by a constant on the
@@ -1483,7 +1477,7 @@ impl Ocp {
         }
         let lin_penalty = self.penalty(ConstraintFamily::Obstacle) * lin_viol
             + self.penalty(ConstraintFamily::Terminal) * lin_term;
-        -model_cost + nu * eq_l1 + penalty - lin_penalty
+        -model_cost + penalty - lin_penalty
     }
 
     /// KKT residuals at `traj` (after [`Ocp::linearize`] and [`Ocp::fill_qp`] at `traj`) with the

@@ -257,7 +257,6 @@ pub fn solve(
     let mut here_cache: Option<MeritParts> = None;
     let mut last_qp_reduced = false;
     let filter_on = opts.filter_line_search;
-    let mut filter_ready = false;
     loop {
         if summary.iterations > 0 {
             let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
@@ -296,6 +295,8 @@ pub fn solve(
         }
         let y_eq = ws.y[..n_eq].iter().fold(0.0f64, |m, v| m.max(v.abs()));
         nu = nu.max(1.2 * y_eq);
+        // Elastic mode: a slack positive at this QP.
+        let elastic = ocp.slack_was_positive(&ws.y);
 
         let mut alpha = 1.0;
         if limits.full_step {
@@ -307,21 +308,17 @@ pub fn solve(
                 None => ocp.merit_parts(traj),
             };
             let phi0 = here.merit(nu);
-            let pred = ocp
-                .predicted_reduction(traj, &ws.d, here.eq_l1, here.penalty, nu)
-                .max(0.0);
+            // The model's decrease of f, and of the l1 merit function.
+            let pred_f = ocp.predicted_reduction(traj, &ws.d, here.penalty);
+            let pred = (pred_f + nu * here.eq_l1).max(0.0);
             let mut corrected = false;
             let (theta0, f0) = (here.eq_l1, here.cost + here.penalty);
-            if !filter_ready {
+            if summary.iterations == 0 {
                 ws.filter.reset(theta0);
-                filter_ready = true;
             }
-            // The model's decrease of f alone (the l1 merit's without the equality part).
-            let pred_f = ocp.predicted_reduction(traj, &ws.d, here.eq_l1, here.penalty, 0.0);
-            // Not in elastic mode (a slack positive at this QP): there the filter's steps kept
-            // approach B (N = 10, paper Q) out of its terminal region (300 of 300 steps
-            // Infeasible, against 76 with the merit test alone).
-            let elastic = ocp.slack_was_positive(&ws.y);
+            // The filter is not used in elastic mode: there its steps kept approach B (N = 10,
+            // paper Q) out of its terminal region (300 of 300 steps Infeasible, against 76 with
+            // the merit test alone).
             let accepted = loop {
                 step_to(&mut ws.trial, traj, &ws.d, alpha, n_w, n);
                 let p = ocp.merit_parts(&ws.trial);
@@ -384,7 +381,7 @@ pub fn solve(
         // elastic mode (a slack positive at the last QP): there the rolled-out plans that passed
         // led the next steps astray (B N=10 paper Q in the FMU: 179 instead of 34 steps with
         // slack, median 81 instead of 1.3 ms).
-        if !ocp.slack_was_positive(&ws.y) && ocp.close_defects(traj, CLOSE_DEFECTS) {
+        if !elastic && ocp.close_defects(traj, CLOSE_DEFECTS) {
             if ocp.linearize(traj) {
                 ocp.fill_qp(traj, Some(&ws.y));
                 let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);

@@ -42,6 +42,18 @@ fn describe(run: &ClosedLoopRun) -> String {
     )
 }
 
+/// Every step solved, none with more than `max_iterations` SQP iterations.
+fn assert_every_step_solved_within(run: &ClosedLoopRun, max_iterations: usize) {
+    assert_eq!(
+        steps_with(run, SolveStatus::Solved),
+        run.records.len(),
+        "{}",
+        describe(run)
+    );
+    let most = run.records.iter().map(|r| r.report.iterations).max();
+    assert!(most.is_some_and(|m| m <= max_iterations), "{most:?}");
+}
+
 fn assert_converges_clear(run: &ClosedLoopRun) {
     let since = run.converged_since(CONVERGENCE_TOL);
     assert!(since.is_some_and(|t| t < 30.0), "{}", describe(run));
@@ -64,14 +76,7 @@ fn approach_a_n20_q15_converges_clear_of_the_obstacle() {
     // instead of handed to Gauss-Newton: every step converges, far from the iteration limit
     // (with Gauss-Newton there: one step at the limit of 100, 1288 SQP iterations in all; now 14
     // at most, 674, with the filter line search and the active rows' proximal curvature).
-    assert_eq!(
-        steps_with(&run, SolveStatus::Solved),
-        run.records.len(),
-        "{}",
-        describe(&run)
-    );
-    let most = run.records.iter().map(|r| r.report.iterations).max();
-    assert!(most.is_some_and(|m| m <= 20), "{most:?}");
+    assert_every_step_solved_within(&run, 20);
 }
 
 /// DESIGN.md section 2 says N = 30 converges too. With the exact node constraint
@@ -93,21 +98,16 @@ fn approach_a_n30_q15_euler_converges_like_the_ipopt_peer() {
     // It did swing past the bottom (3 pi / 2) first.
     let max_theta1 = run.records.iter().map(|r| r.x[0]).fold(f64::MIN, f64::max);
     assert!(max_theta1 > 5.5, "{max_theta1}");
-    // The cold first solve: 22 SQP iterations with the filter line search, 69 with the l1 merit
-    // test alone (steps cut to 1/16 along the curved dynamics and obstacle rows).
+    // The cold first solve: 19 SQP iterations with the filter line search, 69 with the l1 merit
+    // test alone before the proximal curvature (steps cut to 1/16 along the curved dynamics and
+    // obstacle rows).
     let first = run.records[0].report.iterations;
     assert!(first <= 30, "first solve: {first} SQP iterations");
     // Every step converges: the one at t = 0.6 s, where the reduced Hessian stays indefinite
     // until two more rows become active, took 100 (the limit) with the active rows' curvature
-    // 1e3 and its pull onto the rows, 68 with the filter, 25 with the proximal curvature 1e4.
-    assert_eq!(
-        steps_with(&run, SolveStatus::Solved),
-        run.records.len(),
-        "{}",
-        describe(&run)
-    );
-    let most = run.records.iter().map(|r| r.report.iterations).max();
-    assert!(most.is_some_and(|m| m <= 40), "{most:?}");
+    // 1e3 and its pull onto the rows, 68 with the filter, 25 with the proximal curvature 1e4, 21
+    // with the QPs at 1e-7.
+    assert_every_step_solved_within(&run, 40);
 }
 
 #[test]

@@ -2125,6 +2125,12 @@ mod tests {
         AGREEMENT.with(|a| a.borrow().clone())
     }
 
+    /// The paper's start: both links straight up, at rest.
+    fn top() -> State {
+        use std::f64::consts::FRAC_PI_2;
+        State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0)
+    }
+
     fn paper_a(horizon: usize, integrator: Integrator, convention: Convention) -> Settings {
         let mut s = Settings {
             horizon,
@@ -2174,12 +2180,7 @@ mod tests {
     fn set_accuracy_loosens_within_bounds_and_keeps_the_solution() {
         let s = paper_a(20, Integrator::Euler, Convention::Absolute);
         let mut ocp = Ocp::new(&s);
-        let top = State::new(
-            std::f64::consts::FRAC_PI_2,
-            0.0,
-            std::f64::consts::FRAC_PI_2,
-            0.0,
-        );
+        let top = top();
         let xt = State::new(
             1.5 * std::f64::consts::PI,
             0.0,
@@ -2235,12 +2236,7 @@ mod tests {
     /// tolerance 1e-11 with iterative refinement.
     #[test]
     fn agrees_with_clarabel_on_the_papers_first_ocp() {
-        let top = State::new(
-            std::f64::consts::FRAC_PI_2,
-            0.0,
-            std::f64::consts::FRAC_PI_2,
-            0.0,
-        );
+        let top = top();
         // Faster than omega_max = 5 at the start: the speed slack of node 1 is active.
         let spinning = State::new(
             std::f64::consts::FRAC_PI_2,
