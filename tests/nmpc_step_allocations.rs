@@ -4,10 +4,17 @@
 //! itself allocates 2-100 times per step, inside its solve.)
 //!
 //! One test function: the counter is global, so nothing else may run in this binary meanwhile.
-#![cfg(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-))]
+//!
+//! `harness = false` (Cargo.toml): libtest would run the test on a thread of its own while its
+//! main thread allocates its bookkeeping, at a moment the scheduler picks, inside the measured
+//! window (CI saw 900 B in 4 allocations appear that way). Here `main` is the only thread.
+#![cfg_attr(
+    not(all(
+        target_os = "linux",
+        any(target_arch = "x86_64", target_arch = "aarch64")
+    )),
+    allow(dead_code, unused_imports)
+)]
 
 mod reliability_support;
 
@@ -16,12 +23,11 @@ use std::sync::atomic::Ordering;
 
 use arm_model::integrate_interval;
 use arm_nmpc::{Input, Mode, Nmpc, QpBackend, Settings, State};
-use reliability_support::{CountingAlloc, TOTAL_ALLOCS};
+use reliability_support::{CountingAlloc, TOTAL_ALLOCS, run_alone};
 
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
 
-#[test]
 fn warm_steps_allocate_nothing() {
     for (backend, mode) in [
         (QpBackend::Riccati, Mode::Sqp),
@@ -63,4 +69,20 @@ fn warm_steps_allocate_nothing() {
             "{backend:?} {mode:?}: {allocating:?}"
         );
     }
+}
+
+#[cfg(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+))]
+fn main() {
+    run_alone("warm_steps_allocate_nothing", warm_steps_allocate_nothing);
+}
+
+#[cfg(not(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+)))]
+fn main() {
+    println!("warm_steps_allocate_nothing: measured on Linux (x86_64, aarch64) only");
 }

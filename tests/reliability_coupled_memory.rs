@@ -6,10 +6,17 @@
 //! Two measures: the counting global allocator of this binary sees every allocation of the
 //! controller (and of the harness) exactly; glibc's `mallinfo2` sees the whole process, the plant's
 //! own allocator included. Both are sampled every 500 steps after a warm-up of 1 000 steps.
-#![cfg(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-))]
+//!
+//! `harness = false` (Cargo.toml): libtest would run the test on a thread of its own while its
+//! main thread allocates its bookkeeping, at a moment the scheduler picks, inside the measured
+//! window (CI saw 900 B in 4 allocations appear that way). Here `main` is the only thread.
+#![cfg_attr(
+    not(all(
+        target_os = "linux",
+        any(target_arch = "x86_64", target_arch = "aarch64")
+    )),
+    allow(dead_code, unused_imports)
+)]
 
 mod reliability_support;
 
@@ -26,7 +33,6 @@ static ALLOC: CountingAlloc = CountingAlloc;
 /// valgrind: 0 bytes lost). The measured run is this test re-run with the cache off.
 const NO_TCACHE: &str = "glibc.malloc.tcache_count=0";
 
-#[test]
 fn coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported() {
     if std::env::var("GLIBC_TUNABLES").as_deref() != Ok(NO_TCACHE) {
         let status = std::process::Command::new(std::env::current_exe().unwrap())
@@ -128,5 +134,26 @@ fn coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported() {
     assert!(
         malloc_samples.iter().all(|&s| s.abs() <= 64 * 1024),
         "{summary}"
+    );
+}
+
+#[cfg(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+))]
+fn main() {
+    run_alone(
+        "coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported",
+        coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported,
+    );
+}
+
+#[cfg(not(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+)))]
+fn main() {
+    println!(
+        "coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported: measured on Linux (x86_64, aarch64) only"
     );
 }

@@ -7,10 +7,17 @@
 //! after its warm-up. `RELIABILITY_CYCLES`, `RELIABILITY_CONTROLLER_STEPS` change the lengths.
 //!
 //! One test function: the counter is global, so nothing else may run in this binary meanwhile.
-#![cfg(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-))]
+//!
+//! `harness = false` (Cargo.toml): libtest would run the test on a thread of its own while its
+//! main thread allocates its bookkeeping, at a moment the scheduler picks, inside the measured
+//! window (CI saw 900 B in 4 allocations appear that way). Here `main` is the only thread.
+#![cfg_attr(
+    not(all(
+        target_os = "linux",
+        any(target_arch = "x86_64", target_arch = "aarch64")
+    )),
+    allow(dead_code, unused_imports)
+)]
 
 mod reliability_support;
 
@@ -73,7 +80,6 @@ fn short_cycle(k: usize) {
     assert_eq!(f.terminate(), fmi2OK);
 }
 
-#[test]
 fn controller_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_while_stepping() {
     let cycles = env_usize("RELIABILITY_CYCLES", 1000);
     let steps = env_usize("RELIABILITY_CONTROLLER_STEPS", 2000);
@@ -152,4 +158,25 @@ fn controller_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_while_
     assert_eq!(bytes1, bytes0, "{summary}");
     assert_eq!(allocs1, allocs0, "{summary}");
     assert!(samples.iter().all(|&s| s == 0), "{summary}");
+}
+
+#[cfg(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+))]
+fn main() {
+    run_alone(
+        "controller_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_while_stepping",
+        controller_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_while_stepping,
+    );
+}
+
+#[cfg(not(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+)))]
+fn main() {
+    println!(
+        "controller_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_while_stepping: measured on Linux (x86_64, aarch64) only"
+    );
 }

@@ -5,10 +5,17 @@
 //! - a 100 000-step run (`RELIABILITY_PLANT_STEPS`) keeps the live heap flat.
 //!
 //! One test function: the counter is global, so nothing else may run in this binary meanwhile.
-#![cfg(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-))]
+//!
+//! `harness = false` (Cargo.toml): libtest would run the test on a thread of its own while its
+//! main thread allocates its bookkeeping, at a moment the scheduler picks, inside the measured
+//! window (CI saw 900 B in 4 allocations appear that way). Here `main` is the only thread.
+#![cfg_attr(
+    not(all(
+        target_os = "linux",
+        any(target_arch = "x86_64", target_arch = "aarch64")
+    )),
+    allow(dead_code, unused_imports)
+)]
 
 #[path = "../../tests/reliability_support/mod.rs"]
 mod reliability_support;
@@ -52,7 +59,6 @@ fn cycle(k: usize) {
     assert_eq!(f.reset(), fmi2OK);
 }
 
-#[test]
 fn plant_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_over_a_long_run() {
     let cycles = env_usize("RELIABILITY_CYCLES", 1000);
     let steps = env_usize("RELIABILITY_PLANT_STEPS", 100_000);
@@ -102,4 +108,25 @@ fn plant_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_over_a_long
     assert_eq!(bytes1, bytes0, "{summary}");
     assert_eq!(allocs1, allocs0, "{summary}");
     assert!(samples.iter().all(|&s| s == samples[0]), "{summary}");
+}
+
+#[cfg(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+))]
+fn main() {
+    run_alone(
+        "plant_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_over_a_long_run",
+        plant_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_over_a_long_run,
+    );
+}
+
+#[cfg(not(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+)))]
+fn main() {
+    println!(
+        "plant_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_over_a_long_run: measured on Linux (x86_64, aarch64) only"
+    );
 }

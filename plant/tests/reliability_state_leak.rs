@@ -2,10 +2,17 @@
 //! still held. FMI 2.0 (fmi2FreeInstance): "frees all the allocated memory and other resources that
 //! have been allocated by the functions of the FMU interface". Measured with a counting allocator
 //! (its own binary: the counter is global).
-#![cfg(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-))]
+//!
+//! `harness = false` (Cargo.toml): libtest would run the test on a thread of its own while its
+//! main thread allocates its bookkeeping, at a moment the scheduler picks, inside the measured
+//! window (CI saw 900 B in 4 allocations appear that way). Here `main` is the only thread.
+#![cfg_attr(
+    not(all(
+        target_os = "linux",
+        any(target_arch = "x86_64", target_arch = "aarch64")
+    )),
+    allow(dead_code, unused_imports)
+)]
 
 #[path = "../../tests/reliability_support/mod.rs"]
 mod reliability_support;
@@ -15,7 +22,6 @@ use reliability_support::*;
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
 
-#[test]
 fn free_instance_frees_the_fmu_states_it_handed_out() {
     let api = fmu_api!(two_link_arm; two_link_arm::Plant);
     drop(Fmu::new(api, "warm", false));
@@ -31,5 +37,26 @@ fn free_instance_frees_the_fmu_states_it_handed_out() {
         0,
         "{} B per instance left after fmi2FreeInstance",
         leaked / 100
+    );
+}
+
+#[cfg(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+))]
+fn main() {
+    run_alone(
+        "free_instance_frees_the_fmu_states_it_handed_out",
+        free_instance_frees_the_fmu_states_it_handed_out,
+    );
+}
+
+#[cfg(not(all(
+    target_os = "linux",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+)))]
+fn main() {
+    println!(
+        "free_instance_frees_the_fmu_states_it_handed_out: measured on Linux (x86_64, aarch64) only"
     );
 }

@@ -61,6 +61,15 @@ impl Rng {
     }
 }
 
+/// The body of a `harness = false` test binary that measures the process's heap: runs `test` on
+/// the main thread with nothing else running, in libtest's words. A failed assertion panics and
+/// the process exits with code 101, which `cargo test` reports as the binary's failure.
+pub fn run_alone(name: &str, test: fn()) {
+    println!("\nrunning 1 test (harness = false)");
+    test();
+    println!("test {name} ... ok\n\ntest result: ok. 1 passed; 0 failed");
+}
+
 /// `name` from the environment as a number, or `default`.
 pub fn env_usize(name: &str, default: usize) -> usize {
     match std::env::var(name) {
