@@ -258,7 +258,7 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
 const QP_ACCURACY: f64 = 0.1;
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 6.0;
+const SNAPSHOT_VERSION: f64 = 7.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
@@ -392,6 +392,8 @@ impl Nmpc {
 
         let cold = !self.plan_valid;
         if cold {
+            // The last QP's multipliers belong to the dropped plan.
+            self.ws.forget_qp_duals();
             self.cold_guess(&x_start);
         } else {
             self.shift_plan(&x_start);
@@ -664,6 +666,14 @@ impl Nmpc {
         }
         v.push(self.steps as f64);
         v.extend_from_slice(self.last_u.as_slice());
+        // The next QP's warm start (its length is the QP's row count).
+        match self.ws.qp_duals() {
+            Some(y) => {
+                v.push(1.0);
+                v.extend_from_slice(y);
+            }
+            None => v.push(0.0),
+        }
         v
     }
 
@@ -789,6 +799,16 @@ impl Nmpc {
         let steps = r.take_count()? as u64;
         let mut last_u = Input::zeros();
         r.fill(last_u.as_mut_slice())?;
+        let qp_y = if r.take()? != 0.0 {
+            let m = self.ocp.lay.rows;
+            let start = r.pos;
+            for _ in 0..m {
+                r.take()?;
+            }
+            Some(&v[start..start + m])
+        } else {
+            None
+        };
         if r.pos != v.len() {
             return Err(NmpcError::Snapshot(format!(
                 "{} trailing values",
@@ -804,6 +824,7 @@ impl Nmpc {
         self.last_good = last_good;
         self.steps = steps;
         self.last_u = last_u;
+        self.ws.set_qp_duals(qp_y);
         Ok(())
     }
 }

@@ -245,6 +245,9 @@ pub trait QpSolver {
     /// Ask the following solves for relative residuals, gap and complementarity within `tol`
     /// instead of the solver's own (tighter) defaults. A solver may ignore it (the default).
     fn set_accuracy(&mut self, _tol: f64) {}
+    /// Start the next solve (that one only) from the multipliers `y` (length m) of a QP of the
+    /// same pattern, e.g. the previous SQP iteration's. A solver may ignore it (the default).
+    fn warm_start(&mut self, _y: &[f64]) {}
 }
 
 #[cfg(test)]

@@ -14,7 +14,9 @@
 //! `rho_j` (`slack_penalty` for obstacles and speeds, `terminal_penalty` for the terminal cone) is
 //! the same in the QP and in the merit, so the elastic QP's step is a descent direction of `phi`
 //! (its multipliers are bounded by `rho_j`). With `alpha = 1` the new
-//! multipliers are the QP's; they are also taken as-is after a shorter step.
+//! multipliers are the QP's; they are also taken as-is after a shorter step. Each QP is
+//! warm-started from the last QP's multipliers (those of the previous controller step for the
+//! first QP of a step, unless the plan was dropped), where the QP solver supports it.
 
 use std::time::Instant;
 
@@ -73,6 +75,11 @@ pub struct SqpWorkspace {
     b_saved: Vec<f64>,
     ad: Vec<f64>,
     filter: Filter,
+    /// The last QP's multipliers as the solver returned them (before
+    /// [`Ocp::original_duals`]): the next QP's warm start ([`QpSolver::warm_start`]), also across
+    /// controller steps; `None` after a failure or [`SqpWorkspace::forget_qp_duals`].
+    qp_y: Vec<f64>,
+    qp_y_valid: bool,
 }
 
 impl SqpWorkspace {
@@ -86,6 +93,34 @@ impl SqpWorkspace {
             b_saved: vec![0.0; ocp.lay.rows],
             ad: vec![0.0; ocp.lay.rows],
             filter: Filter::new(),
+            qp_y: vec![0.0; ocp.lay.rows],
+            qp_y_valid: false,
+        }
+    }
+
+    /// The next QP starts cold (a new warm start that the last multipliers do not belong to).
+    pub fn forget_qp_duals(&mut self) {
+        self.qp_y_valid = false;
+    }
+
+    /// The multipliers the next QP is warm-started from, if any.
+    pub fn qp_duals(&self) -> Option<&[f64]> {
+        self.qp_y_valid.then_some(self.qp_y.as_slice())
+    }
+
+    /// Set (or clear) the next QP's warm-start multipliers; false if `y` has the wrong length.
+    pub fn set_qp_duals(&mut self, y: Option<&[f64]>) -> bool {
+        match y {
+            Some(y) if y.len() == self.qp_y.len() => {
+                self.qp_y.copy_from_slice(y);
+                self.qp_y_valid = true;
+                true
+            }
+            Some(_) => false,
+            None => {
+                self.qp_y_valid = false;
+                true
+            }
         }
     }
 
@@ -279,15 +314,21 @@ pub fn solve(
             summary.stop = StopReason::TimeLimit;
             return summary;
         }
+        if ws.qp_y_valid {
+            qp.warm_start(&ws.qp_y);
+        }
         let outcome = qp.solve(&ocp.qp);
         summary.qp_iterations += outcome.iterations;
         if outcome.status == QpStatus::Failed {
+            ws.qp_y_valid = false;
             summary.stop = StopReason::QpFailed;
             return summary;
         }
         last_qp_reduced = outcome.status == QpStatus::ReducedAccuracy;
         ws.d.copy_from_slice(qp.primal());
         ws.y.copy_from_slice(qp.dual());
+        ws.qp_y.copy_from_slice(qp.dual());
+        ws.qp_y_valid = ws.qp_y.iter().all(|v| v.is_finite());
         ocp.original_duals(&ws.d, &mut ws.y);
         if !ws.d.iter().chain(ws.y.iter()).all(|v| v.is_finite()) {
             summary.stop = StopReason::NonFinite;
@@ -342,6 +383,9 @@ pub fn solve(
                     // values at the trial point, which bends it back onto curved constraints.
                     corrected = true;
                     ocp.second_order_rhs(&ws.trial, &ws.d, &mut ws.b_saved, &mut ws.ad);
+                    if ws.qp_y_valid {
+                        qp.warm_start(&ws.qp_y);
+                    }
                     let out = qp.solve(&ocp.qp);
                     ocp.qp.b.copy_from_slice(&ws.b_saved);
                     summary.qp_iterations += out.iterations;

@@ -108,6 +108,14 @@ fn approach_a_n30_q15_euler_converges_like_the_ipopt_peer() {
     // 1e3 and its pull onto the rows, 68 with the filter, 25 with the proximal curvature 1e4, 21
     // with the QPs at 1e-7.
     assert_every_step_solved_within(&run, 40);
+    // Each QP starts from the last QP's multipliers (also across steps): 1903 interior-point
+    // iterations for 562 QPs (3.4 a QP) against 5410 (9.6) from Mehrotra's start every time.
+    let qps: usize = run.records.iter().map(|r| r.report.iterations).sum();
+    let ipm: u32 = run.records.iter().map(|r| r.report.qp_iterations).sum();
+    assert!(
+        ipm as usize <= 6 * qps,
+        "{ipm} interior-point iterations, {qps} QPs"
+    );
 }
 
 #[test]

@@ -19,7 +19,10 @@
 //! residual.
 //!
 //! The start is Mehrotra's (the Newton system with W = I and a scaled objective, shifted into the
-//! orthant); late iterations refine each direction once; the end game relaxes the fraction to the
+//! orthant), or, when the caller passes the multipliers of the previous QP of the same pattern
+//! ([`QpSolver::warm_start`]: the SQP's last iteration), z = 0 with those multipliers and the
+//! slacks `b` floored at 1e-8 (about half the iterations along the closed loops; a warm run that
+//! fails is repeated from Mehrotra's start); late iterations refine each direction once; the end game relaxes the fraction to the
 //! boundary; and an iterate within 100 times the gap tolerance is kept, so that a nearly
 //! degenerate QP whose factorisation breaks down before the full tolerance still returns it.
 //! Everything is allocated by [`RiccatiQp::new`], which validates the structure and returns an
@@ -64,6 +67,11 @@ pub struct RiccatiOptions {
     pub final_step_fraction: f64,
     /// Added to the diagonal of each input block before its Cholesky factorisation.
     pub regularization: f64,
+    /// Floor of the slacks and inequality multipliers of a warm start ([`QpSolver::warm_start`]):
+    /// `s = max(b - A 0, floor)`, `lambda = max(lambda_warm, floor)`, z = 0 (the step of the
+    /// previous SQP iteration's solution is not a point of this QP), the Zero rows' multipliers
+    /// as given. 0 turns warm starts off.
+    pub warm_start_floor: f64,
     /// Exponent e of the start problem's objective scale c = max(1, |q|_inf, |P|_inf)^-e (0.75:
     /// 1-3 fewer iterations than 1 or 0.5 on the OCP's QPs).
     pub start_exponent: f64,
@@ -82,6 +90,7 @@ impl Default for RiccatiOptions {
             final_step_fraction: 0.9999,
             regularization: 1e-12,
             start_exponent: 0.75,
+            warm_start_floor: WARM_START_FLOOR,
         }
     }
 }
@@ -229,7 +238,14 @@ pub struct RiccatiQp {
     d_m: Vec<f64>,
     d_s: Vec<f64>,
     zeros: Vec<f64>,
+    /// Multipliers for the next solve's warm start, and whether it is requested.
+    warm_y: Vec<f64>,
+    warm: bool,
 }
+
+/// Default of [`RiccatiOptions::warm_start_floor`]: see its measurement in the README (A N = 20 /
+/// N = 30 Q15 closed loops, interior-point iterations against the floor).
+const WARM_START_FLOOR: f64 = 1e-8;
 
 /// Largest barrier weight lambda / s condensed into a stage Hessian (an s that underflowed to 0
 /// must not make it inf).
@@ -985,6 +1001,8 @@ impl RiccatiQp {
             d_m: vec![0.0; m],
             d_s: vec![0.0; m],
             zeros: vec![0.0; m],
+            warm_y: vec![0.0; m],
+            warm: false,
         })
     }
 
@@ -1510,11 +1528,29 @@ impl RiccatiQp {
             .all(|v| v.is_finite())
     }
 
-    fn run(&mut self, qp: &QpData) -> QpOutcome {
+    /// Warm starting point from `warm_y` (see [`RiccatiOptions::warm_start_floor`]).
+    fn warm_point(&mut self, qp: &QpData) -> bool {
+        let floor = self.options.warm_start_floor;
+        self.z.fill(0.0);
+        self.y.copy_from_slice(&self.warm_y);
+        self.s.fill(0.0);
+        for &r in &self.ineq {
+            self.s[r] = qp.b[r].max(floor);
+            self.y[r] = self.y[r].max(floor);
+        }
+        self.s.iter().chain(&self.y).all(|v| v.is_finite())
+    }
+
+    fn run(&mut self, qp: &QpData, warm: bool) -> QpOutcome {
         let opts = self.options;
         let n_ineq = self.ineq.len();
         let outcome = |status, iterations| QpOutcome { status, iterations };
-        if !self.start(qp) {
+        let started = if warm {
+            self.warm_point(qp)
+        } else {
+            self.start(qp)
+        };
+        if !started {
             return outcome(QpStatus::Failed, 0);
         }
         // The last iterate within the tolerances on the total gap (saved while the per-row
@@ -1703,7 +1739,10 @@ impl QpSolver for RiccatiQp {
         self.options.tol_comp = t.max(d.tol_comp);
     }
 
+    /// From the warm start if one was given (and the floor is positive); if that run fails, once
+    /// more from Mehrotra's start (the iterations of both counted).
     fn solve(&mut self, qp: &QpData) -> QpOutcome {
+        let warm = std::mem::take(&mut self.warm) && self.options.warm_start_floor > 0.0;
         if !self.load_ok(qp) {
             return QpOutcome {
                 status: QpStatus::Failed,
@@ -1711,7 +1750,25 @@ impl QpSolver for RiccatiQp {
             };
         }
         self.load_blocks(qp);
-        self.run(qp)
+        if warm {
+            let first = self.run(qp, true);
+            if first.status != QpStatus::Failed {
+                return first;
+            }
+            let second = self.run(qp, false);
+            return QpOutcome {
+                status: second.status,
+                iterations: first.iterations + second.iterations,
+            };
+        }
+        self.run(qp, false)
+    }
+
+    fn warm_start(&mut self, y: &[f64]) {
+        self.warm = y.len() == self.warm_y.len() && y.iter().all(|v| v.is_finite());
+        if self.warm {
+            self.warm_y.copy_from_slice(y);
+        }
     }
 
     fn primal(&self) -> &[f64] {
@@ -1751,6 +1808,11 @@ impl QpSolver for RiccatiWithFallback {
     /// The Riccati solver's; Clarabel, the fallback for QPs Riccati fails on, keeps its own.
     fn set_accuracy(&mut self, tol: f64) {
         self.riccati.set_accuracy(tol);
+    }
+
+    /// The Riccati solver's (Clarabel starts cold).
+    fn warm_start(&mut self, y: &[f64]) {
+        self.riccati.warm_start(y);
     }
 
     fn solve(&mut self, qp: &QpData) -> QpOutcome {
@@ -2230,6 +2292,90 @@ mod tests {
             ),
             (d.tol_feas, d.tol_gap, d.tol_comp)
         );
+    }
+
+    /// A warm start from the previous SQP iteration's multipliers reaches the cold start's solution
+    /// of the next QP; the same QP warm-started from its own multipliers takes at most half the
+    /// cold start's iterations; a warm start is used once; multipliers that belong to nothing (1e12 everywhere) still end at the solution.
+    #[test]
+    fn warm_start_from_the_last_multipliers_saves_iterations_and_keeps_the_solution() {
+        let s = paper_a(20, Integrator::Euler, Convention::Absolute);
+        let mut ocp = Ocp::new(&s);
+        let xt = State::new(
+            1.5 * std::f64::consts::PI,
+            0.0,
+            1.5 * std::f64::consts::PI,
+            0.0,
+        );
+        ocp.set_problem(top(), xt);
+        let mut traj = crate::ocp::Trajectory {
+            xs: vec![top(); 21],
+            us: vec![arm_model::Input::new(1.0, -0.5); 20],
+        };
+        assert!(ocp.linearize(&traj));
+        ocp.fill_qp(&traj, None);
+        let columns = ocp.column_stages();
+        let mut solver = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+        let first = solver.solve(ocp.qp());
+        assert_eq!(first.status, QpStatus::Solved);
+        let (d, y) = (solver.primal().to_vec(), solver.dual().to_vec());
+        // Again from its own multipliers (and z = 0, not its solution).
+        solver.warm_start(&y);
+        let again = solver.solve(ocp.qp());
+        assert_eq!(again.status, QpStatus::Solved);
+        assert!(
+            2 * again.iterations <= first.iterations,
+            "{} iterations, {} cold",
+            again.iterations,
+            first.iterations
+        );
+        // The next SQP iterate (full step) and its QP with the exact Hessian at y: the same
+        // solution as a cold start. (Far from the optimum, as here, a warm start can take more
+        // iterations than a cold one; along the closed loops it takes about half:
+        // tests/nmpc_solver.rs.)
+        for k in 0..=20 {
+            for i in 0..4 {
+                traj.xs[k][i] += d[4 * k + i];
+            }
+        }
+        for k in 0..20 {
+            for j in 0..2 {
+                traj.us[k][j] += d[4 * 21 + 2 * k + j];
+            }
+        }
+        assert!(ocp.linearize(&traj));
+        ocp.fill_qp(&traj, Some(&y));
+        let mut cold = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+        let c = cold.solve(ocp.qp());
+        solver.warm_start(&y);
+        let w = solver.solve(ocp.qp());
+        assert_eq!((c.status, w.status), (QpStatus::Solved, QpStatus::Solved));
+        let gap = |a: &[f64], b: &[f64]| {
+            let size = a.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            a.iter()
+                .zip(b)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+                / size
+        };
+        assert!(gap(cold.primal(), solver.primal()) <= 1e-6);
+        // The warm start is used once: the next solve is cold again (the same iterations).
+        assert_eq!(solver.solve(ocp.qp()).iterations, c.iterations);
+        // Nonsense multipliers: still the solution (from the warm start or the cold retry).
+        solver.warm_start(&vec![1e12; y.len()]);
+        assert_eq!(solver.solve(ocp.qp()).status, QpStatus::Solved);
+        assert!(gap(cold.primal(), solver.primal()) <= 1e-6);
+        // A floor of 0 turns warm starts off.
+        let mut off = RiccatiQp::with_options(
+            ocp.qp(),
+            &columns,
+            RiccatiOptions {
+                warm_start_floor: 0.0,
+                ..RiccatiOptions::default()
+            },
+        )
+        .unwrap();
+        off.warm_start(&y);
+        assert_eq!(off.solve(ocp.qp()).iterations, c.iterations);
     }
 
     /// The SQP's QPs along closed loops of approach A (6 s each): Riccati against Clarabel at
