@@ -84,8 +84,14 @@ fn min_eigenvalue(m: &Matrix2<f64>) -> f64 {
     0.5 * (a + d) - (0.25 * (a - d) * (a - d) + b * b).sqrt()
 }
 
-/// Relative step of the central differences of the analytic first derivatives.
+/// Relative step of the central differences of the analytic first derivatives (the obstacle
+/// rows' curvature).
 const FD_STEP: f64 = 1e-5;
+
+/// Relative step of the forward differences of the dynamics' analytic Jacobians (the dynamics'
+/// curvature; near sqrt(machine epsilon) times the derivatives' scale: 1e-6, 1e-7 and 1e-8 gave
+/// the same SQP iterations on the A N = 20 / N = 30 Q15 and paper-Q closed loops).
+const FD_FORWARD_STEP: f64 = 1e-7;
 
 /// Nearest positive semi-definite matrix (eigenvalues clipped at 0) of the leading m x m block.
 fn project_psd(h: &Matrix6<f64>, m: usize) -> Matrix6<f64> {
@@ -669,7 +675,8 @@ impl Ocp {
 
     /// Second derivatives of the constraint terms of the Lagrangian `J + y' g(w)` in stage k's
     /// block (x_k, u_k): `-sum_i y_i d2 F_i` of the dynamics row block k, and `-mu_j d2 c_j` of the
-    /// obstacle rows at node k, by central differences of the analytic first derivatives.
+    /// obstacle rows at node k, by forward (dynamics; from the Jacobians `linearize` left at the
+    /// same `traj`) and central (obstacle rows) differences of the analytic first derivatives.
     fn lagrangian_curvature(&mut self, traj: &Trajectory, y: &[f64], k: usize) -> Matrix6<f64> {
         let l = self.lay;
         let n = l.n;
@@ -686,19 +693,22 @@ impl Ocp {
                     let gu = fu.transpose() * yk;
                     nalgebra::Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1])
                 };
+                // Forward differences from the Jacobians of `linearize` at the same point (central
+                // ones took twice the evaluations for the same SQP iterates on the closed loops).
+                let gx = self.fx[k].transpose() * yk;
+                let gu = self.fu[k].transpose() * yk;
+                let g0 = nalgebra::Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1]);
                 for j in 0..6 {
-                    let (mut xp, mut xm, mut up, mut um) = (x, x, u, u);
+                    let (mut xp, mut up) = (x, u);
                     let step;
                     if j < 4 {
-                        step = FD_STEP * x[j].abs().max(1.0);
+                        step = FD_FORWARD_STEP * x[j].abs().max(1.0);
                         xp[j] += step;
-                        xm[j] -= step;
                     } else {
-                        step = FD_STEP * u[j - 4].abs().max(1.0);
+                        step = FD_FORWARD_STEP * u[j - 4].abs().max(1.0);
                         up[j - 4] += step;
-                        um[j - 4] -= step;
                     }
-                    let col = (grad(&xp, &up) - grad(&xm, &um)) / (2.0 * step);
+                    let col = (grad(&xp, &up) - g0) / step;
                     // g = x_(k+1) - F: the dynamics enter with a minus sign.
                     h.set_column(j, &(-col));
                 }
