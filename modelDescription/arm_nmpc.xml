@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="arm_nmpc" guid="{db6dc134-0cca-4df9-8566-1c732d499b87}"
-  description="Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over a Riccati interior-point QP solver (approach A) or Clarabel (approach B)"
+  description="Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over a Riccati interior-point QP solver (Clarabel as its fallback and reference)"
   generationTool="arm_nmpc" version="0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="arm_nmpc" canHandleVariableCommunicationStepSize="false" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
@@ -222,7 +222,7 @@
     <ScalarVariable name="max_iterations" valueReference="7" causality="parameter" variability="tunable" description="SQP iteration limit per step (status 1 when hit)">
       <Integer start="100"/>
     </ScalarVariable>
-    <ScalarVariable name="qp_solver" valueReference="8" causality="parameter" variability="fixed" description="QP solver of the SQP: 0 = auto (the Riccati interior-point solver where the QP is stage-wise without cones, i.e. approach A; Clarabel otherwise), 1 = Clarabel, 2 = Riccati (approach A only)">
+    <ScalarVariable name="qp_solver" valueReference="8" causality="parameter" variability="fixed" description="QP solver of the SQP: 0 = auto (the Riccati interior-point solver, Clarabel for the QPs it fails on or needs more than 50 iterations for), 1 = Clarabel, 2 = Riccati alone">
       <Integer start="0"/>
     </ScalarVariable>
     <ScalarVariable name="delay_compensation" valueReference="1" causality="parameter" variability="fixed" description="plan from the state predicted one step ahead with the command in flight (for Jacobi masters)">

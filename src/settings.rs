@@ -97,13 +97,14 @@ pub enum Hessian {
 /// Which QP backend solves the SQP's subproblems.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum QpBackend {
-    /// The Riccati interior-point solver when the QP is stage-wise with Zero and Nonneg cones only
-    /// (approach A), Clarabel otherwise (approach B's terminal cone). The default.
+    /// The Riccati interior-point solver when the QP is stage-wise (both approaches; B's terminal
+    /// cone on the last stage), Clarabel for the QPs it fails on or takes more than 50
+    /// interior-point iterations for, and Clarabel alone otherwise. The default.
     #[default]
     Auto,
     /// Clarabel (general sparse conic interior point), the reference.
     Clarabel,
-    /// The Riccati interior-point solver ([`crate::qp::RiccatiQp`]); approach A only.
+    /// The Riccati interior-point solver ([`crate::qp::RiccatiQp`]) alone.
     Riccati,
 }
 
@@ -442,14 +443,6 @@ impl Settings {
         finite_positive("terminal_penalty", s.terminal_penalty)?;
         finite_positive("slack_threshold", s.slack_threshold)?;
         finite_nonnegative("regularization", s.regularization)?;
-        if s.qp_solver == QpBackend::Riccati && self.approach == Approach::B {
-            // Approach B's terminal cone is a second-order cone, which the Riccati solver lacks.
-            return Err(bad(
-                "qp_solver",
-                "0 (auto) or 1 (Clarabel) with approach B",
-                s.qp_solver.index() as f64,
-            ));
-        }
         Ok(())
     }
 

@@ -21,17 +21,25 @@ fn untimed(backend: QpBackend) -> Settings {
     s
 }
 
+/// Approach B's terminal cone is a second-order cone on the last stage, which the Riccati solver
+/// handles: alone and as Auto (with Clarabel as its fallback), the first step of B N = 20
+/// eps = 0.01 Q15 gives the same input as Clarabel's.
 #[test]
-fn riccati_needs_approach_a() {
-    let mut s = untimed(QpBackend::Riccati);
-    s.approach = Approach::B;
-    let e = Nmpc::new(s.clone()).unwrap_err().to_string();
-    assert!(e.contains("qp_solver"), "{e}");
-    // Auto takes Clarabel for approach B's cone and solves.
-    s.solver.qp_solver = QpBackend::Auto;
-    let mut c = Nmpc::new(s).unwrap();
-    let r = c.step(&paper_x0(), &arm_nmpc::Input::zeros()).unwrap();
-    assert_ne!(r.status, SolveStatus::Failed);
+fn riccati_solves_approach_b_like_clarabel() {
+    let mut inputs = Vec::new();
+    for backend in [QpBackend::Riccati, QpBackend::Auto, QpBackend::Clarabel] {
+        let mut s = untimed(backend);
+        s.approach = Approach::B;
+        s.epsilon = 0.01;
+        s.q = [15.0, 0.0, 15.0, 0.0];
+        let mut c = Nmpc::new(s).unwrap();
+        let r = c.step(&paper_x0(), &arm_nmpc::Input::zeros()).unwrap();
+        assert_eq!(r.status, SolveStatus::Solved, "{backend:?}: {r:?}");
+        inputs.push(r.u);
+    }
+    for u in &inputs[..2] {
+        assert!((u - inputs[2]).amax() <= 1e-4, "{inputs:?}");
+    }
 }
 
 #[test]

@@ -353,7 +353,7 @@ pub fn model_info() -> ModelInfo {
             VR_QP_SOLVER,
             Fixed,
             d.solver.qp_solver.index(),
-            "QP solver of the SQP: 0 = auto (the Riccati interior-point solver where the QP is stage-wise without cones, i.e. approach A; Clarabel otherwise), 1 = Clarabel, 2 = Riccati (approach A only)",
+            "QP solver of the SQP: 0 = auto (the Riccati interior-point solver, Clarabel for the QPs it fails on or needs more than 50 iterations for), 1 = Clarabel, 2 = Riccati alone",
         ),
     ]);
     let boolean = |name: &str, vr, start, d: &str| {
@@ -375,7 +375,7 @@ pub fn model_info() -> ModelInfo {
     ModelInfo {
         model_identifier: "arm_nmpc",
         guid: GUID,
-        description: "Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over a Riccati interior-point QP solver (approach A) or Clarabel (approach B)",
+        description: "Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over a Riccati interior-point QP solver (Clarabel as its fallback and reference)",
         version: env!("CARGO_PKG_VERSION"),
         log_categories: LOG_CATEGORIES,
         default_experiment: (0.0, 30.0, 0.1),

@@ -241,6 +241,10 @@ pub struct RiccatiQp {
     /// Multipliers for the next solve's warm start, and whether it is requested.
     warm_y: Vec<f64>,
     warm: bool,
+    /// The second-order cones, their rows, and the cones' degree (Nonneg rows + cones).
+    socs: Vec<SocBlock>,
+    is_soc: Vec<bool>,
+    degree: usize,
 }
 
 /// Default of [`RiccatiOptions::warm_start_floor`]: see its measurement in the README (A N = 20 /
@@ -251,11 +255,166 @@ const WARM_START_FLOOR: f64 = 1e-8;
 /// must not make it inf).
 const MAX_WEIGHT: f64 = 1e30;
 
+/// Halvings of a step whose rounding would leave a second-order cone.
+const CONE_BACKTRACKS: usize = 8;
+
 /// Below this relative gap the scaled residuals (the convergence test) are evaluated.
 const SCALED_CHECK_GAP: f64 = 1e-5;
 
 /// Below this relative gap each corrector direction gets one step of iterative refinement.
 const REFINE_GAP: f64 = 1e-7;
+
+/// A second-order cone of the QP, `{(u_0, u_1): |u_1| <= u_0}` on rows `lo..lo + dim`, whose
+/// entries all lie on one stage's columns (approach B's terminal region), with the Nesterov-Todd
+/// scaling of the current iterate: `W s = W^-1 lambda_dual = lam`, W symmetric.
+#[derive(Debug, Clone)]
+struct SocBlock {
+    lo: usize,
+    dim: usize,
+    stage: usize,
+    /// The entries of row `lo + i` at `ptr[i]..ptr[i + 1]`: (global column, local column of the
+    /// stage, nzval index), and their values (loaded once per solve).
+    ptr: Vec<usize>,
+    ent: Vec<(usize, usize, usize)>,
+    val: Vec<f64>,
+    /// W, W^-1 and W^2 (dim x dim, row-major), lam = W s, and scratch: d = lam \ r_c and two
+    /// vectors.
+    w: Vec<f64>,
+    winv: Vec<f64>,
+    w2: Vec<f64>,
+    lam: Vec<f64>,
+    d: Vec<f64>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+}
+
+/// `u_0^2 - |u_1|^2` (positive inside the cone).
+fn soc_residual(u: &[f64]) -> f64 {
+    u[0] * u[0] - u[1..].iter().map(|x| x * x).sum::<f64>()
+}
+
+/// `u_0 - |u_1|`: the smaller eigenvalue of u in the cone's Jordan algebra.
+fn soc_min_eig(u: &[f64]) -> f64 {
+    u[0] - u[1..].iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// The largest alpha >= 0 (infinity if none) with `u + alpha du` in the cone, u inside it.
+fn soc_step(u: &[f64], du: &[f64]) -> f64 {
+    let a = soc_residual(du);
+    let b = 2.0 * (u[0] * du[0] - u[1..].iter().zip(&du[1..]).map(|(x, y)| x * y).sum::<f64>());
+    let c = soc_residual(u).max(0.0);
+    let disc = b * b - 4.0 * a * c;
+    if (a > 0.0 && b > 0.0) || disc < 0.0 {
+        return f64::INFINITY;
+    }
+    if a == 0.0 {
+        return if b < 0.0 { -c / b } else { f64::INFINITY };
+    }
+    let t = -0.5 * (b + b.signum() * disc.sqrt());
+    let mut best = f64::INFINITY;
+    for r in [t / a, if t != 0.0 { c / t } else { f64::INFINITY }] {
+        if r >= 0.0 && r < best {
+            best = r;
+        }
+    }
+    best
+}
+
+/// The Jordan product `u o v = (u'v, u_0 v_1 + v_0 u_1)`.
+fn jordan(u: &[f64], v: &[f64], out: &mut [f64]) {
+    out[0] = u.iter().zip(v).map(|(x, y)| x * y).sum();
+    for i in 1..u.len() {
+        out[i] = u[0] * v[i] + v[0] * u[i];
+    }
+}
+
+/// `x = lam \ r`, the solution of `lam o x = r` (lam inside the cone).
+fn arrow_solve(lam: &[f64], r: &[f64], x: &mut [f64]) {
+    let dot: f64 = lam[1..].iter().zip(&r[1..]).map(|(a, b)| a * b).sum();
+    x[0] = (lam[0] * r[0] - dot) / soc_residual(lam);
+    for i in 1..lam.len() {
+        x[i] = (r[i] - x[0] * lam[i]) / lam[0];
+    }
+}
+
+/// `out = M x` for a dim x dim row-major M.
+fn mat_vec(m: &[f64], x: &[f64], out: &mut [f64]) {
+    let dim = x.len();
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = m[i * dim..(i + 1) * dim]
+            .iter()
+            .zip(x)
+            .map(|(a, b)| a * b)
+            .sum();
+    }
+}
+
+impl SocBlock {
+    /// The Nesterov-Todd scaling at (s, y), both inside the cone (false otherwise), or the
+    /// identity with lam = e (`unit`: the start problem).
+    fn scale(&mut self, s: &[f64], y: &[f64], unit: bool) -> bool {
+        let dim = self.dim;
+        if unit {
+            for i in 0..dim {
+                for j in 0..dim {
+                    let e = f64::from(u8::from(i == j));
+                    self.w[i * dim + j] = e;
+                    self.winv[i * dim + j] = e;
+                    self.w2[i * dim + j] = e;
+                }
+                self.lam[i] = f64::from(u8::from(i == 0));
+            }
+            return true;
+        }
+        let (sr, yr) = (soc_residual(s), soc_residual(y));
+        if !(sr > 0.0 && yr > 0.0 && s[0] > 0.0 && y[0] > 0.0) {
+            return false;
+        }
+        let (sn, yn) = (sr.sqrt(), yr.sqrt());
+        let dot: f64 = s.iter().zip(y).map(|(a, b)| a * b).sum::<f64>() / (sn * yn);
+        let gamma = (0.5 * (1.0 + dot)).sqrt();
+        // w = (y / yn + J s / sn) / (2 gamma), eta = (yr / sr)^(1/4).
+        let u = &mut self.u;
+        u[0] = (y[0] / yn + s[0] / sn) / (2.0 * gamma);
+        for i in 1..dim {
+            u[i] = (y[i] / yn - s[i] / sn) / (2.0 * gamma);
+        }
+        let eta = (yn / sn).sqrt();
+        let w0 = u[0];
+        for i in 0..dim {
+            for j in 0..dim {
+                // W_bar = [[w0, w1'], [w1, I + w1 w1' / (1 + w0)]]
+                let wb = if i == 0 && j == 0 {
+                    w0
+                } else if i == 0 {
+                    u[j]
+                } else if j == 0 {
+                    u[i]
+                } else {
+                    f64::from(u8::from(i == j)) + u[i] * u[j] / (1.0 + w0)
+                };
+                // W^-1 = J W_bar J / eta
+                let sign = if (i == 0) != (j == 0) { -1.0 } else { 1.0 };
+                self.w[i * dim + j] = eta * wb;
+                self.winv[i * dim + j] = sign * wb / eta;
+            }
+        }
+        for i in 0..dim {
+            for j in 0..dim {
+                self.w2[i * dim + j] = (0..dim)
+                    .map(|t| self.w[i * dim + t] * self.w[t * dim + j])
+                    .sum();
+            }
+        }
+        mat_vec(&self.w, s, &mut self.lam);
+        self.w
+            .iter()
+            .chain(&self.winv)
+            .chain(&self.w2)
+            .chain(&self.lam)
+            .all(|v| v.is_finite())
+    }
+}
 
 /// `h[..nxd, ..nxd] += G' P G` (h with leading dimension `nz`; G: nx1 x nxd, P: nx1 x nx1,
 /// column-major; `pg` scratch for P G). Plain loops: nalgebra's gemm packs its operands, which
@@ -553,18 +712,22 @@ impl RiccatiQp {
                 columns.len()
             )));
         }
-        if qp.cones.iter().any(|c| matches!(c, Cone::Soc(_))) {
-            return Err(setup("second-order cones are not supported".into()));
-        }
         let n_stages = columns.iter().map(|c| c.stage + 1).max().unwrap_or(0);
         if n_stages == 0 {
             return Err(setup("no columns".into()));
         }
         let mut is_ineq = vec![false; m];
+        let mut is_soc = vec![false; m];
+        let mut soc_rows: Vec<(usize, usize)> = Vec::new();
         let mut row = 0;
         for c in &qp.cones {
-            if let Cone::Nonneg(k) = c {
-                is_ineq[row..row + k].fill(true);
+            match *c {
+                Cone::Nonneg(k) => is_ineq[row..row + k].fill(true),
+                Cone::Soc(k) => {
+                    is_soc[row..row + k].fill(true);
+                    soc_rows.push((row, k));
+                }
+                Cone::Zero(_) => {}
             }
             row += c.rows();
         }
@@ -582,7 +745,7 @@ impl RiccatiQp {
         let mut dyn_block: Vec<Option<usize>> = vec![None; m];
         let mut x0_rows_unordered = Vec::new();
         for r in 0..m {
-            if is_ineq[r] {
+            if is_ineq[r] || is_soc[r] {
                 continue;
             }
             let e = &rows[r];
@@ -934,7 +1097,59 @@ impl RiccatiQp {
                 }
             }
         }
+        // Second-order cones: every entry of a cone on one stage's columns.
+        let mut socs = Vec::with_capacity(soc_rows.len());
+        for &(lo, dim) in &soc_rows {
+            let mut stage = None;
+            let mut ptr = vec![0usize];
+            let mut ent = Vec::new();
+            for r in lo..lo + dim {
+                for &(j, p) in &rows[r] {
+                    let k = columns[j].stage;
+                    match stage {
+                        None => stage = Some(k),
+                        Some(s) if s != k => {
+                            return Err(setup(format!(
+                                "second-order cone at row {lo} touches stages {s} and {k}"
+                            )));
+                        }
+                        _ => {}
+                    }
+                    ent.push((j, local[j], p));
+                }
+                ptr.push(ent.len());
+            }
+            let Some(stage) = stage else {
+                return Err(setup(format!(
+                    "second-order cone at row {lo} has no entries"
+                )));
+            };
+            let nv_ok = ent
+                .iter()
+                .all(|&(_, lj, _)| lj < stages[stage].nx + stages[stage].nv);
+            if !nv_ok {
+                return Err(setup(format!(
+                    "second-order cone at row {lo} touches an eliminated slack"
+                )));
+            }
+            socs.push(SocBlock {
+                lo,
+                dim,
+                stage,
+                ptr,
+                val: vec![0.0; ent.len()],
+                ent,
+                w: vec![0.0; dim * dim],
+                winv: vec![0.0; dim * dim],
+                w2: vec![0.0; dim * dim],
+                lam: vec![0.0; dim],
+                d: vec![0.0; dim],
+                u: vec![0.0; dim],
+                v: vec![0.0; dim],
+            });
+        }
         let ineq: Vec<usize> = (0..m).filter(|&r| is_ineq[r]).collect();
+        let degree = ineq.len() + socs.len();
         let mut ineq_ranges: Vec<(usize, usize)> = Vec::new();
         for &r in &ineq {
             match ineq_ranges.last_mut() {
@@ -1003,6 +1218,9 @@ impl RiccatiQp {
             zeros: vec![0.0; m],
             warm_y: vec![0.0; m],
             warm: false,
+            socs,
+            is_soc,
+            degree,
         })
     }
 
@@ -1126,6 +1344,12 @@ impl RiccatiQp {
                 };
             }
         }
+        for c in self.socs.iter_mut() {
+            let rows = c.lo..c.lo + c.dim;
+            if !c.scale(&self.s[rows.clone()], &self.y[rows], unit.is_some()) {
+                return false;
+            }
+        }
         let p_scale = unit.unwrap_or(1.0);
         for k in (0..n_stages).rev() {
             let (head, tail) = self.stages.split_at_mut(k + 1);
@@ -1206,6 +1430,21 @@ impl RiccatiQp {
                     h[idx] = acc;
                     q = end;
                 }
+                // The second-order cones on this stage: A_c' W^2 A_c.
+                for c in self.socs.iter().filter(|c| c.stage == k) {
+                    let dim = c.dim;
+                    for ra in 0..dim {
+                        for ea in c.ptr[ra]..c.ptr[ra + 1] {
+                            let (la, va) = (c.ent[ea].1, c.val[ea]);
+                            for rb in 0..dim {
+                                let wv = c.w2[ra * dim + rb] * va;
+                                for eb in c.ptr[rb]..c.ptr[rb + 1] {
+                                    h[la + c.ent[eb].1 * nz] += wv * c.val[eb];
+                                }
+                            }
+                        }
+                    }
+                }
             }
             if k + 1 < n_stages {
                 // M = H + G' P_(k+1) G on the leading (nx + nd) block.
@@ -1276,6 +1515,20 @@ impl RiccatiQp {
             }
             *o = acc;
         }
+        // The cones: d = lam \ r_c, t = W^2 r_p - W d, g += A_c' t.
+        for c in self.socs.iter_mut() {
+            let rows = c.lo..c.lo + c.dim;
+            arrow_solve(&c.lam, &self.rc[rows.clone()], &mut c.d);
+            mat_vec(&c.w2, &self.rp[rows.clone()], &mut c.u);
+            mat_vec(&c.w, &c.d, &mut c.v);
+            for (i, r) in rows.enumerate() {
+                let t = c.u[i] - c.v[i];
+                self.tm[r] = t;
+                for e in c.ptr[i]..c.ptr[i + 1] {
+                    self.tn[c.ent[e].0] += c.val[e] * t;
+                }
+            }
+        }
         let n_stages = self.stages.len();
         // Backward vector pass.
         for k in (0..n_stages).rev() {
@@ -1341,6 +1594,22 @@ impl RiccatiQp {
                 *dy = (-rc - y * *ds) * is;
             }
         }
+        // The cones: ds = -r_p - A_c dz, dy = -W^2 ds - W d.
+        for c in self.socs.iter_mut() {
+            let rows = c.lo..c.lo + c.dim;
+            for (i, r) in rows.clone().enumerate() {
+                let mut acc = 0.0;
+                for e in c.ptr[i]..c.ptr[i + 1] {
+                    acc += c.val[e] * self.dz[c.ent[e].0];
+                }
+                self.ds[r] = -self.rp[r] - acc;
+            }
+            mat_vec(&c.w2, &self.ds[rows.clone()], &mut c.u);
+            mat_vec(&c.w, &c.d, &mut c.v);
+            for (i, r) in rows.enumerate() {
+                self.dy[r] = -c.u[i] - c.v[i];
+            }
+        }
     }
 
     /// One step of iterative refinement of the last direction: the residuals of the Newton
@@ -1364,7 +1633,7 @@ impl RiccatiQp {
         self.e_m.fill(0.0);
         qp.a.add_times(&self.dz, &mut self.e_m);
         for r in 0..self.e_m.len() {
-            self.e_m[r] = if self.is_ineq[r] {
+            self.e_m[r] = if self.is_ineq[r] || self.is_soc[r] {
                 0.0
             } else {
                 self.e_m[r] + self.rp[r]
@@ -1391,6 +1660,22 @@ impl RiccatiQp {
         }
     }
 
+    /// `s + alpha ds` and `y + alpha dy`, evaluated as the update will, strictly inside cone `c`.
+    fn cone_step_inside(&self, c: &SocBlock, alpha: f64) -> bool {
+        let rows = c.lo..c.lo + c.dim;
+        [(&self.s, &self.ds), (&self.y, &self.dy)]
+            .iter()
+            .all(|(u, du)| {
+                let head = u[c.lo] + alpha * du[c.lo];
+                let norm2: f64 = rows
+                    .clone()
+                    .skip(1)
+                    .map(|r| (u[r] + alpha * du[r]).powi(2))
+                    .sum();
+                head > 0.0 && head * head > norm2
+            })
+    }
+
     /// Largest step in (0, 1] keeping s and lambda nonnegative (before the fraction).
     fn max_step(&self, ds: &[f64], dy: &[f64]) -> f64 {
         // A division only where the step so far would leave the orthant.
@@ -1410,6 +1695,12 @@ impl RiccatiQp {
                     alpha = -y / dyr;
                 }
             }
+        }
+        for c in &self.socs {
+            let rows = c.lo..c.lo + c.dim;
+            alpha = alpha
+                .min(soc_step(&self.s[rows.clone()], &ds[rows.clone()]))
+                .min(soc_step(&self.y[rows.clone()], &dy[rows]));
         }
         alpha
     }
@@ -1446,6 +1737,11 @@ impl RiccatiQp {
         }
         for (v, &(_, p)) in self.ineq_col_val.iter_mut().zip(&self.ineq_col_ent) {
             *v = qp.a.nzval[p];
+        }
+        for c in &mut self.socs {
+            for (v, &(_, _, p)) in c.val.iter_mut().zip(&c.ent) {
+                *v = qp.a.nzval[p];
+            }
         }
     }
 
@@ -1488,9 +1784,13 @@ impl RiccatiQp {
         for v in self.rd.iter_mut() {
             *v *= c;
         }
-        // With lambda = 0, s = 1: t = -r_c = -b on the Nonneg rows, r_e = -b_e.
+        // With lambda = 0, s = 1: t = -r_c = -b on the Nonneg rows, r_e = -b_e; on a cone's rows
+        // (s = 0, W = I, r_c = 0) t = r_p = -b too.
         for &r in &self.ineq {
             self.rc[r] = qp.b[r];
+        }
+        for c in &self.socs {
+            self.rc[c.lo..c.lo + c.dim].fill(0.0);
         }
         if !self.factor(qp, Some(c)) {
             return false;
@@ -1510,7 +1810,17 @@ impl RiccatiQp {
             self.y[r] = -self.s[r];
             min_s = min_s.min(self.s[r]).min(self.y[r]);
         }
-        if self.ineq.is_empty() {
+        for c in &self.socs {
+            let rows = c.lo..c.lo + c.dim;
+            for r in rows.clone() {
+                self.s[r] = qp.b[r] - self.tm[r];
+                self.y[r] = -self.s[r];
+            }
+            min_s = min_s
+                .min(soc_min_eig(&self.s[rows.clone()]))
+                .min(soc_min_eig(&self.y[rows]));
+        }
+        if self.degree == 0 {
             return true;
         }
         // s and -s: one of them is <= 0 on every row, so min_s <= 0. Both shifted into the
@@ -1520,6 +1830,13 @@ impl RiccatiQp {
         for &r in &self.ineq {
             self.s[r] += shift;
             self.y[r] = (self.y[r] + shift) / c;
+        }
+        for cone in &self.socs {
+            self.s[cone.lo] += shift;
+            self.y[cone.lo] += shift;
+            for r in cone.lo..cone.lo + cone.dim {
+                self.y[r] /= c;
+            }
         }
         self.z
             .iter()
@@ -1538,12 +1855,21 @@ impl RiccatiQp {
             self.s[r] = qp.b[r].max(floor);
             self.y[r] = self.y[r].max(floor);
         }
+        // A cone's s and multipliers: the first component raised to |u_1| + floor if below it.
+        for c in &self.socs {
+            let rows = c.lo..c.lo + c.dim;
+            self.s[rows.clone()].copy_from_slice(&qp.b[rows.clone()]);
+            for u in [&mut self.s[rows.clone()], &mut self.y[rows.clone()]] {
+                let norm = u[1..].iter().map(|x| x * x).sum::<f64>().sqrt();
+                u[0] = u[0].max(norm + floor);
+            }
+        }
         self.s.iter().chain(&self.y).all(|v| v.is_finite())
     }
 
     fn run(&mut self, qp: &QpData, warm: bool) -> QpOutcome {
         let opts = self.options;
-        let n_ineq = self.ineq.len();
+        let n_ineq = self.degree;
         let outcome = |status, iterations| QpOutcome { status, iterations };
         let started = if warm {
             self.warm_point(qp)
@@ -1573,6 +1899,20 @@ impl RiccatiQp {
                     if c > comp {
                         comp = c;
                     }
+                }
+            }
+            for c in &self.socs {
+                let rows = c.lo..c.lo + c.dim;
+                let sy: f64 = self.s[rows.clone()]
+                    .iter()
+                    .zip(&self.y[rows.clone()])
+                    .map(|(a, b)| a * b)
+                    .sum();
+                gap += sy;
+                let y0 = self.y[c.lo];
+                let cc = if y0 > 1.0 { sy / y0 } else { sy };
+                if cc > comp {
+                    comp = cc;
                 }
             }
             // The residuals are recomputed (and scaled for the convergence test) only near the
@@ -1628,8 +1968,13 @@ impl RiccatiQp {
                 return outcome(status, iter);
             }
             if !self.factor(qp, None) {
+                // An active cone's s and multipliers both approach its boundary, and the
+                // rounding of the last step may have put one of them on it (no scaling there):
+                // the iterate stands if it is within the reduced accuracy.
                 return if saved {
                     self.restore(iter)
+                } else if finite && primal.max(dual).max(gap_rel) <= opts.reduced_tol {
+                    outcome(QpStatus::ReducedAccuracy, iter)
                 } else {
                     outcome(QpStatus::Failed, iter)
                 };
@@ -1645,6 +1990,9 @@ impl RiccatiQp {
                     *rc = sr * yr;
                 }
             }
+            for c in &mut self.socs {
+                jordan(&c.lam, &c.lam, &mut self.rc[c.lo..c.lo + c.dim]);
+            }
             self.direction();
             let alpha_aff = self.max_step(&self.ds, &self.dy);
             let mut gap_aff = 0.0;
@@ -1656,6 +2004,12 @@ impl RiccatiQp {
                     .zip(&self.dy[lo..hi])
                 {
                     gap_aff += (sr + alpha_aff * dsr) * (yr + alpha_aff * dyr);
+                }
+            }
+            for c in &self.socs {
+                for r in c.lo..c.lo + c.dim {
+                    gap_aff +=
+                        (self.s[r] + alpha_aff * self.ds[r]) * (self.y[r] + alpha_aff * self.dy[r]);
                 }
             }
             let sigma = if n_ineq > 0 && mu > 0.0 {
@@ -1675,6 +2029,19 @@ impl RiccatiQp {
                     *rc = sr * yr + dsr * dyr - sigma * mu;
                 }
             }
+            // The cones: lam o lam + (W ds) o (W^-1 dy) - sigma mu e.
+            for c in &mut self.socs {
+                let rows = c.lo..c.lo + c.dim;
+                mat_vec(&c.w, &self.ds[rows.clone()], &mut c.u);
+                mat_vec(&c.winv, &self.dy[rows.clone()], &mut c.v);
+                let rc = &mut self.rc[rows];
+                jordan(&c.u, &c.v, rc);
+                jordan(&c.lam, &c.lam, &mut c.d);
+                for (o, &l) in rc.iter_mut().zip(&c.d) {
+                    *o += l;
+                }
+                rc[0] -= sigma * mu;
+            }
             self.direction();
             if gap_rel < REFINE_GAP {
                 self.refine(qp);
@@ -1686,7 +2053,15 @@ impl RiccatiQp {
             } else {
                 opts.step_fraction
             };
-            let alpha = (tau * self.max_step(&self.ds, &self.dy)).min(1.0);
+            let mut alpha = (tau * self.max_step(&self.ds, &self.dy)).min(1.0);
+            // Near an active cone's boundary the rounding of `u + alpha du` can leave the cone
+            // (s and the multipliers both approach it): shorter steps until both stay inside.
+            for _ in 0..CONE_BACKTRACKS {
+                if self.socs.iter().all(|c| self.cone_step_inside(c, alpha)) {
+                    break;
+                }
+                alpha *= 0.5;
+            }
             if !(alpha.is_finite() && alpha > 0.0 && self.dz.iter().all(|v| v.is_finite())) {
                 return if saved {
                     self.restore(iter)
@@ -1711,6 +2086,12 @@ impl RiccatiQp {
             for &(lo, hi) in &self.ineq_ranges {
                 for (sr, &dsr) in self.s[lo..hi].iter_mut().zip(&self.ds[lo..hi]) {
                     *sr += alpha * dsr;
+                }
+            }
+            for c in &self.socs {
+                let rows = c.lo..c.lo + c.dim;
+                for r in rows.clone() {
+                    self.s[r] += alpha * self.ds[r];
                 }
             }
             iter += 1;
@@ -1780,8 +2161,18 @@ impl QpSolver for RiccatiQp {
     }
 }
 
-/// [`RiccatiQp`] first, Clarabel for the QPs it fails on (the Auto backend): a positive slack
-/// makes its rows' barrier weights span ~1e20, where the recursion can lose the dual residual.
+/// Riccati interior-point iterations beyond which [`RiccatiWithFallback`] repeats the QP with
+/// Clarabel: the elastic QPs of approach B (terminal and obstacle slacks at 1e5-1e6 per unit)
+/// that the recursion solves only slowly and inexactly. Measured on `nmpc_loop --scenario
+/// B10eps001Q1` (the paper's infeasible start): with fallback on failure only, the loop never
+/// converges (300 infeasible steps); at 50, it converges at 4.9 s with 31 (Clarabel alone: 76,
+/// 9.4 s); at 35 it never converges again, so the loop is sensitive to which solver takes
+/// which QP, not only to their accuracy. A's closed loops never reach 50.
+const FALLBACK_ITERATIONS: u32 = 50;
+
+/// [`RiccatiQp`] first, Clarabel for the QPs it fails on or takes more than
+/// [`FALLBACK_ITERATIONS`] for (the Auto backend): a positive slack makes its rows' barrier
+/// weights span ~1e20, where the recursion can lose the dual residual.
 #[derive(Debug)]
 pub struct RiccatiWithFallback {
     riccati: RiccatiQp,
@@ -1817,7 +2208,7 @@ impl QpSolver for RiccatiWithFallback {
 
     fn solve(&mut self, qp: &QpData) -> QpOutcome {
         let first = self.riccati.solve(qp);
-        self.fell_back = first.status == QpStatus::Failed;
+        self.fell_back = first.status == QpStatus::Failed || first.iterations > FALLBACK_ITERATIONS;
         if !self.fell_back {
             return first;
         }
@@ -2014,22 +2405,38 @@ mod tests {
         hp.p = sparse(&[&[1.0, 0.0, 0.5], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]]);
         let e = RiccatiQp::new(&hp, &cols).unwrap_err().to_string();
         assert!(e.contains("P couples columns 0 and 2"), "{e}");
-        // A second-order cone.
+        // A second-order cone whose rows touch two stages.
         let mut soc = qp.clone();
-        soc.cones = vec![Cone::Zero(1), Cone::Soc(2)];
-        assert!(RiccatiQp::new(&soc, &cols).is_err());
+        soc.a = sparse(&[
+            &[1.0, 0.0, 0.0],
+            &[-1.0, -1.0, 1.0],
+            &[1.0, 0.0, 0.0],
+            &[0.0, 0.0, 1.0],
+        ]);
+        soc.b = vec![0.0; 4];
+        soc.cones = vec![Cone::Zero(2), Cone::Soc(2)];
+        let e = RiccatiQp::new(&soc, &cols).unwrap_err().to_string();
+        assert!(
+            e.contains("second-order cone at row 2 touches stages"),
+            "{e}"
+        );
         // A state without a defining row.
         let mut free = qp.clone();
         free.cones = vec![Cone::Zero(1), Cone::Nonneg(2)];
         let e = RiccatiQp::new(&free, &cols).unwrap_err().to_string();
         assert!(e.contains("state column 2"), "{e}");
-        // Approach B's OCP (terminal cone).
+        // Approach B's OCP (its terminal cone on the last stage) is accepted.
         let s = Settings {
             approach: Approach::B,
             ..Settings::default()
         };
-        let ocp = Ocp::new(&s);
-        assert!(RiccatiQp::new(ocp.qp(), &ocp.column_stages()).is_err());
+        let mut ocp = Ocp::new(&s);
+        let traj = crate::ocp::Trajectory::zeros(ocp.settings().horizon);
+        ocp.linearize(&traj);
+        ocp.fill_qp(&traj, None);
+        if let Err(e) = RiccatiQp::new(ocp.qp(), &ocp.column_stages()) {
+            panic!("approach B refused: {e}");
+        }
         // Approach A's is accepted.
         let mut ocp = Ocp::new(&Settings::default());
         let traj = crate::ocp::Trajectory::zeros(ocp.settings().horizon);
@@ -2073,6 +2480,7 @@ mod tests {
         active: [usize; 4],
         riccati_iterations: u64,
         clarabel_iterations: u64,
+        riccati_failed: usize,
     }
 
     thread_local! {
@@ -2112,6 +2520,12 @@ mod tests {
                 a.riccati_iterations += u64::from(or.iterations);
                 if oc.status != or.status {
                     a.status_mismatch += 1;
+                }
+                if or.status == QpStatus::Failed {
+                    a.riccati_failed += 1;
+                    let zc = self.c.primal();
+                    let slack = zc[l.c_sob..l.cols].iter().fold(0.0f64, |m, v| m.max(*v));
+                    eprintln!("riccati failed after {} its; clarabel {:?}, max slack {slack:.3e}, terminal slack {:.3e}, soc s0 {:.3e}", or.iterations, oc.status, if l.terminal { zc[l.c_t] } else { 0.0 }, self.r.s[l.r_soc]);
                 }
                 if oc.status == QpStatus::Failed || or.status == QpStatus::Failed {
                     return;
@@ -2413,6 +2827,96 @@ mod tests {
         }
         // Input bounds, speeds, obstacles and slacks were all active in some QPs.
         assert!(active.iter().all(|&k| k > 0), "{active:?}");
+    }
+
+    /// Approach B's QPs (the terminal region a second-order cone) along closed loops (6 s each,
+    /// the loop following Clarabel): Riccati against Clarabel at 1e-11. Clarabel reports reduced
+    /// accuracy on most of them at that tolerance, so the statuses are not compared; the
+    /// objectives are. B's elastic QPs have slacks at 1e6 per unit: as in approach A, the
+    /// recursion loses the dual residual on some of those (Failed; the Auto backend repeats them
+    /// with Clarabel).
+    #[test]
+    fn agrees_with_clarabel_on_approach_b() {
+        // (N, eps, Q, most failed QPs in %, most interior-point iterations relative to
+        // Clarabel's in %): the paper-Q loops spend most QPs in elastic mode, where the
+        // recursion is slow (the Auto backend hands a QP to Clarabel after 50 iterations).
+        for (n, eps, q, most_failed, most_iterations) in [
+            (20, 0.01, 15.0, 1, 150),
+            (10, 0.01, 1.0, 7, 300),
+            (20, 0.1, 1.0, 7, 300),
+        ] {
+            let mut s = Settings {
+                approach: Approach::B,
+                horizon: n,
+                epsilon: eps,
+                q: [q, 0.0, q, 0.0],
+                ..Settings::default()
+            };
+            s.solver.time_limit = 1e6;
+            let a = compare_closed_loop(&s, top(), 6.0);
+            let name = format!("B N {n} eps {eps} Q {q}");
+            eprintln!("{name}: {a:?}");
+            assert!(a.qps > 100, "{name}: {a:?}");
+            // Within the reduced accuracy (1e-6 of 1/2 z'Pz, where a QP ends with an active cone's
+            // iterate on its boundary): measured 5.8e-8, 1.1e-7, 4.0e-6.
+            assert!(a.objective <= 1e-5, "{name}: {a:?}");
+            assert!(
+                a.riccati_failed * 100 <= most_failed * a.qps,
+                "{name}: {a:?}"
+            );
+            assert!(
+                a.riccati_iterations * 100 <= most_iterations * a.clarabel_iterations,
+                "{name}: {a:?}"
+            );
+        }
+    }
+
+    /// The cone's kernels: the Nesterov-Todd scaling maps s and the multipliers to the same lam,
+    /// the arrow solve inverts the Jordan product, and the step to the boundary lands on it.
+    #[test]
+    fn second_order_cone_kernels() {
+        let s = [2.0, 0.3, -1.1, 0.4, 0.2];
+        let y = [1.5, -0.9, 0.2, 0.1, -0.6];
+        let mut c = SocBlock {
+            lo: 0,
+            dim: 5,
+            stage: 0,
+            ptr: vec![0; 6],
+            ent: Vec::new(),
+            val: Vec::new(),
+            w: vec![0.0; 25],
+            winv: vec![0.0; 25],
+            w2: vec![0.0; 25],
+            lam: vec![0.0; 5],
+            d: vec![0.0; 5],
+            u: vec![0.0; 5],
+            v: vec![0.0; 5],
+        };
+        assert!(c.scale(&s, &y, false));
+        let mut wiy = [0.0; 5];
+        mat_vec(&c.winv, &y, &mut wiy);
+        for i in 0..5 {
+            close(wiy[i], c.lam[i], 1e-12);
+            for j in 0..5 {
+                let wwi: f64 = (0..5).map(|t| c.w[i * 5 + t] * c.winv[t * 5 + j]).sum();
+                close(wwi, f64::from(u8::from(i == j)), 1e-12);
+            }
+        }
+        let (mut x, mut back) = ([0.0; 5], [0.0; 5]);
+        arrow_solve(&c.lam, &y, &mut x);
+        jordan(&c.lam, &x, &mut back);
+        for i in 0..5 {
+            close(back[i], y[i], 1e-12);
+        }
+        let ds = [-3.0, 0.5, 0.5, 0.0, 1.0];
+        let a = soc_step(&s, &ds);
+        let at: Vec<f64> = s.iter().zip(&ds).map(|(u, d)| u + a * d).collect();
+        close(soc_min_eig(&at), 0.0, 1e-12);
+        assert!(soc_min_eig(&s) > 0.0);
+        // A direction into the cone's interior: no boundary.
+        assert_eq!(soc_step(&s, &[1.0, 0.0, 0.0, 0.0, 0.0]), f64::INFINITY);
+        // Outside the cone: refused.
+        assert!(!c.scale(&[1.0, 2.0, 0.0, 0.0, 0.0], &y, false));
     }
 
     #[test]

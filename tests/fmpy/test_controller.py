@@ -69,15 +69,18 @@ def test_bad_parameter_is_refused_naming_the_variable(name, value):
         assert name in c.messages(), c.messages()
 
 
-def test_riccati_qp_solver_is_refused_for_approach_b():
-    """The Riccati QP solver has no second-order cone: asking for it with approach B is an error."""
-    with Slave("arm_nmpc") as c:
-        c.fmu.setupExperiment(startTime=0.0)
-        c.set(approach=1, qp_solver=2)
-        c.fmu.enterInitializationMode()
-        with pytest.raises(FMICallException):
-            c.fmu.exitInitializationMode()
-        assert "qp_solver" in c.messages(), c.messages()
+def test_riccati_qp_solver_alone_solves_approach_b():
+    """The Riccati QP solver handles approach B's terminal cone: alone (qp_solver = 2) its first
+    step from the top is solved (status 0) and brakes the same way as Clarabel's (qp_solver = 1)."""
+    inputs = []
+    for solver in (2, 1):
+        with Slave("arm_nmpc") as c:
+            c.initialize(approach=1, epsilon=0.01, qp_solver=solver, **Q15)
+            c.set(theta1=math.pi / 2, omega1=0.0, theta2=math.pi / 2, omega2=0.0)
+            c.fmu.doStep(0.0, 0.1)
+            assert c.get("status") == 0, c.messages()
+            inputs.append((c.get("u1"), c.get("u2")))
+    assert max(abs(a - b) for a, b in zip(*inputs)) <= 1e-4, inputs
 
 
 def test_bad_second_obstacle_is_named():
