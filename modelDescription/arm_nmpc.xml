@@ -222,7 +222,7 @@
     <ScalarVariable name="max_iterations" valueReference="7" causality="parameter" variability="tunable" description="SQP iteration limit per step (status 1 when hit)">
       <Integer start="100"/>
     </ScalarVariable>
-    <ScalarVariable name="qp_solver" valueReference="8" causality="parameter" variability="fixed" description="QP solver of the SQP: 0 = auto (the Riccati interior-point solver, Clarabel for the QPs it fails on or needs more than 50 iterations for), 1 = Clarabel, 2 = Riccati alone">
+    <ScalarVariable name="qp_solver" valueReference="8" causality="parameter" variability="fixed" description="QP solver of the SQP: 0 = auto (the Riccati interior-point solver, Clarabel for the QPs it fails on or, with B's cone, needs more than 50 iterations for), 1 = Clarabel, 2 = Riccati alone">
       <Integer start="0"/>
     </ScalarVariable>
     <ScalarVariable name="delay_compensation" valueReference="1" causality="parameter" variability="fixed" description="plan from the state predicted one step ahead with the command in flight (for Jacobi masters)">

@@ -142,7 +142,7 @@ pub fn riccati_factory(
 }
 
 /// [`QpFactory`] of [`QpBackend::Auto`]: Riccati where the structure allows (with Clarabel for
-/// the QPs it fails on or needs more than 50 iterations for), else Clarabel.
+/// the QPs it fails on or, with B's cone, needs more than 50 iterations for), else Clarabel.
 pub fn auto_factory(
     qp: &QpData,
     columns: &[StageColumn],

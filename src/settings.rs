@@ -98,7 +98,7 @@ pub enum Hessian {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum QpBackend {
     /// The Riccati interior-point solver when the QP is stage-wise (both approaches; B's terminal
-    /// cone on the last stage), Clarabel for the QPs it fails on or takes more than 50
+    /// cone on the last stage), Clarabel for the QPs it fails on or (with the cone) takes more than 50
     /// interior-point iterations for, and Clarabel alone otherwise. The default.
     #[default]
     Auto,

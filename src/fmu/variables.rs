@@ -353,7 +353,7 @@ pub fn model_info() -> ModelInfo {
             VR_QP_SOLVER,
             Fixed,
             d.solver.qp_solver.index(),
-            "QP solver of the SQP: 0 = auto (the Riccati interior-point solver, Clarabel for the QPs it fails on or needs more than 50 iterations for), 1 = Clarabel, 2 = Riccati alone",
+            "QP solver of the SQP: 0 = auto (the Riccati interior-point solver, Clarabel for the QPs it fails on or, with B's cone, needs more than 50 iterations for), 1 = Clarabel, 2 = Riccati alone",
         ),
     ]);
     let boolean = |name: &str, vr, start, d: &str| {

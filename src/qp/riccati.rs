@@ -1660,6 +1660,11 @@ impl RiccatiQp {
         }
     }
 
+    /// The QP has second-order cones (approach B).
+    pub fn has_cones(&self) -> bool {
+        !self.socs.is_empty()
+    }
+
     /// `s + alpha ds` and `y + alpha dy`, evaluated as the update will, strictly inside cone `c`.
     fn cone_step_inside(&self, c: &SocBlock, alpha: f64) -> bool {
         let rows = c.lo..c.lo + c.dim;
@@ -1973,7 +1978,10 @@ impl RiccatiQp {
                 // the iterate stands if it is within the reduced accuracy.
                 return if saved {
                     self.restore(iter)
-                } else if finite && primal.max(dual).max(gap_rel) <= opts.reduced_tol {
+                } else if !self.socs.is_empty()
+                    && finite
+                    && primal.max(dual).max(gap_rel) <= opts.reduced_tol
+                {
                     outcome(QpStatus::ReducedAccuracy, iter)
                 } else {
                     outcome(QpStatus::Failed, iter)
@@ -2161,16 +2169,16 @@ impl QpSolver for RiccatiQp {
     }
 }
 
-/// Riccati interior-point iterations beyond which [`RiccatiWithFallback`] repeats the QP with
-/// Clarabel: the elastic QPs of approach B (terminal and obstacle slacks at 1e5-1e6 per unit)
+/// Riccati interior-point iterations beyond which [`RiccatiWithFallback`] repeats a QP with a
+/// second-order cone with Clarabel: the elastic QPs of approach B (terminal and obstacle slacks at 1e5-1e6 per unit)
 /// that the recursion solves only slowly and inexactly. Measured on `nmpc_loop --scenario
 /// B10eps001Q1` (the paper's infeasible start): with fallback on failure only, the loop never
 /// converges (300 infeasible steps); at 50, it converges at 4.9 s with 31 (Clarabel alone: 76,
 /// 9.4 s); at 35 it never converges again, so the loop is sensitive to which solver takes
-/// which QP, not only to their accuracy. A's closed loops never reach 50.
+/// which QP, not only to their accuracy. (Approach A keeps the fallback on failure only.)
 const FALLBACK_ITERATIONS: u32 = 50;
 
-/// [`RiccatiQp`] first, Clarabel for the QPs it fails on or takes more than
+/// [`RiccatiQp`] first, Clarabel for the QPs it fails on or (with a cone) takes more than
 /// [`FALLBACK_ITERATIONS`] for (the Auto backend): a positive slack makes its rows' barrier
 /// weights span ~1e20, where the recursion can lose the dual residual.
 #[derive(Debug)]
@@ -2208,7 +2216,8 @@ impl QpSolver for RiccatiWithFallback {
 
     fn solve(&mut self, qp: &QpData) -> QpOutcome {
         let first = self.riccati.solve(qp);
-        self.fell_back = first.status == QpStatus::Failed || first.iterations > FALLBACK_ITERATIONS;
+        self.fell_back = first.status == QpStatus::Failed
+            || (self.riccati.has_cones() && first.iterations > FALLBACK_ITERATIONS);
         if !self.fell_back {
             return first;
         }
