@@ -77,7 +77,8 @@ pub enum Hessian {
     /// The cost's Hessian (exact: the cost is quadratic); constraint curvature dropped.
     GaussNewton,
     /// The Lagrangian's Hessian (dynamics and obstacle curvature weighted by the last QP's
-    /// multipliers, by central differences of the analytic Jacobians), each stage block projected
+    /// multipliers, by forward (dynamics) and central (obstacle rows) differences of the analytic
+    /// Jacobians), each stage block projected
     /// onto the positive semi-definite cone.
     Exact,
     /// The Lagrangian's Hessian as in `Exact`, made convex without changing the QP on the
