@@ -2532,9 +2532,6 @@ mod tests {
                 }
                 if or.status == QpStatus::Failed {
                     a.riccati_failed += 1;
-                    let zc = self.c.primal();
-                    let slack = zc[l.c_sob..l.cols].iter().fold(0.0f64, |m, v| m.max(*v));
-                    eprintln!("riccati failed after {} its; clarabel {:?}, max slack {slack:.3e}, terminal slack {:.3e}, soc s0 {:.3e}", or.iterations, oc.status, if l.terminal { zc[l.c_t] } else { 0.0 }, self.r.s[l.r_soc]);
                 }
                 if oc.status == QpStatus::Failed || or.status == QpStatus::Failed {
                     return;
