@@ -800,12 +800,9 @@ impl Nmpc {
         let mut last_u = Input::zeros();
         r.fill(last_u.as_mut_slice())?;
         let qp_y = if r.take()? != 0.0 {
-            let m = self.ocp.lay.rows;
-            let start = r.pos;
-            for _ in 0..m {
-                r.take()?;
-            }
-            Some(&v[start..start + m])
+            let mut y = vec![0.0; self.ocp.lay.rows];
+            r.fill(&mut y)?;
+            Some(y)
         } else {
             None
         };
@@ -824,7 +821,7 @@ impl Nmpc {
         self.last_good = last_good;
         self.steps = steps;
         self.last_u = last_u;
-        self.ws.set_qp_duals(qp_y);
+        self.ws.set_qp_duals(qp_y.as_deref());
         Ok(())
     }
 }

@@ -687,17 +687,19 @@ impl Ocp {
             let yk = nalgebra::Vector4::from_column_slice(&y[l.r_dyn + 4 * k..l.r_dyn + 4 * k + 4]);
             if yk.iter().any(|v| *v != 0.0) {
                 let u = traj.us[k];
-                let grad = |x: &State, u: &Input| -> nalgebra::Vector6<f64> {
-                    let (_, fx, fu) = model::step_jacobian(&s.arm, s.integrator, x, u, s.dt);
+                // y_k' [F_x F_u], the gradient whose differences give the curvature.
+                let lagr = |fx: &Matrix4<f64>, fu: &Matrix4x2<f64>| -> Vector6<f64> {
                     let gx = fx.transpose() * yk;
                     let gu = fu.transpose() * yk;
-                    nalgebra::Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1])
+                    Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1])
+                };
+                let grad = |x: &State, u: &Input| {
+                    let (_, fx, fu) = model::step_jacobian(&s.arm, s.integrator, x, u, s.dt);
+                    lagr(&fx, &fu)
                 };
                 // Forward differences from the Jacobians of `linearize` at the same point (central
                 // ones took twice the evaluations for the same SQP iterates on the closed loops).
-                let gx = self.fx[k].transpose() * yk;
-                let gu = self.fu[k].transpose() * yk;
-                let g0 = nalgebra::Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1]);
+                let g0 = lagr(&self.fx[k], &self.fu[k]);
                 for j in 0..6 {
                     let (mut xp, mut up) = (x, u);
                     let step;

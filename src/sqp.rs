@@ -108,19 +108,18 @@ impl SqpWorkspace {
         self.qp_y_valid.then_some(self.qp_y.as_slice())
     }
 
-    /// Set (or clear) the next QP's warm-start multipliers; false if `y` has the wrong length.
-    pub fn set_qp_duals(&mut self, y: Option<&[f64]>) -> bool {
-        match y {
-            Some(y) if y.len() == self.qp_y.len() => {
-                self.qp_y.copy_from_slice(y);
-                self.qp_y_valid = true;
-                true
-            }
-            Some(_) => false,
-            None => {
-                self.qp_y_valid = false;
-                true
-            }
+    /// Set (or clear) the next QP's warm-start multipliers (`y` has the QP's row count).
+    pub fn set_qp_duals(&mut self, y: Option<&[f64]>) {
+        if let Some(y) = y {
+            self.qp_y.copy_from_slice(y);
+        }
+        self.qp_y_valid = y.is_some();
+    }
+
+    /// Hand the last QP's multipliers, if any, to `qp` for its next solve.
+    fn warm_start(&self, qp: &mut dyn QpSolver) {
+        if self.qp_y_valid {
+            qp.warm_start(&self.qp_y);
         }
     }
 
@@ -314,9 +313,7 @@ pub fn solve(
             summary.stop = StopReason::TimeLimit;
             return summary;
         }
-        if ws.qp_y_valid {
-            qp.warm_start(&ws.qp_y);
-        }
+        ws.warm_start(qp);
         let outcome = qp.solve(&ocp.qp);
         summary.qp_iterations += outcome.iterations;
         if outcome.status == QpStatus::Failed {
@@ -383,9 +380,7 @@ pub fn solve(
                     // values at the trial point, which bends it back onto curved constraints.
                     corrected = true;
                     ocp.second_order_rhs(&ws.trial, &ws.d, &mut ws.b_saved, &mut ws.ad);
-                    if ws.qp_y_valid {
-                        qp.warm_start(&ws.qp_y);
-                    }
+                    ws.warm_start(qp);
                     let out = qp.solve(&ocp.qp);
                     ocp.qp.b.copy_from_slice(&ws.b_saved);
                     summary.qp_iterations += out.iterations;

@@ -22,8 +22,8 @@
 //! orthant), or, when the caller passes the multipliers of the previous QP of the same pattern
 //! ([`QpSolver::warm_start`]: the SQP's last iteration), z = 0 with those multipliers and the
 //! slacks `b` floored at 1e-8 (about half the iterations along the closed loops; a warm run that
-//! fails is repeated from Mehrotra's start); late iterations refine each direction once; the end game relaxes the fraction to the
-//! boundary; and an iterate within 100 times the gap tolerance is kept, so that a nearly
+//! fails is repeated from Mehrotra's start); late iterations refine each direction once; the end
+//! game relaxes the fraction to the boundary; and an iterate within 100 times the gap tolerance is kept, so that a nearly
 //! degenerate QP whose factorisation breaks down before the full tolerance still returns it.
 //! Everything is allocated by [`RiccatiQp::new`], which validates the structure and returns an
 //! error for anything that is not stage-wise (the caller then uses Clarabel). The step's
@@ -195,6 +195,9 @@ pub struct RiccatiQp {
     /// Every Nonneg row, and the same as ranges `lo..hi` (one per Nonneg cone).
     ineq: Vec<usize>,
     ineq_ranges: Vec<(usize, usize)>,
+    /// The rows with a slack s as ranges: `ineq_ranges`, then each second-order cone's rows (for
+    /// the passes that treat every such row alike).
+    slack_ranges: Vec<(usize, usize)>,
     is_ineq: Vec<bool>,
     /// Barrier weights lambda / s of the current Newton system and 1 / s (m; Nonneg rows).
     wt: Vec<f64>,
@@ -350,6 +353,11 @@ fn mat_vec(m: &[f64], x: &[f64], out: &mut [f64]) {
 }
 
 impl SocBlock {
+    /// The cone's rows.
+    fn rows(&self) -> std::ops::Range<usize> {
+        self.lo..self.lo + self.dim
+    }
+
     /// The Nesterov-Todd scaling at (s, y), both inside the cone (false otherwise), or the
     /// identity with lam = e (`unit`: the start problem).
     fn scale(&mut self, s: &[f64], y: &[f64], unit: bool) -> bool {
@@ -1184,6 +1192,11 @@ impl RiccatiQp {
             x0_rows,
             unit_entries,
             ineq,
+            slack_ranges: ineq_ranges
+                .iter()
+                .copied()
+                .chain(socs.iter().map(|c| (c.lo, c.lo + c.dim)))
+                .collect(),
             ineq_ranges,
             is_ineq,
             wt: vec![0.0; m],
@@ -1345,7 +1358,7 @@ impl RiccatiQp {
             }
         }
         for c in self.socs.iter_mut() {
-            let rows = c.lo..c.lo + c.dim;
+            let rows = c.rows();
             if !c.scale(&self.s[rows.clone()], &self.y[rows], unit.is_some()) {
                 return false;
             }
@@ -1517,13 +1530,12 @@ impl RiccatiQp {
         }
         // The cones: d = lam \ r_c, t = W^2 r_p - W d, g += A_c' t.
         for c in self.socs.iter_mut() {
-            let rows = c.lo..c.lo + c.dim;
+            let rows = c.rows();
             arrow_solve(&c.lam, &self.rc[rows.clone()], &mut c.d);
             mat_vec(&c.w2, &self.rp[rows.clone()], &mut c.u);
             mat_vec(&c.w, &c.d, &mut c.v);
-            for (i, r) in rows.enumerate() {
+            for i in 0..c.dim {
                 let t = c.u[i] - c.v[i];
-                self.tm[r] = t;
                 for e in c.ptr[i]..c.ptr[i + 1] {
                     self.tn[c.ent[e].0] += c.val[e] * t;
                 }
@@ -1596,7 +1608,7 @@ impl RiccatiQp {
         }
         // The cones: ds = -r_p - A_c dz, dy = -W^2 ds - W d.
         for c in self.socs.iter_mut() {
-            let rows = c.lo..c.lo + c.dim;
+            let rows = c.rows();
             for (i, r) in rows.clone().enumerate() {
                 let mut acc = 0.0;
                 for e in c.ptr[i]..c.ptr[i + 1] {
@@ -1661,13 +1673,13 @@ impl RiccatiQp {
     }
 
     /// The QP has second-order cones (approach B).
-    pub fn has_cones(&self) -> bool {
+    fn has_cones(&self) -> bool {
         !self.socs.is_empty()
     }
 
     /// `s + alpha ds` and `y + alpha dy`, evaluated as the update will, strictly inside cone `c`.
     fn cone_step_inside(&self, c: &SocBlock, alpha: f64) -> bool {
-        let rows = c.lo..c.lo + c.dim;
+        let rows = c.rows();
         [(&self.s, &self.ds), (&self.y, &self.dy)]
             .iter()
             .all(|(u, du)| {
@@ -1702,7 +1714,7 @@ impl RiccatiQp {
             }
         }
         for c in &self.socs {
-            let rows = c.lo..c.lo + c.dim;
+            let rows = c.rows();
             alpha = alpha
                 .min(soc_step(&self.s[rows.clone()], &ds[rows.clone()]))
                 .min(soc_step(&self.y[rows.clone()], &dy[rows]));
@@ -1795,7 +1807,7 @@ impl RiccatiQp {
             self.rc[r] = qp.b[r];
         }
         for c in &self.socs {
-            self.rc[c.lo..c.lo + c.dim].fill(0.0);
+            self.rc[c.rows()].fill(0.0);
         }
         if !self.factor(qp, Some(c)) {
             return false;
@@ -1816,7 +1828,7 @@ impl RiccatiQp {
             min_s = min_s.min(self.s[r]).min(self.y[r]);
         }
         for c in &self.socs {
-            let rows = c.lo..c.lo + c.dim;
+            let rows = c.rows();
             for r in rows.clone() {
                 self.s[r] = qp.b[r] - self.tm[r];
                 self.y[r] = -self.s[r];
@@ -1839,7 +1851,7 @@ impl RiccatiQp {
         for cone in &self.socs {
             self.s[cone.lo] += shift;
             self.y[cone.lo] += shift;
-            for r in cone.lo..cone.lo + cone.dim {
+            for r in cone.rows() {
                 self.y[r] /= c;
             }
         }
@@ -1862,7 +1874,7 @@ impl RiccatiQp {
         }
         // A cone's s and multipliers: the first component raised to |u_1| + floor if below it.
         for c in &self.socs {
-            let rows = c.lo..c.lo + c.dim;
+            let rows = c.rows();
             self.s[rows.clone()].copy_from_slice(&qp.b[rows.clone()]);
             for u in [&mut self.s[rows.clone()], &mut self.y[rows.clone()]] {
                 let norm = u[1..].iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -1907,7 +1919,7 @@ impl RiccatiQp {
                 }
             }
             for c in &self.socs {
-                let rows = c.lo..c.lo + c.dim;
+                let rows = c.rows();
                 let sy: f64 = self.s[rows.clone()]
                     .iter()
                     .zip(&self.y[rows.clone()])
@@ -1999,12 +2011,12 @@ impl RiccatiQp {
                 }
             }
             for c in &mut self.socs {
-                jordan(&c.lam, &c.lam, &mut self.rc[c.lo..c.lo + c.dim]);
+                jordan(&c.lam, &c.lam, &mut self.rc[c.rows()]);
             }
             self.direction();
             let alpha_aff = self.max_step(&self.ds, &self.dy);
             let mut gap_aff = 0.0;
-            for &(lo, hi) in &self.ineq_ranges {
+            for &(lo, hi) in &self.slack_ranges {
                 for (((&sr, &dsr), &yr), &dyr) in self.s[lo..hi]
                     .iter()
                     .zip(&self.ds[lo..hi])
@@ -2012,12 +2024,6 @@ impl RiccatiQp {
                     .zip(&self.dy[lo..hi])
                 {
                     gap_aff += (sr + alpha_aff * dsr) * (yr + alpha_aff * dyr);
-                }
-            }
-            for c in &self.socs {
-                for r in c.lo..c.lo + c.dim {
-                    gap_aff +=
-                        (self.s[r] + alpha_aff * self.ds[r]) * (self.y[r] + alpha_aff * self.dy[r]);
                 }
             }
             let sigma = if n_ineq > 0 && mu > 0.0 {
@@ -2039,7 +2045,7 @@ impl RiccatiQp {
             }
             // The cones: lam o lam + (W ds) o (W^-1 dy) - sigma mu e.
             for c in &mut self.socs {
-                let rows = c.lo..c.lo + c.dim;
+                let rows = c.rows();
                 mat_vec(&c.w, &self.ds[rows.clone()], &mut c.u);
                 mat_vec(&c.winv, &self.dy[rows.clone()], &mut c.v);
                 let rc = &mut self.rc[rows];
@@ -2091,15 +2097,9 @@ impl RiccatiQp {
             for (yr, &dyr) in self.y.iter_mut().zip(&self.dy) {
                 *yr += alpha * dyr;
             }
-            for &(lo, hi) in &self.ineq_ranges {
+            for &(lo, hi) in &self.slack_ranges {
                 for (sr, &dsr) in self.s[lo..hi].iter_mut().zip(&self.ds[lo..hi]) {
                     *sr += alpha * dsr;
-                }
-            }
-            for c in &self.socs {
-                let rows = c.lo..c.lo + c.dim;
-                for r in rows.clone() {
-                    self.s[r] += alpha * self.ds[r];
                 }
             }
             iter += 1;
@@ -2170,8 +2170,8 @@ impl QpSolver for RiccatiQp {
 }
 
 /// Riccati interior-point iterations beyond which [`RiccatiWithFallback`] repeats a QP with a
-/// second-order cone with Clarabel: the elastic QPs of approach B (terminal and obstacle slacks at 1e5-1e6 per unit)
-/// that the recursion solves only slowly and inexactly. Measured on `nmpc_loop --scenario
+/// second-order cone with Clarabel: the elastic QPs of approach B (terminal and obstacle slacks
+/// at 1e5-1e6 per unit) that the recursion solves only slowly and inexactly. Measured on `nmpc_loop --scenario
 /// B10eps001Q1` (the paper's infeasible start): with fallback on failure only, the loop never
 /// converges (300 infeasible steps); at 50, it converges at 4.9 s with 31 (Clarabel alone: 76,
 /// 9.4 s); at 35 it never converges again, so the loop is sensitive to which solver takes
