@@ -5,16 +5,8 @@
 //!
 //! One test function: the counter is global, so nothing else may run in this binary meanwhile.
 //!
-//! `harness = false` (Cargo.toml): libtest would run the test on a thread of its own while its
-//! main thread allocates its bookkeeping, at a moment the scheduler picks, inside the measured
-//! window (CI saw 900 B in 4 allocations appear that way). Here `main` is the only thread.
-#![cfg_attr(
-    not(all(
-        target_os = "linux",
-        any(target_arch = "x86_64", target_arch = "aarch64")
-    )),
-    allow(dead_code, unused_imports)
-)]
+//! `harness = false` (Cargo.toml): `main` runs the test alone, see
+//! `reliability_support::run_alone`.
 
 mod reliability_support;
 
@@ -71,18 +63,6 @@ fn warm_steps_allocate_nothing() {
     }
 }
 
-#[cfg(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-))]
 fn main() {
     run_alone("warm_steps_allocate_nothing", warm_steps_allocate_nothing);
-}
-
-#[cfg(not(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-)))]
-fn main() {
-    println!("warm_steps_allocate_nothing: measured on Linux (x86_64, aarch64) only");
 }

@@ -7,16 +7,8 @@
 //! controller (and of the harness) exactly; glibc's `mallinfo2` sees the whole process, the plant's
 //! own allocator included. Both are sampled every 500 steps after a warm-up of 1 000 steps.
 //!
-//! `harness = false` (Cargo.toml): libtest would run the test on a thread of its own while its
-//! main thread allocates its bookkeeping, at a moment the scheduler picks, inside the measured
-//! window (CI saw 900 B in 4 allocations appear that way). Here `main` is the only thread.
-#![cfg_attr(
-    not(all(
-        target_os = "linux",
-        any(target_arch = "x86_64", target_arch = "aarch64")
-    )),
-    allow(dead_code, unused_imports)
-)]
+//! `harness = false` (Cargo.toml): `main` runs the test alone, see
+//! `reliability_support::run_alone`.
 
 mod reliability_support;
 
@@ -137,23 +129,9 @@ fn coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported() {
     );
 }
 
-#[cfg(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-))]
 fn main() {
     run_alone(
         "coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported",
         coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported,
-    );
-}
-
-#[cfg(not(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-)))]
-fn main() {
-    println!(
-        "coupled_fmus_run_long_with_flat_memory_and_no_collision_unreported: measured on Linux (x86_64, aarch64) only"
     );
 }

@@ -8,16 +8,8 @@
 //!
 //! One test function: the counter is global, so nothing else may run in this binary meanwhile.
 //!
-//! `harness = false` (Cargo.toml): libtest would run the test on a thread of its own while its
-//! main thread allocates its bookkeeping, at a moment the scheduler picks, inside the measured
-//! window (CI saw 900 B in 4 allocations appear that way). Here `main` is the only thread.
-#![cfg_attr(
-    not(all(
-        target_os = "linux",
-        any(target_arch = "x86_64", target_arch = "aarch64")
-    )),
-    allow(dead_code, unused_imports)
-)]
+//! `harness = false` (Cargo.toml): `main` runs the test alone, see
+//! `reliability_support::run_alone`.
 
 mod reliability_support;
 
@@ -160,23 +152,9 @@ fn controller_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_while_
     assert!(samples.iter().all(|&s| s == 0), "{summary}");
 }
 
-#[cfg(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-))]
 fn main() {
     run_alone(
         "controller_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_while_stepping",
         controller_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_while_stepping,
-    );
-}
-
-#[cfg(not(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-)))]
-fn main() {
-    println!(
-        "controller_memory_returns_to_baseline_after_1000_cycles_and_stays_flat_while_stepping: measured on Linux (x86_64, aarch64) only"
     );
 }

@@ -3,16 +3,8 @@
 //! have been allocated by the functions of the FMU interface". Measured with a counting allocator
 //! (its own binary: the counter is global).
 //!
-//! `harness = false` (Cargo.toml): libtest would run the test on a thread of its own while its
-//! main thread allocates its bookkeeping, at a moment the scheduler picks, inside the measured
-//! window (CI saw 900 B in 4 allocations appear that way). Here `main` is the only thread.
-#![cfg_attr(
-    not(all(
-        target_os = "linux",
-        any(target_arch = "x86_64", target_arch = "aarch64")
-    )),
-    allow(dead_code, unused_imports)
-)]
+//! `harness = false` (Cargo.toml): `main` runs the test alone, see
+//! `reliability_support::run_alone`.
 
 #[path = "../../tests/reliability_support/mod.rs"]
 mod reliability_support;
@@ -40,23 +32,9 @@ fn free_instance_frees_the_fmu_states_it_handed_out() {
     );
 }
 
-#[cfg(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-))]
 fn main() {
     run_alone(
         "free_instance_frees_the_fmu_states_it_handed_out",
         free_instance_frees_the_fmu_states_it_handed_out,
-    );
-}
-
-#[cfg(not(all(
-    target_os = "linux",
-    any(target_arch = "x86_64", target_arch = "aarch64")
-)))]
-fn main() {
-    println!(
-        "free_instance_frees_the_fmu_states_it_handed_out: measured on Linux (x86_64, aarch64) only"
     );
 }

@@ -62,9 +62,19 @@ impl Rng {
 }
 
 /// The body of a `harness = false` test binary that measures the process's heap: runs `test` on
-/// the main thread with nothing else running, in libtest's words. A failed assertion panics and
-/// the process exits with code 101, which `cargo test` reports as the binary's failure.
+/// the main thread with nothing else running, in libtest's words. (libtest would run it on a
+/// thread of its own while its main thread allocates its bookkeeping, at a moment the scheduler
+/// picks, inside the measured window: CI saw 900 B in 4 allocations appear that way.) A failed
+/// assertion panics and the process exits with code 101, which `cargo test` reports as the
+/// binary's failure. Measured on Linux (x86_64, aarch64) only, as the other reliability tests.
 pub fn run_alone(name: &str, test: fn()) {
+    if !cfg!(all(
+        target_os = "linux",
+        any(target_arch = "x86_64", target_arch = "aarch64")
+    )) {
+        println!("{name}: measured on Linux (x86_64, aarch64) only");
+        return;
+    }
     println!("\nrunning 1 test (harness = false)");
     test();
     println!("test {name} ... ok\n\ntest result: ok. 1 passed; 0 failed");
