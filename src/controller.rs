@@ -258,7 +258,7 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
 const QP_ACCURACY: f64 = 0.1;
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 7.0;
+const SNAPSHOT_VERSION: f64 = 8.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
@@ -393,7 +393,7 @@ impl Nmpc {
         let cold = !self.plan_valid;
         if cold {
             // The last QP's multipliers belong to the dropped plan.
-            self.ws.forget_qp_duals();
+            self.ws.forget_duals();
             self.cold_guess(&x_start);
         } else {
             self.shift_plan(&x_start);
@@ -409,6 +409,11 @@ impl Nmpc {
         let limits = SqpLimits {
             max_iterations: if rti { 1 } else { s.solver.max_iterations },
             full_step: rti,
+            // The real-time iteration's one QP stays Gauss-Newton: with the Lagrangian's Hessian
+            // its loop depended on which of the nearly dependent rows' multipliers the QP solver
+            // returned (A, N = 20, Q15: closed-loop cost 5872 with Clarabel, 6209 with Riccati,
+            // against 5933 with both when Gauss-Newton).
+            warm_hessian: !rti,
             start,
             time_limit: s.solver.time_limit,
         };
@@ -591,6 +596,7 @@ impl Nmpc {
             self.traj.xs[n] = old_terminal;
         }
         self.traj.xs[0] = *x0;
+        self.ws.shift_duals(&self.ocp);
         let terminal = self.traj.xs[n];
         self.target_lift = [
             nearest_equivalent(s.target[0], terminal[0]),
@@ -666,11 +672,12 @@ impl Nmpc {
         }
         v.push(self.steps as f64);
         v.extend_from_slice(self.last_u.as_slice());
-        // The next QP's warm start (its length is the QP's row count).
-        match self.ws.qp_duals() {
-            Some(y) => {
+        // The multipliers the next step starts from (each of the QP's row count).
+        match self.ws.duals() {
+            Some((y, qp_y)) => {
                 v.push(1.0);
                 v.extend_from_slice(y);
+                v.extend_from_slice(qp_y);
             }
             None => v.push(0.0),
         }
@@ -799,10 +806,12 @@ impl Nmpc {
         let steps = r.take_count()? as u64;
         let mut last_u = Input::zeros();
         r.fill(last_u.as_mut_slice())?;
-        let qp_y = if r.take()? != 0.0 {
+        let duals = if r.take()? != 0.0 {
             let mut y = vec![0.0; self.ocp.lay.rows];
+            let mut qp_y = vec![0.0; self.ocp.lay.rows];
             r.fill(&mut y)?;
-            Some(y)
+            r.fill(&mut qp_y)?;
+            Some((y, qp_y))
         } else {
             None
         };
@@ -821,7 +830,11 @@ impl Nmpc {
         self.last_good = last_good;
         self.steps = steps;
         self.last_u = last_u;
-        self.ws.set_qp_duals(qp_y.as_deref());
+        self.ws.set_duals(
+            duals
+                .as_ref()
+                .map(|(y, qp_y)| (y.as_slice(), qp_y.as_slice())),
+        );
         Ok(())
     }
 }

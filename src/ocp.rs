@@ -1148,6 +1148,31 @@ impl Ocp {
         true
     }
 
+    /// Shift multipliers `y` (one per QP row) one stage forward, with the plan: each per-stage
+    /// family (dynamics, input bounds, speed and obstacle rows, swept rows, the slacks' bound rows) takes the
+    /// next stage's, the last stage keeps its own (repeated); the initial-state rows and the
+    /// terminal cone keep theirs.
+    pub(crate) fn shift_duals(&self, y: &mut [f64]) {
+        let l = &self.lay;
+        let n = l.n;
+        let shift = |y: &mut [f64], start: usize, block: usize| {
+            y.copy_within(start + block..start + n * block, start);
+        };
+        shift(y, l.r_dyn, 4);
+        shift(y, l.r_in, 4);
+        if l.sc {
+            shift(y, l.r_sp, 4);
+        }
+        shift(y, l.r_ob, l.n_ob);
+        shift(y, l.r_sw, l.n_sw);
+        // The slacks' bound rows, in the order of their columns.
+        shift(y, l.r_sl, l.n_ob);
+        if l.sc {
+            shift(y, l.r_sl + (l.c_ssp - l.c_sob), 2);
+        }
+        shift(y, l.r_sl + (l.c_ssw - l.c_sob), l.n_sw);
+    }
+
     /// Turn the multipliers `y` of a convexified QP, whose step was `d`, into those of the
     /// original QP (no-op otherwise): `y_x0 -= P_0 d_x0`, `y_dyn(k) -= P_(k+1) d_x(k+1)`, and on each
     /// row of [`Ocp::augment_active`] `y_row += gamma a' d`.
@@ -1608,6 +1633,68 @@ mod tests {
         let l = Layout::new(&s);
         assert_eq!(l.cols, 16 + 6 + 1);
         assert_eq!(l.rows, 16 + 12 + 1 + 5);
+    }
+
+    /// Every per-stage row family moves one stage with the plan (the last stage repeated); the rows
+    /// without a stage (initial state, the terminal slack's bound, the terminal cone) stay, and
+    /// those are all the rows.
+    #[test]
+    fn shifting_the_multipliers_moves_every_stage_family_one_stage() {
+        let n = 4;
+        let s = Settings {
+            horizon: n,
+            approach: Approach::B,
+            swept_clearance: true,
+            obstacles: vec![
+                crate::settings::paper_obstacle(),
+                arm_model::Circle {
+                    center: nalgebra::Vector2::new(-1.0, 1.0),
+                    r: 0.2,
+                },
+            ],
+            ..Settings::default()
+        };
+        s.validate().unwrap();
+        let ocp = Ocp::new(&s);
+        let l = ocp.lay;
+        let old: Vec<f64> = (0..l.rows).map(|i| i as f64).collect();
+        let mut y = old.clone();
+        ocp.shift_duals(&mut y);
+        let slack_rows = l.r_sl;
+        // (first row, rows per stage) of each family, stages 0..n.
+        let families = [
+            (l.r_dyn, 4),
+            (l.r_in, 4),
+            (l.r_sp, 4),
+            (l.r_ob, l.n_ob),
+            (l.r_sw, l.n_sw),
+            (slack_rows, l.n_ob),
+            (slack_rows + n * l.n_ob, 2),
+            (slack_rows + n * l.n_ob + 2 * n, l.n_sw),
+        ];
+        let mut covered = vec![false; l.rows];
+        for (start, block) in families {
+            assert!(block > 0);
+            for k in 0..n {
+                let from = (k + 1).min(n - 1);
+                for j in 0..block {
+                    let row = start + k * block + j;
+                    assert!(!covered[row], "row {row} in two families");
+                    covered[row] = true;
+                    assert_eq!(y[row], old[start + from * block + j], "row {row}");
+                }
+            }
+        }
+        let fixed: Vec<usize> = (0..l.rows).filter(|&r| !covered[r]).collect();
+        let terminal_slack = l.r_sl + (l.c_t - l.c_sob);
+        let expect: Vec<usize> = (0..4)
+            .chain([terminal_slack])
+            .chain(l.r_soc..l.rows)
+            .collect();
+        assert_eq!(fixed, expect);
+        for r in fixed {
+            assert_eq!(y[r], old[r]);
+        }
     }
 
     /// The convexified QP of `ExactRiccati` is the same QP: its step, with the multipliers mapped

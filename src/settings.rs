@@ -66,7 +66,9 @@ pub enum Mode {
     /// Full SQP to the KKT tolerances (or a limit) every step.
     #[default]
     Sqp,
-    /// Real-time iteration: one QP per step at the shifted linearisation, full step (acados-style).
+    /// Real-time iteration: one QP per step at the shifted linearisation, full step
+    /// (acados-style), with the Gauss-Newton Hessian (the shifted multipliers warm-start the QP
+    /// solver only).
     /// A cold start (first step, or after a lost plan) still runs the full SQP.
     Rti,
 }
@@ -77,9 +79,10 @@ pub enum Hessian {
     /// The cost's Hessian (exact: the cost is quadratic); constraint curvature dropped.
     GaussNewton,
     /// The Lagrangian's Hessian (dynamics and obstacle curvature weighted by the last QP's
-    /// multipliers, by forward (dynamics) and central (obstacle rows) differences of the analytic
-    /// Jacobians), each stage block projected
-    /// onto the positive semi-definite cone.
+    /// multipliers, for the first QP of a controller step the previous step's, shifted one stage
+    /// with the plan; by forward (dynamics) and central (obstacle rows) differences of the analytic
+    /// Jacobians), each stage block projected onto the positive semi-definite cone. The first QP
+    /// after a cold start has no multipliers and is Gauss-Newton, as is the real-time iteration's.
     Exact,
     /// The Lagrangian's Hessian as in `Exact`, made convex without changing the QP on the
     /// dynamics (Riccati convexification, Verschueren et al. 2017): the cost-to-go of each stage

@@ -15,8 +15,12 @@
 //! the same in the QP and in the merit, so the elastic QP's step is a descent direction of `phi`
 //! (its multipliers are bounded by `rho_j`). With `alpha = 1` the new
 //! multipliers are the QP's; they are also taken as-is after a shorter step. Each QP is
-//! warm-started from the last QP's multipliers (those of the previous controller step for the
-//! first QP of a step, unless the plan was dropped), where the QP solver supports it.
+//! warm-started from the last QP's multipliers, where the QP solver supports it. The first QP of a
+//! controller step starts from those of the previous step, shifted one stage with the plan
+//! ([`SqpWorkspace::shift_duals`]): they warm-start its solver and weight its Hessian (the
+//! Lagrangian's, as on every later iteration; [`SqpLimits::warm_hessian`]), as IPOPT's
+//! `warm_start_init_point` uses shifted duals. After a cold start there are none, and that first
+//! QP is Gauss-Newton, as is the real-time iteration's single QP.
 
 use std::time::Instant;
 
@@ -77,9 +81,11 @@ pub struct SqpWorkspace {
     filter: Filter,
     /// The last QP's multipliers as the solver returned them (before
     /// [`Ocp::original_duals`]): the next QP's warm start ([`QpSolver::warm_start`]), also across
-    /// controller steps; `None` after a failure or [`SqpWorkspace::forget_qp_duals`].
+    /// controller steps.
     qp_y: Vec<f64>,
-    qp_y_valid: bool,
+    /// `y` and `qp_y` belong to the current plan (and are finite): false after a failure or
+    /// [`SqpWorkspace::forget_duals`].
+    duals_valid: bool,
 }
 
 impl SqpWorkspace {
@@ -94,31 +100,44 @@ impl SqpWorkspace {
             ad: vec![0.0; ocp.lay.rows],
             filter: Filter::new(),
             qp_y: vec![0.0; ocp.lay.rows],
-            qp_y_valid: false,
+            duals_valid: false,
         }
     }
 
-    /// The next QP starts cold (a new warm start that the last multipliers do not belong to).
-    pub fn forget_qp_duals(&mut self) {
-        self.qp_y_valid = false;
+    /// The next QP starts cold, with the Gauss-Newton Hessian (a new warm start that the last
+    /// multipliers do not belong to).
+    pub fn forget_duals(&mut self) {
+        self.duals_valid = false;
     }
 
-    /// The multipliers the next QP is warm-started from, if any.
-    pub fn qp_duals(&self) -> Option<&[f64]> {
-        self.qp_y_valid.then_some(self.qp_y.as_slice())
-    }
-
-    /// Set (or clear) the next QP's warm-start multipliers (`y` has the QP's row count).
-    pub fn set_qp_duals(&mut self, y: Option<&[f64]>) {
-        if let Some(y) = y {
-            self.qp_y.copy_from_slice(y);
+    /// Shift the last multipliers one stage with the plan ([`Ocp::shift_duals`]; the last stage's
+    /// are repeated), for the next controller step.
+    pub fn shift_duals(&mut self, ocp: &Ocp) {
+        if self.duals_valid {
+            ocp.shift_duals(&mut self.y);
+            ocp.shift_duals(&mut self.qp_y);
         }
-        self.qp_y_valid = y.is_some();
+    }
+
+    /// The multipliers the next step starts from, if any: `(y, qp_y)`, those of the original QP
+    /// and those its solver returned (both with the QP's row count).
+    pub fn duals(&self) -> Option<(&[f64], &[f64])> {
+        self.duals_valid
+            .then_some((self.y.as_slice(), self.qp_y.as_slice()))
+    }
+
+    /// Set (or clear) the multipliers the next step starts from (as [`SqpWorkspace::duals`]).
+    pub fn set_duals(&mut self, duals: Option<(&[f64], &[f64])>) {
+        if let Some((y, qp_y)) = duals {
+            self.y.copy_from_slice(y);
+            self.qp_y.copy_from_slice(qp_y);
+        }
+        self.duals_valid = duals.is_some();
     }
 
     /// Hand the last QP's multipliers, if any, to `qp` for its next solve.
     fn warm_start(&self, qp: &mut dyn QpSolver) {
-        if self.qp_y_valid {
+        if self.duals_valid {
             qp.warm_start(&self.qp_y);
         }
     }
@@ -226,6 +245,9 @@ pub struct SqpLimits {
     pub max_iterations: usize,
     /// Take full steps without a line search (real-time iteration).
     pub full_step: bool,
+    /// The first QP's Hessian is the Lagrangian's at the warm-start multipliers, where there are
+    /// any (else Gauss-Newton, as after a cold start).
+    pub warm_hessian: bool,
     /// Start of the time budget and its length [s].
     pub start: Instant,
     pub time_limit: f64,
@@ -286,7 +308,13 @@ pub fn solve(
         summary.stop = StopReason::NonFinite;
         return summary;
     }
-    ocp.fill_qp(traj, None);
+    // The previous step's multipliers, shifted, or Gauss-Newton after a cold start. At A, N = 20,
+    // Q15, t = 0.9 s the Gauss-Newton first QP led to a local optimum of cost 3308.0 next to the
+    // warm start, the Lagrangian's Hessian to IPOPT's, 3276.4 (closed loop 6660 against 6465).
+    ocp.fill_qp(
+        traj,
+        (limits.warm_hessian && ws.duals_valid).then_some(ws.y.as_slice()),
+    );
     let mut nu = 0.0f64;
     let mut here_cache: Option<MeritParts> = None;
     let mut last_qp_reduced = false;
@@ -317,7 +345,7 @@ pub fn solve(
         let outcome = qp.solve(&ocp.qp);
         summary.qp_iterations += outcome.iterations;
         if outcome.status == QpStatus::Failed {
-            ws.qp_y_valid = false;
+            ws.duals_valid = false;
             summary.stop = StopReason::QpFailed;
             return summary;
         }
@@ -325,9 +353,9 @@ pub fn solve(
         ws.d.copy_from_slice(qp.primal());
         ws.y.copy_from_slice(qp.dual());
         ws.qp_y.copy_from_slice(qp.dual());
-        ws.qp_y_valid = ws.qp_y.iter().all(|v| v.is_finite());
         ocp.original_duals(&ws.d, &mut ws.y);
-        if !ws.d.iter().chain(ws.y.iter()).all(|v| v.is_finite()) {
+        ws.duals_valid = ws.qp_y.iter().chain(ws.y.iter()).all(|v| v.is_finite());
+        if !ws.duals_valid || !ws.d.iter().all(|v| v.is_finite()) {
             summary.stop = StopReason::NonFinite;
             return summary;
         }

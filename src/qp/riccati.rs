@@ -2477,6 +2477,8 @@ mod tests {
     struct Agreement {
         qps: usize,
         status_mismatch: usize,
+        /// Status mismatches where the Riccati solver did not fail.
+        status_mismatch_solved: usize,
         primal: f64,
         dual: f64,
         /// QPs with a multiplier off by more than 1e-5 (relative to max(1, |y_i|)).
@@ -2529,6 +2531,9 @@ mod tests {
                 a.riccati_iterations += u64::from(or.iterations);
                 if oc.status != or.status {
                     a.status_mismatch += 1;
+                    if or.status != QpStatus::Failed {
+                        a.status_mismatch_solved += 1;
+                    }
                 }
                 if or.status == QpStatus::Failed {
                     a.riccati_failed += 1;
@@ -2637,20 +2642,28 @@ mod tests {
             assert!(a.objective <= 1e-8, "{name}: {a:?}");
             return;
         }
-        assert_eq!(a.status_mismatch, 0, "{name}: {a:?}");
+        // The same status on every QP, but for rare failures of the recursion, which the Auto
+        // backend repeats with Clarabel (1 of the 368 QPs of the N = 30 RK4 relative loop, one
+        // of the first QPs of a step, with the shifted multipliers in its Hessian).
+        assert_eq!(a.status_mismatch_solved, 0, "{name}: {a:?}");
+        assert!(a.riccati_failed * 100 <= a.qps, "{name}: {a:?}");
         // A few QPs are nearly degenerate: the convexified Hessian is flat up to the 1e-6
         // regularisation along some directions, so an objective within 1e-8 leaves the primal
-        // (and the multipliers) free to ~1e-5.
+        // (and the multipliers) free to ~1e-5. Since the first QP of each step has the
+        // Lagrangian's Hessian at the shifted multipliers there are more of them: the relative
+        // loop below parks near the top (the plan postpones its swing), each step takes 10 SQP
+        // iterations instead of 4, and 24 of its 557 QPs part by more than 1e-6 (at most 5.1e-5).
         assert!(a.primal <= 1e-4, "{name}: {a:?}");
-        assert!(a.primal_over * 100 <= a.qps, "{name}: {a:?}");
+        assert!(a.primal_over * 20 <= a.qps, "{name}: {a:?}");
         // The swept row of interval k at tau = 1 and the node row of k + 1 are nearly dependent
         // (with Euler they differ by the margin and the 1/2 dt^2 qdd term): where both are active
         // the split of their multipliers is ill-determined (2.4e-3 relative on 2 of 821 QPs).
         // The active rows' proximal curvature (1e4 per unit row, `Ocp::augment_active`) makes the
         // augmented blocks stiffer: 5 of 257 QPs part by more than 1e-5 (at most 3.1e-4) on the
-        // first closed loop below.
+        // first closed loop below; with the shifted multipliers in the first QPs' Hessians, 46 of
+        // the parked relative loop's 557 (at most 1.6e-3).
         assert!(a.dual <= 1e-2, "{name}: {a:?}");
-        assert!(a.dual_over * 50 <= a.qps, "{name}: {a:?}");
+        assert!(a.dual_over * 10 <= a.qps, "{name}: {a:?}");
         // Primal feasibility is asked to 1e-8 and multipliers reach 1e3 here: the objectives may
         // part by ~1e-5 absolute (measured 1.2e-8 relative with the swept-clearance rows, N = 20).
         assert!(a.objective <= 1e-7, "{name}: {a:?}");

@@ -3,6 +3,9 @@ peer must solve the same OCP as ours, or the benchmark compares different proble
 
 import json
 import math
+import os
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,3 +155,32 @@ def test_load_ours_names_the_missing_field():
         bench_peer.load_ours(json.dumps({"steps": steps}), "A20Q15", "test")
     with pytest.raises(ValueError, match="scenario must be 'A20Q15'"):
         bench_peer.load_ours(json.dumps({"scenario": "A30Q15", "steps": steps}), "A20Q15", "test")
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def nmpc_loop():
+    """Our closed loop in Rust (src/bin/nmpc_loop.rs), as scripts/bench_peer.py runs it."""
+    subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "nmpc_loop"], cwd=ROOT, check=True)
+    return Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "release" / "nmpc_loop"
+
+
+@pytest.mark.parametrize("name", ["A20Q15", "A30Q15"])
+def test_closed_loop_has_the_ipopt_peers_outcome(nmpc_loop, name):
+    """Issue 6's "same closed-loop outcome": both loops converge, at about the same time, clear of
+    the obstacle, with closed-loop costs within 1 % (bench_peer's measure, on the peer's plant
+    replay). At A N = 20 the Gauss-Newton first QP of each step once led ours to another local
+    optimum of the OCP at t = 0.9 s (closed loop 6660 against IPOPT's 6465)."""
+    out = subprocess.run(
+        [str(nmpc_loop), "--scenario", name, "--stop-time", "30"], capture_output=True, text=True, check=True
+    )
+    steps = bench_peer.load_ours(out.stdout, name, "nmpc_loop")
+    setup, _, peer = bench_peer.run_peer(name, 30.0)
+    ours = pc.summarize(steps, setup)
+    assert peer["converged"] and ours["converged"], (peer, ours)
+    assert abs(ours["converged_at"] - peer["converged_at"]) <= 0.5, (peer["converged_at"], ours["converged_at"])
+    assert min(ours["min_clearance"], peer["min_clearance"]) >= 0.0
+    ratio = ours["closed_loop_cost"] / peer["closed_loop_cost"]
+    assert abs(ratio - 1.0) <= 0.01, (ours["closed_loop_cost"], peer["closed_loop_cost"])
