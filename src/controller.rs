@@ -24,7 +24,7 @@ use arm_model::{ArmParams, Input, State, integrate_interval, nearest_equivalent,
 use crate::error::NmpcError;
 use crate::guess::{self, ConfigGrid, GuessProblem};
 use crate::model;
-use crate::ocp::{ConstraintFamily, Ocp, SlackInfo, Trajectory};
+use crate::ocp::{Ocp, SlackInfo, Trajectory};
 use crate::qp::{ClarabelQp, QpData, QpSolver, RiccatiQp, RiccatiWithFallback, StageColumn};
 use crate::settings::{Approach, Hessian, Mode, QpBackend, Settings};
 use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
@@ -468,19 +468,20 @@ impl Nmpc {
                 .max(0.0);
             report.predicted_clearance = self.ocp.predicted_clearance(&self.traj);
             report.terminal_error = wrapped_error(&self.traj.xs[n], self.target_lift);
-            // A plan the SQP left short of convergence with an obstacle or speed slack is a poor
-            // warm start: shifted, such a plan kept the line search stalled step after step while
-            // the arm went into the obstacle (A, N = 30, paper's Q). The next step plans afresh
-            // from the planner's collision-free path instead. (Not in RTI mode, whose single
-            // iterations never converge and improve the plan step by step.)
+            // A plan the SQP left short of convergence with a slack is a poor warm start:
+            // shifted, such a plan kept the line search stalled step after step, while the arm went
+            // into the obstacle (A, N = 30, paper's Q: an obstacle slack) or stayed parked short of
+            // approach B's terminal region (B, N = 10, paper's Q: 100 SQP iterations on each of
+            // 111 steps with the terminal slack, against 16 steps and converged at 3.1 s when
+            // dropped). The next step plans afresh from the planner's collision-free path instead.
+            // (Not in RTI mode, whose single iterations never converge and improve the plan step
+            // by step.)
             let converged = matches!(
                 summary.stop,
                 StopReason::Converged | StopReason::ReducedAccuracy
             );
-            let unsafe_plan = report
-                .slack
-                .is_some_and(|w| w.family != ConstraintFamily::Terminal);
-            self.plan_valid = converged || rti || !unsafe_plan;
+            let stalled_with_slack = report.slack.is_some() && !converged;
+            self.plan_valid = rti || !stalled_with_slack;
             self.last_good.copy_from_slice(&self.traj.us);
             self.last_good_valid = true;
             self.last_good_age = 0;

@@ -236,8 +236,11 @@ fn approach_b_n10_eps001_is_infeasible_at_t0() {
 /// B, N = 10, eps = 0.01, paper Q over 30 s: infeasible at first, the elastic SQP swings down and
 /// its terminal constraint becomes feasible on the way. With the active rows' curvature and the
 /// mirrored blocks applied in elastic mode 274 of the 300 steps ended Infeasible (cost 97 000).
-/// The count is sensitive to any change of the SQP's iterates (20 to 180 steps were seen in this
-/// loop and in the FMU co-simulation for equally valid variants), so the bound is half the steps.
+/// While a stalled plan with the terminal slack was kept as the next warm start, the count
+/// depended on any change of the SQP's iterates (20 to 180 steps for equally valid variants; 111
+/// with the shifted multipliers, the arm parked short of the region at 100 SQP iterations per
+/// step until a failed QP forced a fresh plan); dropped like the other stalled plans with slack,
+/// 16.
 #[test]
 fn approach_b_n10_eps001_swings_down_and_reaches_its_terminal_region() {
     let s = Settings {
@@ -249,7 +252,7 @@ fn approach_b_n10_eps001_swings_down_and_reaches_its_terminal_region() {
     let run = closed_loop::run(&s, paper_x0(), 30.0).unwrap();
     let infeasible = steps_with(&run, SolveStatus::Infeasible);
     assert!(
-        infeasible <= 150,
+        infeasible <= 40,
         "{infeasible} infeasible steps: {}",
         describe(&run)
     );
