@@ -1149,9 +1149,9 @@ impl Ocp {
     }
 
     /// Shift multipliers `y` (one per QP row) one stage forward, with the plan: each per-stage
-    /// family (dynamics, input bounds, speed and obstacle rows, swept rows, the slacks' bound rows) takes the
-    /// next stage's, the last stage keeps its own (repeated); the initial-state rows and the
-    /// terminal cone keep theirs.
+    /// family (dynamics, input bounds, speed and obstacle rows, swept rows, the slacks' bound
+    /// rows) takes the next stage's, the last stage keeps its own (repeated); the initial-state
+    /// rows, the terminal slack's bound and the terminal cone keep theirs.
     pub(crate) fn shift_duals(&self, y: &mut [f64]) {
         let l = &self.lay;
         let n = l.n;
