@@ -1155,22 +1155,21 @@ impl Ocp {
     pub(crate) fn shift_duals(&self, y: &mut [f64]) {
         let l = &self.lay;
         let n = l.n;
-        let shift = |y: &mut [f64], start: usize, block: usize| {
-            y.copy_within(start + block..start + n * block, start);
+        // Each family is n equal blocks, one per stage, on rows lo..hi (empty when absent).
+        let shift = |y: &mut [f64], lo: usize, hi: usize| {
+            let block = (hi - lo) / n;
+            y.copy_within(lo + block..hi, lo);
         };
-        shift(y, l.r_dyn, 4);
-        shift(y, l.r_in, 4);
-        if l.sc {
-            shift(y, l.r_sp, 4);
-        }
-        shift(y, l.r_ob, l.n_ob);
-        shift(y, l.r_sw, l.n_sw);
+        shift(y, l.r_dyn, l.r_in);
+        shift(y, l.r_in, l.r_sp);
+        shift(y, l.r_sp, l.r_ob);
+        shift(y, l.r_ob, l.r_sw);
+        shift(y, l.r_sw, l.r_sl);
         // The slacks' bound rows, in the order of their columns.
-        shift(y, l.r_sl, l.n_ob);
-        if l.sc {
-            shift(y, l.r_sl + (l.c_ssp - l.c_sob), 2);
-        }
-        shift(y, l.r_sl + (l.c_ssw - l.c_sob), l.n_sw);
+        let slack_row = |c: usize| l.r_sl + (c - l.c_sob);
+        shift(y, slack_row(l.c_sob), slack_row(l.c_ssp));
+        shift(y, slack_row(l.c_ssp), slack_row(l.c_ssw));
+        shift(y, slack_row(l.c_ssw), slack_row(l.c_t));
     }
 
     /// Turn the multipliers `y` of a convexified QP, whose step was `d`, into those of the

@@ -244,9 +244,8 @@ pub struct RiccatiQp {
     /// Multipliers for the next solve's warm start, and whether it is requested.
     warm_y: Vec<f64>,
     warm: bool,
-    /// The second-order cones, their rows, and the cones' degree (Nonneg rows + cones).
+    /// The second-order cones, and the cones' degree (Nonneg rows + cones).
     socs: Vec<SocBlock>,
-    is_soc: Vec<bool>,
     degree: usize,
 }
 
@@ -1232,7 +1231,6 @@ impl RiccatiQp {
             warm_y: vec![0.0; m],
             warm: false,
             socs,
-            is_soc,
             degree,
         })
     }
@@ -1645,11 +1643,14 @@ impl RiccatiQp {
         self.e_m.fill(0.0);
         qp.a.add_times(&self.dz, &mut self.e_m);
         for r in 0..self.e_m.len() {
-            self.e_m[r] = if self.is_ineq[r] || self.is_soc[r] {
+            self.e_m[r] = if self.is_ineq[r] {
                 0.0
             } else {
                 self.e_m[r] + self.rp[r]
             };
+        }
+        for c in &self.socs {
+            self.e_m[c.rows()].fill(0.0);
         }
         self.d_n.copy_from_slice(&self.dz);
         self.d_m.copy_from_slice(&self.dy);
@@ -1990,7 +1991,7 @@ impl RiccatiQp {
                 // the iterate stands if it is within the reduced accuracy.
                 return if saved {
                     self.restore(iter)
-                } else if !self.socs.is_empty()
+                } else if self.has_cones()
                     && finite
                     && primal.max(dual).max(gap_rel) <= opts.reduced_tol
                 {
