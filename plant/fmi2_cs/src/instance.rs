@@ -12,6 +12,11 @@
 //!   unsupported derivative functions) -> phase unchanged;
 //! - `FmuError::Discard` from DoStep -> phase `StepFailed`.
 //!
+//! fmi2DoStep is refused (fmi2Error, phase `Error`) unless its currentCommunicationPoint is where
+//! the FMU's time is: startTime of fmi2SetupExperiment for the first step, the previous point plus
+//! its step size after a step, the restored time after fmi2SetFMUstate (standard section 4.2.2);
+//! a model that starts from its own state cannot honour any other point.
+//!
 //! Arguments arrive already converted by the glue as `Arg<T>`: `Err` carries a message about a bad
 //! pointer, reported only after the call-sequence check so that an illegal call is named as such.
 //! Output arrays are `MaybeUninit` because an importer may pass uninitialized memory.
@@ -113,12 +118,60 @@ fn wrong_kind(kind: fmi2StatusKind, answers: &str) -> Failure {
     }
 }
 
+/// Where the communication point the next fmi2DoStep must start at came from (it names the rule
+/// in a refusal).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum TimeOrigin {
+    /// startTime of fmi2SetupExperiment (0 without one), after instantiation or fmi2Reset.
+    Start,
+    /// The end of the last successful fmi2DoStep(t, h).
+    Step { t: f64, h: f64 },
+    /// The time of the FMU state restored by fmi2SetFMUstate.
+    Restored,
+}
+
+/// Largest accepted |currentCommunicationPoint - expected| [s]: 1e-12 of the time, thousands of
+/// ulps, covers any master's rounding (`t = t0 + k*h` or `t += h`), and 1e-9 of the step keeps
+/// it meaningful when the time itself is tiny; both are far below anything a gap could hide.
+fn time_tolerance(expected: f64, h: f64) -> f64 {
+    (1e-12 * expected.abs()).max(1e-9 * h)
+}
+
+/// The refusal of a DoStep whose `t` is not `expected` (standard section 4.2.2: the first point is
+/// startTime, each next one the previous point plus its step size), or `None` when it is.
+fn time_mismatch(origin: TimeOrigin, expected: f64, t: f64, h: f64) -> Option<String> {
+    let tol = time_tolerance(expected, h);
+    if (t - expected).abs() <= tol {
+        return None;
+    }
+    let rule = match origin {
+        TimeOrigin::Start => "the startTime of fmi2SetupExperiment, 0 without it".to_owned(),
+        TimeOrigin::Step { t: t0, h: h0 } => {
+            format!("the end of the previous step, {t0} + {h0}")
+        }
+        TimeOrigin::Restored => "the time of the FMU state restored by fmi2SetFMUstate".to_owned(),
+    };
+    let what = if t > expected {
+        format!("it would skip {} s", t - expected)
+    } else {
+        format!(
+            "it would repeat {} s already simulated (fmi2SetFMUstate steps back)",
+            expected - t
+        )
+    };
+    Some(format!(
+        "currentCommunicationPoint must be {expected} ({rule}; tolerance {tol:.1e} s), was {t}: {what}"
+    ))
+}
+
 /// One FMU instance behind an `fmi2Component`.
 #[derive(Debug)]
 pub(crate) struct Instance<M: Model> {
     model: M,
     sink: Sink,
     layer: LayerState,
+    /// Not part of a snapshot: only the refusal message needs it.
+    origin: TimeOrigin,
     /// Keeps the strings handed out by fmi2GetString alive until the next fmi2GetString.
     strings: Vec<CString>,
     /// Addresses of the FMU states handed out and not yet freed: fmi2FreeInstance frees them
@@ -172,6 +225,7 @@ impl<M: Model> Instance<M> {
                 model,
                 sink,
                 layer: LayerState::new(),
+                origin: TimeOrigin::Start,
                 strings: Vec::new(),
                 handed_out: Vec::new(),
             })),
@@ -319,6 +373,7 @@ impl<M: Model> Instance<M> {
             me.layer.start_time = start_time;
             me.layer.stop_time = stop_time;
             me.layer.last_successful_time = start_time;
+            me.origin = TimeOrigin::Start;
             Ok(())
         })
     }
@@ -351,6 +406,7 @@ impl<M: Model> Instance<M> {
         self.call(Call::Reset, |me| {
             guard(|| me.model.reset())?;
             me.layer = LayerState::new();
+            me.origin = TimeOrigin::Start;
             me.strings.clear();
             Ok(())
         })
@@ -511,6 +567,7 @@ impl<M: Model> Instance<M> {
             let snap = me.own_snapshot(state)?;
             guard(|| me.model.restore_state(&snap.model))?;
             me.layer = snap.layer;
+            me.origin = TimeOrigin::Restored;
             Ok(())
         })
     }
@@ -597,8 +654,12 @@ impl<M: Model> Instance<M> {
                     "communicationStepSize must be finite and >= 0, was {h}"
                 )));
             }
+            if let Some(why) = time_mismatch(me.origin, me.layer.last_successful_time, t, h) {
+                return Err(refuse(why));
+            }
             guard(|| me.model.do_step(t, h, &mut me.sink))?;
             me.layer.last_successful_time = t + h;
+            me.origin = TimeOrigin::Step { t, h };
             Ok(())
         });
         if legal {
@@ -691,5 +752,45 @@ impl<M: Model> Instance<M> {
                 _ => Err(wrong_kind(kind, "fmi2PendingStatus")),
             }
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_tolerance_covers_rounding_and_no_gap() {
+        // A master computing t = t0 + k*h passes points a few ulps from the previous point plus h.
+        for (t0, h) in [(0.0, 0.1), (0.0, 1e-3), (1234.5, 0.1), (-5.0, 1.0 / 3.0)] {
+            for k in 1..=100_000 {
+                let prev = t0 + (k - 1) as f64 * h;
+                let master = t0 + k as f64 * h;
+                let expected = prev + h;
+                assert!(
+                    (master - expected).abs() <= time_tolerance(expected, h),
+                    "t0 {t0} h {h} k {k}"
+                );
+            }
+        }
+        // A hundredth of a step is a mismatch at any time scale the FMUs run on.
+        for t in [0.0, 1.0, 3600.0, 1e6] {
+            assert!(time_tolerance(t, 0.1) < 1e-3, "t {t}");
+        }
+        assert_eq!(time_tolerance(0.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn time_mismatch_names_expected_given_and_rule() {
+        assert_eq!(time_mismatch(TimeOrigin::Start, 0.0, 0.0, 0.1), None);
+        let gap = time_mismatch(TimeOrigin::Step { t: 0.2, h: 0.1 }, 0.2 + 0.1, 0.5, 0.1).unwrap();
+        assert!(gap.starts_with("currentCommunicationPoint must be 0.30000000000000004 (the end of the previous step, 0.2 + 0.1"), "{gap}");
+        assert!(gap.contains("was 0.5: it would skip"), "{gap}");
+        let back = time_mismatch(TimeOrigin::Restored, 1.0, 0.9, 0.1).unwrap();
+        assert!(
+            back.contains("restored by fmi2SetFMUstate")
+                && back.contains("was 0.9: it would repeat"),
+            "{back}"
+        );
     }
 }

@@ -766,7 +766,7 @@ fn setup_experiment_and_do_step_refuse_bad_times() {
 
 #[test]
 fn call_trace_names_do_step_arguments() {
-    let f = Fmu::ready(api(), "trace", 0.0);
+    let f = Fmu::ready(api(), "trace", 0.5);
     unsafe {
         let cats = [c"logFmiCalls".as_ptr()];
         assert_eq!(fmi2SetDebugLogging(f.c, fmi2True, 1, cats.as_ptr()), fmi2OK);
@@ -777,4 +777,133 @@ fn call_trace_names_do_step_arguments() {
         last.message,
         "fmi2DoStep(currentCommunicationPoint=0.5, communicationStepSize=0.25)"
     );
+}
+
+/// The last line is the refusal of a DoStep at `given` where `expected` was due.
+fn refused_time(f: &Fmu, expected: &str, given: &str) {
+    let last = f.lines().last().unwrap().clone();
+    assert_eq!(last.status, fmi2Error);
+    assert!(
+        last.message.starts_with(&format!(
+            "fmi2DoStep: currentCommunicationPoint must be {expected} ("
+        )),
+        "{last:?}"
+    );
+    assert!(last.message.contains(&format!("was {given}:")), "{last:?}");
+    assert_eq!(f.phase(), fmi2_cs::Phase::Error);
+}
+
+#[test]
+fn do_step_at_a_gap_an_overlap_or_a_repeated_point_is_refused_naming_both_times() {
+    for (t, why) in [
+        (0.5, "skip"),
+        (0.2 + 1e-6, "skip"),
+        (0.15, "repeat"),
+        (0.1, "repeat"),
+    ] {
+        let f = Fmu::ready(api(), "gap", 0.0);
+        assert_eq!(f.set_real(VR_U, 1.0), fmi2OK);
+        assert_eq!(f.do_step(0.0, 0.1), fmi2OK);
+        assert_eq!(f.do_step(0.1, 0.1), fmi2OK);
+        let x = f.get_real(VR_X);
+        assert_eq!(f.do_step(t, 0.1), fmi2Error, "t {t}");
+        refused_time(&f, "0.2", &t.to_string());
+        assert!(f.logged("the end of the previous step, 0.1 + 0.1"));
+        assert!(f.logged(&format!("it would {why}")), "{}", f.log_text());
+        // Nothing was integrated, and only a reset or a state restore continues.
+        assert_eq!((f.get_real(VR_X), f.get_integer(VR_STEPS)), (x, 2));
+        assert_eq!(f.do_step(0.2, 0.1), fmi2Error);
+        assert!(f.logged("Illegal call sequence: fmi2DoStep is not allowed in phase Error"));
+    }
+}
+
+#[test]
+fn first_do_step_must_start_at_the_start_time() {
+    let f = Fmu::ready(api(), "start", 2.0);
+    assert_eq!(f.do_step(0.0, 0.5), fmi2Error);
+    refused_time(&f, "2", "0");
+    assert!(f.logged("the startTime of fmi2SetupExperiment"));
+    let g = Fmu::ready(api(), "start", 2.0);
+    assert_eq!(g.do_step(2.0, 0.5), fmi2OK);
+    // Without fmi2SetupExperiment the start time is 0.
+    let h = Fmu::new(api(), "nosetup", false);
+    unsafe {
+        assert_eq!(fmi2EnterInitializationMode(h.c), fmi2OK);
+        assert_eq!(fmi2ExitInitializationMode(h.c), fmi2OK);
+    }
+    assert_eq!(h.do_step(1.0, 0.5), fmi2Error);
+    refused_time(&h, "0", "1");
+}
+
+#[test]
+fn masters_computing_t_as_k_times_h_or_by_summing_h_are_accepted() {
+    for (t0, h) in [
+        (0.0, 0.1),
+        (0.0, 1e-3),
+        (1234.5, 0.1),
+        (-3.0, 1.0 / 3.0),
+        (0.1, 0.7),
+    ] {
+        let product = Fmu::ready(api(), "product", t0);
+        let sum = Fmu::ready(api(), "sum", t0);
+        let mut t = t0;
+        for k in 0..500 {
+            let s = product.do_step(t0 + k as f64 * h, h);
+            assert_eq!(s, fmi2OK, "t0 {t0} h {h} k {k}: {}", product.log_text());
+            assert_eq!(
+                sum.do_step(t, h),
+                fmi2OK,
+                "t0 {t0} h {h} k {k}: {}",
+                sum.log_text()
+            );
+            t += h;
+        }
+        assert_eq!(product.get_integer(VR_STEPS), 500);
+        assert_eq!(sum.get_integer(VR_STEPS), 500);
+    }
+}
+
+#[test]
+fn after_reset_or_a_restored_state_the_new_time_is_accepted() {
+    let f = Fmu::ready(api(), "again", 0.0);
+    unsafe {
+        assert_eq!(f.do_step(0.0, 0.25), fmi2OK);
+        let mut s: fmi2FMUstate = ptr::null_mut();
+        assert_eq!(fmi2GetFMUstate(f.c, &mut s), fmi2OK);
+        for k in 1..4 {
+            assert_eq!(f.do_step(k as f64 * 0.25, 0.25), fmi2OK);
+        }
+        // Back to 0.25 through the state, from StepComplete and from Error.
+        assert_eq!(fmi2SetFMUstate(f.c, s), fmi2OK);
+        assert_eq!(f.do_step(1.0, 0.25), fmi2Error);
+        refused_time(&f, "0.25", "1");
+        assert!(f.logged("the time of the FMU state restored by fmi2SetFMUstate"));
+        assert_eq!(fmi2SetFMUstate(f.c, s), fmi2OK);
+        assert_eq!(f.do_step(0.25, 0.25), fmi2OK, "{}", f.log_text());
+        assert_eq!(f.do_step(0.5, 0.25), fmi2OK);
+        // A serialized state carries its time into a fresh instance.
+        let bytes = serialized(&f, s);
+        let g = Fmu::new(api(), "copy", false);
+        let mut sg: fmi2FMUstate = ptr::null_mut();
+        assert_eq!(
+            fmi2DeSerializeFMUstate(g.c, bytes.as_ptr().cast(), bytes.len(), &mut sg),
+            fmi2OK
+        );
+        assert_eq!(fmi2SetFMUstate(g.c, sg), fmi2OK);
+        assert_eq!(g.do_step(0.25, 0.25), fmi2OK, "{}", g.log_text());
+        assert_eq!(fmi2FreeFMUstate(g.c, &mut sg), fmi2OK);
+        assert_eq!(fmi2FreeFMUstate(f.c, &mut s), fmi2OK);
+        // Reset: a new experiment at another start time.
+        assert_eq!(fmi2Reset(f.c), fmi2OK);
+        f.init(10.0);
+        assert_eq!(f.exit_init(), fmi2OK);
+        assert_eq!(f.do_step(0.75, 0.25), fmi2Error);
+        refused_time(&f, "10", "0.75");
+        assert_eq!(fmi2Reset(f.c), fmi2OK);
+        f.init(10.0);
+        assert_eq!(f.exit_init(), fmi2OK);
+        for k in 0..300 {
+            assert_eq!(f.do_step(10.0 + k as f64 * 0.25, 0.25), fmi2OK, "k {k}");
+        }
+    }
 }
