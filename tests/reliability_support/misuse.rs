@@ -12,8 +12,11 @@
 //! - every fmi2Discard / fmi2Error carries at least one log line of that status, fmi2OK carries
 //!   none of Warning or worse, no call ever returns fmi2Fatal or fmi2Pending, no model panics;
 //! - calls that must succeed do (a Get of valid vrs in a legal phase, a finite input, Reset, a
-//!   legal DoStep of the right size for the controller, FMU state round trips), and a value set
-//!   is read back bit for bit.
+//!   legal DoStep of the right size for the controller at the FMU's time, FMU state round trips),
+//!   and a value set is read back bit for bit.
+//!
+//! A DoStep is at the FMU's time when its point is the last successful time (the start time, the
+//! previous point plus its step, or a restored state's time), within max(1e-12 |t|, 1e-9 h).
 //!
 //! After every call the layer's phase (`fmi2_cs::glue::phase`) must equal the oracle's.
 #![allow(dead_code)]
@@ -1538,7 +1541,11 @@ impl<'t> Run<'t> {
             Some(dt) => h.is_finite() && (h - dt).abs() <= 1e-9 * dt,
             None => h.is_finite() && h > 0.0,
         };
-        let mut accepted = legal && t.is_finite() && size_ok(h);
+        // The layer's documented time rule: t must be the last successful time, within
+        // max(1e-12 |time|, 1e-9 h).
+        let on_time = (t - before.last_successful_time).abs()
+            <= (1e-12 * before.last_successful_time.abs()).max(1e-9 * h);
+        let mut accepted = legal && t.is_finite() && on_time && size_ok(h);
         let over_budget = self.slots[i].good_steps >= self.t.max_good_steps_per_life
             || self.stats.good_steps >= self.paced(self.t.max_good_steps);
         if accepted && over_budget {

@@ -160,7 +160,8 @@ fn time_mismatch(origin: TimeOrigin, expected: f64, t: f64, h: f64) -> Option<St
         )
     };
     Some(format!(
-        "currentCommunicationPoint must be {expected} ({rule}; tolerance {tol:.1e} s), was {t}: {what}"
+        "currentCommunicationPoint must be {expected} ({rule}; tolerance {tol:.1e} s), \
+         was {t}: {what}"
     ))
 }
 
@@ -784,7 +785,9 @@ mod tests {
     fn time_mismatch_names_expected_given_and_rule() {
         assert_eq!(time_mismatch(TimeOrigin::Start, 0.0, 0.0, 0.1), None);
         let gap = time_mismatch(TimeOrigin::Step { t: 0.2, h: 0.1 }, 0.2 + 0.1, 0.5, 0.1).unwrap();
-        assert!(gap.starts_with("currentCommunicationPoint must be 0.30000000000000004 (the end of the previous step, 0.2 + 0.1"), "{gap}");
+        let want = "currentCommunicationPoint must be 0.30000000000000004 \
+                    (the end of the previous step, 0.2 + 0.1;";
+        assert!(gap.starts_with(want), "{gap}");
         assert!(gap.contains("was 0.5: it would skip"), "{gap}");
         let back = time_mismatch(TimeOrigin::Restored, 1.0, 0.9, 0.1).unwrap();
         assert!(
