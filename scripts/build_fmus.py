@@ -15,6 +15,8 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from licenses import write_licenses
+
 ROOT = Path(__file__).resolve().parent.parent
 MODEL_DESCRIPTIONS = ROOT / "modelDescription"
 FMU_DIR = ROOT / "target" / "fmu"
@@ -99,6 +101,7 @@ def package(model_id, lib):
         z.writestr("modelDescription.xml", xml_text)
         z.write(lib, f"binaries/linux64/{model_id}.so")
         z.writestr("documentation/index.html", documentation(model_id, xml_text))
+        write_licenses(z, model_id)
     os.replace(tmp, out)
     return out
 
