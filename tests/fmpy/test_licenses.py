@@ -32,8 +32,10 @@ def cargo_tree(package):
     out = subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.PIPE, text=True).stdout
     crates = {}
     for line in out.splitlines():
+        if not line.strip():
+            continue
         spec, lic = line.replace(" (*)", "").split("|")
-        if not spec or "(/" in spec:  # the workspace's own path crates
+        if "(/" in spec:  # the workspace's own path crates
             continue
         name, version = spec.split(" v")
         crates[(name, version)] = lic
@@ -80,8 +82,8 @@ def test_every_linked_crate_has_an_entry_with_its_licence_text(model_id):
         declared, files = found[key]
         assert declared == lic, key
         assert files, f"{key}: no licence text"
-        for name, text in files:
-            assert len(text) > 200, f"{key} {name}: {text!r}"
+        # A full licence text, not only a statement like typenum's LICENSE "MIT OR Apache-2.0".
+        assert max(len(text) for _, text in files) > 500, f"{key}: {files}"
 
 
 def test_clarabel_apache_text_is_in_the_controller():
@@ -93,15 +95,15 @@ def test_clarabel_apache_text_is_in_the_controller():
     assert "TERMS AND CONDITIONS FOR USE, REPRODUCTION, AND DISTRIBUTION" in text
 
 
-@pytest.mark.parametrize("model_id", FMUS)
-def test_crates_compiled_into_the_binary_are_all_listed(model_id):
-    files = fmu_files(model_id)
-    binary = files[f"binaries/linux64/{model_id}.so"]
-    # Panic locations keep each crate's registry source path, also in a stripped binary.
+def test_crates_compiled_into_the_controller_binary_are_all_listed():
+    """The controller's code panics with source locations, which keep each crate's registry path
+    also in a stripped binary (the plant's crates leave none to check)."""
+    files = fmu_files("arm_nmpc")
+    binary = files["binaries/linux64/arm_nmpc.so"]
     seen = set(re.findall(rb"registry/src/[^/\x00]+/([A-Za-z0-9_-]+)-(\d+\.\d+\.\d+)/", binary))
-    assert (b"nalgebra", b"0.35.0") in seen
-    listed = set(entries(files[licenses.NOTICE].decode()))
-    assert {(n.decode(), v.decode()) for n, v in seen} <= listed
+    seen = {(n.decode(), v.decode()) for n, v in seen}
+    assert {("clarabel", "0.11.1"), ("nalgebra", "0.35.0")} <= seen
+    assert seen <= set(entries(files[licenses.NOTICE].decode()))
 
 
 def test_a_crate_without_licence_files_gets_the_standard_text_or_stops_the_build(tmp_path, monkeypatch):
