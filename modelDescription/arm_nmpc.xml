@@ -1,7 +1,8 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="arm_nmpc" guid="{db6dc134-0cca-4df9-8566-1c732d499b87}"
   description="Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over a Riccati interior-point QP solver (Clarabel as its fallback and reference)"
-  generationTool="arm_nmpc" version="0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+  author="the arm_nmpc developers" version="0.1.0" copyright="Copyright (c) 2026 the arm_nmpc developers" license="MIT OR Apache-2.0"
+  generationTool="arm_nmpc" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="arm_nmpc" canHandleVariableCommunicationStepSize="false" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="N.m"><BaseUnit kg="1" m="2" s="-2"/></Unit>
@@ -12,8 +13,43 @@
     <Unit name="m/s2"><BaseUnit m="1" s="-2"/></Unit>
     <Unit name="s"><BaseUnit s="1"/></Unit>
     <Unit name="1/rad2"><BaseUnit rad="-2"/></Unit>
+    <Unit name="s2/rad2"><BaseUnit s="2" rad="-2"/></Unit>
+    <Unit name="1"/>
     <Unit name="1/(N.m)2"><BaseUnit kg="-2" m="-4" s="4"/></Unit>
   </UnitDefinitions>
+  <TypeDefinitions>
+    <SimpleType name="Approach" description="formulation of the OCP">
+      <Enumeration>
+        <Item name="A" value="0" description="long horizon, no terminal constraint"/>
+        <Item name="B" value="1" description="terminal region |x_N - x_target|^2 &lt;= epsilon"/>
+      </Enumeration>
+    </SimpleType>
+    <SimpleType name="Integrator" description="discretisation of the prediction model over one dt">
+      <Enumeration>
+        <Item name="Euler" value="0" description="forward Euler (the paper's model)"/>
+        <Item name="RK4" value="1" description="one classical RK4 step"/>
+      </Enumeration>
+    </SimpleType>
+    <SimpleType name="Convention" description="angle convention of theta2 and u">
+      <Enumeration>
+        <Item name="absolute" value="0" description="theta2 is the absolute angle of link 2, u the generalised forces (paper)"/>
+        <Item name="relative" value="1" description="theta2 is the elbow angle, u the joint torques"/>
+      </Enumeration>
+    </SimpleType>
+    <SimpleType name="Mode" description="how much optimisation each controller step does">
+      <Enumeration>
+        <Item name="SQP" value="0" description="SQP to tolerance (or a limit) every step"/>
+        <Item name="RTI" value="1" description="real-time iteration: one QP per step (a cold start runs the full SQP)"/>
+      </Enumeration>
+    </SimpleType>
+    <SimpleType name="QpSolver" description="QP solver of the SQP's subproblems">
+      <Enumeration>
+        <Item name="auto" value="0" description="the Riccati interior-point solver, Clarabel for the QPs it fails on or, with approach B's cone, needs more than 50 iterations for"/>
+        <Item name="Clarabel" value="1" description="Clarabel alone"/>
+        <Item name="Riccati" value="2" description="the Riccati interior-point solver alone"/>
+      </Enumeration>
+    </SimpleType>
+  </TypeDefinitions>
   <LogCategories>
     <Category name="logEvents" description="initialisation and parameter changes"/>
     <Category name="logNmpcStatus" description="the OCP became infeasible, the solver failed or a fallback was applied (once per change of status)"/>
@@ -42,14 +78,14 @@
     <ScalarVariable name="u2" valueReference="11" causality="output" variability="discrete" initial="calculated" description="command for theta2, held until the next step">
       <Real unit="N.m"/>
     </ScalarVariable>
-    <ScalarVariable name="status" valueReference="10" causality="output" variability="discrete" initial="calculated" description="0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied">
+    <ScalarVariable name="status" valueReference="10" causality="output" variability="discrete" initial="calculated" description="0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied, 4 measurement rejected: a jump no arm within its limits can make">
       <Integer/>
     </ScalarVariable>
     <ScalarVariable name="iterations" valueReference="11" causality="output" variability="discrete" initial="calculated" description="SQP iterations of this step's solve">
       <Integer/>
     </ScalarVariable>
-    <ScalarVariable name="cost" valueReference="12" causality="output" variability="discrete" initial="calculated" description="J of the current OCP at its solution (DESIGN.md section 4 sums)">
-      <Real/>
+    <ScalarVariable name="cost" valueReference="12" causality="output" variability="discrete" initial="calculated" description="J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k of the current OCP at its solution (e_k = x_k - x_target)">
+      <Real unit="1"/>
     </ScalarVariable>
     <ScalarVariable name="solve_time" valueReference="13" causality="output" variability="discrete" initial="calculated" description="wall time of this step's solve">
       <Real unit="s"/>
@@ -58,172 +94,172 @@
       <Real unit="m"/>
     </ScalarVariable>
     <ScalarVariable name="terminal_error" valueReference="15" causality="output" variability="discrete" initial="calculated" description="|x_N - x_target| of the plan, angles wrapped">
-      <Real/>
+      <Real unit="1"/>
     </ScalarVariable>
     <ScalarVariable name="kkt_residual" valueReference="16" causality="output" variability="discrete" initial="calculated" description="KKT residual of the returned solution">
-      <Real/>
+      <Real unit="1"/>
     </ScalarVariable>
-    <ScalarVariable name="max_slack" valueReference="17" causality="output" variability="discrete" initial="calculated" description="largest constraint slack of the returned solution (&gt; 0: the OCP was infeasible)">
-      <Real/>
+    <ScalarVariable name="max_slack" valueReference="17" causality="output" variability="discrete" initial="calculated" description="largest constraint slack of the returned solution, in its constraint's unit (m, rad/s or state norm; &gt; 0: the OCP was infeasible)">
+      <Real unit="1"/>
     </ScalarVariable>
-    <ScalarVariable name="epsilon" valueReference="100" causality="parameter" variability="tunable" description="approach B terminal region: |x_N - x_target|^2 &lt;= epsilon">
-      <Real start="0.1"/>
+    <ScalarVariable name="epsilon" valueReference="100" causality="parameter" variability="tunable" description="approach B terminal region: |x_N - x_target|^2 &lt;= epsilon (state components as numbers: rad, rad/s)">
+      <Real unit="1" min="0.0" max="100000000.0" start="0.1"/>
     </ScalarVariable>
     <ScalarVariable name="q1" valueReference="101" causality="parameter" variability="tunable" description="state weight Q[1,1]">
-      <Real unit="1/rad2" start="1.0"/>
+      <Real unit="1/rad2" min="0.0" max="100000000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="q2" valueReference="102" causality="parameter" variability="tunable" description="state weight Q[2,2]">
-      <Real start="0.0"/>
+      <Real unit="s2/rad2" min="0.0" max="100000000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="q3" valueReference="103" causality="parameter" variability="tunable" description="state weight Q[3,3]">
-      <Real unit="1/rad2" start="1.0"/>
+      <Real unit="1/rad2" min="0.0" max="100000000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="q4" valueReference="104" causality="parameter" variability="tunable" description="state weight Q[4,4]">
-      <Real start="0.0"/>
+      <Real unit="s2/rad2" min="0.0" max="100000000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="r1" valueReference="105" causality="parameter" variability="tunable" description="input weight R[1,1]">
-      <Real unit="1/(N.m)2" start="2.0"/>
+      <Real unit="1/(N.m)2" min="1e-8" max="100000000.0" start="2.0"/>
     </ScalarVariable>
     <ScalarVariable name="r2" valueReference="106" causality="parameter" variability="tunable" description="input weight R[2,2]">
-      <Real unit="1/(N.m)2" start="1.0"/>
+      <Real unit="1/(N.m)2" min="1e-8" max="100000000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="u1_max" valueReference="107" causality="parameter" variability="tunable" description="limit |u1| &lt;= u1_max">
-      <Real unit="N.m" start="10.0"/>
+      <Real unit="N.m" min="0.001" max="1000000.0" start="10.0"/>
     </ScalarVariable>
     <ScalarVariable name="u2_max" valueReference="108" causality="parameter" variability="tunable" description="limit |u2| &lt;= u2_max">
-      <Real unit="N.m" start="10.0"/>
+      <Real unit="N.m" min="0.001" max="1000000.0" start="10.0"/>
     </ScalarVariable>
     <ScalarVariable name="omega1_max" valueReference="109" causality="parameter" variability="tunable" description="limit |omega1| &lt;= omega1_max at nodes 1..N">
-      <Real unit="rad/s" start="5.0"/>
+      <Real unit="rad/s" min="0.001" max="10000.0" start="5.0"/>
     </ScalarVariable>
     <ScalarVariable name="omega2_max" valueReference="110" causality="parameter" variability="tunable" description="limit |omega2| &lt;= omega2_max at nodes 1..N">
-      <Real unit="rad/s" start="5.0"/>
+      <Real unit="rad/s" min="0.001" max="10000.0" start="5.0"/>
     </ScalarVariable>
     <ScalarVariable name="dt" valueReference="111" causality="parameter" variability="fixed" description="sampling time of the OCP; fmi2DoStep must use this step">
-      <Real unit="s" start="0.1"/>
+      <Real unit="s" min="0.001" max="10.0" start="0.1"/>
     </ScalarVariable>
     <ScalarVariable name="target_theta1" valueReference="112" causality="parameter" variability="tunable" description="target theta1 (any representative: the controller picks the equivalent one)">
-      <Real unit="rad" start="-1.5707963267948966"/>
+      <Real unit="rad" min="-10000.0" max="10000.0" start="-1.5707963267948966"/>
     </ScalarVariable>
     <ScalarVariable name="target_theta2" valueReference="113" causality="parameter" variability="tunable" description="target theta2 (any representative)">
-      <Real unit="rad" start="-1.5707963267948966"/>
+      <Real unit="rad" min="-10000.0" max="10000.0" start="-1.5707963267948966"/>
     </ScalarVariable>
     <ScalarVariable name="L1" valueReference="114" causality="parameter" variability="fixed" description="model: length of link 1">
-      <Real unit="m" start="1.0"/>
+      <Real unit="m" min="0.001" max="1000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="L2" valueReference="115" causality="parameter" variability="fixed" description="model: length of link 2">
-      <Real unit="m" start="1.0"/>
+      <Real unit="m" min="0.001" max="1000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="M1" valueReference="116" causality="parameter" variability="fixed" description="model: point mass at the elbow">
-      <Real unit="kg" start="1.0"/>
+      <Real unit="kg" min="0.001" max="1000000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="M2" valueReference="117" causality="parameter" variability="fixed" description="model: point mass at the tip">
-      <Real unit="kg" start="1.0"/>
+      <Real unit="kg" min="0.001" max="1000000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="g" valueReference="118" causality="parameter" variability="fixed" description="model: gravitational acceleration">
-      <Real unit="m/s2" start="9.81"/>
+      <Real unit="m/s2" min="0.0" max="1000.0" start="9.81"/>
     </ScalarVariable>
     <ScalarVariable name="time_limit" valueReference="119" causality="parameter" variability="tunable" description="wall-time limit of one solve (status 1 when hit)">
-      <Real unit="s" start="1.0"/>
+      <Real unit="s" min="1e-6" max="1000000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="clearance_margin" valueReference="120" causality="parameter" variability="tunable" description="safety margin of the obstacle constraint: d - r &gt;= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)">
-      <Real unit="m" start="0.01"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.01"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle_x" valueReference="200" causality="parameter" variability="tunable" description="obstacle 1 centre x">
-      <Real unit="m" start="0.75"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.75"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle_y" valueReference="201" causality="parameter" variability="tunable" description="obstacle 1 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle_r" valueReference="202" causality="parameter" variability="tunable" description="obstacle 1 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.4"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.4"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle2_x" valueReference="203" causality="parameter" variability="tunable" description="obstacle 2 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle2_y" valueReference="204" causality="parameter" variability="tunable" description="obstacle 2 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle2_r" valueReference="205" causality="parameter" variability="tunable" description="obstacle 2 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle3_x" valueReference="206" causality="parameter" variability="tunable" description="obstacle 3 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle3_y" valueReference="207" causality="parameter" variability="tunable" description="obstacle 3 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle3_r" valueReference="208" causality="parameter" variability="tunable" description="obstacle 3 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle4_x" valueReference="209" causality="parameter" variability="tunable" description="obstacle 4 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle4_y" valueReference="210" causality="parameter" variability="tunable" description="obstacle 4 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle4_r" valueReference="211" causality="parameter" variability="tunable" description="obstacle 4 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle5_x" valueReference="212" causality="parameter" variability="tunable" description="obstacle 5 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle5_y" valueReference="213" causality="parameter" variability="tunable" description="obstacle 5 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle5_r" valueReference="214" causality="parameter" variability="tunable" description="obstacle 5 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle6_x" valueReference="215" causality="parameter" variability="tunable" description="obstacle 6 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle6_y" valueReference="216" causality="parameter" variability="tunable" description="obstacle 6 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle6_r" valueReference="217" causality="parameter" variability="tunable" description="obstacle 6 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle7_x" valueReference="218" causality="parameter" variability="tunable" description="obstacle 7 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle7_y" valueReference="219" causality="parameter" variability="tunable" description="obstacle 7 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle7_r" valueReference="220" causality="parameter" variability="tunable" description="obstacle 7 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle8_x" valueReference="221" causality="parameter" variability="tunable" description="obstacle 8 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle8_y" valueReference="222" causality="parameter" variability="tunable" description="obstacle 8 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle8_r" valueReference="223" causality="parameter" variability="tunable" description="obstacle 8 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="approach" valueReference="1" causality="parameter" variability="fixed" description="0 = A (long horizon), 1 = B (terminal region |e_N|^2 &lt;= epsilon)">
-      <Integer start="0"/>
+    <ScalarVariable name="approach" valueReference="1" causality="parameter" variability="fixed" description="formulation: A long horizon, B terminal region |e_N|^2 &lt;= epsilon">
+      <Enumeration declaredType="Approach" start="0"/>
     </ScalarVariable>
-    <ScalarVariable name="horizon" valueReference="2" causality="parameter" variability="fixed" description="prediction horizon N &gt;= 1">
-      <Integer start="20"/>
+    <ScalarVariable name="horizon" valueReference="2" causality="parameter" variability="fixed" description="prediction horizon N">
+      <Integer min="1" max="1000" start="20"/>
     </ScalarVariable>
-    <ScalarVariable name="integrator" valueReference="3" causality="parameter" variability="fixed" description="prediction model: 0 = forward Euler (paper), 1 = RK4">
-      <Integer start="0"/>
+    <ScalarVariable name="integrator" valueReference="3" causality="parameter" variability="fixed" description="prediction model: forward Euler (paper) or RK4">
+      <Enumeration declaredType="Integrator" start="0"/>
     </ScalarVariable>
-    <ScalarVariable name="convention" valueReference="4" causality="parameter" variability="fixed" description="angle convention: 0 = absolute (paper), 1 = relative (joint)">
-      <Integer start="0"/>
+    <ScalarVariable name="convention" valueReference="4" causality="parameter" variability="fixed" description="angle convention of theta2 and u">
+      <Enumeration declaredType="Convention" start="0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle_count" valueReference="5" causality="parameter" variability="fixed" description="number of active obstacles, 0 to 8">
-      <Integer start="1"/>
+      <Integer min="0" max="8" start="1"/>
     </ScalarVariable>
-    <ScalarVariable name="mode" valueReference="6" causality="parameter" variability="fixed" description="0 = SQP to tolerance, 1 = real-time iteration (one QP per step)">
-      <Integer start="0"/>
+    <ScalarVariable name="mode" valueReference="6" causality="parameter" variability="fixed" description="how much optimisation each step does">
+      <Enumeration declaredType="Mode" start="0"/>
     </ScalarVariable>
     <ScalarVariable name="max_iterations" valueReference="7" causality="parameter" variability="tunable" description="SQP iteration limit per step (status 1 when hit)">
-      <Integer start="100"/>
+      <Integer min="1" max="1000000" start="100"/>
     </ScalarVariable>
-    <ScalarVariable name="qp_solver" valueReference="8" causality="parameter" variability="fixed" description="QP solver of the SQP: 0 = auto (the Riccati interior-point solver, Clarabel for the QPs it fails on or, with B's cone, needs more than 50 iterations for), 1 = Clarabel, 2 = Riccati alone">
-      <Integer start="0"/>
+    <ScalarVariable name="qp_solver" valueReference="8" causality="parameter" variability="fixed" description="QP solver of the SQP's subproblems">
+      <Enumeration declaredType="QpSolver" start="0"/>
     </ScalarVariable>
     <ScalarVariable name="delay_compensation" valueReference="1" causality="parameter" variability="fixed" description="plan from the state predicted one step ahead with the command in flight (for Jacobi masters)">
       <Boolean start="false"/>
@@ -249,16 +285,16 @@
       <Unknown index="14" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="5"/>
-      <Unknown index="6"/>
-      <Unknown index="7"/>
-      <Unknown index="8"/>
-      <Unknown index="9"/>
-      <Unknown index="10"/>
-      <Unknown index="11"/>
-      <Unknown index="12"/>
-      <Unknown index="13"/>
-      <Unknown index="14"/>
+      <Unknown index="5" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70"/>
+      <Unknown index="6" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70"/>
+      <Unknown index="7" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70"/>
+      <Unknown index="8" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70"/>
+      <Unknown index="9" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70"/>
+      <Unknown index="10" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70"/>
+      <Unknown index="11" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70"/>
+      <Unknown index="12" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70"/>
+      <Unknown index="13" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70"/>
+      <Unknown index="14" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -1,7 +1,8 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="two_link_arm" guid="{f05b4fb5-3742-410c-96a0-68c666556ca2}"
   description="Two-link planar robot arm: point masses at the link ends, Lagrangian dynamics, exact whole-body clearance to circular obstacles"
-  generationTool="arm_nmpc" version="0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+  author="the arm_nmpc developers" version="0.1.0" copyright="Copyright (c) 2026 the arm_nmpc developers" license="MIT OR Apache-2.0"
+  generationTool="arm_nmpc" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="two_link_arm" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="N.m"><BaseUnit kg="1" m="2" s="-2"/></Unit>
@@ -14,6 +15,14 @@
     <Unit name="N.m.s/rad"><BaseUnit kg="1" m="2" s="-1" rad="-1"/></Unit>
     <Unit name="s"><BaseUnit s="1"/></Unit>
   </UnitDefinitions>
+  <TypeDefinitions>
+    <SimpleType name="Convention" description="angle convention of theta2 and u">
+      <Enumeration>
+        <Item name="absolute" value="0" description="theta2 is the absolute angle of link 2, u the generalised forces (paper)"/>
+        <Item name="relative" value="1" description="theta2 is the elbow angle, u the joint torques"/>
+      </Enumeration>
+    </SimpleType>
+  </TypeDefinitions>
   <LogCategories>
     <Category name="logEvents" description="initialisation and parameter changes"/>
     <Category name="logStatusWarning" description="warnings"/>
@@ -34,7 +43,7 @@
     <ScalarVariable name="omega1" valueReference="11" causality="output" variability="continuous" initial="calculated" description="angular rate of theta1">
       <Real unit="rad/s"/>
     </ScalarVariable>
-    <ScalarVariable name="theta2" valueReference="12" causality="output" variability="continuous" initial="calculated" description="absolute angle of link 2 (convention 0) or elbow angle (convention 1), unwrapped">
+    <ScalarVariable name="theta2" valueReference="12" causality="output" variability="continuous" initial="calculated" description="absolute angle of link 2 (convention absolute) or elbow angle (convention relative), unwrapped">
       <Real unit="rad"/>
     </ScalarVariable>
     <ScalarVariable name="omega2" valueReference="13" causality="output" variability="continuous" initial="calculated" description="angular rate of theta2">
@@ -59,124 +68,124 @@
       <Real unit="J"/>
     </ScalarVariable>
     <ScalarVariable name="L1" valueReference="100" causality="parameter" variability="fixed" description="length of link 1">
-      <Real unit="m" start="1.0"/>
+      <Real unit="m" min="0.001" max="1000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="L2" valueReference="101" causality="parameter" variability="fixed" description="length of link 2">
-      <Real unit="m" start="1.0"/>
+      <Real unit="m" min="0.001" max="1000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="M1" valueReference="102" causality="parameter" variability="fixed" description="point mass at the elbow">
-      <Real unit="kg" start="1.0"/>
+      <Real unit="kg" min="0.001" max="1000000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="M2" valueReference="103" causality="parameter" variability="fixed" description="point mass at the tip">
-      <Real unit="kg" start="1.0"/>
+      <Real unit="kg" min="0.001" max="1000000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="g" valueReference="104" causality="parameter" variability="fixed" description="gravitational acceleration">
-      <Real unit="m/s2" start="9.81"/>
+      <Real unit="m/s2" min="0.0" max="1000.0" start="9.81"/>
     </ScalarVariable>
     <ScalarVariable name="damping1" valueReference="105" causality="parameter" variability="fixed" description="viscous damping on theta1">
-      <Real unit="N.m.s/rad" start="0.0"/>
+      <Real unit="N.m.s/rad" min="0.0" max="1000000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="damping2" valueReference="106" causality="parameter" variability="fixed" description="viscous damping on theta2">
-      <Real unit="N.m.s/rad" start="0.0"/>
+      <Real unit="N.m.s/rad" min="0.0" max="1000000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="theta1_0" valueReference="110" causality="parameter" variability="fixed" description="initial theta1">
-      <Real unit="rad" start="1.5707963267948966"/>
+      <Real unit="rad" min="-1000000.0" max="1000000.0" start="1.5707963267948966"/>
     </ScalarVariable>
     <ScalarVariable name="omega1_0" valueReference="111" causality="parameter" variability="fixed" description="initial omega1">
-      <Real unit="rad/s" start="0.0"/>
+      <Real unit="rad/s" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="theta2_0" valueReference="112" causality="parameter" variability="fixed" description="initial theta2">
-      <Real unit="rad" start="1.5707963267948966"/>
+      <Real unit="rad" min="-1000000.0" max="1000000.0" start="1.5707963267948966"/>
     </ScalarVariable>
     <ScalarVariable name="omega2_0" valueReference="113" causality="parameter" variability="fixed" description="initial omega2">
-      <Real unit="rad/s" start="0.0"/>
+      <Real unit="rad/s" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="max_substep" valueReference="114" causality="parameter" variability="fixed" description="largest internal RK4 substep">
-      <Real unit="s" start="0.0005"/>
+      <Real unit="s" min="1e-6" max="1.0" start="0.0005"/>
     </ScalarVariable>
     <ScalarVariable name="u1_saturation" valueReference="115" causality="parameter" variability="fixed" description="actuator saturation: the plant clips |u1| to this">
-      <Real unit="N.m" start="1000000.0"/>
+      <Real unit="N.m" min="0.0" max="1000000.0" start="1000000.0"/>
     </ScalarVariable>
     <ScalarVariable name="u2_saturation" valueReference="116" causality="parameter" variability="fixed" description="actuator saturation: the plant clips |u2| to this">
-      <Real unit="N.m" start="1000000.0"/>
+      <Real unit="N.m" min="0.0" max="1000000.0" start="1000000.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle_x" valueReference="200" causality="parameter" variability="fixed" description="obstacle 1 centre x">
-      <Real unit="m" start="0.75"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.75"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle_y" valueReference="201" causality="parameter" variability="fixed" description="obstacle 1 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle_r" valueReference="202" causality="parameter" variability="fixed" description="obstacle 1 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.4"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.4"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle2_x" valueReference="203" causality="parameter" variability="fixed" description="obstacle 2 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle2_y" valueReference="204" causality="parameter" variability="fixed" description="obstacle 2 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle2_r" valueReference="205" causality="parameter" variability="fixed" description="obstacle 2 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle3_x" valueReference="206" causality="parameter" variability="fixed" description="obstacle 3 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle3_y" valueReference="207" causality="parameter" variability="fixed" description="obstacle 3 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle3_r" valueReference="208" causality="parameter" variability="fixed" description="obstacle 3 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle4_x" valueReference="209" causality="parameter" variability="fixed" description="obstacle 4 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle4_y" valueReference="210" causality="parameter" variability="fixed" description="obstacle 4 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle4_r" valueReference="211" causality="parameter" variability="fixed" description="obstacle 4 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle5_x" valueReference="212" causality="parameter" variability="fixed" description="obstacle 5 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle5_y" valueReference="213" causality="parameter" variability="fixed" description="obstacle 5 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle5_r" valueReference="214" causality="parameter" variability="fixed" description="obstacle 5 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle6_x" valueReference="215" causality="parameter" variability="fixed" description="obstacle 6 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle6_y" valueReference="216" causality="parameter" variability="fixed" description="obstacle 6 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle6_r" valueReference="217" causality="parameter" variability="fixed" description="obstacle 6 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle7_x" valueReference="218" causality="parameter" variability="fixed" description="obstacle 7 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle7_y" valueReference="219" causality="parameter" variability="fixed" description="obstacle 7 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle7_r" valueReference="220" causality="parameter" variability="fixed" description="obstacle 7 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle8_x" valueReference="221" causality="parameter" variability="fixed" description="obstacle 8 centre x">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle8_y" valueReference="222" causality="parameter" variability="fixed" description="obstacle 8 centre y">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle8_r" valueReference="223" causality="parameter" variability="fixed" description="obstacle 8 radius (&gt; 0 when active)">
-      <Real unit="m" start="0.0"/>
+      <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="convention" valueReference="1" causality="parameter" variability="fixed" description="angle convention: 0 = absolute (paper), 1 = relative (joint angles and joint torques)">
-      <Integer start="0"/>
+    <ScalarVariable name="convention" valueReference="1" causality="parameter" variability="fixed" description="angle convention of theta2 and u">
+      <Enumeration declaredType="Convention" start="0"/>
     </ScalarVariable>
     <ScalarVariable name="obstacle_count" valueReference="2" causality="parameter" variability="fixed" description="number of active obstacles, 0 to 8">
-      <Integer start="1"/>
+      <Integer min="0" max="8" start="1"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
@@ -193,16 +202,16 @@
       <Unknown index="12" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="3"/>
-      <Unknown index="4"/>
-      <Unknown index="5"/>
-      <Unknown index="6"/>
-      <Unknown index="7"/>
-      <Unknown index="8"/>
-      <Unknown index="9"/>
-      <Unknown index="10"/>
-      <Unknown index="11"/>
-      <Unknown index="12"/>
+      <Unknown index="3" dependencies="20"/>
+      <Unknown index="4" dependencies="21"/>
+      <Unknown index="5" dependencies="22"/>
+      <Unknown index="6" dependencies="23"/>
+      <Unknown index="7" dependencies="13 20"/>
+      <Unknown index="8" dependencies="13 20"/>
+      <Unknown index="9" dependencies="13 14 20 22 51"/>
+      <Unknown index="10" dependencies="13 14 20 22 51"/>
+      <Unknown index="11" dependencies="13 14 20 22 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52"/>
+      <Unknown index="12" dependencies="13 14 15 16 17 20 21 22 23 51"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -121,7 +121,7 @@ class Slave:
             v = self._var(name)
             if v.type == "Real":
                 self.fmu.setReal([v.valueReference], [float(value)])
-            elif v.type == "Integer":
+            elif v.type in ("Integer", "Enumeration"):
                 self.fmu.setInteger([v.valueReference], [int(value)])
             elif v.type == "Boolean":
                 self.fmu.setBoolean([v.valueReference], [bool(value)])
@@ -136,6 +136,7 @@ class Slave:
             getter = {
                 "Real": self.fmu.getReal,
                 "Integer": self.fmu.getInteger,
+                "Enumeration": self.fmu.getInteger,
                 "Boolean": self.fmu.getBoolean,
                 "String": self.fmu.getString,
             }[v.type]

@@ -83,7 +83,7 @@ def parameter_values(scenario, delay_compensation=True):
         for name, value in params.items():
             if name not in variables:
                 raise KeyError(f"{COMPONENTS[element]} has no variable {name!r}")
-            out.append((f"{element}.{name}", variables[name].type, value))
+            out.append((f"{element}.{name}", variables[name].type.replace("Enumeration", "Integer"), value))
     return out
 
 

@@ -10,7 +10,7 @@ pub enum NmpcError {
     /// A setting is out of range. `field` is the FMU variable name (`horizon`, `q1`, `obstacle2_r`).
     Setting {
         field: String,
-        requirement: &'static str,
+        requirement: String,
         value: f64,
     },
     /// A measured (or in-flight) value is not finite. `component` is the FMU variable name.
@@ -76,7 +76,7 @@ mod tests {
     fn messages_name_the_variable_and_value() {
         let e = NmpcError::Setting {
             field: "horizon".into(),
-            requirement: ">= 1",
+            requirement: ">= 1".into(),
             value: 0.0,
         };
         assert_eq!(e.to_string(), "horizon must be >= 1, was 0");

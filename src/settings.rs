@@ -4,7 +4,7 @@
 use arm_model::{ArmParams, Circle};
 use nalgebra::Vector2;
 
-use crate::error::NmpcError;
+use crate::error::{NmpcError, Value};
 
 /// Which of the paper's two formulations is solved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -289,10 +289,10 @@ impl Default for Settings {
     }
 }
 
-fn bad(field: impl Into<String>, requirement: &'static str, value: f64) -> NmpcError {
+fn bad(field: impl Into<String>, requirement: impl Into<String>, value: f64) -> NmpcError {
     NmpcError::Setting {
         field: field.into(),
-        requirement,
+        requirement: requirement.into(),
         value,
     }
 }
@@ -321,33 +321,59 @@ fn finite(field: &str, v: f64) -> Result<(), NmpcError> {
     }
 }
 
-fn at_most(field: &str, v: f64, max: f64, requirement: &'static str) -> Result<(), NmpcError> {
-    if v.abs() <= max {
-        Ok(())
-    } else {
-        Err(bad(field, requirement, v))
+/// `v` in `range` (checked after the sign checks above, which keep their own messages).
+fn within(field: &str, v: f64, (min, max): (f64, f64)) -> Result<(), NmpcError> {
+    if (min..=max).contains(&v) {
+        return Ok(());
     }
+    let requirement = if min == -max {
+        format!("in [{}, {}]", Value(min), Value(max))
+    } else if v < min {
+        format!(">= {}", Value(min))
+    } else {
+        format!("<= {}", Value(max))
+    };
+    Err(bad(field, requirement, v))
 }
 
-/// Largest accepted values (far beyond any physical arm, small enough that nothing overflows and
-/// no loop count explodes: the delay prediction takes `dt / 1 ms` substeps).
+/// The accepted ranges `(min, max)` of the settings that the FMU declares as `min`/`max` (one
+/// source for the declaration and the refusal): far beyond any physical arm, small enough that
+/// nothing overflows and no loop count explodes (the delay prediction takes `dt / 1 ms` substeps).
 pub mod limits {
+    use arm_model::limits as arm;
+
     /// horizon N
-    pub const HORIZON: usize = 1000;
-    /// number of circles
+    pub const HORIZON: (usize, usize) = (1, 1000);
+    /// number of circles of the Rust API (the FMU has `MAX_OBSTACLES` slots)
     pub const OBSTACLES: usize = 64;
     /// dt [s]
-    pub const DT: f64 = 10.0;
-    /// L1, L2, |obstacle centre|, obstacle radius [m]
-    pub const LENGTH: f64 = 1e3;
-    /// M1, M2 [kg], damping [N m s/rad], u_max [N m]
-    pub const MASS: f64 = 1e6;
+    pub const DT: (f64, f64) = (1e-3, 10.0);
+    /// L1, L2 [m]
+    pub const LENGTH: (f64, f64) = (arm::MIN_LENGTH, arm::MAX_LENGTH);
+    /// obstacle centre coordinates [m]
+    pub const COORDINATE: (f64, f64) = (-arm::MAX_LENGTH, arm::MAX_LENGTH);
+    /// obstacle radius [m] (> 0 for an active obstacle), clearance_margin [m]
+    pub const RADIUS: (f64, f64) = (0.0, arm::MAX_LENGTH);
+    /// M1, M2 [kg]
+    pub const MASS: (f64, f64) = (arm::MIN_MASS, arm::MAX_MASS);
+    /// damping [N m s/rad]
+    pub const DAMPING: (f64, f64) = (0.0, arm::MAX_DAMPING);
+    /// u1_max, u2_max [N m]
+    pub const TORQUE: (f64, f64) = (1e-3, 1e6);
     /// g [m/s^2]
-    pub const G: f64 = 1e3;
-    /// omega_max [rad/s], |target| [rad]
-    pub const SPEED: f64 = 1e4;
-    /// q, r, epsilon
-    pub const WEIGHT: f64 = 1e8;
+    pub const G: (f64, f64) = (0.0, arm::MAX_GRAVITY);
+    /// omega1_max, omega2_max [rad/s]
+    pub const SPEED: (f64, f64) = (1e-3, 1e4);
+    /// target angles [rad]
+    pub const ANGLE: (f64, f64) = (-1e4, 1e4);
+    /// q1..q4, epsilon
+    pub const WEIGHT: (f64, f64) = (0.0, 1e8);
+    /// r1, r2 (> 0: the QP's input block must stay positive definite)
+    pub const INPUT_WEIGHT: (f64, f64) = (1e-8, 1e8);
+    /// time_limit [s]
+    pub const TIME_LIMIT: (f64, f64) = (1e-6, 1e6);
+    /// max_iterations
+    pub const ITERATIONS: (usize, usize) = (1, 1_000_000);
 }
 
 /// FMU name of a coordinate of obstacle `i` (0-based): `obstacle_x`, `obstacle2_x`, ...
@@ -363,81 +389,90 @@ impl Settings {
     /// Check every field; the error names the FMU variable ("horizon must be >= 1, was 0").
     pub fn validate(&self) -> Result<(), NmpcError> {
         use limits::*;
-        if self.horizon < 1 {
-            return Err(bad("horizon", ">= 1", self.horizon as f64));
+        let n = self.horizon;
+        if n < HORIZON.0 {
+            return Err(bad("horizon", format!(">= {}", HORIZON.0), n as f64));
         }
-        if self.horizon > HORIZON {
-            return Err(bad("horizon", "<= 1000", self.horizon as f64));
+        if n > HORIZON.1 {
+            return Err(bad("horizon", format!("<= {}", HORIZON.1), n as f64));
         }
         if self.obstacles.len() > OBSTACLES {
-            return Err(bad("obstacle_count", "<= 64", self.obstacles.len() as f64));
+            let count = self.obstacles.len() as f64;
+            return Err(bad("obstacle_count", format!("<= {OBSTACLES}"), count));
         }
         finite_positive("dt", self.dt)?;
-        at_most("dt", self.dt, DT, "<= 10")?;
+        within("dt", self.dt, DT)?;
         finite_nonnegative("epsilon", self.epsilon)?;
-        at_most("epsilon", self.epsilon, WEIGHT, "<= 1e8")?;
+        within("epsilon", self.epsilon, WEIGHT)?;
         for (i, &q) in self.q.iter().enumerate() {
             let name = ["q1", "q2", "q3", "q4"][i];
             finite_nonnegative(name, q)?;
-            at_most(name, q, WEIGHT, "<= 1e8")?;
+            within(name, q, WEIGHT)?;
         }
         for (i, &r) in self.r.iter().enumerate() {
             let name = ["r1", "r2"][i];
             finite_positive(name, r)?;
-            at_most(name, r, WEIGHT, "<= 1e8")?;
+            within(name, r, INPUT_WEIGHT)?;
         }
         for (name, v) in [("u1_max", self.u_max[0]), ("u2_max", self.u_max[1])] {
             finite_positive(name, v)?;
-            at_most(name, v, MASS, "<= 1e6")?;
+            within(name, v, TORQUE)?;
         }
         for (name, v) in [
             ("omega1_max", self.omega_max[0]),
             ("omega2_max", self.omega_max[1]),
         ] {
             finite_positive(name, v)?;
-            at_most(name, v, SPEED, "<= 1e4")?;
+            within(name, v, SPEED)?;
         }
         for (name, v) in [
             ("target_theta1", self.target[0]),
             ("target_theta2", self.target[1]),
         ] {
             finite(name, v)?;
-            at_most(name, v, SPEED, "in [-1e4, 1e4]")?;
+            within(name, v, ANGLE)?;
         }
         for (i, c) in self.obstacles.iter().enumerate() {
             for (coordinate, v) in [("x", c.center[0]), ("y", c.center[1])] {
                 let name = obstacle_field(i, coordinate);
                 finite(&name, v)?;
-                at_most(&name, v, LENGTH, "in [-1e3, 1e3]")?;
+                within(&name, v, COORDINATE)?;
             }
             let name = obstacle_field(i, "r");
             finite_positive(&name, c.r)?;
-            at_most(&name, c.r, LENGTH, "<= 1e3")?;
+            within(&name, c.r, RADIUS)?;
         }
         for (name, v) in [("L1", self.arm.l1), ("L2", self.arm.l2)] {
             finite_positive(name, v)?;
-            at_most(name, v, LENGTH, "<= 1e3")?;
+            within(name, v, LENGTH)?;
         }
         for (name, v) in [("M1", self.arm.m1), ("M2", self.arm.m2)] {
             finite_positive(name, v)?;
-            at_most(name, v, MASS, "<= 1e6")?;
+            within(name, v, MASS)?;
         }
         finite_nonnegative("g", self.arm.g)?;
-        at_most("g", self.arm.g, G, "<= 1e3")?;
+        within("g", self.arm.g, G)?;
         for (name, v) in [
             ("damping1", self.arm.damping1),
             ("damping2", self.arm.damping2),
         ] {
             finite_nonnegative(name, v)?;
-            at_most(name, v, MASS, "<= 1e6")?;
+            within(name, v, DAMPING)?;
         }
         finite_nonnegative("clearance_margin", self.clearance_margin)?;
-        at_most("clearance_margin", self.clearance_margin, LENGTH, "<= 1e3")?;
+        within("clearance_margin", self.clearance_margin, RADIUS)?;
         let s = &self.solver;
-        if s.max_iterations < 1 {
-            return Err(bad("max_iterations", ">= 1", s.max_iterations as f64));
+        let iterations = s.max_iterations;
+        if iterations < ITERATIONS.0 {
+            let requirement = format!(">= {}", ITERATIONS.0);
+            return Err(bad("max_iterations", requirement, iterations as f64));
+        }
+        if iterations > ITERATIONS.1 {
+            let requirement = format!("<= {}", ITERATIONS.1);
+            return Err(bad("max_iterations", requirement, iterations as f64));
         }
         finite_positive("time_limit", s.time_limit)?;
+        within("time_limit", s.time_limit, TIME_LIMIT)?;
         finite_positive("kkt_tol", s.kkt_tol)?;
         finite_positive("feasibility_tol", s.feasibility_tol)?;
         if !(s.reduced_factor.is_finite() && s.reduced_factor >= 1.0) {
@@ -592,11 +627,11 @@ mod tests {
             (Box::new(|s| s.dt = 1e300), "dt must be <= 10, was 1e300"),
             (
                 Box::new(|s| s.arm.l1 = 1e300),
-                "L1 must be <= 1e3, was 1e300",
+                "L1 must be <= 1000, was 1e300",
             ),
             (
                 Box::new(|s| s.obstacles[0].center[0] = -5e3),
-                "obstacle_x must be in [-1e3, 1e3], was -5000",
+                "obstacle_x must be in [-1000, 1000], was -5000",
             ),
         ];
         for (mutate, message) in cases {

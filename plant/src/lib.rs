@@ -5,7 +5,7 @@
 
 pub mod variables;
 
-use arm_model::{ArmParams, Circle, Convention, Input, State};
+use arm_model::{ArmParams, Circle, Convention, Input, State, limits};
 use fmi2_cs::description::obstacles;
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
 use nalgebra::Vector2;
@@ -16,17 +16,20 @@ pub use variables::GUID;
 /// Leading bytes of a saved plant state (format version 2).
 const STATE_TAG: &[u8] = b"two_link_arm/2";
 
-// Bounds on the parameters: beyond them products such as L^2 M omega^2 overflow, or a step would
-// take unbounded time. Generous for any real arm.
-const MAX_LENGTH: f64 = 1e3;
-const MAX_MASS: f64 = 1e6;
-const MAX_GRAVITY: f64 = 1e3;
-const MAX_DAMPING: f64 = 1e6;
-const MAX_ANGLE: f64 = 1e6;
-const MAX_RATE: f64 = 1e3;
-const MAX_OBSTACLE_COORDINATE: f64 = 1e6;
-const MIN_SUBSTEP: f64 = 1e-6;
-const MAX_SUBSTEP: f64 = 1.0;
+// Accepted ranges (min, max) of the parameters, declared as min/max in the model description from
+// these same constants: beyond them products such as L^2 M omega^2 overflow, or a step would take
+// unbounded time. Generous for any real arm. The arm's and the obstacles' are shared with the controller.
+const LENGTH: (f64, f64) = (limits::MIN_LENGTH, limits::MAX_LENGTH);
+const MASS: (f64, f64) = (limits::MIN_MASS, limits::MAX_MASS);
+const GRAVITY: (f64, f64) = (0.0, limits::MAX_GRAVITY);
+const DAMPING: (f64, f64) = (0.0, limits::MAX_DAMPING);
+const ANGLE: (f64, f64) = (-1e6, 1e6);
+const RATE: (f64, f64) = (-1e3, 1e3);
+const COORDINATE: (f64, f64) = (-limits::MAX_LENGTH, limits::MAX_LENGTH);
+/// an active obstacle's radius must also be > 0
+const RADIUS: (f64, f64) = (0.0, limits::MAX_LENGTH);
+const SUBSTEP: (f64, f64) = (1e-6, 1.0);
+const SATURATION: (f64, f64) = (0.0, 1e6);
 /// Most RK4 substeps one fmi2DoStep may take (keeps every call bounded in time).
 const MAX_SUBSTEPS_PER_STEP: f64 = 1e7;
 
@@ -42,11 +45,11 @@ fn get_arm(r: &mut StateReader, a: &mut ArmParams) -> Result<(), FmuError> {
     Ok(())
 }
 
-fn check_at_most(name: &str, v: f64, max: f64) -> Result<(), String> {
-    if v <= max {
+fn check_range(name: &str, v: f64, (min, max): (f64, f64)) -> Result<(), String> {
+    if (min..=max).contains(&v) {
         Ok(())
     } else {
-        Err(format!("{name} must be <= {max}, was {v}"))
+        Err(format!("{name} must be in [{min}, {max}], was {v}"))
     }
 }
 
@@ -98,42 +101,32 @@ impl Parameters {
             )
         })?;
         arm.validate().map_err(|e| e.to_string())?;
-        // Upper bounds keep every product of the model finite (L^2 M omega^2 and the like).
         let a = &arm;
-        for (name, v, max) in [
-            ("L1", a.l1, MAX_LENGTH),
-            ("L2", a.l2, MAX_LENGTH),
-            ("M1", a.m1, MAX_MASS),
-            ("M2", a.m2, MAX_MASS),
-            ("g", a.g, MAX_GRAVITY),
-            ("damping1", a.damping1, MAX_DAMPING),
-            ("damping2", a.damping2, MAX_DAMPING),
+        for (name, v, range) in [
+            ("L1", a.l1, LENGTH),
+            ("L2", a.l2, LENGTH),
+            ("M1", a.m1, MASS),
+            ("M2", a.m2, MASS),
+            ("g", a.g, GRAVITY),
+            ("damping1", a.damping1, DAMPING),
+            ("damping2", a.damping2, DAMPING),
         ] {
-            check_at_most(name, v, max)?;
+            check_range(name, v, range)?;
         }
         let names = ["theta1_0", "omega1_0", "theta2_0", "omega2_0"];
-        let bounds = [MAX_ANGLE, MAX_RATE, MAX_ANGLE, MAX_RATE];
-        for ((name, v), max) in names.iter().zip(self.x0).zip(bounds) {
+        let ranges = [ANGLE, RATE, ANGLE, RATE];
+        for ((name, v), range) in names.iter().zip(self.x0).zip(ranges) {
             if !v.is_finite() {
                 return Err(format!("{name} must be finite, was {v}"));
             }
-            check_at_most(name, v.abs(), max)?;
+            check_range(name, v, range)?;
         }
-        if !(self.max_substep.is_finite()
-            && (MIN_SUBSTEP..=MAX_SUBSTEP).contains(&self.max_substep))
-        {
-            return Err(format!(
-                "max_substep must be between {MIN_SUBSTEP} and {MAX_SUBSTEP} s, was {}",
-                self.max_substep
-            ));
-        }
+        check_range("max_substep", self.max_substep, SUBSTEP)?;
         for (name, v) in ["u1_saturation", "u2_saturation"]
             .iter()
             .zip(self.saturation)
         {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} must be finite and >= 0, was {v}"));
-            }
+            check_range(name, v, SATURATION)?;
         }
         if !(0..=MAX_OBSTACLES as i32).contains(&self.obstacle_count) {
             return Err(format!(
@@ -141,18 +134,16 @@ impl Parameters {
                 self.obstacle_count
             ));
         }
+        // every slot, active or not, stays in its declared range
+        for (names, o) in obstacles::NAMES.iter().zip(&self.obstacles) {
+            for ((name, &v), range) in names.iter().zip(o).zip([COORDINATE, COORDINATE, RADIUS]) {
+                check_range(name, v, range)?;
+            }
+        }
         let mut circles = Vec::with_capacity(self.obstacle_count as usize);
         for i in 0..self.obstacle_count as usize {
             let names = obstacles::NAMES[i];
             let [x, y, r] = self.obstacles[i];
-            for (name, v) in names.iter().zip([x, y, r]) {
-                if !v.is_finite() {
-                    return Err(format!("{name} must be finite, was {v}"));
-                }
-            }
-            for (name, v) in names.iter().zip([x, y, r]) {
-                check_at_most(name, v.abs(), MAX_OBSTACLE_COORDINATE)?;
-            }
             if r <= 0.0 {
                 return Err(format!("{} must be > 0, was {r}", names[2]));
             }

@@ -2,8 +2,9 @@
 //! variability, unit, start value and description. `modelDescription/two_link_arm.xml` is generated
 //! from it (a test checks the committed file), and the get/set dispatch uses the same constants.
 
+use arm_model::Convention;
 use fmi2_cs::description::obstacles;
-use fmi2_cs::description::{Causality, ModelInfo, Start, Variability, Variable};
+use fmi2_cs::description::{Causality, Enumeration, ModelInfo, Start, Variability, Variable};
 
 /// The obstacle scheme shared with the controller: `obstacle_count` <= `MAX_OBSTACLES`, obstacle i
 /// (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
@@ -100,7 +101,7 @@ pub fn model_info() -> ModelInfo {
             "theta2",
             VR_THETA2,
             "rad",
-            "absolute angle of link 2 (convention 0) or elbow angle (convention 1), unwrapped",
+            "absolute angle of link 2 (convention absolute) or elbow angle (convention relative), unwrapped",
         ),
         out("omega2", VR_OMEGA2, "rad/s", "angular rate of theta2"),
         out("elbow_x", VR_ELBOW_X, "m", "elbow position x"),
@@ -162,15 +163,18 @@ pub fn model_info() -> ModelInfo {
     v.extend(obstacles::variables(Fixed, |i| {
         [0, 1, 2].map(|c| obstacle_start(i, c))
     }));
-    v.push(Variable::new(
-        "convention",
-        VR_CONVENTION,
-        Parameter,
-        Fixed,
-        Start::Integer(Some(0)),
-        "",
-        "angle convention: 0 = absolute (paper), 1 = relative (joint angles and joint torques)",
-    ));
+    v.push(
+        Variable::new(
+            "convention",
+            VR_CONVENTION,
+            Parameter,
+            Fixed,
+            Start::Integer(Some(Convention::Absolute.index())),
+            "",
+            "angle convention of theta2 and u",
+        )
+        .enumerated(convention_type()),
+    );
     v.push(Variable::new(
         "obstacle_count",
         VR_OBSTACLE_COUNT,
@@ -180,14 +184,101 @@ pub fn model_info() -> ModelInfo {
         "",
         format!("number of active obstacles, 0 to {MAX_OBSTACLES}"),
     ));
+    declare_ranges(&mut v);
+    declare_initial_dependencies(&mut v);
     ModelInfo {
         model_identifier: "two_link_arm",
         guid: GUID,
         description: "Two-link planar robot arm: point masses at the link ends, Lagrangian dynamics, exact whole-body clearance to circular obstacles",
         version: env!("CARGO_PKG_VERSION"),
+        license: env!("CARGO_PKG_LICENSE"),
         log_categories: LOG_CATEGORIES,
         default_experiment: (0.0, 30.0, 0.1),
         can_handle_variable_step: true,
         variables: v,
+    }
+}
+
+/// `[min, max]` of every parameter: the validator's own ranges, so that the declaration and the
+/// refusal cannot drift apart.
+fn declare_ranges(v: &mut [Variable]) {
+    use crate::{
+        ANGLE, COORDINATE, DAMPING, GRAVITY, LENGTH, MASS, RADIUS, RATE, SATURATION, SUBSTEP,
+    };
+    let mut ranges = vec![
+        ("L1", LENGTH),
+        ("L2", LENGTH),
+        ("M1", MASS),
+        ("M2", MASS),
+        ("g", GRAVITY),
+        ("damping1", DAMPING),
+        ("damping2", DAMPING),
+        ("theta1_0", ANGLE),
+        ("omega1_0", RATE),
+        ("theta2_0", ANGLE),
+        ("omega2_0", RATE),
+        ("max_substep", SUBSTEP),
+        ("u1_saturation", SATURATION),
+        ("u2_saturation", SATURATION),
+        ("obstacle_count", (0.0, MAX_OBSTACLES as f64)),
+    ];
+    for names in obstacles::NAMES {
+        ranges.extend([
+            (names[0], COORDINATE),
+            (names[1], COORDINATE),
+            (names[2], RADIUS),
+        ]);
+    }
+    fmi2_cs::description::declare_ranges(v, &ranges);
+}
+
+/// What each output is at the end of initialisation: a function of the start state and the
+/// geometry only, never of `u1, u2` (they act over the first step), so a master sees no loop.
+fn declare_initial_dependencies(v: &mut [Variable]) {
+    const STATE: [&str; 4] = ["theta1_0", "omega1_0", "theta2_0", "omega2_0"];
+    let pose = ["L1", "L2", "convention", "theta1_0", "theta2_0"];
+    let mut clearance: Vec<&str> = pose.to_vec();
+    clearance.push("obstacle_count");
+    clearance.extend(obstacles::NAMES.iter().flatten());
+    let mut energy: Vec<&str> = vec!["L1", "L2", "M1", "M2", "g", "convention"];
+    energy.extend(STATE);
+    let dependencies: [(&str, &[&str]); 10] = [
+        ("theta1", &STATE[0..1]),
+        ("omega1", &STATE[1..2]),
+        ("theta2", &STATE[2..3]),
+        ("omega2", &STATE[3..4]),
+        ("elbow_x", &["L1", "theta1_0"]),
+        ("elbow_y", &["L1", "theta1_0"]),
+        ("tip_x", &pose),
+        ("tip_y", &pose),
+        ("clearance", &clearance),
+        ("energy", &energy),
+    ];
+    for (name, on) in dependencies {
+        let var = v
+            .iter_mut()
+            .find(|v| v.name == name)
+            .unwrap_or_else(|| panic!("no output {name}"));
+        *var = var.clone().initially_depends_on(on);
+    }
+}
+
+/// `Convention` (the controller declares the same type): its items are [`Convention::index`].
+fn convention_type() -> Enumeration {
+    Enumeration {
+        name: "Convention",
+        description: "angle convention of theta2 and u",
+        items: vec![
+            (
+                "absolute",
+                Convention::Absolute.index(),
+                "theta2 is the absolute angle of link 2, u the generalised forces (paper)",
+            ),
+            (
+                "relative",
+                Convention::Relative.index(),
+                "theta2 is the elbow angle, u the joint torques",
+            ),
+        ],
     }
 }

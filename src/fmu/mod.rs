@@ -22,7 +22,7 @@ use nalgebra::Vector2;
 use crate::controller::{Fallback, Nmpc, SolveStatus, StepReport};
 use crate::error::NmpcError;
 use crate::ocp::ConstraintFamily;
-use crate::settings::{Approach, Integrator, Mode, QpBackend, Settings};
+use crate::settings::{Approach, Integrator, Mode, QpBackend, Settings, limits};
 use variables::*;
 
 /// Leading bytes of a saved controller state (format version 2).
@@ -78,10 +78,10 @@ fn mode_index(m: Mode) -> i32 {
     }
 }
 
-fn setting_error(field: &str, requirement: &'static str, value: f64) -> NmpcError {
+fn setting_error(field: &str, requirement: impl Into<String>, value: f64) -> NmpcError {
     NmpcError::Setting {
         field: field.to_string(),
-        requirement,
+        requirement: requirement.into(),
         value,
     }
 }
@@ -129,9 +129,20 @@ impl Parameters {
         if !(0..=MAX_OBSTACLES as i32).contains(&self.obstacle_count) {
             return Err(setting_error(
                 "obstacle_count",
-                "between 0 and 8",
+                format!("between 0 and {MAX_OBSTACLES}"),
                 self.obstacle_count as f64,
             ));
+        }
+        // inactive slots too stay in their declared range, so that the description holds for them
+        for i in self.obstacle_count as usize..MAX_OBSTACLES {
+            let ranges = [limits::COORDINATE, limits::COORDINATE, limits::RADIUS];
+            for (c, (min, max)) in ranges.into_iter().enumerate() {
+                let v = self.obstacles[i][c];
+                if !(min..=max).contains(&v) {
+                    let requirement = format!("in [{min}, {max}] (also when inactive)");
+                    return Err(setting_error(obstacles::NAMES[i][c], requirement, v));
+                }
+            }
         }
         s.obstacles = self.obstacles[..self.obstacle_count as usize]
             .iter()

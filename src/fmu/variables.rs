@@ -3,9 +3,10 @@
 //! `modelDescription/arm_nmpc.xml` is generated from it (a test checks the committed file), and the
 //! FMU's get/set dispatch uses the same constants.
 
-use fmi2_cs::description::{Causality, ModelInfo, Start, Variability, Variable};
+use arm_model::Convention;
+use fmi2_cs::description::{Causality, Enumeration, ModelInfo, Start, Variability, Variable};
 
-use crate::settings::Settings;
+use crate::settings::{Approach, Integrator, Mode, QpBackend, Settings, limits};
 
 /// Start values of the measurement inputs: the paper's x0 (straight up, at rest).
 pub const MEASUREMENT_START: [f64; 4] = [
@@ -140,7 +141,7 @@ pub fn model_info() -> ModelInfo {
             Discrete,
             Start::Integer(None),
             "",
-            "0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied",
+            "0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied, 4 measurement rejected: a jump no arm within its limits can make",
         ),
         Variable::new(
             "iterations",
@@ -154,8 +155,8 @@ pub fn model_info() -> ModelInfo {
         out(
             "cost",
             VR_COST,
-            "",
-            "J of the current OCP at its solution (DESIGN.md section 4 sums)",
+            "1",
+            "J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k of the current OCP at its solution (e_k = x_k - x_target)",
         ),
         out(
             "solve_time",
@@ -172,31 +173,31 @@ pub fn model_info() -> ModelInfo {
         out(
             "terminal_error",
             VR_TERMINAL_ERROR,
-            "",
+            "1",
             "|x_N - x_target| of the plan, angles wrapped",
         ),
         out(
             "kkt_residual",
             VR_KKT_RESIDUAL,
-            "",
+            "1",
             "KKT residual of the returned solution",
         ),
         out(
             "max_slack",
             VR_MAX_SLACK,
-            "",
-            "largest constraint slack of the returned solution (> 0: the OCP was infeasible)",
+            "1",
+            "largest constraint slack of the returned solution, in its constraint's unit (m, rad/s or state norm; > 0: the OCP was infeasible)",
         ),
         tunable(
             "epsilon",
             VR_EPSILON,
             d.epsilon,
-            "",
-            "approach B terminal region: |x_N - x_target|^2 <= epsilon",
+            "1",
+            "approach B terminal region: |x_N - x_target|^2 <= epsilon (state components as numbers: rad, rad/s)",
         ),
     ];
     for (i, start) in d.q.into_iter().enumerate() {
-        let units = ["1/rad2", "", "1/rad2", ""];
+        let units = ["1/rad2", "s2/rad2", "1/rad2", "s2/rad2"];
         let d = format!("state weight Q[{i},{i}]", i = i + 1);
         v.push(tunable(
             &format!("q{}", i + 1),
@@ -304,29 +305,32 @@ pub fn model_info() -> ModelInfo {
             VR_APPROACH,
             Fixed,
             d.approach.index(),
-            "0 = A (long horizon), 1 = B (terminal region |e_N|^2 <= epsilon)",
-        ),
+            "formulation: A long horizon, B terminal region |e_N|^2 <= epsilon",
+        )
+        .enumerated(approach_type()),
         int(
             "horizon",
             VR_HORIZON,
             Fixed,
             d.horizon as i32,
-            "prediction horizon N >= 1",
+            "prediction horizon N",
         ),
         int(
             "integrator",
             VR_INTEGRATOR,
             Fixed,
             d.integrator.index(),
-            "prediction model: 0 = forward Euler (paper), 1 = RK4",
-        ),
+            "prediction model: forward Euler (paper) or RK4",
+        )
+        .enumerated(integrator_type()),
         int(
             "convention",
             VR_CONVENTION,
             Fixed,
             d.arm.convention.index(),
-            "angle convention: 0 = absolute (paper), 1 = relative (joint)",
-        ),
+            "angle convention of theta2 and u",
+        )
+        .enumerated(convention_type()),
         int(
             "obstacle_count",
             VR_OBSTACLE_COUNT,
@@ -338,9 +342,10 @@ pub fn model_info() -> ModelInfo {
             "mode",
             VR_MODE,
             Fixed,
-            0,
-            "0 = SQP to tolerance, 1 = real-time iteration (one QP per step)",
-        ),
+            super::mode_index(d.mode),
+            "how much optimisation each step does",
+        )
+        .enumerated(mode_type()),
         int(
             "max_iterations",
             VR_MAX_ITERATIONS,
@@ -353,8 +358,9 @@ pub fn model_info() -> ModelInfo {
             VR_QP_SOLVER,
             Fixed,
             d.solver.qp_solver.index(),
-            "QP solver of the SQP: 0 = auto (the Riccati interior-point solver, Clarabel for the QPs it fails on or, with B's cone, needs more than 50 iterations for), 1 = Clarabel, 2 = Riccati alone",
-        ),
+            "QP solver of the SQP's subproblems",
+        )
+        .enumerated(qp_solver_type()),
     ]);
     let boolean = |name: &str, vr, start, d: &str| {
         Variable::new(
@@ -372,15 +378,155 @@ pub fn model_info() -> ModelInfo {
         boolean("state_constraints", VR_STATE_CONSTRAINTS, d.state_constraints, "false drops the obstacle and speed constraints (the paper's failure case 1)"),
         boolean("swept_clearance", VR_SWEPT_CLEARANCE, d.swept_clearance, "the obstacle constraint also holds along the predicted path between the nodes (false: the paper's node-only constraint)"),
     ]);
+    declare_ranges(&mut v);
     ModelInfo {
         model_identifier: "arm_nmpc",
         guid: GUID,
         description: "Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over a Riccati interior-point QP solver (Clarabel as its fallback and reference)",
         version: env!("CARGO_PKG_VERSION"),
+        license: env!("CARGO_PKG_LICENSE"),
         log_categories: LOG_CATEGORIES,
         default_experiment: (0.0, 30.0, 0.1),
         can_handle_variable_step: false,
         variables: v,
+    }
+}
+
+/// `[min, max]` of every bounded parameter: the validator's own ranges ([`limits`]), so that the
+/// declaration and the refusal cannot drift apart.
+fn declare_ranges(v: &mut [Variable]) {
+    use limits::*;
+    let int = |(min, max): (usize, usize)| (min as f64, max as f64);
+    let mut ranges = vec![
+        ("horizon", int(HORIZON)),
+        ("max_iterations", int(ITERATIONS)),
+        ("obstacle_count", (0.0, MAX_OBSTACLES as f64)),
+        ("epsilon", WEIGHT),
+        ("q1", WEIGHT),
+        ("q2", WEIGHT),
+        ("q3", WEIGHT),
+        ("q4", WEIGHT),
+        ("r1", INPUT_WEIGHT),
+        ("r2", INPUT_WEIGHT),
+        ("u1_max", TORQUE),
+        ("u2_max", TORQUE),
+        ("omega1_max", SPEED),
+        ("omega2_max", SPEED),
+        ("dt", DT),
+        ("target_theta1", ANGLE),
+        ("target_theta2", ANGLE),
+        ("L1", LENGTH),
+        ("L2", LENGTH),
+        ("M1", MASS),
+        ("M2", MASS),
+        ("g", G),
+        ("time_limit", TIME_LIMIT),
+        ("clearance_margin", RADIUS),
+    ];
+    for names in fmi2_cs::description::obstacles::NAMES {
+        ranges.extend([
+            (names[0], COORDINATE),
+            (names[1], COORDINATE),
+            (names[2], RADIUS),
+        ]);
+    }
+    fmi2_cs::description::declare_ranges(v, &ranges);
+}
+
+/// `Approach` of the FMU: its items are [`Approach::index`].
+fn approach_type() -> Enumeration {
+    Enumeration {
+        name: "Approach",
+        description: "formulation of the OCP",
+        items: vec![
+            (
+                "A",
+                Approach::A.index(),
+                "long horizon, no terminal constraint",
+            ),
+            (
+                "B",
+                Approach::B.index(),
+                "terminal region |x_N - x_target|^2 <= epsilon",
+            ),
+        ],
+    }
+}
+
+/// `Integrator` of the FMU: its items are [`Integrator::index`].
+fn integrator_type() -> Enumeration {
+    Enumeration {
+        name: "Integrator",
+        description: "discretisation of the prediction model over one dt",
+        items: vec![
+            (
+                "Euler",
+                Integrator::Euler.index(),
+                "forward Euler (the paper's model)",
+            ),
+            ("RK4", Integrator::Rk4.index(), "one classical RK4 step"),
+        ],
+    }
+}
+
+/// `Convention` (the plant declares the same type): its items are [`Convention::index`].
+fn convention_type() -> Enumeration {
+    Enumeration {
+        name: "Convention",
+        description: "angle convention of theta2 and u",
+        items: vec![
+            (
+                "absolute",
+                Convention::Absolute.index(),
+                "theta2 is the absolute angle of link 2, u the generalised forces (paper)",
+            ),
+            (
+                "relative",
+                Convention::Relative.index(),
+                "theta2 is the elbow angle, u the joint torques",
+            ),
+        ],
+    }
+}
+
+/// `Mode` of the FMU: its items are the FMU's mode indices.
+fn mode_type() -> Enumeration {
+    Enumeration {
+        name: "Mode",
+        description: "how much optimisation each controller step does",
+        items: vec![
+            (
+                "SQP",
+                super::mode_index(Mode::Sqp),
+                "SQP to tolerance (or a limit) every step",
+            ),
+            (
+                "RTI",
+                super::mode_index(Mode::Rti),
+                "real-time iteration: one QP per step (a cold start runs the full SQP)",
+            ),
+        ],
+    }
+}
+
+/// `QpSolver` of the FMU: its items are [`QpBackend::index`].
+fn qp_solver_type() -> Enumeration {
+    Enumeration {
+        name: "QpSolver",
+        description: "QP solver of the SQP's subproblems",
+        items: vec![
+            (
+                "auto",
+                QpBackend::Auto.index(),
+                "the Riccati interior-point solver, Clarabel for the QPs it fails on or, with approach B's cone, needs more than 50 iterations for",
+            ),
+            ("Clarabel", QpBackend::Clarabel.index(), "Clarabel alone"),
+            (
+                "Riccati",
+                QpBackend::Riccati.index(),
+                "the Riccati interior-point solver alone",
+            ),
+        ],
     }
 }
 

@@ -21,7 +21,7 @@ pub use geometry::{
     Circle, ClearanceConstraint, Link, clearance, clearance_constraints, segment_clearance,
 };
 pub use integrate::{IntervalResult, euler_step, integrate_interval, rk4_step};
-pub use params::{ArmParams, Convention, ParamError};
+pub use params::{ArmParams, Convention, ParamError, limits};
 
 /// State `[theta1, omega1, theta2, omega2]` [rad, rad/s].
 pub type State = Vector4<f64>;

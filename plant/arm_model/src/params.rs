@@ -3,6 +3,24 @@
 
 use crate::{Input, State};
 
+/// The ranges of the arm and obstacle parameters that both FMUs accept and declare as `min`/`max`:
+/// beyond them products such as `L^2 M omega^2` overflow or the mass matrix becomes singular in
+/// floating point; generous for any real arm.
+pub mod limits {
+    /// smallest L1, L2 \[m\]
+    pub const MIN_LENGTH: f64 = 1e-3;
+    /// largest L1, L2, |obstacle centre coordinate| and obstacle radius \[m\]
+    pub const MAX_LENGTH: f64 = 1e3;
+    /// smallest M1, M2 \[kg\]
+    pub const MIN_MASS: f64 = 1e-3;
+    /// largest M1, M2 \[kg\]
+    pub const MAX_MASS: f64 = 1e6;
+    /// largest g \[m/s^2\]
+    pub const MAX_GRAVITY: f64 = 1e3;
+    /// largest damping \[N m s/rad\]
+    pub const MAX_DAMPING: f64 = 1e6;
+}
+
 /// Which angle convention `theta2` and `u` use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Convention {

@@ -52,6 +52,41 @@ pub struct Variable {
     /// unit name, one of [`UNITS`], "" for none
     pub unit: &'static str,
     pub description: String,
+    /// Declared `min` (Real and Integer): the smallest value the FMU accepts.
+    pub min: Option<f64>,
+    /// Declared `max` (Real and Integer): the largest value the FMU accepts.
+    pub max: Option<f64>,
+    /// The enumeration type of an Integer parameter, declared as `<Enumeration declaredType=...>`.
+    pub enumeration: Option<Enumeration>,
+    /// What an output depends on in Initialization Mode (`InitialUnknowns`).
+    pub initial_dependencies: InitialDependencies,
+}
+
+/// The knowns an output depends on in Initialization Mode: inputs and parameters (`initial="exact"`).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum InitialDependencies {
+    /// Every input and every parameter (written out as the full list of their indices).
+    #[default]
+    AllKnowns,
+    /// Only the named variables.
+    Only(Vec<String>),
+}
+
+/// An `<Enumeration>` simple type: named items with the integer values the FMU reads.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Enumeration {
+    pub name: &'static str,
+    pub description: &'static str,
+    /// (name, value, description), values ascending and contiguous from the first
+    pub items: Vec<(&'static str, i32, &'static str)>,
+}
+
+impl Enumeration {
+    /// The smallest and largest item value.
+    pub fn range(&self) -> (i32, i32) {
+        let values = self.items.iter().map(|i| i.1);
+        (values.clone().min().unwrap_or(0), values.max().unwrap_or(0))
+    }
 }
 
 impl Variable {
@@ -73,7 +108,24 @@ impl Variable {
             start,
             unit,
             description: description.into(),
+            min: None,
+            max: None,
+            enumeration: None,
+            initial_dependencies: InitialDependencies::AllKnowns,
         }
+    }
+
+    /// This Integer variable declared as an enumeration of `e`.
+    pub fn enumerated(mut self, e: Enumeration) -> Variable {
+        self.enumeration = Some(e);
+        self
+    }
+
+    /// This output depending, in Initialization Mode, only on the named knowns.
+    pub fn initially_depends_on(mut self, names: &[&str]) -> Variable {
+        self.initial_dependencies =
+            InitialDependencies::Only(names.iter().map(|n| n.to_string()).collect());
+        self
     }
 }
 
@@ -102,6 +154,19 @@ impl Variable {
             let start = Start::Real(None);
             Variable::new(name, vr, causality, variability, start, unit, description)
         }
+    }
+}
+
+/// Give the named variables their declared `[min, max]`. Panics on a name that is not in `v` (a
+/// table error the description tests catch).
+pub fn declare_ranges(v: &mut [Variable], ranges: &[(&str, (f64, f64))]) {
+    for &(name, (min, max)) in ranges {
+        let var = v
+            .iter_mut()
+            .find(|v| v.name == name)
+            .unwrap_or_else(|| panic!("declare_ranges: no variable {name}"));
+        var.min = Some(min);
+        var.max = Some(max);
     }
 }
 
@@ -195,6 +260,20 @@ pub const UNITS: &[Unit] = &[
         rad: -2,
     },
     Unit {
+        name: "s2/rad2",
+        kg: 0,
+        m: 0,
+        s: 2,
+        rad: -2,
+    },
+    Unit {
+        name: "1",
+        kg: 0,
+        m: 0,
+        s: 0,
+        rad: 0,
+    },
+    Unit {
         name: "1/(N.m)2",
         kg: -2,
         m: -4,
@@ -209,7 +288,10 @@ pub struct ModelInfo {
     pub model_identifier: &'static str,
     pub guid: &'static str,
     pub description: &'static str,
+    /// Cargo's package version.
     pub version: &'static str,
+    /// Cargo's package licence (an SPDX expression).
+    pub license: &'static str,
     /// (name, description)
     pub log_categories: &'static [(&'static str, &'static str)],
     /// (start, stop, step) of `DefaultExperiment`
@@ -217,6 +299,12 @@ pub struct ModelInfo {
     pub can_handle_variable_step: bool,
     pub variables: Vec<Variable>,
 }
+
+/// `author` of every model description of this project.
+pub const AUTHOR: &str = "the arm_nmpc developers";
+
+/// `copyright` of every model description of this project.
+pub const COPYRIGHT: &str = "Copyright (c) 2026 the arm_nmpc developers";
 
 fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -228,6 +316,22 @@ fn escape(s: &str) -> String {
 /// Shortest text that parses back to the same f64 (Rust's `{:?}` for floats).
 fn real(v: f64) -> String {
     format!("{v:?}")
+}
+
+/// ` min=".." max=".."` of a variable (integers without a fraction), "" when undeclared.
+fn range_attributes(v: &Variable) -> String {
+    let text = |x: f64| match v.start {
+        Start::Integer(_) => format!("{}", x as i64),
+        _ => real(x),
+    };
+    let mut a = String::new();
+    if let Some(min) = v.min {
+        let _ = write!(a, r#" min="{}""#, text(min));
+    }
+    if let Some(max) = v.max {
+        let _ = write!(a, r#" max="{}""#, text(max));
+    }
+    a
 }
 
 impl ModelInfo {
@@ -242,11 +346,15 @@ impl ModelInfo {
             w,
             r#"<fmiModelDescription fmiVersion="2.0" modelName="{id}" guid="{guid}"
   description="{d}"
-  generationTool="arm_nmpc" version="{v}" variableNamingConvention="flat" numberOfEventIndicators="0">"#,
+  author="{author}" version="{v}" copyright="{copyright}" license="{license}"
+  generationTool="arm_nmpc" variableNamingConvention="flat" numberOfEventIndicators="0">"#,
             id = self.model_identifier,
             guid = self.guid,
             d = escape(self.description),
-            v = self.version
+            author = escape(AUTHOR),
+            v = self.version,
+            copyright = escape(COPYRIGHT),
+            license = escape(self.license),
         );
         let _ = writeln!(
             w,
@@ -267,13 +375,41 @@ impl ModelInfo {
                         let _ = write!(base, r#" {k}="{e}""#);
                     }
                 }
-                let _ = writeln!(
-                    w,
-                    r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#,
-                    escape(u.name)
-                );
+                if base.is_empty() {
+                    let _ = writeln!(w, r#"    <Unit name="{}"/>"#, escape(u.name));
+                } else {
+                    let _ = writeln!(
+                        w,
+                        r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#,
+                        escape(u.name)
+                    );
+                }
             }
             let _ = writeln!(w, "  </UnitDefinitions>");
+        }
+        let enumerations = self.enumerations();
+        if !enumerations.is_empty() {
+            let _ = writeln!(w, "  <TypeDefinitions>");
+            for e in enumerations {
+                let _ = writeln!(
+                    w,
+                    r#"    <SimpleType name="{}" description="{}">"#,
+                    escape(e.name),
+                    escape(e.description)
+                );
+                let _ = writeln!(w, "      <Enumeration>");
+                for (name, value, d) in &e.items {
+                    let _ = writeln!(
+                        w,
+                        r#"        <Item name="{}" value="{value}" description="{}"/>"#,
+                        escape(name),
+                        escape(d)
+                    );
+                }
+                let _ = writeln!(w, "      </Enumeration>");
+                let _ = writeln!(w, "    </SimpleType>");
+            }
+            let _ = writeln!(w, "  </TypeDefinitions>");
         }
         let _ = writeln!(w, "  <LogCategories>");
         for (name, d) in self.log_categories {
@@ -330,7 +466,19 @@ impl ModelInfo {
             } else {
                 format!(r#" unit="{}""#, escape(v.unit))
             };
-            let _ = writeln!(w, "      <{}{unit}{start}/>", v.start.type_name());
+            let range = range_attributes(v);
+            match &v.enumeration {
+                Some(e) => {
+                    let _ = writeln!(
+                        w,
+                        r#"      <Enumeration declaredType="{}"{range}{start}/>"#,
+                        escape(e.name)
+                    );
+                }
+                None => {
+                    let _ = writeln!(w, "      <{}{unit}{range}{start}/>", v.start.type_name());
+                }
+            }
             let _ = writeln!(w, "    </ScalarVariable>");
         }
         let _ = writeln!(w, "  </ModelVariables>");
@@ -342,12 +490,59 @@ impl ModelInfo {
         let _ = writeln!(w, "    </Outputs>");
         let _ = writeln!(w, "    <InitialUnknowns>");
         for i in &outputs {
-            let _ = writeln!(w, r#"      <Unknown index="{i}"/>"#);
+            let deps = self
+                .initial_dependencies(&self.variables[i - 1])
+                .iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(" ");
+            let _ = writeln!(w, r#"      <Unknown index="{i}" dependencies="{deps}"/>"#);
         }
         let _ = writeln!(w, "    </InitialUnknowns>");
         let _ = writeln!(w, "  </ModelStructure>");
         let _ = writeln!(w, "</fmiModelDescription>");
         x
+    }
+
+    /// The distinct enumeration types of the variables, in order of first use. Panics if two
+    /// variables declare different types of one name (a table error the description test catches).
+    pub fn enumerations(&self) -> Vec<&Enumeration> {
+        let mut out: Vec<&Enumeration> = Vec::new();
+        for e in self.variables.iter().filter_map(|v| v.enumeration.as_ref()) {
+            match out.iter().find(|o| o.name == e.name) {
+                Some(o) => assert_eq!(*o, e, "two definitions of enumeration {}", e.name),
+                None => out.push(e),
+            }
+        }
+        out
+    }
+
+    /// The 1-based indices, ascending, of the knowns (inputs and parameters) that `output`
+    /// depends on in Initialization Mode. Panics on a name that is not a known of this model (a
+    /// table error the description test catches).
+    pub fn initial_dependencies(&self, output: &Variable) -> Vec<usize> {
+        let known = |v: &Variable| matches!(v.causality, Causality::Input | Causality::Parameter);
+        let mut indices: Vec<usize> = match &output.initial_dependencies {
+            InitialDependencies::AllKnowns => (1..=self.variables.len())
+                .filter(|&i| known(&self.variables[i - 1]))
+                .collect(),
+            InitialDependencies::Only(names) => names
+                .iter()
+                .map(|n| {
+                    let i = self
+                        .variables
+                        .iter()
+                        .position(|v| &v.name == n && known(v))
+                        .unwrap_or_else(|| {
+                            panic!("{}: {n} is not an input or parameter", output.name)
+                        });
+                    i + 1
+                })
+                .collect(),
+        };
+        indices.sort_unstable();
+        indices.dedup();
+        indices
     }
 
     /// The variable named `name`.
