@@ -15,6 +15,8 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from generation_date import stamp
+
 ROOT = Path(__file__).resolve().parent.parent
 MODEL_DESCRIPTIONS = ROOT / "modelDescription"
 FMU_DIR = ROOT / "target" / "fmu"
@@ -96,7 +98,7 @@ def package(model_id, lib):
     out = FMU_DIR / f"{model_id}.fmu"
     tmp = out.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("modelDescription.xml", xml_text)
+        z.writestr("modelDescription.xml", stamp(xml_text))
         z.write(lib, f"binaries/linux64/{model_id}.so")
         z.writestr("documentation/index.html", documentation(model_id, xml_text))
     os.replace(tmp, out)
