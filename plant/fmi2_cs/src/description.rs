@@ -545,6 +545,46 @@ impl ModelInfo {
         indices
     }
 
+    /// What a tool would trip over: a Real without a unit, a start outside its declared range or
+    /// not an item of its enumeration, an enumeration on a non-Integer, a range with min > max.
+    pub fn problems(&self) -> Vec<String> {
+        let mut p = Vec::new();
+        for v in &self.variables {
+            let start = match v.start {
+                Start::Real(s) => s,
+                Start::Integer(s) => s.map(f64::from),
+                Start::Boolean(_) => None,
+            };
+            if matches!(v.start, Start::Real(_)) && v.unit.is_empty() {
+                p.push(format!("{}: a Real without a unit", v.name));
+            }
+            if let (Some(min), Some(max)) = (v.min, v.max) {
+                if min > max {
+                    p.push(format!("{}: min {min} > max {max}", v.name));
+                }
+            }
+            if let Some(s) = start {
+                if v.min.is_some_and(|m| s < m) || v.max.is_some_and(|m| s > m) {
+                    p.push(format!(
+                        "{}: start {s} outside [{:?}, {:?}]",
+                        v.name, v.min, v.max
+                    ));
+                }
+            }
+            if let Some(e) = &v.enumeration {
+                match v.start {
+                    Start::Integer(s) => {
+                        if s.is_some_and(|s| !e.items.iter().any(|i| i.1 == s)) {
+                            p.push(format!("{}: start is not an item of {}", v.name, e.name));
+                        }
+                    }
+                    _ => p.push(format!("{}: an enumeration must be an Integer", v.name)),
+                }
+            }
+        }
+        p
+    }
+
     /// The variable named `name`.
     pub fn variable(&self, name: &str) -> Option<&Variable> {
         self.variables.iter().find(|v| v.name == name)

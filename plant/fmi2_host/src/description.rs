@@ -356,6 +356,26 @@ mod tests {
     }
 
     #[test]
+    fn reads_an_enumeration_as_an_integer_valued_variable() {
+        let xml = XML
+            .replace(
+                "<CoSimulation",
+                r#"<TypeDefinitions><SimpleType name="Mode"><Enumeration>
+                     <Item name="SQP" value="0"/><Item name="RTI" value="1"/>
+                   </Enumeration></SimpleType></TypeDefinitions>
+                   <CoSimulation"#,
+            )
+            .replace(
+                r#"<Integer start="20"/>"#,
+                r#"<Enumeration declaredType="Mode" start="1"/>"#,
+            );
+        let md = ModelDescription::parse(&xml).unwrap();
+        let n = md.variable("n").unwrap();
+        assert_eq!(n.var_type, VarType::Enumeration);
+        assert_eq!(n.start, Some(Value::Integer(1)));
+    }
+
+    #[test]
     fn refuses_wrong_version_missing_cs_and_bad_numbers() {
         let v1 = XML.replace("fmiVersion=\"2.0\"", "fmiVersion=\"1.0\"");
         assert!(
