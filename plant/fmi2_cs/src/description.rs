@@ -336,7 +336,8 @@ fn range_attributes(v: &Variable) -> String {
 
 impl ModelInfo {
     /// The model description XML: outputs depend on no input at the same instant (`dependencies=""`),
-    /// since every output is computed in `fmi2DoStep` (DESIGN.md section 6).
+    /// since every output is computed in `fmi2DoStep` (DESIGN.md section 6); in Initialization Mode
+    /// each output lists its [`InitialDependencies`].
     pub fn to_xml(&self) -> String {
         let mut x = String::new();
         let w = &mut x;
@@ -558,18 +559,18 @@ impl ModelInfo {
             if matches!(v.start, Start::Real(_)) && v.unit.is_empty() {
                 p.push(format!("{}: a Real without a unit", v.name));
             }
-            if let (Some(min), Some(max)) = (v.min, v.max) {
-                if min > max {
-                    p.push(format!("{}: min {min} > max {max}", v.name));
-                }
+            if let (Some(min), Some(max)) = (v.min, v.max)
+                && min > max
+            {
+                p.push(format!("{}: min {min} > max {max}", v.name));
             }
-            if let Some(s) = start {
-                if v.min.is_some_and(|m| s < m) || v.max.is_some_and(|m| s > m) {
-                    p.push(format!(
-                        "{}: start {s} outside [{:?}, {:?}]",
-                        v.name, v.min, v.max
-                    ));
-                }
+            if let Some(s) = start
+                && (v.min.is_some_and(|m| s < m) || v.max.is_some_and(|m| s > m))
+            {
+                p.push(format!(
+                    "{}: start {s} outside [{:?}, {:?}]",
+                    v.name, v.min, v.max
+                ));
             }
             if let Some(e) = &v.enumeration {
                 match v.start {

@@ -157,7 +157,10 @@ fn unknown_value_reference_and_wrong_type_are_refused() {
     assert!(!err.log().is_empty(), "a refused call must be logged");
     let err = p.set("convention", 0.5).unwrap_err();
     assert!(matches!(err, FmiError::InvalidArgument { .. }), "{err}");
-    assert!(err.to_string().contains("convention is Enumeration"), "{err}");
+    assert!(
+        err.to_string().contains("convention is Enumeration"),
+        "{err}"
+    );
     let err = p.get("no_such_variable").unwrap_err();
     assert_eq!(
         err.to_string(),
