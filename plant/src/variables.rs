@@ -4,7 +4,9 @@
 
 use arm_model::Convention;
 use fmi2_cs::description::obstacles;
-use fmi2_cs::description::{Causality, Enumeration, ModelInfo, Start, Variability, Variable};
+use fmi2_cs::description::{
+    Causality, Enumeration, InitialDependencies, ModelInfo, Start, Variability, Variable,
+};
 
 /// The obstacle scheme shared with the controller: `obstacle_count` <= `MAX_OBSTACLES`, obstacle i
 /// (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
@@ -259,7 +261,8 @@ fn declare_initial_dependencies(v: &mut [Variable]) {
             .iter_mut()
             .find(|v| v.name == name)
             .unwrap_or_else(|| panic!("no output {name}"));
-        *var = var.clone().initially_depends_on(on);
+        var.initial_dependencies =
+            InitialDependencies::Only(on.iter().map(|n| n.to_string()).collect());
     }
 }
 

@@ -120,13 +120,6 @@ impl Variable {
         self.enumeration = Some(e);
         self
     }
-
-    /// This output depending, in Initialization Mode, only on the named knowns.
-    pub fn initially_depends_on(mut self, names: &[&str]) -> Variable {
-        self.initial_dependencies =
-            InitialDependencies::Only(names.iter().map(|n| n.to_string()).collect());
-        self
-    }
 }
 
 /// The row constructors of a variable table. Each FMU builds its Real rows through these, so that a
