@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="two_link_arm" guid="{f05b4fb5-3742-410c-96a0-68c666556ca2}"
   description="Two-link planar robot arm: point masses at the link ends, Lagrangian dynamics, exact whole-body clearance to circular obstacles"
-  author="the arm_nmpc developers" version="0.1.0" copyright="Copyright (c) 2026 the arm_nmpc developers" license="MIT OR Apache-2.0"
+  author="The arm_nmpc developers" version="0.1.0" copyright="Copyright (c) The arm_nmpc developers" license="MIT OR Apache-2.0"
   generationTool="arm_nmpc" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="two_link_arm" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>

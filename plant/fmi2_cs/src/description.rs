@@ -294,10 +294,10 @@ pub struct ModelInfo {
 }
 
 /// `author` of every model description of this project.
-pub const AUTHOR: &str = "the arm_nmpc developers";
+pub const AUTHOR: &str = "The arm_nmpc developers";
 
-/// `copyright` of every model description of this project.
-pub const COPYRIGHT: &str = "Copyright (c) 2026 the arm_nmpc developers";
+/// `copyright` of every model description of this project, as the repository's LICENSE states it.
+pub const COPYRIGHT: &str = "Copyright (c) The arm_nmpc developers";
 
 fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
