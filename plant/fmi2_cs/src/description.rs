@@ -52,6 +52,41 @@ pub struct Variable {
     /// unit name, one of [`UNITS`], "" for none
     pub unit: &'static str,
     pub description: String,
+    /// Declared `min` (Real and Integer): the smallest value the FMU accepts.
+    pub min: Option<f64>,
+    /// Declared `max` (Real and Integer): the largest value the FMU accepts.
+    pub max: Option<f64>,
+    /// The enumeration type of an Integer parameter, declared as `<Enumeration declaredType=...>`.
+    pub enumeration: Option<Enumeration>,
+    /// What an output depends on in Initialization Mode (`InitialUnknowns`).
+    pub initial_dependencies: InitialDependencies,
+}
+
+/// The knowns an output depends on in Initialization Mode: inputs and parameters (`initial="exact"`).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum InitialDependencies {
+    /// Every input and every parameter (written out as the full list of their indices).
+    #[default]
+    AllKnowns,
+    /// Only the named variables.
+    Only(Vec<String>),
+}
+
+/// An `<Enumeration>` simple type: named items with the integer values the FMU reads.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Enumeration {
+    pub name: &'static str,
+    pub description: &'static str,
+    /// (name, value, description), values ascending and contiguous from the first
+    pub items: Vec<(&'static str, i32, &'static str)>,
+}
+
+impl Enumeration {
+    /// The smallest and largest item value.
+    pub fn range(&self) -> (i32, i32) {
+        let values = self.items.iter().map(|i| i.1);
+        (values.clone().min().unwrap_or(0), values.max().unwrap_or(0))
+    }
 }
 
 impl Variable {
@@ -73,7 +108,17 @@ impl Variable {
             start,
             unit,
             description: description.into(),
+            min: None,
+            max: None,
+            enumeration: None,
+            initial_dependencies: InitialDependencies::AllKnowns,
         }
+    }
+
+    /// This Integer variable declared as an enumeration of `e`.
+    pub fn enumerated(mut self, e: Enumeration) -> Variable {
+        self.enumeration = Some(e);
+        self
     }
 }
 
@@ -102,6 +147,19 @@ impl Variable {
             let start = Start::Real(None);
             Variable::new(name, vr, causality, variability, start, unit, description)
         }
+    }
+}
+
+/// Give the named variables their declared `[min, max]`. Panics on a name that is not in `v` (a
+/// table error the description tests catch).
+pub fn declare_ranges(v: &mut [Variable], ranges: &[(&str, (f64, f64))]) {
+    for &(name, (min, max)) in ranges {
+        let var = v
+            .iter_mut()
+            .find(|v| v.name == name)
+            .unwrap_or_else(|| panic!("declare_ranges: no variable {name}"));
+        var.min = Some(min);
+        var.max = Some(max);
     }
 }
 
@@ -195,6 +253,20 @@ pub const UNITS: &[Unit] = &[
         rad: -2,
     },
     Unit {
+        name: "s2/rad2",
+        kg: 0,
+        m: 0,
+        s: 2,
+        rad: -2,
+    },
+    Unit {
+        name: "1",
+        kg: 0,
+        m: 0,
+        s: 0,
+        rad: 0,
+    },
+    Unit {
         name: "1/(N.m)2",
         kg: -2,
         m: -4,
@@ -209,7 +281,10 @@ pub struct ModelInfo {
     pub model_identifier: &'static str,
     pub guid: &'static str,
     pub description: &'static str,
+    /// Cargo's package version.
     pub version: &'static str,
+    /// Cargo's package licence (an SPDX expression).
+    pub license: &'static str,
     /// (name, description)
     pub log_categories: &'static [(&'static str, &'static str)],
     /// (start, stop, step) of `DefaultExperiment`
@@ -217,6 +292,12 @@ pub struct ModelInfo {
     pub can_handle_variable_step: bool,
     pub variables: Vec<Variable>,
 }
+
+/// `author` of every model description of this project.
+pub const AUTHOR: &str = "The arm_nmpc developers";
+
+/// `copyright` of every model description of this project, as the repository's LICENSE states it.
+pub const COPYRIGHT: &str = "Copyright (c) The arm_nmpc developers";
 
 fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -230,9 +311,26 @@ fn real(v: f64) -> String {
     format!("{v:?}")
 }
 
+/// ` min=".." max=".."` of a variable (integers without a fraction), "" when undeclared.
+fn range_attributes(v: &Variable) -> String {
+    let text = |x: f64| match v.start {
+        Start::Integer(_) => format!("{}", x as i64),
+        _ => real(x),
+    };
+    let mut a = String::new();
+    if let Some(min) = v.min {
+        let _ = write!(a, r#" min="{}""#, text(min));
+    }
+    if let Some(max) = v.max {
+        let _ = write!(a, r#" max="{}""#, text(max));
+    }
+    a
+}
+
 impl ModelInfo {
     /// The model description XML: outputs depend on no input at the same instant (`dependencies=""`),
-    /// since every output is computed in `fmi2DoStep` (DESIGN.md section 6).
+    /// since every output is computed in `fmi2DoStep` (DESIGN.md section 6); in Initialization Mode
+    /// each output lists its [`InitialDependencies`].
     pub fn to_xml(&self) -> String {
         let mut x = String::new();
         let w = &mut x;
@@ -242,11 +340,15 @@ impl ModelInfo {
             w,
             r#"<fmiModelDescription fmiVersion="2.0" modelName="{id}" guid="{guid}"
   description="{d}"
-  generationTool="arm_nmpc" version="{v}" variableNamingConvention="flat" numberOfEventIndicators="0">"#,
+  author="{author}" version="{v}" copyright="{copyright}" license="{license}"
+  generationTool="arm_nmpc" variableNamingConvention="flat" numberOfEventIndicators="0">"#,
             id = self.model_identifier,
             guid = self.guid,
             d = escape(self.description),
-            v = self.version
+            author = escape(AUTHOR),
+            v = self.version,
+            copyright = escape(COPYRIGHT),
+            license = escape(self.license),
         );
         let _ = writeln!(
             w,
@@ -267,13 +369,41 @@ impl ModelInfo {
                         let _ = write!(base, r#" {k}="{e}""#);
                     }
                 }
-                let _ = writeln!(
-                    w,
-                    r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#,
-                    escape(u.name)
-                );
+                if base.is_empty() {
+                    let _ = writeln!(w, r#"    <Unit name="{}"/>"#, escape(u.name));
+                } else {
+                    let _ = writeln!(
+                        w,
+                        r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#,
+                        escape(u.name)
+                    );
+                }
             }
             let _ = writeln!(w, "  </UnitDefinitions>");
+        }
+        let enumerations = self.enumerations();
+        if !enumerations.is_empty() {
+            let _ = writeln!(w, "  <TypeDefinitions>");
+            for e in enumerations {
+                let _ = writeln!(
+                    w,
+                    r#"    <SimpleType name="{}" description="{}">"#,
+                    escape(e.name),
+                    escape(e.description)
+                );
+                let _ = writeln!(w, "      <Enumeration>");
+                for (name, value, d) in &e.items {
+                    let _ = writeln!(
+                        w,
+                        r#"        <Item name="{}" value="{value}" description="{}"/>"#,
+                        escape(name),
+                        escape(d)
+                    );
+                }
+                let _ = writeln!(w, "      </Enumeration>");
+                let _ = writeln!(w, "    </SimpleType>");
+            }
+            let _ = writeln!(w, "  </TypeDefinitions>");
         }
         let _ = writeln!(w, "  <LogCategories>");
         for (name, d) in self.log_categories {
@@ -330,7 +460,19 @@ impl ModelInfo {
             } else {
                 format!(r#" unit="{}""#, escape(v.unit))
             };
-            let _ = writeln!(w, "      <{}{unit}{start}/>", v.start.type_name());
+            let range = range_attributes(v);
+            match &v.enumeration {
+                Some(e) => {
+                    let _ = writeln!(
+                        w,
+                        r#"      <Enumeration declaredType="{}"{range}{start}/>"#,
+                        escape(e.name)
+                    );
+                }
+                None => {
+                    let _ = writeln!(w, "      <{}{unit}{range}{start}/>", v.start.type_name());
+                }
+            }
             let _ = writeln!(w, "    </ScalarVariable>");
         }
         let _ = writeln!(w, "  </ModelVariables>");
@@ -342,12 +484,99 @@ impl ModelInfo {
         let _ = writeln!(w, "    </Outputs>");
         let _ = writeln!(w, "    <InitialUnknowns>");
         for i in &outputs {
-            let _ = writeln!(w, r#"      <Unknown index="{i}"/>"#);
+            let deps = self
+                .initial_dependencies(&self.variables[i - 1])
+                .iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(" ");
+            let _ = writeln!(w, r#"      <Unknown index="{i}" dependencies="{deps}"/>"#);
         }
         let _ = writeln!(w, "    </InitialUnknowns>");
         let _ = writeln!(w, "  </ModelStructure>");
         let _ = writeln!(w, "</fmiModelDescription>");
         x
+    }
+
+    /// The distinct enumeration types of the variables, in order of first use. Panics if two
+    /// variables declare different types of one name (a table error the description test catches).
+    pub fn enumerations(&self) -> Vec<&Enumeration> {
+        let mut out: Vec<&Enumeration> = Vec::new();
+        for e in self.variables.iter().filter_map(|v| v.enumeration.as_ref()) {
+            match out.iter().find(|o| o.name == e.name) {
+                Some(o) => assert_eq!(*o, e, "two definitions of enumeration {}", e.name),
+                None => out.push(e),
+            }
+        }
+        out
+    }
+
+    /// The 1-based indices, ascending, of the knowns (inputs and parameters) that `output`
+    /// depends on in Initialization Mode. Panics on a name that is not a known of this model (a
+    /// table error the description test catches).
+    pub fn initial_dependencies(&self, output: &Variable) -> Vec<usize> {
+        let known = |v: &Variable| matches!(v.causality, Causality::Input | Causality::Parameter);
+        let mut indices: Vec<usize> = match &output.initial_dependencies {
+            InitialDependencies::AllKnowns => (1..=self.variables.len())
+                .filter(|&i| known(&self.variables[i - 1]))
+                .collect(),
+            InitialDependencies::Only(names) => names
+                .iter()
+                .map(|n| {
+                    let i = self
+                        .variables
+                        .iter()
+                        .position(|v| &v.name == n && known(v))
+                        .unwrap_or_else(|| {
+                            panic!("{}: {n} is not an input or parameter", output.name)
+                        });
+                    i + 1
+                })
+                .collect(),
+        };
+        indices.sort_unstable();
+        indices.dedup();
+        indices
+    }
+
+    /// What a tool would trip over: a Real without a unit, a start outside its declared range or
+    /// not an item of its enumeration, an enumeration on a non-Integer, a range with min > max.
+    pub fn problems(&self) -> Vec<String> {
+        let mut p = Vec::new();
+        for v in &self.variables {
+            let start = match v.start {
+                Start::Real(s) => s,
+                Start::Integer(s) => s.map(f64::from),
+                Start::Boolean(_) => None,
+            };
+            if matches!(v.start, Start::Real(_)) && v.unit.is_empty() {
+                p.push(format!("{}: a Real without a unit", v.name));
+            }
+            if let (Some(min), Some(max)) = (v.min, v.max)
+                && min > max
+            {
+                p.push(format!("{}: min {min} > max {max}", v.name));
+            }
+            if let Some(s) = start
+                && (v.min.is_some_and(|m| s < m) || v.max.is_some_and(|m| s > m))
+            {
+                p.push(format!(
+                    "{}: start {s} outside [{:?}, {:?}]",
+                    v.name, v.min, v.max
+                ));
+            }
+            if let Some(e) = &v.enumeration {
+                match v.start {
+                    Start::Integer(s) => {
+                        if s.is_some_and(|s| !e.items.iter().any(|i| i.1 == s)) {
+                            p.push(format!("{}: start is not an item of {}", v.name, e.name));
+                        }
+                    }
+                    _ => p.push(format!("{}: an enumeration must be an Integer", v.name)),
+                }
+            }
+        }
+        p
     }
 
     /// The variable named `name`.
