@@ -234,6 +234,9 @@
     <ScalarVariable name="swept_clearance" valueReference="3" causality="parameter" variability="fixed" description="the obstacle constraint also holds along the predicted path between the nodes (false: the paper's node-only constraint)">
       <Boolean start="true"/>
     </ScalarVariable>
+    <ScalarVariable name="measurement_check" valueReference="4" causality="parameter" variability="fixed" description="reject a measurement no arm within the limits can reach in one step from the expected state (status 4) and plan from the expected state; the first step is checked against the measurement set during initialisation">
+      <Boolean start="true"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>

@@ -2,7 +2,9 @@
 //! equivalent target, delay compensation, the fallback on failure, tunable settings, and snapshots.
 //!
 //! One step:
-//! 1. Refuse a non-finite measurement (and in-flight command, with delay compensation).
+//! 1. Refuse a non-finite measurement (and in-flight command, with delay compensation). Check it
+//!    against the state expected from the last step ([`measurement_bound`]): a state no arm within
+//!    the limits could reach in one `dt` is rejected and the step plans from the expected state.
 //! 2. With delay compensation, predict the state one `dt` ahead with the command in flight
 //!    (`arm_model::integrate_interval`, RK4 substeps of 1 ms) and plan from there.
 //! 3. Warm start: the previous plan shifted by one stage (last input = the braking input at the
@@ -13,11 +15,21 @@
 //! 4. SQP (or one real-time iteration, full SQP on a cold start), then the status.
 //! 5. On `Failed`: the fallback input, the plan is dropped (the planner runs again next step).
 //!
+//! Measurement check (`measurement_check`, default on): the expected state is the prediction one
+//! `dt` after the state the last step planned from, with the command the plant holds meanwhile
+//! (the one in flight with delay compensation, else the step's own output), or the measurement an
+//! FMU was given during initialisation ([`Nmpc::expect_measurement`]). Angles are compared mod
+//! 2 pi and taken in the lift nearest the expected state. A rejected measurement ends the
+//! rejections when the next one follows from it (a pushed arm costs one step), and after
+//! [`MAX_REJECTIONS`] in a row the next measurement is accepted whatever it is.
+//!
 //! Fallback: the next input of the last good (non-failed) plan, shifted by the number of steps since
 //! it was made, while that plan has inputs left; otherwise braking: the holding input minus
 //! `BRAKING_GAIN * omega`, clipped to the limits.
 
 use std::time::Instant;
+
+use std::f64::consts::PI;
 
 use arm_model::{ArmParams, Input, State, integrate_interval, nearest_equivalent, wrap_angle};
 
@@ -39,7 +51,15 @@ pub const ARRIVAL_FRACTION: f64 = 0.8;
 /// Substep of the delay-compensation prediction [s].
 pub const PREDICTION_SUBSTEP: f64 = 1e-3;
 
-/// Outcome of one step (FMU `status`).
+/// FMU `status` of a step whose measurement was rejected ([`StepReport::status_code`]).
+pub const STATUS_MEASUREMENT_REJECTED: i32 = 4;
+/// Rejections in a row after which the next measurement is accepted whatever it is: a sensor
+/// whose readings never follow from each other would otherwise leave the loop open for good.
+pub const MAX_REJECTIONS: u32 = 3;
+/// Names of the state components, as the FMU's inputs.
+pub const STATE_NAMES: [&str; 4] = ["theta1", "omega1", "theta2", "omega2"];
+
+/// Outcome of one step's solve (FMU `status`, with [`STATUS_MEASUREMENT_REJECTED`]).
 ///
 /// Precedence, highest first: `Failed` (no usable plan) > `Infeasible` (the returned plan needs a
 /// slack above `slack_threshold`, however the SQP stopped) > `Inexact` (a limit or reduced
@@ -76,6 +96,21 @@ pub enum Fallback {
     ShiftedPlan { age: usize },
     /// Holding input minus `BRAKING_GAIN * omega`, clipped.
     Braking,
+}
+
+/// A measurement the check refused; the step planned from `expected` instead.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rejection {
+    /// Index (into [`STATE_NAMES`]) of the component furthest outside its bound, relative to it.
+    pub component: usize,
+    /// The measurement, its angles in the lift nearest `expected`.
+    pub measured: State,
+    /// The state expected at this step.
+    pub expected: State,
+    /// The allowed |measured - expected| per component ([`measurement_bound`]).
+    pub bound: State,
+    /// Rejections in a row, this one included.
+    pub consecutive: u32,
 }
 
 /// Everything one step reports.
@@ -118,6 +153,19 @@ pub struct StepReport {
     pub target: [f64; 2],
     /// The state the plan starts from (the measurement, or its prediction with delay compensation).
     pub planned_from: State,
+    /// The measurement was rejected (the plan starts from the expected state).
+    pub rejected: Option<Rejection>,
+}
+
+impl StepReport {
+    /// FMU `status`: the solve's code, except [`STATUS_MEASUREMENT_REJECTED`] when the measurement
+    /// was rejected and the solve did not fail (a fallback outranks it: that input is applied).
+    pub fn status_code(&self) -> i32 {
+        match self.rejected {
+            Some(_) if self.status != SolveStatus::Failed => STATUS_MEASUREMENT_REJECTED,
+            _ => self.status.code(),
+        }
+    }
 }
 
 /// Builds the QP solver for a QP pattern and the stage of each of its columns (called at
@@ -181,6 +229,13 @@ pub struct Nmpc {
     last_good_age: usize,
     steps: u64,
     last_u: Input,
+    /// The state the next measurement is checked against (None: accept it).
+    expected: Option<State>,
+    /// The prediction from the last rejected measurement: the next measurement that follows from
+    /// it is accepted.
+    expected_from_rejected: Option<State>,
+    /// Rejected measurements in a row.
+    rejections: u32,
 }
 
 impl std::fmt::Debug for Nmpc {
@@ -204,6 +259,82 @@ fn clip(u: &Input, u_max: &[f64; 2]) -> Input {
 fn braking_input(arm: &ArmParams, x: &State, u_max: &[f64; 2]) -> Input {
     let hold = arm.holding_input(x);
     clip(&(hold - Input::new(x[1], x[3]) * BRAKING_GAIN), u_max)
+}
+
+/// How far a measurement may lie from the state expected one `dt` after a known state
+/// (`expected`, with `settings`' arm and limits), per component [rad, rad/s, rad, rad/s]:
+///
+/// ```text
+/// M(q) (qdd - qdd_expected) = du + dh
+///   |du_j| <= 2 u_max_j                  any command within the limits (covers every master's
+///                                        ordering and a master's zero start)
+///   |dh_j| <= G_j + C_j + d_j w          model error up to the model's whole gravity, centrifugal
+///                                        and damping torque: G = g [(M1+M2) L1 + M2 L2, M2 L2],
+///                                        C = M2 L1 L2 w^2 [3, 1], w = max(omega_max, |omega_expected|)
+/// |qdd_i - qdd_expected_i| <= a_i = sum_j max_q |M^-1(q)_ij| (2 u_max_j + G_j + C_j + d_j w)
+/// |omega_i - omega_expected_i| <= a_i dt,   |theta_i - theta_expected_i| <= a_i dt^2 / 2
+/// ```
+///
+/// Each |M^-1_ij| is largest with the links aligned (the cosine in M is +-1) in both conventions,
+/// so the maximum over q is taken at those two configurations. The paper's arm at dt = 0.1 s:
+/// 0.60 rad, 11.9 rad/s, 0.87 rad, 17.4 rad/s at rest.
+pub fn measurement_bound(settings: &Settings, expected: &State) -> State {
+    let a = &settings.arm;
+    let mut m_inv = nalgebra::Matrix2::<f64>::zeros();
+    for q2 in [0.0, PI] {
+        match a.mass_matrix(&State::new(0.0, 0.0, q2, 0.0)).try_inverse() {
+            Some(inv) => m_inv = m_inv.zip_map(&inv, |m, v| m.max(v.abs())),
+            None => return State::repeat(f64::INFINITY),
+        }
+    }
+    let w = settings.omega_max[0]
+        .max(settings.omega_max[1])
+        .max(expected[1].abs())
+        .max(expected[3].abs());
+    let b = a.m2 * a.l1 * a.l2;
+    let tau = nalgebra::Vector2::new(
+        2.0 * settings.u_max[0]
+            + a.g * ((a.m1 + a.m2) * a.l1 + a.m2 * a.l2)
+            + 3.0 * b * w * w
+            + a.damping1 * w,
+        2.0 * settings.u_max[1] + a.g * a.m2 * a.l2 + b * w * w + a.damping2 * w,
+    );
+    let acc = m_inv * tau;
+    let dt = settings.dt;
+    State::new(
+        0.5 * acc[0] * dt * dt,
+        acc[0] * dt,
+        0.5 * acc[1] * dt * dt,
+        acc[1] * dt,
+    )
+}
+
+/// `x` with each angle moved by 2 pi k to the lift nearest `reference` (unchanged within pi).
+fn lift_angles(x: &State, reference: &State) -> State {
+    let mut out = *x;
+    for i in [0, 2] {
+        if (x[i] - reference[i]).abs() > PI {
+            out[i] = nearest_equivalent(x[i], reference[i]);
+        }
+    }
+    out
+}
+
+/// The largest |x - reference|_i / bound_i (angles mod 2 pi) and its component.
+fn worst_deviation(x: &State, reference: &State, bound: &State) -> (f64, usize) {
+    let mut worst = (0.0, 0);
+    for i in 0..4 {
+        let d = if i % 2 == 0 {
+            wrap_angle(x[i] - reference[i]).abs()
+        } else {
+            (x[i] - reference[i]).abs()
+        };
+        let ratio = d / bound[i];
+        if ratio > worst.0 {
+            worst = (ratio, i);
+        }
+    }
+    worst
 }
 
 /// |x - x_target| with the angles wrapped mod 2 pi (Euclidean over the 4 components).
@@ -258,7 +389,7 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
 const QP_ACCURACY: f64 = 0.1;
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 8.0;
+const SNAPSHOT_VERSION: f64 = 9.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
@@ -296,6 +427,9 @@ impl Nmpc {
             last_good_age: 0,
             steps: 0,
             last_u: Input::zeros(),
+            expected: None,
+            expected_from_rejected: None,
+            rejections: 0,
             settings,
         })
     }
@@ -327,6 +461,61 @@ impl Nmpc {
         self.steps = 0;
         self.last_u = Input::zeros();
         self.target_lift = self.settings.target;
+        self.expected = None;
+        self.expected_from_rejected = None;
+        self.rejections = 0;
+    }
+
+    /// Check the next measurement against `x` (e.g. the measurement an FMU was given during
+    /// initialisation, before its first step); a non-finite `x` clears the expectation.
+    pub fn expect_measurement(&mut self, x: &State) {
+        self.expected = x.iter().all(|v| v.is_finite()).then_some(*x);
+        self.expected_from_rejected = None;
+        self.rejections = 0;
+    }
+
+    /// The state the next measurement is checked against, if any.
+    pub fn expected_measurement(&self) -> Option<State> {
+        self.expected
+    }
+
+    /// The measurement check of one step: the state to plan from and the rejection, if any.
+    fn check_measurement(&mut self, x: &State) -> (State, Option<Rejection>) {
+        let Some(expected) = self.expected.filter(|_| self.settings.measurement_check) else {
+            self.rejections = 0;
+            return (*x, None);
+        };
+        let bound = measurement_bound(&self.settings, &expected);
+        let lifted = lift_angles(x, &expected);
+        let (ratio, component) = worst_deviation(&lifted, &expected, &bound);
+        if ratio <= 1.0 {
+            self.rejections = 0;
+            self.expected_from_rejected = None;
+            return (lifted, None);
+        }
+        if let Some(r) = self.expected_from_rejected {
+            let from_rejected = lift_angles(x, &r);
+            let bound_r = measurement_bound(&self.settings, &r);
+            if worst_deviation(&from_rejected, &r, &bound_r).0 <= 1.0 {
+                self.rejections = 0;
+                self.expected_from_rejected = None;
+                return (from_rejected, None);
+            }
+        }
+        if self.rejections >= MAX_REJECTIONS {
+            self.rejections = 0;
+            self.expected_from_rejected = None;
+            return (lifted, None);
+        }
+        self.rejections += 1;
+        let rejection = Rejection {
+            component,
+            measured: lifted,
+            expected,
+            bound,
+            consecutive: self.rejections,
+        };
+        (expected, Some(rejection))
     }
 
     /// Change tunable settings (weights, limits, epsilon, target, obstacle geometry, dt, arm
@@ -375,6 +564,8 @@ impl Nmpc {
                 });
             }
         }
+        let (x_checked, rejected) = self.check_measurement(x);
+        let x = &x_checked;
         let s = &self.settings;
         let x_start = if s.delay_compensation {
             for (i, name) in ["u1", "u2"].iter().enumerate() {
@@ -446,6 +637,7 @@ impl Nmpc {
             cold_start: cold,
             target: self.target_lift,
             planned_from: x_start,
+            rejected,
         };
         let plan_finite = self.traj.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
             && self.traj.us.iter().all(|u| u.iter().all(|v| v.is_finite()));
@@ -499,10 +691,41 @@ impl Nmpc {
                 report.fallback = Some(Fallback::Braking);
             }
         }
+        if self.settings.measurement_check {
+            self.predict_next_measurement(x, &x_start, u_in_flight, &report);
+        }
         self.last_u = report.u;
         self.steps += 1;
         report.solve_time = start.elapsed().as_secs_f64();
         Ok(report)
+    }
+
+    /// The state expected at the next step: `x` (the state this step planned from, before delay
+    /// compensation) one `dt` on under the command the plant holds meanwhile; and the same from a
+    /// rejected measurement.
+    fn predict_next_measurement(
+        &mut self,
+        x: &State,
+        x_start: &State,
+        u_in_flight: &Input,
+        report: &StepReport,
+    ) {
+        let s = &self.settings;
+        let held = if s.delay_compensation {
+            *u_in_flight
+        } else {
+            report.u
+        };
+        let predict = |from: &State| {
+            let next = integrate_interval(&s.arm, from, &held, s.dt, &[], PREDICTION_SUBSTEP).x;
+            next.iter().all(|v| v.is_finite()).then_some(next)
+        };
+        self.expected = if s.delay_compensation {
+            x_start.iter().all(|v| v.is_finite()).then_some(*x_start)
+        } else {
+            predict(x)
+        };
+        self.expected_from_rejected = report.rejected.and_then(|r| predict(&r.measured));
     }
 
     /// Warm start from the planner (allocates: only on cold starts).
@@ -637,6 +860,7 @@ impl Nmpc {
             Mode::Rti => 1.0,
         });
         v.push(f64::from(u8::from(s.delay_compensation)));
+        v.push(f64::from(u8::from(s.measurement_check)));
         v.push(s.clearance_margin);
         let o = &s.solver;
         v.extend_from_slice(&[
@@ -673,6 +897,11 @@ impl Nmpc {
         }
         v.push(self.steps as f64);
         v.extend_from_slice(self.last_u.as_slice());
+        for e in [self.expected, self.expected_from_rejected] {
+            v.push(f64::from(u8::from(e.is_some())));
+            v.extend_from_slice(e.unwrap_or_else(State::zeros).as_slice());
+        }
+        v.push(f64::from(self.rejections));
         // The multipliers the next step starts from (each of the QP's row count).
         match self.ws.duals() {
             Some((y, qp_y)) => {
@@ -769,6 +998,7 @@ impl Nmpc {
             Mode::Rti
         };
         s.delay_compensation = r.take()? != 0.0;
+        s.measurement_check = r.take()? != 0.0;
         s.clearance_margin = r.take()?;
         let o = &mut s.solver;
         o.max_iterations = r.take_count()?;
@@ -807,6 +1037,16 @@ impl Nmpc {
         let steps = r.take_count()? as u64;
         let mut last_u = Input::zeros();
         r.fill(last_u.as_mut_slice())?;
+        let mut expectations = [None; 2];
+        for e in expectations.iter_mut() {
+            let valid = r.take()? != 0.0;
+            let mut x = State::zeros();
+            r.fill(x.as_mut_slice())?;
+            *e = valid.then_some(x);
+        }
+        let rejections = r.take_count()?;
+        let rejections = u32::try_from(rejections)
+            .map_err(|_| NmpcError::Snapshot(format!("{rejections} rejections")))?;
         let duals = if r.take()? != 0.0 {
             let mut y = vec![0.0; self.ocp.lay.rows];
             let mut qp_y = vec![0.0; self.ocp.lay.rows];
@@ -831,6 +1071,8 @@ impl Nmpc {
         self.last_good = last_good;
         self.steps = steps;
         self.last_u = last_u;
+        [self.expected, self.expected_from_rejected] = expectations;
+        self.rejections = rejections;
         self.ws.set_duals(
             duals
                 .as_ref()

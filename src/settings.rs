@@ -234,6 +234,10 @@ pub struct Settings {
     pub state_constraints: bool,
     /// Plan from the state predicted one `dt` ahead with the command in flight (Jacobi masters).
     pub delay_compensation: bool,
+    /// Check each measurement against the controller's own one-step prediction and plan from the
+    /// prediction when no arm within the limits could have reached the measured state
+    /// ([`crate::controller::measurement_bound`]).
+    pub measurement_check: bool,
     /// Safety margin [m] of the obstacle constraint: `d - r >= clearance_margin` at the nodes.
     /// The constraint holds at the nodes only while the plant sweeps between them; 0 is the
     /// paper's exact node constraint, the default keeps the measured closed loops' dense-in-time
@@ -282,6 +286,7 @@ impl Default for Settings {
             arm: paper_arm(),
             state_constraints: true,
             delay_compensation: false,
+            measurement_check: true,
             clearance_margin: DEFAULT_CLEARANCE_MARGIN,
             swept_clearance: true,
             solver: SolverOptions::default(),

@@ -9,6 +9,11 @@
 //! initialisation, so `u1, u2` are valid before the first step; that solve does not advance the
 //! controller (its warm start is restored), so a Gauss-Seidel master's first `fmi2DoStep` at the same
 //! point reproduces it exactly.
+//!
+//! Measurements set during initialisation are what the first step's measurement is checked
+//! against (`measurement_check`, [`crate::controller::measurement_bound`]): a master that sets every
+//! input to 0 before its first `fmi2DoStep` (fmpy's SSP runner) gets status 4, and the controller
+//! plans from the initialisation's measurement.
 
 pub mod variables;
 
@@ -19,14 +24,14 @@ use fmi2_cs::description::obstacles;
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
 use nalgebra::Vector2;
 
-use crate::controller::{Fallback, Nmpc, SolveStatus, StepReport};
+use crate::controller::{Fallback, Nmpc, STATE_NAMES, SolveStatus, StepReport};
 use crate::error::NmpcError;
 use crate::ocp::ConstraintFamily;
 use crate::settings::{Approach, Integrator, Mode, QpBackend, Settings};
 use variables::*;
 
 /// Leading bytes of a saved controller state (format version 2).
-const STATE_TAG: &[u8] = b"arm_nmpc/4";
+const STATE_TAG: &[u8] = b"arm_nmpc/5";
 
 /// Relative tolerance on `communicationStepSize == dt`.
 const STEP_TOLERANCE: f64 = 1e-9;
@@ -197,6 +202,7 @@ fn boolean_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, &mut
         VR_DELAY_COMPENSATION => ("delay_compensation", &mut p.settings.delay_compensation),
         VR_STATE_CONSTRAINTS => ("state_constraints", &mut p.settings.state_constraints),
         VR_SWEPT_CLEARANCE => ("swept_clearance", &mut p.settings.swept_clearance),
+        VR_MEASUREMENT_CHECK => ("measurement_check", &mut p.settings.measurement_check),
         _ => return None,
     })
 }
@@ -259,7 +265,7 @@ impl Outputs {
         let finite = |v: f64| if v.is_nan() { 0.0 } else { v };
         Outputs {
             u: [r.u[0], r.u[1]],
-            status: r.status.code(),
+            status: r.status_code(),
             iterations: r.iterations as i32,
             cost: finite(r.cost),
             solve_time: r.solve_time,
@@ -316,15 +322,42 @@ pub struct Controller {
     out: Outputs,
     /// The status last reported in a `logNmpcStatus` line (warnings once per change).
     logged_status: i32,
+    /// The measurement was set before the end of initialisation (the first step is checked
+    /// against it).
+    measured_at_init: bool,
 }
 
 fn describe(t: f64, r: &StepReport) -> String {
     let mut m = format!(
-        "t = {t:.3} s: status {} ({:?}, {:?})",
-        r.status.code(),
+        "t = {t:.3} s: status {} ({}{:?}, {:?})",
+        r.status_code(),
+        if r.rejected.is_some() {
+            "measurement rejected, solve "
+        } else {
+            ""
+        },
         r.status,
         r.stop
     );
+    if let Some(j) = r.rejected {
+        let i = j.component;
+        let unit = if i % 2 == 0 { "rad" } else { "rad/s" };
+        let e = &j.expected;
+        m += &format!(
+            ", measurement {} = {:.6} {unit} is {:.6} from the expected {:.6} (bound {:.6}), \
+             planned from the expected state ({:.6}, {:.6}, {:.6}, {:.6}) (rejection {} in a row)",
+            STATE_NAMES[i],
+            j.measured[i],
+            (j.measured[i] - e[i]).abs(),
+            e[i],
+            j.bound[i],
+            e[0],
+            e[1],
+            e[2],
+            e[3],
+            j.consecutive
+        );
+    }
     if let Some(s) = r.slack {
         let family = match s.family {
             ConstraintFamily::Obstacle | ConstraintFamily::SweptObstacle => "obstacle clearance",
@@ -361,6 +394,7 @@ impl Controller {
             x: MEASUREMENT_START,
             out: Outputs::NONE,
             logged_status: 0,
+            measured_at_init: false,
         }
     }
 
@@ -398,9 +432,11 @@ impl Controller {
                 report.solve_time * 1e3
             ),
         );
-        let status = report.status.code();
+        let status = report.status_code();
         if status != self.logged_status {
-            if matches!(report.status, SolveStatus::Infeasible | SolveStatus::Failed) {
+            if report.rejected.is_some()
+                || matches!(report.status, SolveStatus::Infeasible | SolveStatus::Failed)
+            {
                 log.log(LogStatus::Warning, LOG_NMPC_STATUS, &describe(t, &report));
             } else {
                 log.log(LogStatus::Ok, LOG_NMPC_STATUS, &describe(t, &report));
@@ -489,6 +525,9 @@ impl Model for Controller {
                     )));
                 }
                 self.x[i] = value;
+                if matches!(phase, Phase::Instantiated | Phase::InitializationMode) {
+                    self.measured_at_init = true;
+                }
                 Ok(())
             }
             VR_U1..=VR_MAX_SLACK => Err(output_error(vr)),
@@ -573,6 +612,9 @@ impl Model for Controller {
         if let Some(n) = self.nmpc.as_mut() {
             n.restore_bytes(&before)
                 .map_err(|e| FmuError::Error(e.to_string()))?;
+            if self.measured_at_init {
+                n.expect_measurement(&State::from(self.x));
+            }
         }
         self.logged_status = 0;
         Ok(())
@@ -615,10 +657,12 @@ impl Model for Controller {
         w.put_f64_slice(&[a.l1, a.l2, a.m1, a.m2, a.g]);
         w.put_bool(s.delay_compensation)
             .put_bool(s.state_constraints)
-            .put_bool(s.swept_clearance);
+            .put_bool(s.swept_clearance)
+            .put_bool(s.measurement_check);
         w.put_bool(self.retune).put_f64_slice(&self.x);
         self.out.write(&mut w);
-        w.put_i32(self.logged_status);
+        w.put_i32(self.logged_status)
+            .put_bool(self.measured_at_init);
         match &self.nmpc {
             Some(n) => w.put_bool(true).put_block(&n.snapshot_bytes()),
             None => w.put_bool(false),
@@ -655,11 +699,13 @@ impl Model for Controller {
         s.delay_compensation = r.get_bool()?;
         s.state_constraints = r.get_bool()?;
         s.swept_clearance = r.get_bool()?;
+        s.measurement_check = r.get_bool()?;
         let retune = r.get_bool()?;
         let mut x = [0.0; 4];
         r.get_f64_into(&mut x)?;
         let out = Outputs::read(&mut r)?;
         let logged_status = r.get_i32()?;
+        let measured_at_init = r.get_bool()?;
         let nmpc = if r.get_bool()? {
             let block = r.get_block()?;
             let settings = p.settings().map_err(|e| FmuError::Error(e.to_string()))?;
@@ -686,6 +732,7 @@ impl Model for Controller {
             x,
             out,
             logged_status,
+            measured_at_init,
         };
         Ok(())
     }

@@ -92,6 +92,7 @@ pub const VR_QP_SOLVER: u32 = 8;
 pub const VR_DELAY_COMPENSATION: u32 = 1;
 pub const VR_STATE_CONSTRAINTS: u32 = 2;
 pub const VR_SWEPT_CLEARANCE: u32 = 3;
+pub const VR_MEASUREMENT_CHECK: u32 = 4;
 
 /// The whole model description. Start values are `Settings::default()`: the paper's setup
 /// (approach A, N = 20).
@@ -371,6 +372,7 @@ pub fn model_info() -> ModelInfo {
         boolean("delay_compensation", VR_DELAY_COMPENSATION, d.delay_compensation, "plan from the state predicted one step ahead with the command in flight (for Jacobi masters)"),
         boolean("state_constraints", VR_STATE_CONSTRAINTS, d.state_constraints, "false drops the obstacle and speed constraints (the paper's failure case 1)"),
         boolean("swept_clearance", VR_SWEPT_CLEARANCE, d.swept_clearance, "the obstacle constraint also holds along the predicted path between the nodes (false: the paper's node-only constraint)"),
+        boolean("measurement_check", VR_MEASUREMENT_CHECK, d.measurement_check, "reject a measurement no arm within the limits can reach in one step from the expected state (status 4) and plan from the expected state; the first step is checked against the measurement set during initialisation"),
     ]);
     ModelInfo {
         model_identifier: "arm_nmpc",
