@@ -1,40 +1,51 @@
-"""Package the closed loop as an SSP (System Structure and Parameterization 1.0) and run it with fmpy.
+"""Package the closed loop as a portable SSP (System Structure and Parameterization 1.0) and run it with
+two SSP importers: fmpy's SSP runner and libcosim's SSP loader (PyPI ``libcosimpy``).
 
-``write_ssp(scenario)`` writes ``target/fmu/arm_nmpc_loop.ssp``: ``SystemStructure.ssd`` (components
-``controller`` = resources/arm_nmpc.fmu and ``plant`` = resources/two_link_arm.fmu, connections
-``controller.u1 -> plant.u1`` ... and ``plant.theta1 -> controller.theta1`` ..., the status and geometry
-outputs as unconnected connectors so that a master records them) and the scenario's parameters in
-``resources/arm_nmpc_loop.ssv``, bound at the system level with hierarchical names
-(``controller.horizon``, ``plant.theta1_0``). ``simulate(path)`` runs it with
-``fmpy.ssp.simulate_ssp``.
+``write_ssp(scenario)`` writes ``target/fmu/arm_nmpc_loop.ssp`` (``scripts/build_fmus.py`` writes the
+default scenario's whenever it packages the FMUs, so ``./scripts/run`` and ``./scripts/test`` do):
 
-What fmpy 0.3.32's ``fmpy.ssp.simulate_ssp`` does (read from its source, ``fmpy/ssp/simulation.py``):
+- ``SystemStructure.ssd``: components ``controller`` = ``resources/arm_nmpc.fmu`` and ``plant`` =
+  ``resources/two_link_arm.fmu``; connections ``plant.theta1 -> controller.theta1`` ... and
+  ``controller.u1 -> plant.u1``, ``controller.u2 -> plant.u2``; the status and geometry outputs as
+  unconnected output connectors, so that a master records them; a ``DefaultExperiment`` with the
+  scenario's stop time and the OSP annotation ``FixedStepAlgorithm baseStepSize = dt`` (libcosim's
+  step size).
+- Per component a ``ParameterBinding`` to ``resources/<component>.ssv`` whose parameters carry the
+  FMU's own variable names (``horizon``, ``theta1_0``): the scenario, the controller set up for a
+  Jacobi master (``delay_compensation = true``, ``measurement_check = true``) and its measurement
+  inputs set to ``x0`` (the state its first measurement is checked against).
 
-- It reads the SSD's parameter bindings but never applies them: only its ``parameter_set`` argument
-  is applied, to each FMU after ``setupExperiment`` and before ``enterInitializationMode``. So the
-  parameter set is passed explicitly (``parameter_set(path)``).
-- It sets a Boolean as ``value != 0.0``, and ``read_ssv`` leaves values as strings, so ``"false"``
-  would arrive as true. ``parameter_set`` converts Boolean values to Python bools, which works.
-- It is a Jacobi master: each step sets every FMU's inputs from the values exchanged at the previous
-  point, steps all FMUs, then exchanges. Hence ``delay_compensation = true`` in the parameter set.
-- It starts every connector at 0.0, and sets the inputs before every step, the first included: the
-  plant gets u = 0 over [0, dt) and the controller's first step sees the measurement 0 (link 1 along
-  +x, inside the obstacle). The parameter set also gives the controller's inputs the scenario's x0,
-  but that reaches only its init-time solve, which fmpy never applies. The bogus first measurement
-  cannot be avoided from the SSP: fmpy ignores connection transformations and has no connector start
-  values. ``cosim.simulate(..., ordering="jacobi", zero_start=True)`` reproduces this sequence exactly.
-  Measured on the default scenario: that first command is (-10, +10) N m, applied over [dt, 2 dt);
-  it starts link 1 clockwise at the unstable top (-2 rad/s), |u| <= 10 N m cannot stop the fall, and
-  the arm falls clockwise through the obstacle (clearance -0.400 m at 1.1 s) and does not converge.
-  The same loop under a master that exchanges after initialisation (``cosim`` Jacobi) matches the
-  Gauss-Seidel loop to ~1e-7. (Upstream: FMPy issue #699, input start values ignored.)
-- Every input connector must be connected: for an unconnected one ``get_connections`` reuses the
-  previous connection's start (or fails, FMPy #704). Unconnected outputs are fine and get recorded.
-- Row k of its result holds the connector values after the step from t_k (time label t_k, values at
-  t_k + dt); there is no row for the initial state. Time is accumulated (t += dt).
+What the two importers do with it (read from their sources):
+
+- libcosim's ``ssp_loader`` (libcosimpy 0.0.6) applies each component's ``ParameterBindings`` (an SSV
+  file or inline ``ParameterValues``, the component's own variable names) and reads no system-level
+  binding. It honours the ``LinearTransformation`` of a connection and the OSP step-size annotation.
+  Its master is Jacobi; initialisation propagates the connections (the controller's init-time
+  measurement is the plant's ``x0``) and exchanges once more after ``exitInitializationMode``, so the
+  plant holds the controller's init-time command over ``[0, dt)``: the sequence of
+  ``cosim.simulate(..., ordering="jacobi")``.
+- fmpy 0.3.32's ``fmpy.ssp.simulate_ssp`` reads every binding but applies only its ``parameter_set``
+  argument, by hierarchical name (``controller.horizon``), to each FMU after ``setupExperiment`` and
+  before ``enterInitializationMode``. ``parameter_set(path)`` builds that set from the component
+  bindings inside the SSP. fmpy sets a Boolean as ``value != 0.0`` while ``read_ssv`` leaves values as
+  strings (``"false"`` would arrive as true): ``parameter_set`` converts them to bools.
+  It is a Jacobi master that starts every connector at 0 and sets the inputs before every step, the
+  first included: the plant holds ``u = 0`` over ``[0, dt)`` and the controller's first measurement is
+  (0, 0, 0, 0), link 1 inside the obstacle. No SSP form avoids it: fmpy ignores connection
+  transformations and SSP 1.0 connectors have no start values. The controller's measurement check
+  rejects that measurement (status 4: no arm within the limits gets from ``x0``, set during
+  initialisation, to 0 in one step) and plans from ``x0``; the next measurement follows from ``x0``
+  and is accepted. ``cosim.simulate(..., ordering="jacobi", zero_start=True)`` reproduces this
+  sequence. Every input connector must be connected (for an unconnected one fmpy reuses the previous
+  connection's value or fails, FMPy #704). Row k of its result holds the values after the step from
+  ``t_k`` (time label ``t_k``); there is no row for the initial state.
+
+``simulate(path)`` runs the SSP with fmpy, ``simulate_libcosim(path)`` with libcosim; both return the
+rows as a ``cosim.DTYPE`` array for ``cosim.checks``.
 """
 
 import argparse
+import math
 import sys
 import zipfile
 from pathlib import Path
@@ -43,14 +54,15 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from fmpy import read_model_description
 from fmpy.ssp.simulation import simulate_ssp
-from fmpy.ssp.ssd import read_ssd, read_ssv
+from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
 import cosim
 from fmu_tools import FMU_DIR, fmu_path, routed_logs
 
 SSP_PATH = FMU_DIR / "arm_nmpc_loop.ssp"
-SSV = "resources/arm_nmpc_loop.ssv"
 COMPONENTS = {"controller": "arm_nmpc", "plant": "two_link_arm"}
+#: the parameter set of each component, inside the SSP
+SSV = {element: f"resources/{element}.ssv" for element in COMPONENTS}
 #: (start element, connector, end element): measurement and command
 CONNECTIONS = [("plant", n, "controller") for n in cosim.STATE] + [("controller", n, "plant") for n in ("u1", "u2")]
 #: unconnected outputs declared as connectors so that fmpy records them
@@ -58,9 +70,11 @@ RECORDED = {
     "plant": ("elbow_x", "elbow_y", "tip_x", "tip_y", "clearance", "energy"),
     "controller": tuple(n for n in cosim.CONTROLLER_OUTPUTS if n not in ("u1", "u2")),
 }
+STATUS_MEASUREMENT_REJECTED = 4
 NS = (
     'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
-    'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"'
+    'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+    'xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations"'
 )
 
 
@@ -69,36 +83,38 @@ def _variables(model_id):
 
 
 def parameter_values(scenario, delay_compensation=True):
-    """[(hierarchical name, FMI type, value)] of the scenario for both components."""
+    """{component: [(variable name, FMI type, value)]} of a scenario."""
     per_component = {
         "controller": {
             **cosim.controller_parameters(scenario, delay_compensation),
+            "measurement_check": True,
             **dict(zip(cosim.STATE, scenario["x0"])),
         },
         "plant": cosim.plant_parameters(scenario),
     }
-    out = []
+    out = {}
     for element, params in per_component.items():
         variables = _variables(COMPONENTS[element])
+        out[element] = []
         for name, value in params.items():
             if name not in variables:
                 raise KeyError(f"{COMPONENTS[element]} has no variable {name!r}")
-            out.append((f"{element}.{name}", variables[name].type, value))
+            out[element].append((name, variables[name].type, value))
     return out
 
 
 def _ssv(name, values):
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        '<ssv:ParameterSet xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
-        f'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name={quoteattr(name)}>',
+        '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+        f"version=\"1.0\" name={quoteattr(name)}>",
         "  <ssv:Parameters>",
     ]
     for pname, ftype, value in values:
         if ftype == "Real":
             text = repr(float(value))
-        elif ftype == "Integer":
-            text = str(int(value))
+        elif ftype in ("Integer", "Enumeration"):
+            ftype, text = "Integer", str(int(value))
         elif ftype == "Boolean":
             text = "true" if value else "false"
         else:
@@ -119,9 +135,6 @@ def _ssd(scenario):
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<ssd:SystemStructureDescription {NS} version="1.0" name="arm_nmpc_loop">',
         f'  <ssd:System name="loop" description={quoteattr("arm_nmpc closed loop: " + scenario["name"])}>',
-        "    <ssd:ParameterBindings>",
-        f'      <ssd:ParameterBinding source="{SSV}"/>',
-        "    </ssd:ParameterBindings>",
         "    <ssd:Elements>",
     ]
     for element, model_id in COMPONENTS.items():
@@ -132,8 +145,15 @@ def _ssd(scenario):
         )
         lines.append("        <ssd:Connectors>")
         for name, kind in connectors[element]:
-            lines.append(f'          <ssd:Connector name="{name}" kind="{kind}"><ssc:{variables[name].type}/></ssd:Connector>')
-        lines += ["        </ssd:Connectors>", "      </ssd:Component>"]
+            ctype = "Integer" if variables[name].type == "Enumeration" else variables[name].type
+            lines.append(f'          <ssd:Connector name="{name}" kind="{kind}"><ssc:{ctype}/></ssd:Connector>')
+        lines += [
+            "        </ssd:Connectors>",
+            "        <ssd:ParameterBindings>",
+            f'          <ssd:ParameterBinding source="{SSV[element]}"/>',
+            "        </ssd:ParameterBindings>",
+            "      </ssd:Component>",
+        ]
     lines += ["    </ssd:Elements>", "    <ssd:Connections>"]
     for start, name, end in CONNECTIONS:
         lines.append(
@@ -143,7 +163,13 @@ def _ssd(scenario):
     lines += [
         "    </ssd:Connections>",
         "  </ssd:System>",
-        f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{scenario["stop_time"]!r}"/>',
+        f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{scenario["stop_time"]!r}">',
+        "    <ssd:Annotations>",
+        '      <ssc:Annotation type="com.opensimulationplatform">',
+        f'        <osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="{scenario["controller"]["dt"]!r}"/></osp:Algorithm>',
+        "      </ssc:Annotation>",
+        "    </ssd:Annotations>",
+        "  </ssd:DefaultExperiment>",
         "</ssd:SystemStructureDescription>",
         "",
     ]
@@ -158,23 +184,37 @@ def write_ssp(scenario=None, path=SSP_PATH):
     tmp = path.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", _ssd(sc))
-        z.writestr(SSV, _ssv(sc["name"], parameter_values(sc)))
+        for element, values in parameter_values(sc).items():
+            z.writestr(SSV[element], _ssv(sc["name"], values))
         for model_id in COMPONENTS.values():
             z.write(fmu_path(model_id), f"resources/{model_id}.fmu")
+    read_ssd(str(tmp))  # fmpy validates the SSD and the SSV files against the SSP 1.0 schema
     tmp.replace(path)
-    read_ssd(str(path))  # fmpy validates against the SSP 1.0 schema and raises on a bad file
     return path
 
 
 def parameter_set(path=SSP_PATH):
-    """The SSP's parameter set as fmpy wants it, Booleans converted (fmpy tests ``value != 0.0``)."""
-    ps = read_ssv(str(path), resource=SSV)
-    for p in ps.parameters:
-        if p.type == "Boolean":
-            if p.value not in ("true", "false", "1", "0"):
-                raise ValueError(f"{p.name}: Boolean value must be true or false, was {p.value!r}")
-            p.value = p.value in ("true", "1")
-    return ps
+    """The component parameter sets inside the SSP as the one set fmpy's runner applies: names
+    prefixed with the component (``controller.horizon``), Booleans as bools (fmpy tests
+    ``value != 0.0``). Named after the scenario."""
+    ssd = read_ssd(str(path))
+    out = None
+    for component in ssd.system.elements:
+        for binding in component.parameterBindings:
+            for ps in binding.parameterValues:
+                out = out or ParameterSet(name=ps.name)
+                if ps.name != out.name:
+                    raise ValueError(f"{component.name}: parameter set {ps.name!r}, another component has {out.name!r}")
+                for p in ps.parameters:
+                    value = p.value
+                    if p.type == "Boolean":
+                        if value not in ("true", "false", "1", "0"):
+                            raise ValueError(f"{component.name}.{p.name}: Boolean must be true or false, was {value!r}")
+                        value = value in ("true", "1")
+                    out.parameters.append(Parameter(name=f"{component.name}.{p.name}", type=p.type, value=value))
+    if out is None:
+        raise ValueError(f"{path}: no parameter binding")
+    return out
 
 
 def simulate(path=SSP_PATH, stop_time=None, step_size=None):
@@ -185,7 +225,7 @@ def simulate(path=SSP_PATH, stop_time=None, step_size=None):
     (time = t_k + dt), so row k matches row k + 1 of ``cosim.simulate(..., "jacobi", zero_start=True)``.
     """
     ps = parameter_set(path)
-    sc = cosim.get_scenario(ps.name)  # the parameter set is named after its scenario
+    sc = cosim.get_scenario(ps.name)  # the parameter sets are named after their scenario
     stop_time = sc["stop_time"] if stop_time is None else stop_time
     step_size = sc["controller"]["dt"] if step_size is None else step_size
     # fmpy instantiates the components under their names with its own callbacks
@@ -200,21 +240,62 @@ def simulate(path=SSP_PATH, stop_time=None, step_size=None):
     return raw, data, sc, logs
 
 
+def simulate_libcosim(path=SSP_PATH, stop_time=None):
+    """Run the SSP with libcosim's SSP loader (its step size from the SSP's OSP annotation); return
+    the rows as a cosim array (row k: the values after the step from t_k, time = t_k + dt) and the
+    scenario."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    sc = cosim.get_scenario(parameter_set(path).name)
+    stop_time = sc["stop_time"] if stop_time is None else stop_time
+    steps = int(round(stop_time / sc["controller"]["dt"]))
+    log_output_level(CosimLogLevel.ERROR)
+    execution = CosimExecution.from_ssp_file(str(path))
+    observer = CosimObserver.create_last_value()
+    if not execution.add_observer(observer):
+        raise RuntimeError("libcosim refused the observer")
+    index, refs = {}, {}
+    for element in COMPONENTS:
+        index[element] = execution.slave_index_from_instance_name(element)
+        if index[element] is None:
+            raise RuntimeError(f"libcosim loaded no component {element!r}")
+        refs[element] = {v.name.decode(): v.reference for v in execution.slave_variables(index[element])}
+    columns = [("plant", n) for n in cosim.PLANT_OUTPUTS] + [("controller", n) for n in cosim.CONTROLLER_REAL]
+    data = np.zeros(steps, dtype=cosim.DTYPE)
+    for k in range(steps):
+        if not execution.step(1):
+            raise RuntimeError(f"libcosim step {k} failed")
+        data["time"][k] = execution.status().current_time * 1e-9
+        for element in COMPONENTS:
+            names = [n for e, n in columns if e == element]
+            for name, value in zip(names, observer.last_real_values(index[element], [refs[element][n] for n in names])):
+                data[name][k] = value
+        ints = observer.last_integer_values(index["controller"], [refs["controller"][n] for n in cosim.CONTROLLER_INT])
+        for name, value in zip(cosim.CONTROLLER_INT, ints):
+            data[name][k] = value
+    return data, sc
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", help="scenario name (default: the default scenario)")
-    parser.add_argument("--run", action="store_true", help="also run it with fmpy.ssp.simulate_ssp and print the checks")
+    parser.add_argument("--run", action="store_true", help="also run it with fmpy and libcosim and print the checks")
     args = parser.parse_args()
     path = write_ssp(args.scenario)
     print(f"wrote {path}")
     if args.run:
         _, data, sc, logs = simulate(path)
         for status, category, message in logs["controller"]:
-            print(f"  controller [{status}] {category}: {message}", file=sys.stderr)
-        chk = cosim.checks(data, sc)
-        bad = cosim.mismatches(chk, sc)
-        print(cosim.table([(sc["name"] + " (fmpy SSP)", chk, bad)]))
-        return 1 if bad else 0
+            if status != "OK" or category == "logNmpcStatus":
+                print(f"  controller [{status}] {category}: {message}", file=sys.stderr)
+        rows = []
+        for label, d in (("fmpy SSP", data), ("libcosim SSP", simulate_libcosim(path)[0])):
+            chk = cosim.checks(d, sc)
+            rows.append((f"{sc['name']} ({label})", chk, cosim.mismatches(chk, sc)))
+        print(cosim.table(rows))
+        return 1 if any(bad for _, _, bad in rows) else 0
     return 0
 
 
