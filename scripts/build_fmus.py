@@ -116,6 +116,9 @@ def main():
     args = parser.parse_args()
     for path in build(args.ids):
         print(f"built {path.relative_to(ROOT)}")
+    import ssp  # scripts/ssp.py: the SSP of the coupled loop, from the packaged FMUs
+
+    print(f"built {ssp.write_ssp().relative_to(ROOT)}")
 
 
 if __name__ == "__main__":
