@@ -82,12 +82,13 @@ def _variables(model_id):
     return {v.name: v for v in read_model_description(str(fmu_path(model_id))).modelVariables}
 
 
-def parameter_values(scenario, delay_compensation=True):
-    """{component: [(variable name, FMI type, value)]} of a scenario."""
+def parameter_values(scenario, measurement_check=True):
+    """{component: [(variable name, FMI type, value)]} of a scenario, the controller set up for a
+    Jacobi master."""
     per_component = {
         "controller": {
-            **cosim.controller_parameters(scenario, delay_compensation),
-            "measurement_check": True,
+            **cosim.controller_parameters(scenario, delay_compensation=True),
+            "measurement_check": bool(measurement_check),
             **dict(zip(cosim.STATE, scenario["x0"])),
         },
         "plant": cosim.plant_parameters(scenario),
@@ -176,7 +177,7 @@ def _ssd(scenario):
     return "\n".join(lines)
 
 
-def write_ssp(scenario=None, path=SSP_PATH):
+def write_ssp(scenario=None, path=SSP_PATH, measurement_check=True):
     """Write the SSP of a scenario (name or dict; default: the default scenario); return its path."""
     sc = cosim._resolve(scenario)
     path = Path(path)
@@ -184,7 +185,7 @@ def write_ssp(scenario=None, path=SSP_PATH):
     tmp = path.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", _ssd(sc))
-        for element, values in parameter_values(sc).items():
+        for element, values in parameter_values(sc, measurement_check).items():
             z.writestr(SSV[element], _ssv(sc["name"], values))
         for model_id in COMPONENTS.values():
             z.write(fmu_path(model_id), f"resources/{model_id}.fmu")
@@ -242,8 +243,9 @@ def simulate(path=SSP_PATH, stop_time=None, step_size=None):
 
 def simulate_libcosim(path=SSP_PATH, stop_time=None):
     """Run the SSP with libcosim's SSP loader (its step size from the SSP's OSP annotation); return
-    the rows as a cosim array (row k: the values after the step from t_k, time = t_k + dt) and the
-    scenario."""
+    the rows as a cosim array (row k: the values after the step from t_k, time = t_k + dt), the
+    scenario, and every parameter of the SSP as the FMUs report it at the end
+    ({"controller.horizon": 20, ...})."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -275,7 +277,16 @@ def simulate_libcosim(path=SSP_PATH, stop_time=None):
         ints = observer.last_integer_values(index["controller"], [refs["controller"][n] for n in cosim.CONTROLLER_INT])
         for name, value in zip(cosim.CONTROLLER_INT, ints):
             data[name][k] = value
-    return data, sc
+    read = {
+        "Real": observer.last_real_values,
+        "Integer": observer.last_integer_values,
+        "Boolean": observer.last_boolean_values,
+    }
+    applied = {}
+    for p in parameter_set(path).parameters:
+        element, name = p.name.split(".", 1)
+        applied[p.name] = read[p.type](index[element], [refs[element][name]])[0]
+    return data, sc, applied
 
 
 def main():

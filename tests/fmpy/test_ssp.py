@@ -1,5 +1,7 @@
-"""The SSP of the closed loop (scripts/ssp.py) run by fmpy.ssp.simulate_ssp: the file is valid and
-complete, and fmpy's run is the scripted Jacobi run with fmpy's zero connector start, step for step."""
+"""The SSP of the closed loop (scripts/ssp.py) run by both SSP importers, fmpy's ``simulate_ssp`` and
+libcosim's SSP loader (libcosimpy): the file is valid and complete, each importer applies the
+parameters bound in it, and both reach the Gauss-Seidel harness's outcome on the default scenario.
+fmpy's zero connector start is survived by the controller's measurement check (status 4)."""
 
 import math
 import zipfile
@@ -9,6 +11,9 @@ import numpy as np
 import pytest
 import ssp
 from fmpy.ssp.ssd import read_ssd, read_ssv
+
+#: exchanged and recorded columns compared between an importer and the scripted run
+COMPARED = [n for n in cosim.DTYPE.names if n not in ("time", "solve_time", "kkt_residual")]
 
 
 @pytest.fixture(scope="module")
@@ -21,37 +26,65 @@ def fmpy_run(default_ssp):
     return ssp.simulate(default_ssp)
 
 
-def test_ssp_holds_both_fmus_and_validates(default_ssp):
+@pytest.fixture(scope="module")
+def libcosim_run(default_ssp):
+    return ssp.simulate_libcosim(default_ssp)
+
+
+@pytest.fixture(scope="module")
+def gauss_seidel():
+    sc = cosim.get_scenario()
+    return cosim.checks(cosim.simulate(sc), sc)
+
+
+def test_ssp_holds_both_fmus_and_binds_parameters_per_component(default_ssp):
     with zipfile.ZipFile(default_ssp) as z:
         names = set(z.namelist())
-    assert {"SystemStructure.ssd", ssp.SSV, "resources/arm_nmpc.fmu", "resources/two_link_arm.fmu"} <= names
+    assert {"SystemStructure.ssd", *ssp.SSV.values(), "resources/arm_nmpc.fmu", "resources/two_link_arm.fmu"} <= names
     ssd = read_ssd(str(default_ssp))  # validates against the SSP 1.0 schema
     pairs = {(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections}
     assert pairs == {("plant", n, "controller", n) for n in cosim.STATE} | {
         ("controller", n, "plant", n) for n in ("u1", "u2")
     }
-    assert ssd.system.parameterBindings[0].source == ssp.SSV
+    # libcosim reads no system-level binding: every parameter is bound at its component
+    assert ssd.system.parameterBindings == []
+    bound = {c.name: [b.source for b in c.parameterBindings] for c in ssd.system.elements}
+    assert bound == {element: [source] for element, source in ssp.SSV.items()}
 
 
-def test_parameter_set_carries_the_scenario_with_delay_compensation(default_ssp):
+def test_parameter_sets_carry_the_scenario_for_a_jacobi_master(default_ssp):
     sc = cosim.get_scenario()
     values = {p.name: p.value for p in ssp.parameter_set(default_ssp).parameters}
     assert values["controller.delay_compensation"] is True
+    assert values["controller.measurement_check"] is True
     assert int(values["controller.horizon"]) == sc["controller"]["horizon"]
     assert float(values["controller.q1"]) == sc["controller"]["q1"]
     assert float(values["plant.theta1_0"]) == sc["x0"][0]
-    # the controller's inputs start at x0 for its init-time solve
-    assert float(values["controller.theta2"]) == sc["x0"][2]
+    # the controller's inputs start at x0: its init-time solve and the first step's check use them
+    assert [float(values[f"controller.{n}"]) for n in cosim.STATE] == sc["x0"]
     assert float(values["controller.obstacle_r"]) == float(values["plant.obstacle_r"]) == 0.4
+    # inside the SSP the names are the FMUs' own
+    raw = read_ssv(str(default_ssp), resource=ssp.SSV["controller"])
+    assert raw.name == sc["name"] and "horizon" in {p.name for p in raw.parameters}
 
 
 def test_false_booleans_survive_fmpys_value_test(tmp_path):
     # fmpy sets a Boolean as `value != 0.0`; read_ssv gives the string "false", which would be true
     path = ssp.write_ssp("A_N5_unconstrained", path=tmp_path / "unconstrained.ssp")
-    raw = {p.name: p.value for p in read_ssv(str(path), resource=ssp.SSV).parameters}
-    assert raw["controller.state_constraints"] == "false" and (raw["controller.state_constraints"] != 0.0)
+    raw = {p.name: p.value for p in read_ssv(str(path), resource=ssp.SSV["controller"]).parameters}
+    assert raw["state_constraints"] == "false" and (raw["state_constraints"] != 0.0)
     fixed = {p.name: p.value for p in ssp.parameter_set(path).parameters}
     assert fixed["controller.state_constraints"] is False and not (fixed["controller.state_constraints"] != 0.0)
+
+
+def test_fmpy_run_reaches_the_gauss_seidel_outcome(fmpy_run, gauss_seidel):
+    _, data, sc, _ = fmpy_run
+    chk = cosim.checks(data, sc)
+    assert cosim.mismatches(chk, sc) == []
+    assert chk["converged"] and gauss_seidel["converged"]
+    assert chk["min_clearance"] >= 0.0
+    assert abs(chk["convergence_time"] - gauss_seidel["convergence_time"]) <= 0.5, (chk, gauss_seidel)
+    assert chk["fallback_steps"] == 0
 
 
 def test_fmpy_run_is_the_scripted_jacobi_run_with_zero_start(fmpy_run):
@@ -61,21 +94,64 @@ def test_fmpy_run_is_the_scripted_jacobi_run_with_zero_start(fmpy_run):
     assert scripted.delay_compensation is True
     ref = scripted.data[1:]  # fmpy has no row for the initial state
     assert data["time"] == pytest.approx(ref["time"], abs=1e-9)
-    for name in cosim.DTYPE.names:
-        if name in ("time", "solve_time"):  # solve_time is wall time
-            continue
+    for name in COMPARED:
         diff = np.max(np.abs(data[name] - ref[name]))
         assert diff <= 1e-9, f"{name}: fmpy SSP vs scripted Jacobi differ by {diff}"
 
 
-def test_fmpys_zero_start_feeds_the_plant_zero_and_the_controller_a_bogus_measurement(fmpy_run):
+def test_fmpys_bogus_first_measurement_is_rejected_and_planned_around(fmpy_run):
     _, data, sc, logs = fmpy_run
-    natural = cosim.simulate(sc, stop_time=0.5, ordering="jacobi")
-    # over [0, dt) the plant held u = 0: at the upright equilibrium it stays upright, while the
-    # init-time command of a master that exchanges after initialisation moves it
+    # over [0, dt) the plant held fmpy's u = 0: at the upright equilibrium it stays upright
     assert data["theta1"][0] == pytest.approx(math.pi / 2, abs=1e-9)
-    assert abs(natural["theta1"][1] - math.pi / 2) > 1e-3
-    # the first step's measurement 0 puts link 1 in the obstacle: that OCP is infeasible
+    # the first step saw (0, 0, 0, 0), rejected it (status 4), and planned from x0: a feasible plan
+    assert data["status"][0] == ssp.STATUS_MEASUREMENT_REJECTED
+    assert data["predicted_clearance"][0] > 0.0
+    assert not np.any(data["status"][1:] == ssp.STATUS_MEASUREMENT_REJECTED)
+    warnings = [m for s, c, m in logs["controller"] if s == "WARNING" and c == "logNmpcStatus"]
+    first = warnings[0]
+    assert first.startswith("t = 0.000 s: status 4 (measurement rejected"), warnings
+    assert "theta1 = 0.000000 rad" in first and "expected 1.570796" in first and "bound" in first
+
+
+def test_without_the_check_fmpys_zero_start_drives_the_arm_into_the_obstacle(tmp_path):
+    path = ssp.write_ssp(None, path=tmp_path / "unchecked.ssp", measurement_check=False)
+    _, data, sc, _ = ssp.simulate(path, stop_time=2.0)
     assert data["status"][0] == cosim.STATUS_INFEASIBLE
-    assert natural["status"][1] != cosim.STATUS_INFEASIBLE
-    assert any("t = 0.000 s: status 2" in m for _, _, m in logs["controller"]), logs["controller"][:3]
+    assert np.min(data["clearance"]) < -0.1
+
+
+def test_libcosim_applies_every_parameter_of_the_ssp(default_ssp, libcosim_run):
+    _, _, applied = libcosim_run
+    want = ssp.parameter_set(default_ssp).parameters
+    assert len(applied) == len(want) >= 40
+    inputs = {f"controller.{n}" for n in cosim.STATE}  # connected: they hold the last measurement
+    for p in want:
+        if p.name in inputs:
+            continue
+        if p.type == "Real":
+            assert applied[p.name] == float(p.value), p.name
+        elif p.type == "Integer":
+            assert applied[p.name] == int(p.value), p.name
+        else:
+            assert applied[p.name] is p.value, p.name
+    assert applied["controller.q1"] == 15.0 and applied["controller.delay_compensation"] is True
+
+
+def test_libcosim_run_reaches_the_gauss_seidel_outcome(libcosim_run, gauss_seidel):
+    data, sc, _ = libcosim_run
+    assert len(data) == round(sc["stop_time"] / sc["controller"]["dt"])
+    chk = cosim.checks(data, sc)
+    assert cosim.mismatches(chk, sc) == []
+    assert chk["converged"] and chk["min_clearance"] >= 0.0
+    assert abs(chk["convergence_time"] - gauss_seidel["convergence_time"]) <= 0.5, (chk, gauss_seidel)
+    assert not np.any(data["status"] == ssp.STATUS_MEASUREMENT_REJECTED)
+
+
+def test_libcosim_run_is_the_scripted_jacobi_run(libcosim_run):
+    # libcosim propagates the connections during initialisation and exchanges after it
+    data, sc, _ = libcosim_run
+    ref = cosim.simulate(sc, ordering="jacobi").data[1:]
+    assert data["time"] == pytest.approx(ref["time"], abs=1e-9)
+    for name in COMPARED:
+        diff = np.max(np.abs(data[name] - ref[name]))
+        assert diff <= 1e-8, f"{name}: libcosim SSP vs scripted Jacobi differ by {diff}"
