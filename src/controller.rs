@@ -276,8 +276,7 @@ fn braking_input(arm: &ArmParams, x: &State, u_max: &[f64; 2]) -> Input {
 /// ```
 ///
 /// Each |M^-1_ij| is largest with the links aligned (the cosine in M is +-1) in both conventions,
-/// so the maximum over q is taken at those two configurations. The paper's arm at dt = 0.1 s:
-/// 0.60 rad, 11.9 rad/s, 0.87 rad, 17.4 rad/s at rest.
+/// so the maximum over q is taken at those two configurations.
 pub fn measurement_bound(settings: &Settings, expected: &State) -> State {
     let a = &settings.arm;
     let mut m_inv = nalgebra::Matrix2::<f64>::zeros();
