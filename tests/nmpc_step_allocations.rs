@@ -1,7 +1,8 @@
 //! Zero heap allocations per warm controller step, counted by a counting global allocator in this
 //! test binary: the Riccati QP backend (SQP and real-time iteration) and Auto, on the A N = 20 Q15
 //! closed loop through the swing past the obstacle (active inputs, speeds, obstacle). (Clarabel
-//! itself allocates 2-100 times per step, inside its solve.)
+//! itself allocates 2-100 times per step, inside its solve.) One warm step gets a measurement the
+//! check rejects (`measurement_check`), so that path is counted too.
 //!
 //! One test function: the counter is global, so nothing else may run in this binary meanwhile.
 //!
@@ -19,6 +20,9 @@ use reliability_support::{CountingAlloc, TOTAL_ALLOCS, run_alone};
 
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
+
+/// The step whose measurement is (0, 0, 0, 0), far from where the swinging arm is.
+const REJECTED_STEP: usize = 60;
 
 fn warm_steps_allocate_nothing() {
     for (backend, mode) in [
@@ -39,9 +43,15 @@ fn warm_steps_allocate_nothing() {
         let mut sqp_iterations = 0usize;
         for k in 0..120 {
             let was_warm = c.has_plan();
+            let measured = if k == REJECTED_STEP {
+                State::zeros()
+            } else {
+                x
+            };
             let before = TOTAL_ALLOCS.load(Ordering::SeqCst);
-            let r = c.step(&x, &Input::zeros()).unwrap();
+            let r = c.step(&measured, &Input::zeros()).unwrap();
             let allocs = TOTAL_ALLOCS.load(Ordering::SeqCst) - before;
+            assert_eq!(r.rejected.is_some(), k == REJECTED_STEP, "step {k}");
             if was_warm {
                 warm += 1;
                 sqp_iterations += r.iterations;
