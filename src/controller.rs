@@ -27,9 +27,8 @@
 //! it was made, while that plan has inputs left; otherwise braking: the holding input minus
 //! `BRAKING_GAIN * omega`, clipped to the limits.
 
-use std::time::Instant;
-
 use std::f64::consts::PI;
+use std::time::Instant;
 
 use arm_model::{ArmParams, Input, State, integrate_interval, nearest_equivalent, wrap_angle};
 
