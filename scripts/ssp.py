@@ -20,6 +20,11 @@ What the two importers do with it (read from their sources):
 - libcosim's ``ssp_loader`` (libcosimpy 0.0.6) applies each component's ``ParameterBindings`` (an SSV
   file or inline ``ParameterValues``, the component's own variable names) and reads no system-level
   binding. It honours the ``LinearTransformation`` of a connection and the OSP step-size annotation.
+  It drops every FMI 2.0 Enumeration variable of an FMU (its ``fmi/v2/fmu.cpp`` logs "Enumeration
+  variable type not supported ... will be ignored"), so it cannot set an Enumeration parameter:
+  ``simulate_libcosim`` refuses an SSP whose Enumeration parameters differ from their start values
+  (the default scenario's are the start values). The SSV files give Enumeration values as
+  ``ssv:Integer`` and the connectors carry no Enumeration type, which libcosim would not parse.
   Its master is Jacobi; initialisation propagates the connections (the controller's init-time
   measurement is the plant's ``x0``) and exchanges once more after ``exitInitializationMode``, so the
   plant holds the controller's init-time command over ``[0, dt)``: the sequence of
@@ -244,8 +249,9 @@ def simulate(path=SSP_PATH, stop_time=None, step_size=None):
 def simulate_libcosim(path=SSP_PATH, stop_time=None):
     """Run the SSP with libcosim's SSP loader (its step size from the SSP's OSP annotation); return
     the rows as a cosim array (row k: the values after the step from t_k, time = t_k + dt), the
-    scenario, and every parameter of the SSP as the FMUs report it at the end
-    ({"controller.horizon": 20, ...})."""
+    scenario, and every parameter libcosim knows as the FMUs report it at the end
+    ({"controller.horizon": 20, ...}). Refuses an SSP with an Enumeration parameter (which libcosim
+    ignores) away from its start value."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -264,6 +270,16 @@ def simulate_libcosim(path=SSP_PATH, stop_time=None):
         if index[element] is None:
             raise RuntimeError(f"libcosim loaded no component {element!r}")
         refs[element] = {v.name.decode(): v.reference for v in execution.slave_variables(index[element])}
+    params = parameter_set(path).parameters
+    unapplied = []
+    for p in params:
+        element, name = p.name.split(".", 1)
+        if name not in refs[element]:
+            start = _variables(COMPONENTS[element])[name].start
+            if start is None or int(start) != int(p.value):
+                unapplied.append(f"{p.name} = {p.value} (start {start})")
+    if unapplied:
+        raise ValueError(f"libcosim ignores Enumeration variables, so it would not apply {', '.join(unapplied)}")
     columns = [("plant", n) for n in cosim.PLANT_OUTPUTS] + [("controller", n) for n in cosim.CONTROLLER_REAL]
     data = np.zeros(steps, dtype=cosim.DTYPE)
     for k in range(steps):
@@ -283,9 +299,10 @@ def simulate_libcosim(path=SSP_PATH, stop_time=None):
         "Boolean": observer.last_boolean_values,
     }
     applied = {}
-    for p in parameter_set(path).parameters:
+    for p in params:
         element, name = p.name.split(".", 1)
-        applied[p.name] = read[p.type](index[element], [refs[element][name]])[0]
+        if name in refs[element]:
+            applied[p.name] = read[p.type](index[element], [refs[element][name]])[0]
     return data, sc, applied
 
 

@@ -10,7 +10,9 @@ import cosim
 import numpy as np
 import pytest
 import ssp
+from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd, read_ssv
+from fmu_tools import fmu_path
 
 #: exchanged and recorded columns compared between an importer and the scripted run
 COMPARED = [n for n in cosim.DTYPE.names if n not in ("time", "solve_time", "kkt_residual")]
@@ -123,9 +125,17 @@ def test_without_the_check_fmpys_zero_start_drives_the_arm_into_the_obstacle(tmp
 def test_libcosim_applies_every_parameter_of_the_ssp(default_ssp, libcosim_run):
     _, _, applied = libcosim_run
     want = ssp.parameter_set(default_ssp).parameters
-    assert len(applied) == len(want) >= 40
+    assert len(applied) >= 40
     inputs = {f"controller.{n}" for n in cosim.STATE}  # connected: they hold the last measurement
+    variables = {e: {v.name: v for v in read_model_description(str(fmu_path(m))).modelVariables}
+                 for e, m in ssp.COMPONENTS.items()}
     for p in want:
+        element, name = p.name.split(".", 1)
+        if p.name not in applied:
+            # libcosim drops Enumeration variables: only those may be missing, at their start value
+            var = variables[element][name]
+            assert var.type == "Enumeration" and int(var.start) == int(p.value), p.name
+            continue
         if p.name in inputs:
             continue
         if p.type == "Real":
@@ -145,6 +155,18 @@ def test_libcosim_run_reaches_the_gauss_seidel_outcome(libcosim_run, gauss_seide
     assert chk["converged"] and chk["min_clearance"] >= 0.0
     assert abs(chk["convergence_time"] - gauss_seidel["convergence_time"]) <= 0.5, (chk, gauss_seidel)
     assert not np.any(data["status"] == ssp.STATUS_MEASUREMENT_REJECTED)
+
+
+def test_libcosim_refuses_an_ssp_whose_enumerations_it_would_ignore(tmp_path):
+    path = ssp.write_ssp("B_N15_eps0.1", path=tmp_path / "b.ssp")
+    approach = read_model_description(str(fmu_path("arm_nmpc"))).modelVariables
+    if next(v for v in approach if v.name == "approach").type != "Enumeration":
+        # an Integer approach is applied: the scenario runs as bound
+        _, _, applied = ssp.simulate_libcosim(path, stop_time=0.2)
+        assert applied["controller.approach"] == 1
+        return
+    with pytest.raises(ValueError, match="controller.approach = 1"):
+        ssp.simulate_libcosim(path, stop_time=0.2)
 
 
 def test_libcosim_run_is_the_scripted_jacobi_run(libcosim_run):
