@@ -31,6 +31,9 @@ controller outputs at the stop time; it is not applied.
 """
 
 import argparse
+import copy
+import difflib
+import functools
 import math
 import subprocess
 import sys
@@ -40,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmu_tools import ROOT, Slave
+from fmu_tools import ROOT, Slave, fmu_path
 
 SCENARIOS = ROOT / "scripts" / "scenarios.toml"
 RESULTS = ROOT / "target" / "results"
@@ -81,6 +84,33 @@ STATUS_FALLBACK = 3
 
 # ---------------------------------------------------------------------------------------- scenarios
 
+#: model identifier -> the instance name the harness gives it (accepted as an alias in names)
+MODELS = {"arm_nmpc": "controller", "two_link_arm": "plant"}
+ALIASES = {**{m: m for m in MODELS}, **{i: m for m, i in MODELS.items()}}
+FILE_KEYS = ("default", "common", "scenario")
+SCENARIO_KEYS = (
+    "title", "figure", "paper_claim", "note", "stop_time", "x0", "target", "obstacles", "arm",
+    "controller", "expect", "set",
+)
+EXPECTATIONS = (
+    "converged", "max_convergence_time", "max_final_error", "infeasible_at_start", "clearance_nonnegative",
+    "u_within_limits", "omega_within_limits",
+)
+#: controller parameters the harness derives from scenario fields other than its `controller` table
+DERIVED_BY_HARNESS = ("target_theta1", "target_theta2", "delay_compensation")
+
+
+class ScenarioError(ValueError):
+    """A user error in a scenario file, a scenario name or a ``--set``: ``main`` prints it as one line
+    and exits with 2."""
+
+
+class UnknownScenario(ScenarioError, KeyError):
+    """No scenario of that name."""
+
+    def __str__(self):
+        return self.args[0]
+
 
 def _merge(base, over):
     out = dict(base)
@@ -89,24 +119,104 @@ def _merge(base, over):
     return out
 
 
+def _close(word, candidates):
+    """' (did you mean a, b?)' for the candidates close to ``word`` (case ignored), else ''."""
+    lower = {c.lower(): c for c in candidates}
+    hits = [lower[c] for c in difflib.get_close_matches(word.lower(), list(lower), n=4, cutoff=0.6)]
+    return f" (did you mean {', '.join(hits)}?)" if hits else ""
+
+
+def _known(table, keys, where):
+    for key in table:
+        if key not in keys:
+            raise ScenarioError(f"{where}: unknown key {key!r}{_close(key, keys)}")
+
+
+def _read_toml(path):
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except OSError as e:
+        raise ScenarioError(f"cannot read {path}: {e.strerror or e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+
+
+def _is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_shape(sc, where):
+    """The scenario's fields have the types and lengths the harness needs."""
+
+    def numbers(key, n):
+        v = sc.get(key)
+        if not (isinstance(v, list) and len(v) == n and all(map(_is_number, v))):
+            raise ScenarioError(f"{where}: {key} needs {n} numbers, was {v!r}")
+
+    numbers("x0", 4)
+    numbers("target", 2)
+    obstacles = sc.get("obstacles")
+    if not (isinstance(obstacles, list)
+            and all(isinstance(o, list) and len(o) == 3 and all(map(_is_number, o)) for o in obstacles)):
+        raise ScenarioError(f"{where}: obstacles must be a list of [x, y, r], was {obstacles!r}")
+    for key in ("arm", "controller", "expect", "set"):
+        if not isinstance(sc.get(key, {}), dict):
+            raise ScenarioError(f"{where}: {key} must be a table, was {sc[key]!r}")
+    if not _is_number(sc.get("stop_time")) or not sc["stop_time"] > 0:
+        raise ScenarioError(f"{where}: stop_time must be a positive number, was {sc.get('stop_time')!r}")
+    if not _is_number(sc["controller"].get("dt")):
+        raise ScenarioError(f"{where}: controller.dt must be a number, was {sc['controller'].get('dt')!r}")
+    _known(sc.get("expect", {}), EXPECTATIONS, f"{where}: expect")
+    sets = {}
+    for model, values in sc.get("set", {}).items():
+        if model not in ALIASES:
+            raise ScenarioError(f"{where}: set.{model}: unknown model{_close(model, list(ALIASES))}")
+        if not isinstance(values, dict):
+            raise ScenarioError(f"{where}: set.{model} must be a table of parameter values")
+        sets.setdefault(ALIASES[model], {}).update(values)
+    sc["set"] = sets
+
+
 def load_scenarios(path=SCENARIOS):
-    """All scenarios of the TOML file, each merged over ``[common]``, in file order; and the default name."""
-    with open(path, "rb") as f:
-        data = tomllib.load(f)
-    common = data["common"]
+    """All scenarios of a scenario file, in file order, and the default name.
+
+    Merge rule: a scenario is ``scripts/scenarios.toml``'s ``[common]`` (the built-in defaults), then
+    the file's own ``[common]`` if it has one, then its ``[scenario.NAME]`` table, each merged over the
+    previous one table by table (``controller``, ``arm``, ``expect`` and ``set`` key by key; any other
+    value, arrays included, replaces). Everything but the scenario's parameters is optional:
+    ``default`` is the first scenario, ``title`` its name, ``paper_claim``, ``note``, ``figure`` and
+    ``expect`` empty. ``set`` is ``{model: {variable: value}}`` (model ``arm_nmpc``/``controller`` or
+    ``two_link_arm``/``plant``), applied like ``--set`` (see :func:`prepare`).
+    """
+    path = Path(path)
+    data = _read_toml(path)
+    _known(data, FILE_KEYS, f"{path}")
+    builtin = data if path.resolve() == SCENARIOS.resolve() else _read_toml(SCENARIOS)
+    if not isinstance(data.get("common", {}), dict):
+        raise ScenarioError(f"{path}: common must be a table")
+    _known(data.get("common", {}), SCENARIO_KEYS, f"{path}: [common]")
+    common = _merge(builtin["common"], data.get("common", {}))
+    own_all = data.get("scenario")
+    if not isinstance(own_all, dict) or not own_all:
+        raise ScenarioError(f"{path}: no [scenario.NAME] table")
     scenarios = {}
-    for name, own in data["scenario"].items():
+    for name, own in own_all.items():
+        where = f"{path}: scenario {name!r}"
+        if not isinstance(own, dict):
+            raise ScenarioError(f"{where} must be a table")
+        _known(own, SCENARIO_KEYS, where)
         sc = _merge(common, own)
         sc["name"] = name
-        for key in ("title", "paper_claim", "note"):
-            if key not in sc:
-                raise ValueError(f"{path}: scenario {name!r} has no {key!r}")
-        if len(sc["x0"]) != 4 or len(sc["target"]) != 2:
-            raise ValueError(f"{path}: scenario {name!r}: x0 needs 4 values and target 2")
+        sc.setdefault("title", name)
+        for key in ("figure", "paper_claim", "note"):
+            sc.setdefault(key, "")
+        sc.setdefault("expect", {})
+        _check_shape(sc, where)
         scenarios[name] = sc
-    default = data["default"]
+    default = data.get("default", next(iter(scenarios)))
     if default not in scenarios:
-        raise ValueError(f"{path}: default scenario {default!r} is not defined")
+        raise ScenarioError(f"{path}: default scenario {default!r} is not defined{_close(str(default), scenarios)}")
     return scenarios, default
 
 
@@ -115,7 +225,7 @@ def get_scenario(name=None, path=SCENARIOS):
     scenarios, default = load_scenarios(path)
     name = name or default
     if name not in scenarios:
-        raise KeyError(f"no scenario {name!r}; known: {', '.join(scenarios)}")
+        raise UnknownScenario(f"no scenario {name!r}{_close(name, scenarios)}; known: {', '.join(scenarios)}")
     return scenarios[name]
 
 
@@ -133,7 +243,7 @@ def obstacle_parameters(scenario):
 
 
 def controller_parameters(scenario, delay_compensation=False):
-    """The controller's parameters for a scenario (without its measurement inputs)."""
+    """The controller's parameters for a scenario (without its measurement inputs and ``set``)."""
     params = dict(scenario["controller"])
     params.update(scenario["arm"])
     params.update(obstacle_parameters(scenario))
@@ -143,11 +253,230 @@ def controller_parameters(scenario, delay_compensation=False):
 
 
 def plant_parameters(scenario):
-    """The plant's parameters for a scenario: arm, obstacles and x0."""
+    """The plant's parameters for a scenario: arm, obstacles and x0 (without ``set``)."""
     params = dict(scenario["arm"])
     params.update(obstacle_parameters(scenario))
     params.update({f"{n}_0": v for n, v in zip(STATE, scenario["x0"])})
     return params
+
+
+def overrides(scenario, model_id):
+    """The scenario's ``set`` values of one FMU, which ``simulate`` applies after its own parameters."""
+    return dict(scenario.get("set", {}).get(model_id, {}))
+
+
+def applied_parameters(scenario, model_id):
+    """What one FMU is given for a scenario: its parameters with the ``set`` values on top."""
+    base = controller_parameters(scenario) if model_id == "arm_nmpc" else plant_parameters(scenario)
+    return {**base, **overrides(scenario, model_id)}
+
+
+def obstacles_seen(scenario, model_id):
+    """The circles [(x, y, r)] one FMU works with, ``set`` values included."""
+    p = applied_parameters(scenario, model_id)
+    out = []
+    for i in range(int(p.get("obstacle_count", 0))):
+        prefix = "obstacle" if i == 0 else f"obstacle{i + 1}"
+        out.append(tuple(float(p.get(f"{prefix}_{a}", math.nan)) for a in "xyr"))
+    return out
+
+
+# ------------------------------------------------------------------------------ names and values
+
+
+@functools.cache
+def model_variables(model_id):
+    """{name: fmpy ScalarVariable} of the built FMU ``target/fmu/<model_id>.fmu``."""
+    from fmpy import read_model_description
+
+    try:
+        path = fmu_path(model_id)
+    except FileNotFoundError as e:
+        raise ScenarioError(str(e)) from None
+    return {v.name: v for v in read_model_description(str(path)).modelVariables}
+
+
+def resolve_name(name):
+    """``MODEL.VARIABLE`` (model ``arm_nmpc``/``controller`` or ``two_link_arm``/``plant``) or a bare
+    ``VARIABLE`` (every FMU that has it) -> [(model_id, variable)]; an unknown name is an error that
+    lists the close matches."""
+    model, dot, var = name.partition(".")
+    if dot:
+        if model not in ALIASES:
+            raise ScenarioError(
+                f"unknown model {model!r} in {name!r}{_close(model, list(ALIASES))}; "
+                "names are arm_nmpc.VARIABLE or two_link_arm.VARIABLE (or controller., plant.)"
+            )
+        model = ALIASES[model]
+        if var not in model_variables(model):
+            raise ScenarioError(f"{model} has no variable {var!r}{_close(var, model_variables(model))}")
+        return [(model, var)]
+    found = [(m, name) for m in MODELS if name in model_variables(m)]
+    if not found:
+        qualified = [f"{m}.{v}" for m in MODELS for v in model_variables(m)]
+        hits = [f"{m}.{v}" for m in MODELS for v in model_variables(m) if v.lower() == name.lower()]
+        hint = f" (did you mean {', '.join(hits)}?)" if hits else _close(name, qualified) or _close(
+            name, [q.partition(".")[2] for q in qualified])
+        raise ScenarioError(f"no FMU has a variable {name!r}{hint}")
+    return found
+
+
+_TRUE, _FALSE = ("true", "1", "yes", "on"), ("false", "0", "no", "off")
+
+
+def typed_value(model_id, name, raw):
+    """``raw`` (a string from the command line or a TOML value) as the type the model description
+    declares for ``model_id.name``; only parameters and inputs can be given values."""
+    v = model_variables(model_id)[name]
+    full = f"{model_id}.{name}"
+    if v.causality not in ("parameter", "input") or v.variability == "constant":
+        kind = "a constant" if v.variability == "constant" else f"{'an' if v.causality[0] in 'aeiou' else 'a'} {v.causality}"
+        raise ScenarioError(f"{full} is {kind}; only parameters and inputs can be set")
+    text = raw.strip() if isinstance(raw, str) else None
+    bad = ScenarioError(f"{full} is {'an' if v.type[0] in 'IE' else 'a'} {v.type}, was {raw!r}")
+    if v.type == "Real":
+        if _is_number(raw):
+            return float(raw)
+        try:
+            return float(text)
+        except (TypeError, ValueError):
+            raise bad from None
+    if v.type in ("Integer", "Enumeration"):
+        if v.type == "Enumeration" and text is not None and v.declaredType is not None:
+            items = {i.name: int(i.value) for i in v.declaredType.items}
+            if text in items:
+                return items[text]
+        if isinstance(raw, bool):
+            raise bad
+        try:
+            value = int(text) if text is not None else raw
+        except ValueError:
+            raise bad from None
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if not isinstance(value, int) or not -(2**31) <= value < 2**31:
+            raise bad
+        if v.type == "Enumeration" and v.declaredType is not None:
+            allowed = [int(i.value) for i in v.declaredType.items]
+            if value not in allowed:
+                raise ScenarioError(f"{full} must be one of {[i.name for i in v.declaredType.items]} "
+                                    f"or {allowed}, was {raw!r}")
+        return value
+    if v.type == "Boolean":
+        if isinstance(raw, bool) or raw in (0, 1):
+            return bool(raw)
+        if text is not None and text.lower() in _TRUE + _FALSE:
+            return text.lower() in _TRUE
+        raise ScenarioError(f"{full} is a Boolean (true/false), was {raw!r}")
+    return str(raw)
+
+
+def parse_set(items):
+    """``--set NAME=VALUE`` arguments -> ``{model_id: {variable: raw value}}``, names resolved."""
+    out = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ScenarioError(f"--set {item!r}: expected NAME=VALUE, e.g. arm_nmpc.horizon=25")
+        for model, var in resolve_name(name.strip()):
+            typed_value(model, var, value)  # fail here, naming the argument's value
+            out.setdefault(model, {})[var] = value
+    return out
+
+
+def prepare(scenario, set_values=None):
+    """The scenario with ``set_values`` ``{model_id: {variable: value}}`` applied on top of its own
+    ``set`` table, every name and value the harness will give either FMU checked against its model
+    description and typed, and the fields the checks read made to agree with what the FMUs get.
+
+    The explicit value wins over the one the harness derives from the scenario: ``simulate`` applies
+    ``scenario["set"]`` after the scenario's own parameters. So that the checks and plots use the
+    values actually set, ``arm_nmpc.target_theta1/2`` becomes the ``target`` (convergence is measured
+    to it), ``two_link_arm.theta1_0 .. omega2_0`` the start ``x0``, and every other controller
+    parameter not derived by the harness (weights, limits, ``dt``, horizon, ...) enters the
+    ``controller`` table (the cost and limit checks read it). Obstacles and arm parameters stay per
+    FMU (a plant that differs from the controller's model is a model error to test): the clearance
+    check is the plant's own output, and the plots draw the plant's circles.
+    """
+    sc = copy.deepcopy(_resolve(scenario))
+    where = f"scenario {sc['name']!r}"
+    sets = _merge(sc.get("set", {}), {ALIASES.get(m, m): v for m, v in (set_values or {}).items()})
+    typed = {}
+    for model, values in sets.items():
+        if model not in MODELS:
+            raise ScenarioError(f"{where}: set: unknown model {model!r}{_close(model, list(ALIASES))}")
+        for name, raw in values.items():
+            if name not in model_variables(model):
+                raise ScenarioError(f"{where}: set: {model} has no variable {name!r}"
+                                    f"{_close(name, model_variables(model))}")
+            typed.setdefault(model, {})[name] = typed_value(model, name, raw)
+    sc["set"] = typed
+    for key, table in (("controller", sc["controller"]), ("arm", sc["arm"])):
+        models = ["arm_nmpc"] if key == "controller" else list(MODELS)
+        for name, value in table.items():
+            for model in models:
+                if name not in model_variables(model):
+                    raise ScenarioError(f"{where}: {key}.{name} is not a variable of {model}"
+                                        f"{_close(name, model_variables(model))}")
+                typed_value(model, name, value)
+    for model in MODELS:
+        for name in obstacle_parameters(sc):
+            if name not in model_variables(model):
+                raise ScenarioError(f"{where}: {len(sc['obstacles'])} obstacles are more than {model} takes "
+                                    f"(it has no {name!r})")
+    for name, value in typed.get("arm_nmpc", {}).items():
+        if name in ("target_theta1", "target_theta2"):
+            sc["target"][int(name[-1]) - 1] = value
+        elif (name not in DERIVED_BY_HARNESS and name not in STATE and name not in sc["arm"]
+              and name not in obstacle_parameters(sc) and not name.startswith("obstacle")
+              and model_variables("arm_nmpc")[name].causality == "parameter"):
+            sc["controller"][name] = value
+    for i, n in enumerate(STATE):
+        if f"{n}_0" in typed.get("two_link_arm", {}):
+            sc["x0"][i] = typed["two_link_arm"][f"{n}_0"]
+    return sc
+
+
+def describe_set(scenario):
+    """The ``set`` values of a scenario as ``model.name=value`` words (empty when none)."""
+    return " ".join(f"{m}.{n}={v}" for m, values in scenario.get("set", {}).items() for n, v in values.items())
+
+
+def preflight(scenario, delay_compensation=False):
+    """Give each FMU the scenario's parameters, then its ``set`` values one by one, and initialise it:
+    a value an FMU refuses is a :class:`ScenarioError` that names it and quotes the FMU's log."""
+    sc = scenario
+    for model in MODELS:
+        base = controller_parameters(sc, delay_compensation) if model == "arm_nmpc" else plant_parameters(sc)
+        if model == "arm_nmpc":
+            base.update(zip(STATE, sc["x0"]))
+        inst = Slave(model, instance_name=f"check_{MODELS[model]}", logging_on=True)
+        try:
+            inst.fmu.setupExperiment(startTime=0.0)
+            for source, values in (("from the scenario", base), ("set", overrides(sc, model))):
+                for name, value in values.items():
+                    try:
+                        inst.set(**{name: value})
+                    except Exception:  # noqa: BLE001 - fmpy raises a bare FMICallException on fmi2Error
+                        raise ScenarioError(f"{model}.{name}={value} ({source}) refused by the FMU: "
+                                            f"{_last_error(inst)}") from None
+            try:
+                inst.fmu.enterInitializationMode()
+                inst.fmu.exitInitializationMode()
+            except Exception:  # noqa: BLE001
+                raise ScenarioError(f"{model} refused the parameters of scenario {sc['name']!r} at "
+                                    f"initialisation: {_last_error(inst)}") from None
+        finally:
+            inst.close()
+
+
+def _last_error(inst):
+    """The FMU's last error line (else its last warning): the cause it gives for refusing."""
+    for kinds in (("ERROR", "FATAL"), ("DISCARD", "WARNING")):
+        lines = [m for s, _, m in inst.log if s in kinds]
+        if lines:
+            return lines[-1]
+    return "(the FMU logged no cause)"
 
 
 # --------------------------------------------------------------------------------------- simulation
@@ -175,23 +504,31 @@ class Result:
 
 
 class _Progress:
-    """A one-line progress bar on stderr."""
+    """Progress on stderr: a one-line bar on a terminal, else a log line at every 10 % (a log file or
+    a CI console gets no carriage returns)."""
 
     def __init__(self, label, total, enabled):
-        self.label, self.total, self.enabled, self.shown = label, total, enabled, -1
+        self.label, self.total, self.enabled, self.shown = label, total, enabled, 0
+        self.tty = enabled and sys.stderr.isatty()
+        self.started = time.perf_counter()
 
     def update(self, done):
         if not self.enabled:
             return
         percent = 100 * done // max(self.total, 1)
-        if percent != self.shown:
+        if self.tty and percent != self.shown:
             self.shown = percent
             bar = "#" * (percent // 4) + "." * (25 - percent // 4)
             sys.stderr.write(f"\r{self.label:<22} [{bar}] {percent:3d}%")
             sys.stderr.flush()
+        elif not self.tty and percent // 10 != self.shown:
+            self.shown = percent // 10
+            wall = time.perf_counter() - self.started
+            sys.stderr.write(f"{self.label}: {percent:3d}% ({done}/{self.total} steps, {wall:.1f} s)\n")
+            sys.stderr.flush()
 
     def close(self):
-        if self.enabled:
+        if self.tty:
             sys.stderr.write("\n")
             sys.stderr.flush()
 
@@ -239,11 +576,10 @@ def simulate(
     ctrl = Slave("arm_nmpc", instance_name="controller", logging_on=True)
     try:
         ctrl.fmu.setDebugLogging(True, list(LOG_CATEGORIES))
-        plant.initialize(**plant_parameters(sc))
+        plant.initialize(**{**plant_parameters(sc), **overrides(sc, "two_link_arm")})
         x = plant.get(*STATE)
         ctrl.initialize(
-            **controller_parameters(sc, delay_compensation),
-            **dict(zip(STATE, x)),
+            **{**controller_parameters(sc, delay_compensation), **dict(zip(STATE, x)), **overrides(sc, "arm_nmpc")}
         )
         seen = 0
 
@@ -529,58 +865,127 @@ def _shown(path):
     return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
 
 
+USAGE_NOTES = """\
+scenario files (--scenarios FILE): the TOML form of scripts/scenarios.toml; a scenario is the
+built-in [common] of scripts/scenarios.toml, then the file's [common] (optional), then its
+[scenario.NAME], merged table by table. Only what differs from the defaults needs writing;
+default (the first scenario), title, paper_claim, note, figure and expect are optional.
+
+--set NAME=VALUE (repeatable), applied on top of the scenario and its own `set` table:
+  NAME is arm_nmpc.VARIABLE or two_link_arm.VARIABLE (controller.VARIABLE and plant.VARIABLE
+  also work), or a bare VARIABLE for every FMU that has it (--set M2=1.2 sets both models);
+  any parameter or input start value, typed by the model description. The value set wins over
+  the one the harness derives from the scenario, and the checks use it: arm_nmpc.target_theta1/2
+  is the target convergence is measured to, two_link_arm.theta1_0 .. omega2_0 the start, the
+  controller's weights and limits those of the cost and limit checks; the clearance check is
+  the plant's own output, so two_link_arm.obstacle_* moves the obstacle the verdict uses while
+  arm_nmpc.obstacle_* moves only the one the controller avoids.
+  e.g. --scenario A_N20_Q15 --set arm_nmpc.horizon=25 --set two_link_arm.M2=1.2
+
+exit status: 0 every outcome as expected, 1 a mismatch, 2 a user error (one line on stderr)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def check_stop_time(stop_time, scenario):
+    """The number of steps of a run; a stop time that is not a positive multiple of dt is an error."""
+    dt = scenario["controller"]["dt"]
+    steps = round(stop_time / dt) if math.isfinite(stop_time) and dt > 0 else 0
+    if steps < 1 or abs(steps * dt - stop_time) > 1e-9 * max(1.0, stop_time):
+        raise ScenarioError(f"stop time {stop_time:g} s is not a positive multiple of dt = {dt:g} s "
+                            f"(scenario {scenario['name']!r})")
+    return steps
+
+
+def _delay_compensation(scenario, ordering):
+    """The delay_compensation a run uses: an explicit ``set`` value, else on for Jacobi."""
+    return bool(scenario["set"].get("arm_nmpc", {}).get("delay_compensation", ordering == "jacobi"))
+
+
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _Parser(prog="cosim.py", description=__doc__.splitlines()[0], epilog=USAGE_NOTES,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", action="append", help="scenario name (repeatable; default: the default scenario)")
     parser.add_argument("--all", action="store_true", help="run every scenario")
     parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    parser.add_argument("--scenarios", metavar="FILE", type=Path, default=SCENARIOS,
+                        help="scenario file (default: scripts/scenarios.toml)")
+    parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
+                        help="parameter or input start value of either FMU (repeatable; see below)")
     parser.add_argument("--stop-time", type=float, help="stop time [s] (default: the scenario's)")
     parser.add_argument("--ordering", choices=ORDERINGS, default="gauss-seidel")
     parser.add_argument("--plot", action=argparse.BooleanOptionalAction, default=True,
                         help="write the plots under target/results/<scenario>/ (default: on)")
+    parser.add_argument("--gif", action="store_true", help="also write the animated arm.gif (slow: about a minute)")
     parser.add_argument("--csv", metavar="PATH", help="write the trajectory (a directory when several scenarios run)")
     parser.add_argument("--markdown", metavar="PATH",
-                        help="write the results table (default with --all: target/results/README_table.md)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+                        help="write the results table (default with --all of the project's scenarios, no --set: "
+                             "target/results/README_table.md)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress on stderr (a bar on a terminal, else a line every 10 %%)")
     args = parser.parse_args(argv)
+    try:
+        return _run(args)
+    except ScenarioError as e:
+        print(f"cosim.py: error: {e}", file=sys.stderr)
+        return 2
 
-    scenarios, default = load_scenarios()
+
+def _run(args):
+    scenarios, default = load_scenarios(args.scenarios)
     if args.list:
         for name, sc in scenarios.items():
             print(f"{name:<22} {sc['title']}{'  (default)' if name == default else ''}")
         return 0
     names = list(scenarios) if args.all else (args.scenario or [default])
-    unknown = [n for n in names if n not in scenarios]
-    if unknown:
-        parser.error(f"unknown scenario {', '.join(unknown)}; known: {', '.join(scenarios)}")
+    for n in names:
+        if n not in scenarios:
+            raise UnknownScenario(f"no scenario {n!r}{_close(n, scenarios)}; known: {', '.join(scenarios)}")
+    set_values = parse_set(args.set)
+    prepared = [prepare(scenarios[n], set_values) for n in names]
+    for sc in prepared:
+        check_stop_time(sc["stop_time"] if args.stop_time is None else args.stop_time, sc)
+        preflight(sc, _delay_compensation(sc, args.ordering))
 
-    if args.plot:
+    if args.plot or args.gif:
         import plots  # matplotlib only when plotting
-    progress = not args.no_progress and sys.stderr.isatty()
+    progress = not args.no_progress
 
     runs = []
-    for name in names:
-        sc = scenarios[name]
-        res = simulate(sc, stop_time=args.stop_time, ordering=args.ordering, progress=progress)
+    for sc in prepared:
+        name = sc["name"]
+        try:
+            res = simulate(sc, stop_time=args.stop_time, ordering=args.ordering, progress=progress,
+                           delay_compensation=_delay_compensation(sc, args.ordering))
+        except RuntimeError as e:
+            raise ScenarioError(str(e).splitlines()[0] + _fmu_errors(str(e))) from None
         chk = checks(res, sc)
         bad = mismatches(chk, sc) if args.stop_time is None else []
         paths = []
         if args.plot:
             paths = plots.plot_run(res, RESULTS / name)
-            if name == default:
-                paths.append(plots.animate(res, RESULTS / name / "arm.gif"))
+        if args.gif:
+            paths.append(plots.animate(res, RESULTS / name / "arm.gif"))
         if args.csv:
-            target = Path(args.csv) / f"{name}.csv" if len(names) > 1 else Path(args.csv)
+            target = Path(args.csv) / f"{name}.csv" if len(prepared) > 1 else Path(args.csv)
             paths.append(write_csv(res, target))
         runs.append((sc, res, chk, bad, paths))
         for t, status, category, message in res.log:
             print(f"  {name} t={t:5.1f} [{status}] {category}: {message}", file=sys.stderr)
 
     print(table([(sc["name"], chk, bad) for sc, _, chk, bad, _ in runs]))
+    for sc, *_ in runs:
+        if describe_set(sc):
+            print(f"{sc['name']}: with {describe_set(sc)}")
     for sc, res, _, _, paths in runs:
         for p in paths:
             print(f"{sc['name']}: {_shown(p)}")
-    md = args.markdown or (RESULTS / "README_table.md" if args.all else None)
+    # the project's results table comes only from the project's own scenarios, as written
+    own = Path(args.scenarios).resolve() == SCENARIOS.resolve() and not any(describe_set(sc) for sc in prepared)
+    md = args.markdown or (RESULTS / "README_table.md" if args.all and own else None)
     if md:
         Path(md).parent.mkdir(parents=True, exist_ok=True)
         Path(md).write_text(markdown(runs, args.ordering))
@@ -588,6 +993,12 @@ def main(argv=None):
     if args.stop_time is not None:
         print("(--stop-time given: expectations not checked)")
     return 1 if any(bad for *_, bad, _ in runs) else 0
+
+
+def _fmu_errors(message):
+    """'; FMU: <line>' for the last error line an FMU logged, quoted in a failed run's message."""
+    lines = [ln for ln in message.splitlines() if ln.startswith(("[ERROR]", "[FATAL]"))]
+    return f"; FMU: {lines[-1]}" if lines else ""
 
 
 if __name__ == "__main__":
