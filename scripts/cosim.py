@@ -119,10 +119,14 @@ def _merge(base, over):
     return out
 
 
+def _close_list(word, candidates):
+    lower = {c.lower(): c for c in candidates}
+    return [lower[c] for c in difflib.get_close_matches(word.lower(), list(lower), n=4, cutoff=0.6)]
+
+
 def _close(word, candidates):
     """' (did you mean a, b?)' for the candidates close to ``word`` (case ignored), else ''."""
-    lower = {c.lower(): c for c in candidates}
-    hits = [lower[c] for c in difflib.get_close_matches(word.lower(), list(lower), n=4, cutoff=0.6)]
+    hits = _close_list(word, candidates)
     return f" (did you mean {', '.join(hits)}?)" if hits else ""
 
 
@@ -313,10 +317,12 @@ def resolve_name(name):
         return [(model, var)]
     found = [(m, name) for m in MODELS if name in model_variables(m)]
     if not found:
-        qualified = [f"{m}.{v}" for m in MODELS for v in model_variables(m)]
-        hits = [f"{m}.{v}" for m in MODELS for v in model_variables(m) if v.lower() == name.lower()]
-        hint = f" (did you mean {', '.join(hits)}?)" if hits else _close(name, qualified) or _close(
-            name, [q.partition(".")[2] for q in qualified])
+        where = {}
+        for m in MODELS:
+            for v in model_variables(m):
+                where.setdefault(v, []).append(f"{m}.{v}")
+        hits = [q for v in _close_list(name, where) for q in where[v]]
+        hint = f" (did you mean {', '.join(hits)}?)" if hits else ""
         raise ScenarioError(f"no FMU has a variable {name!r}{hint}")
     return found
 

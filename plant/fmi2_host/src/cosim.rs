@@ -291,6 +291,15 @@ fn keep(line: &LogLine) -> bool {
     line.status != Status::Ok || LOG_CATEGORIES.contains(&line.category.as_str())
 }
 
+/// The number of steps of `dt` to `stop_time`, `None` unless it is a positive multiple of `dt`.
+pub fn steps(stop_time: f64, dt: f64) -> Option<usize> {
+    let steps = (stop_time / dt).round();
+    let fits = steps.is_finite()
+        && steps >= 1.0
+        && (steps * dt - stop_time).abs() <= 1e-9 * stop_time.max(1.0);
+    fits.then_some(steps as usize)
+}
+
 /// Run `scenario` through the two FMUs; see the module docs for the sequences.
 pub fn simulate(
     controller: &Fmu,
@@ -309,16 +318,11 @@ pub fn simulate(
         .unwrap_or(ordering == Ordering::Jacobi);
     let stop_time = options.stop_time.unwrap_or(scenario.stop_time);
     let dt = scenario.dt;
-    let steps_f = (stop_time / dt).round();
-    if steps_f.is_nan()
-        || steps_f < 1.0
-        || (steps_f * dt - stop_time).abs() > 1e-9 * stop_time.max(1.0)
-    {
-        return Err(CosimError::Setup(format!(
+    let steps = steps(stop_time, dt).ok_or_else(|| {
+        CosimError::Setup(format!(
             "stop_time must be a positive multiple of dt = {dt}, was {stop_time}"
-        )));
-    }
-    let steps = steps_f as usize;
+        ))
+    })?;
 
     let started = Instant::now();
     let mut rows: Vec<Row> = Vec::with_capacity(steps + 1);
@@ -380,7 +384,9 @@ pub fn simulate(
             seen = lines.len();
         };
         lp.ctrl.set_debug_logging(true, &LOG_CATEGORIES)?;
-        initialise(&mut lp.plant, &scenario.plant_parameters())?;
+        let mut plant_params = scenario.plant_parameters();
+        plant_params.extend(scenario.overrides("two_link_arm"));
+        initialise(&mut lp.plant, &plant_params)?;
         let mut x = [0.0; 4];
         lp.plant.get_real(&lp.state_vrs_plant, &mut x)?;
         let mut params = scenario.controller_parameters(delay_compensation);
@@ -390,6 +396,7 @@ pub fn simulate(
                 .zip(x)
                 .map(|(n, v)| ((*n).to_owned(), Value::Real(v))),
         );
+        params.extend(scenario.overrides("arm_nmpc"));
         initialise(&mut lp.ctrl, &params)?;
         collect(&lp.ctrl, 0.0, &mut log);
         let init_outputs = lp.controller_outputs()?;

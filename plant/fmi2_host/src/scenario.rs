@@ -1,14 +1,60 @@
-//! The closed-loop scenarios of scripts/scenarios.toml, read the way scripts/cosim.py reads them:
-//! every `[scenario.NAME]` table merged over `[common]` (nested tables merged key by key), then the
-//! parameters of each FMU derived from it with the same names and order as the Python harness.
+//! The closed-loop scenarios of a scenario file (scripts/scenarios.toml or a user's), read the way
+//! scripts/cosim.py reads them: the built-in `[common]` of scripts/scenarios.toml, then the file's
+//! own `[common]` (optional), then each `[scenario.NAME]`, merged table by table (nested tables key
+//! by key); every key but the parameters is optional. Parameter overrides (a scenario's `set` table,
+//! `--set NAME=VALUE`) are typed by the FMUs' model descriptions in [`Scenario::prepare`], and the
+//! parameters of each FMU come out with the same names and order as in the Python harness.
 #![forbid(unsafe_code)]
 
 use std::path::Path;
 
-use crate::description::Value;
+use crate::description::{Causality, ModelDescription, Value, VarType, Variability};
 
 /// The state names, in the order of `x0` and of the plant outputs.
 pub const STATE: [&str; 4] = ["theta1", "omega1", "theta2", "omega2"];
+
+/// scripts/scenarios.toml as built: its `[common]` is the default of every scenario file.
+pub const BUILTIN: &str = include_str!("../../../scripts/scenarios.toml");
+
+/// The model identifiers and the instance names the harness gives them (accepted as aliases).
+pub const MODELS: [(&str, &str); 2] = [("arm_nmpc", "controller"), ("two_link_arm", "plant")];
+
+const FILE_KEYS: [&str; 3] = ["default", "common", "scenario"];
+const SCENARIO_KEYS: [&str; 12] = [
+    "title",
+    "figure",
+    "paper_claim",
+    "note",
+    "stop_time",
+    "x0",
+    "target",
+    "obstacles",
+    "arm",
+    "controller",
+    "expect",
+    "set",
+];
+const EXPECTATIONS: [&str; 7] = [
+    "converged",
+    "max_convergence_time",
+    "max_final_error",
+    "infeasible_at_start",
+    "clearance_nonnegative",
+    "u_within_limits",
+    "omega_within_limits",
+];
+/// Controller parameters the harness derives from scenario fields other than `controller`.
+const DERIVED_BY_HARNESS: [&str; 3] = ["target_theta1", "target_theta2", "delay_compensation"];
+
+/// One explicit parameter value for one FMU, applied after the scenario's own parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Override {
+    /// `arm_nmpc` or `two_link_arm`.
+    pub model: String,
+    pub name: String,
+    /// Typed by the model description after [`Scenario::prepare`]; before, as written.
+    pub value: Value,
+}
 
 /// One scenario, merged over `[common]`.
 #[derive(Debug, Clone)]
@@ -28,6 +74,8 @@ pub struct Scenario {
     pub controller: Vec<(String, Value)>,
     /// `expect` table.
     pub expect: Vec<(String, Value)>,
+    /// `set` table and `--set` values, in the order given.
+    pub set: Vec<Override>,
     /// Controller communication step `controller.dt` \[s\].
     pub dt: f64,
 }
@@ -37,6 +85,80 @@ pub struct Scenario {
 pub struct ScenarioFile {
     pub scenarios: Vec<Scenario>,
     pub default: String,
+}
+
+/// The model descriptions of the two FMUs, for names and types.
+#[derive(Debug, Clone, Copy)]
+pub struct Models<'a> {
+    pub controller: &'a ModelDescription,
+    pub plant: &'a ModelDescription,
+}
+
+impl<'a> Models<'a> {
+    /// The description of `arm_nmpc` or `two_link_arm`.
+    pub fn of(&self, model: &str) -> &'a ModelDescription {
+        if model == MODELS[0].0 {
+            self.controller
+        } else {
+            self.plant
+        }
+    }
+
+    fn has(&self, model: &str, name: &str) -> bool {
+        self.of(model).variable(name).is_ok()
+    }
+
+    fn names(&self, model: &str) -> Vec<&'a str> {
+        self.of(model)
+            .variables
+            .iter()
+            .map(|v| v.name.as_str())
+            .collect()
+    }
+}
+
+/// The model identifier of a model identifier or instance name.
+pub fn model_id(alias: &str) -> Option<&'static str> {
+    MODELS
+        .iter()
+        .find(|(m, i)| *m == alias || *i == alias)
+        .map(|(m, _)| *m)
+}
+
+fn aliases() -> Vec<&'static str> {
+    MODELS.iter().flat_map(|(m, i)| [*m, *i]).collect()
+}
+
+/// Up to four candidates close to `word` (case ignored), the closest first.
+fn close_list<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Vec<&'a str> {
+    let w = word.to_lowercase();
+    let mut scored: Vec<(f64, &str)> = candidates
+        .into_iter()
+        .map(|c| (strsim::normalized_levenshtein(&w, &c.to_lowercase()), c))
+        .filter(|(score, _)| *score >= 0.5)
+        .collect();
+    scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+    scored.iter().take(4).map(|(_, c)| *c).collect()
+}
+
+/// `" (did you mean a, b?)"` for the candidates close to `word` (case ignored), else empty.
+pub fn close_matches<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> String {
+    let hits = close_list(word, candidates);
+    if hits.is_empty() {
+        String::new()
+    } else {
+        format!(" (did you mean {}?)", hits.join(", "))
+    }
+}
+
+fn known(table: &toml::Table, keys: &[&str], place: &str) -> Result<(), String> {
+    match table.keys().find(|k| !keys.contains(&k.as_str())) {
+        Some(key) => Err(format!(
+            "{place}: unknown key {key:?}{}",
+            close_matches(key, keys.iter().copied())
+        )),
+        None => Ok(()),
+    }
 }
 
 fn merge(base: &toml::Table, over: &toml::Table) -> toml::Table {
@@ -101,13 +223,198 @@ fn numbers(sc: &toml::Table, name: &str, key: &str, len: usize) -> Result<Vec<f6
     Ok(out)
 }
 
+fn set_table(sc: &toml::Table, name: &str) -> Result<Vec<Override>, String> {
+    let mut out: Vec<Override> = Vec::new();
+    let Some(set) = sc.get("set") else {
+        return Ok(out);
+    };
+    let toml::Value::Table(set) = set else {
+        return Err(format!("scenario {name:?}: set must be a table"));
+    };
+    for (alias, values) in set {
+        let model = model_id(alias).ok_or_else(|| {
+            format!(
+                "scenario {name:?}: set.{alias}: unknown model{}",
+                close_matches(alias, aliases())
+            )
+        })?;
+        let toml::Value::Table(values) = values else {
+            return Err(format!(
+                "scenario {name:?}: set.{alias} must be a table of parameter values"
+            ));
+        };
+        for (k, v) in values {
+            let value = to_value(&format!("{name}.set.{alias}"), k, v)?;
+            put(&mut out, model, k, value);
+        }
+    }
+    Ok(out)
+}
+
+/// Set `model.name` to `value`: in place when already there, else appended.
+fn put(set: &mut Vec<Override>, model: &str, name: &str, value: Value) {
+    match set.iter_mut().find(|o| o.model == model && o.name == name) {
+        Some(o) => o.value = value,
+        None => set.push(Override {
+            model: model.to_owned(),
+            name: name.to_owned(),
+            value,
+        }),
+    }
+}
+
+fn put_table(table: &mut Vec<(String, Value)>, name: &str, value: Value) {
+    match table.iter_mut().find(|(k, _)| k == name) {
+        Some((_, v)) => *v = value,
+        None => table.push((name.to_owned(), value)),
+    }
+}
+
+/// A value as scripts/cosim.py quotes it in messages (`repr`): strings in single quotes.
+fn shown(v: &Value) -> String {
+    match v {
+        Value::String(s) => format!("'{s}'"),
+        Value::Boolean(b) => (if *b { "True" } else { "False" }).to_owned(),
+        Value::Real(r) => format!("{r:?}"),
+        other => other.to_string(),
+    }
+}
+
+/// `raw` (a command line's text or a TOML value) as the type the model description declares for
+/// `model.name`; only parameters and inputs can be given values.
+pub fn typed_value(models: &Models, model: &str, name: &str, raw: &Value) -> Result<Value, String> {
+    let var = models.of(model).variable(name).map_err(|e| e.to_string())?;
+    let full = format!("{model}.{name}");
+    if var.variability == Variability::Constant {
+        return Err(format!(
+            "{full} is a constant; only parameters and inputs can be set"
+        ));
+    }
+    if !matches!(var.causality, Causality::Parameter | Causality::Input) {
+        let kind = match var.causality {
+            Causality::CalculatedParameter => "a calculatedParameter",
+            Causality::Output => "an output",
+            Causality::Independent => "an independent",
+            _ => "a local",
+        };
+        return Err(format!(
+            "{full} is {kind}; only parameters and inputs can be set"
+        ));
+    }
+    let article = if matches!(var.var_type, VarType::Integer | VarType::Enumeration) {
+        "an"
+    } else {
+        "a"
+    };
+    let bad = || format!("{full} is {article} {}, was {}", var.var_type, shown(raw));
+    let text = match raw {
+        Value::String(s) => Some(s.trim()),
+        _ => None,
+    };
+    Ok(match var.var_type {
+        VarType::Real => match raw {
+            Value::Real(v) => Value::Real(*v),
+            Value::Integer(v) => Value::Real(f64::from(*v)),
+            _ => Value::Real(text.and_then(|t| t.parse().ok()).ok_or_else(bad)?),
+        },
+        VarType::Integer | VarType::Enumeration => match raw {
+            Value::Integer(v) => Value::Integer(*v),
+            Value::Real(v)
+                if v.fract() == 0.0 && *v >= f64::from(i32::MIN) && *v <= f64::from(i32::MAX) =>
+            {
+                Value::Integer(*v as i32)
+            }
+            _ => Value::Integer(text.and_then(|t| t.parse().ok()).ok_or_else(bad)?),
+        },
+        VarType::Boolean => match (raw, text.map(str::to_lowercase).as_deref()) {
+            (Value::Boolean(b), _) => Value::Boolean(*b),
+            (Value::Integer(i @ (0 | 1)), _) => Value::Boolean(*i == 1),
+            (_, Some("true" | "1" | "yes" | "on")) => Value::Boolean(true),
+            (_, Some("false" | "0" | "no" | "off")) => Value::Boolean(false),
+            _ => {
+                return Err(format!(
+                    "{full} is a Boolean (true/false), was {}",
+                    shown(raw)
+                ));
+            }
+        },
+        VarType::String => match raw {
+            Value::String(s) => Value::String(s.clone()),
+            other => Value::String(other.to_string()),
+        },
+    })
+}
+
+/// `MODEL.VARIABLE` (model `arm_nmpc`/`controller` or `two_link_arm`/`plant`) or a bare `VARIABLE`
+/// (every FMU that has it) as `[(model, variable)]`; an unknown name lists the close matches.
+pub fn resolve_name(models: &Models, name: &str) -> Result<Vec<(&'static str, String)>, String> {
+    if let Some((alias, var)) = name.split_once('.') {
+        let model = model_id(alias).ok_or_else(|| {
+            format!(
+                "unknown model {alias:?} in {name:?}{}; names are arm_nmpc.VARIABLE or \
+                 two_link_arm.VARIABLE (or controller., plant.)",
+                close_matches(alias, aliases())
+            )
+        })?;
+        if !models.has(model, var) {
+            return Err(format!(
+                "{model} has no variable {var:?}{}",
+                close_matches(var, models.names(model))
+            ));
+        }
+        return Ok(vec![(model, var.to_owned())]);
+    }
+    let found: Vec<(&'static str, String)> = MODELS
+        .iter()
+        .filter(|(m, _)| models.has(m, name))
+        .map(|(m, _)| (*m, name.to_owned()))
+        .collect();
+    if found.is_empty() {
+        let mut bare: Vec<&str> = MODELS.iter().flat_map(|(m, _)| models.names(m)).collect();
+        bare.sort_unstable();
+        bare.dedup();
+        let close = close_list(name, bare);
+        let hits: Vec<String> = close
+            .iter()
+            .flat_map(|v| {
+                MODELS
+                    .iter()
+                    .filter(|(m, _)| models.has(m, v))
+                    .map(move |(m, _)| format!("{m}.{v}"))
+            })
+            .collect();
+        let hint = if hits.is_empty() {
+            String::new()
+        } else {
+            format!(" (did you mean {}?)", hits.join(", "))
+        };
+        return Err(format!("no FMU has a variable {name:?}{hint}"));
+    }
+    Ok(found)
+}
+
+/// `--set NAME=VALUE` arguments as overrides (values still text), names resolved and values
+/// checked against their types.
+pub fn parse_set(models: &Models, items: &[String]) -> Result<Vec<Override>, String> {
+    let mut out = Vec::new();
+    for item in items {
+        let Some((name, value)) = item.split_once('=').filter(|(n, _)| !n.trim().is_empty()) else {
+            return Err(format!(
+                "--set {item:?}: expected NAME=VALUE, e.g. arm_nmpc.horizon=25"
+            ));
+        };
+        for (model, var) in resolve_name(models, name.trim())? {
+            let raw = Value::String(value.to_owned());
+            typed_value(models, model, &var, &raw)?;
+            put(&mut out, model, &var, raw);
+        }
+    }
+    Ok(out)
+}
+
 impl Scenario {
     fn from_merged(name: &str, sc: &toml::Table) -> Result<Scenario, String> {
-        for key in ["title", "paper_claim", "note"] {
-            if !sc.contains_key(key) {
-                return Err(format!("scenario {name:?} has no {key:?}"));
-            }
-        }
+        known(sc, &SCENARIO_KEYS, &format!("scenario {name:?}"))?;
         let x0 = numbers(sc, name, "x0", 4)?;
         let target = numbers(sc, name, "target", 2)?;
         let obstacles = sc
@@ -133,13 +440,24 @@ impl Scenario {
         let stop_time = sc
             .get("stop_time")
             .and_then(number)
-            .ok_or_else(|| format!("scenario {name:?}: stop_time is missing"))?;
+            .filter(|t| *t > 0.0)
+            .ok_or_else(|| format!("scenario {name:?}: stop_time must be a positive number"))?;
+        let expect = table_values(sc, name, "expect")?;
+        if let Some((key, _)) = expect
+            .iter()
+            .find(|(k, _)| !EXPECTATIONS.contains(&k.as_str()))
+        {
+            return Err(format!(
+                "scenario {name:?}: expect: unknown key {key:?}{}",
+                close_matches(key, EXPECTATIONS)
+            ));
+        }
         Ok(Scenario {
             name: name.to_owned(),
             title: sc
                 .get("title")
                 .and_then(toml::Value::as_str)
-                .unwrap_or_default()
+                .unwrap_or(name)
                 .to_owned(),
             stop_time,
             x0: [x0[0], x0[1], x0[2], x0[3]],
@@ -147,7 +465,8 @@ impl Scenario {
             obstacles,
             arm: table_values(sc, name, "arm")?,
             controller,
-            expect: table_values(sc, name, "expect")?,
+            expect,
+            set: set_table(sc, name)?,
             dt,
         })
     }
@@ -178,8 +497,9 @@ impl Scenario {
         out
     }
 
-    /// The controller's parameters (without its measurement inputs), as `controller_parameters`
-    /// of cosim.py: controller table, arm, obstacles, target, delay_compensation.
+    /// The controller's parameters (without its measurement inputs and `set`), as
+    /// `controller_parameters` of cosim.py: controller table, arm, obstacles, target,
+    /// delay_compensation.
     pub fn controller_parameters(&self, delay_compensation: bool) -> Vec<(String, Value)> {
         let mut out = self.controller.clone();
         out.extend(self.arm.iter().cloned());
@@ -193,7 +513,7 @@ impl Scenario {
         out
     }
 
-    /// The plant's parameters: arm, obstacles and `theta1_0 .. omega2_0` from x0.
+    /// The plant's parameters: arm, obstacles and `theta1_0 .. omega2_0` from x0 (without `set`).
     pub fn plant_parameters(&self) -> Vec<(String, Value)> {
         let mut out = self.arm.clone();
         out.extend(self.obstacle_parameters());
@@ -202,33 +522,189 @@ impl Scenario {
         }
         out
     }
+
+    /// The `set` values of one FMU, which the closed loop applies after its own parameters.
+    pub fn overrides(&self, model: &str) -> Vec<(String, Value)> {
+        self.set
+            .iter()
+            .filter(|o| o.model == model)
+            .map(|o| (o.name.clone(), o.value.clone()))
+            .collect()
+    }
+
+    /// An explicit `arm_nmpc.delay_compensation`, if the scenario sets one.
+    pub fn delay_compensation_set(&self) -> Option<bool> {
+        self.set
+            .iter()
+            .find(|o| o.model == MODELS[0].0 && o.name == "delay_compensation")
+            .and_then(|o| match o.value {
+                Value::Boolean(b) => Some(b),
+                _ => None,
+            })
+    }
+
+    /// This scenario with `extra` applied on top of its own `set` table, every name and value the
+    /// harness gives either FMU checked against its model description and typed, and the fields
+    /// the checks read made to agree with what the FMUs get (cosim.py's `prepare`, rule for rule):
+    /// `arm_nmpc.target_theta1/2` becomes the target, `two_link_arm.theta1_0 .. omega2_0` the start,
+    /// other controller parameters not derived by the harness enter the `controller` table;
+    /// obstacles and arm parameters stay per FMU.
+    pub fn prepare(&self, extra: &[Override], models: &Models) -> Result<Scenario, String> {
+        let mut sc = self.clone();
+        let place = format!("scenario {:?}", sc.name);
+        for o in extra {
+            put(&mut sc.set, &o.model, &o.name, o.value.clone());
+        }
+        for o in &mut sc.set {
+            if !models.has(&o.model, &o.name) {
+                return Err(format!(
+                    "{place}: set: {} has no variable {:?}{}",
+                    o.model,
+                    o.name,
+                    close_matches(&o.name, models.names(&o.model))
+                ));
+            }
+            o.value = typed_value(models, &o.model, &o.name, &o.value)?;
+        }
+        let ctrl = MODELS[0].0;
+        for (key, table, targets) in [
+            ("controller", &sc.controller, &[ctrl][..]),
+            ("arm", &sc.arm, &[MODELS[0].0, MODELS[1].0][..]),
+        ] {
+            for (name, value) in table {
+                for model in targets {
+                    if !models.has(model, name) {
+                        return Err(format!(
+                            "{place}: {key}.{name} is not a variable of {model}{}",
+                            close_matches(name, models.names(model))
+                        ));
+                    }
+                    typed_value(models, model, name, value)?;
+                }
+            }
+        }
+        for (model, _) in MODELS {
+            if let Some((name, _)) = sc
+                .obstacle_parameters()
+                .into_iter()
+                .find(|(n, _)| !models.has(model, n))
+            {
+                return Err(format!(
+                    "{place}: {} obstacles are more than {model} takes (it has no {name:?})",
+                    sc.obstacles.len()
+                ));
+            }
+        }
+        let obstacle_names: Vec<String> = sc
+            .obstacle_parameters()
+            .into_iter()
+            .map(|(n, _)| n)
+            .collect();
+        for o in sc.set.clone() {
+            let n = o.name.as_str();
+            if o.model == ctrl {
+                let is_parameter = models
+                    .of(ctrl)
+                    .variable(n)
+                    .is_ok_and(|v| v.causality == Causality::Parameter);
+                if let Some(i) = ["target_theta1", "target_theta2"]
+                    .iter()
+                    .position(|t| *t == n)
+                {
+                    sc.target[i] = o.value.as_f64().unwrap_or(f64::NAN);
+                } else if is_parameter
+                    && !DERIVED_BY_HARNESS.contains(&n)
+                    && !STATE.contains(&n)
+                    && !sc.arm.iter().any(|(k, _)| k == n)
+                    && !obstacle_names.iter().any(|k| k == n)
+                    && !n.starts_with("obstacle")
+                {
+                    put_table(&mut sc.controller, n, o.value.clone());
+                    if n == "dt" {
+                        sc.dt = o.value.as_f64().unwrap_or(f64::NAN);
+                    }
+                }
+            } else if let Some(i) = STATE.iter().position(|s| format!("{s}_0") == n) {
+                sc.x0[i] = o.value.as_f64().unwrap_or(f64::NAN);
+            }
+        }
+        Ok(sc)
+    }
+
+    /// The `set` values as `model.name=value` words (empty when none), as cosim.py prints them.
+    pub fn describe_set(&self) -> String {
+        // grouped by model in order of first appearance, as cosim.py's nested dicts iterate
+        let mut models: Vec<&str> = Vec::new();
+        for o in &self.set {
+            if !models.contains(&o.model.as_str()) {
+                models.push(&o.model);
+            }
+        }
+        models
+            .iter()
+            .flat_map(|m| self.set.iter().filter(move |o| o.model == *m))
+            .map(|o| format!("{}.{}={}", o.model, o.name, py_str(&o.value)))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+}
+
+/// Python's `str` of a typed value (`True`, `25`, `1.2`).
+fn py_str(v: &Value) -> String {
+    match v {
+        Value::String(s) => s.clone(),
+        other => shown(other),
+    }
 }
 
 impl ScenarioFile {
-    /// Parse the text of a scenario file.
+    /// Parse the text of a scenario file over the built-in defaults.
     pub fn parse(text: &str) -> Result<ScenarioFile, String> {
-        let data: toml::Table = text.parse().map_err(|e| format!("not TOML: {e}"))?;
-        let common = match data.get("common") {
-            Some(toml::Value::Table(t)) => t.clone(),
-            _ => return Err("no [common] table".into()),
+        let builtin: toml::Table = BUILTIN
+            .parse()
+            .map_err(|e| format!("built-in scripts/scenarios.toml: {e}"))?;
+        let Some(toml::Value::Table(builtin_common)) = builtin.get("common") else {
+            return Err("built-in scripts/scenarios.toml has no [common]".into());
         };
-        let Some(toml::Value::Table(own)) = data.get("scenario") else {
-            return Err("no [scenario.*] tables".into());
+        ScenarioFile::parse_over(text, builtin_common)
+    }
+
+    /// Parse the text of a scenario file whose scenarios start from `defaults`.
+    pub fn parse_over(text: &str, defaults: &toml::Table) -> Result<ScenarioFile, String> {
+        let data = text
+            .parse::<toml::Table>()
+            .map_err(|e| format!("not valid TOML: {}", one_line(&e.to_string())))?;
+        known(&data, &FILE_KEYS, "top level")?;
+        let common = match data.get("common") {
+            None => defaults.clone(),
+            Some(toml::Value::Table(t)) => {
+                known(t, &SCENARIO_KEYS, "[common]")?;
+                merge(defaults, t)
+            }
+            Some(_) => return Err("common must be a table".into()),
+        };
+        let own = match data.get("scenario") {
+            Some(toml::Value::Table(own)) if !own.is_empty() => own,
+            _ => return Err("no [scenario.NAME] table".into()),
         };
         let mut scenarios = Vec::new();
         for (name, table) in own {
             let toml::Value::Table(table) = table else {
-                return Err(format!("scenario.{name} must be a table"));
+                return Err(format!("scenario {name:?} must be a table"));
             };
+            known(table, &SCENARIO_KEYS, &format!("scenario {name:?}"))?;
             scenarios.push(Scenario::from_merged(name, &merge(&common, table))?);
         }
-        let default = data
-            .get("default")
-            .and_then(toml::Value::as_str)
-            .ok_or("no default scenario name")?
-            .to_owned();
+        let default = match data.get("default") {
+            None => scenarios[0].name.clone(),
+            Some(toml::Value::String(s)) => s.clone(),
+            Some(other) => return Err(format!("default must be a scenario name, was {other}")),
+        };
         if !scenarios.iter().any(|s| s.name == default) {
-            return Err(format!("default scenario {default:?} is not defined"));
+            return Err(format!(
+                "default scenario {default:?} is not defined{}",
+                close_matches(&default, scenarios.iter().map(|s| s.name.as_str()))
+            ));
         }
         Ok(ScenarioFile { scenarios, default })
     }
@@ -248,9 +724,18 @@ impl ScenarioFile {
             .find(|s| s.name == name)
             .ok_or_else(|| {
                 let known: Vec<&str> = self.scenarios.iter().map(|s| s.name.as_str()).collect();
-                format!("no scenario {name:?}; known: {}", known.join(", "))
+                format!(
+                    "no scenario {name:?}{}; known: {}",
+                    close_matches(name, known.iter().copied()),
+                    known.join(", ")
+                )
             })
     }
+}
+
+/// A multi-line parser message on one line.
+fn one_line(text: &str) -> String {
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 #[cfg(test)]
@@ -287,7 +772,7 @@ expect = { converged = true }
 
     #[test]
     fn scenarios_merge_over_common_key_by_key() {
-        let f = ScenarioFile::parse(FILE).unwrap();
+        let f = ScenarioFile::parse_over(FILE, &toml::Table::new()).unwrap();
         assert_eq!(f.default, "a");
         let a = f.get(None).unwrap();
         assert_eq!(a.controller_number("q1").unwrap(), 15.0);
@@ -316,6 +801,51 @@ expect = { converged = true }
             &("delay_compensation".into(), Value::Boolean(true))
         );
         assert!(f.get(Some("zz")).unwrap_err().contains("known: a, b.x"));
+    }
+
+    #[test]
+    fn a_user_file_needs_only_the_parameters_that_differ() {
+        let f = ScenarioFile::parse(
+            "[scenario.mine]\nstop_time = 2.0\ncontroller = { horizon = 25 }\n\
+             set = { plant = { M2 = 1.2 } }\n",
+        )
+        .unwrap();
+        assert_eq!(f.default, "mine");
+        let sc = f.get(None).unwrap();
+        assert_eq!(sc.title, "mine");
+        assert_eq!(sc.stop_time, 2.0);
+        assert_eq!(sc.controller_number("horizon").unwrap(), 25.0);
+        // everything else from the built-in [common]
+        assert_eq!(sc.controller_number("u1_max").unwrap(), 10.0);
+        assert_eq!(sc.obstacles, vec![[0.75, 0.0, 0.4]]);
+        assert_eq!(
+            sc.set,
+            vec![Override {
+                model: "two_link_arm".into(),
+                name: "M2".into(),
+                value: Value::Real(1.2)
+            }]
+        );
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_files_are_refused_with_close_matches() {
+        let e = ScenarioFile::parse("[scenario.a]\ncontoller = { horizon = 2 }\n").unwrap_err();
+        assert!(
+            e.contains("unknown key \"contoller\" (did you mean controller?)"),
+            "{e}"
+        );
+        let e = ScenarioFile::parse("[scenario.a]\nexpect = { convergd = true }\n").unwrap_err();
+        assert!(e.contains("did you mean converged"), "{e}");
+        let e = ScenarioFile::parse("[scenario.a]\nset = { plnt = { M2 = 1.0 } }\n").unwrap_err();
+        assert!(e.contains("unknown model (did you mean plant"), "{e}");
+        assert!(
+            ScenarioFile::parse("x = [")
+                .unwrap_err()
+                .starts_with("not valid TOML")
+        );
+        assert!(ScenarioFile::parse("default = \"b\"\n[scenario.a]\n").is_err());
+        assert!(ScenarioFile::parse("[common]\n").is_err());
     }
 
     #[test]
