@@ -3,7 +3,9 @@
 ``plot_run(result, outdir)`` writes ``trajectory.png`` ((a) the arm in Cartesian space with the
 obstacles and fading snapshots every 0.5 s, (b) angles, (c) angular velocities with their limits,
 (d) torques with their limits) and ``solver.png`` (controller status, solve time, plant and
-predicted clearance) and returns their paths; ``animate(result, path)`` writes an animated GIF.
+predicted clearance) and returns their paths; ``animate(result, path)`` writes an animated GIF of the
+motion. The obstacles drawn are the plant's (filled), and where a ``--set`` gave the controller other
+circles, the controller's (dashed).
 """
 
 import argparse
@@ -15,6 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import cosim  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
@@ -28,8 +31,13 @@ def _equivalent(target, final):
 
 
 def _obstacles(ax, scenario):
-    for x, y, r in scenario["obstacles"]:
+    plant = cosim.obstacles_seen(scenario, "two_link_arm")
+    for x, y, r in plant:
         ax.add_patch(Circle((x, y), r, facecolor="tab:red", alpha=0.35, edgecolor="tab:red"))
+    # a controller told of other circles than the plant has (a --set of one FMU): its view, dashed
+    for x, y, r in cosim.obstacles_seen(scenario, "arm_nmpc"):
+        if (x, y, r) not in plant:
+            ax.add_patch(Circle((x, y), r, fill=False, edgecolor="tab:purple", ls="--", lw=1.2))
 
 
 def _arm_axes(ax, scenario):
@@ -51,8 +59,13 @@ def plot_run(result, outdir):
     outdir.mkdir(parents=True, exist_ok=True)
     t = d["time"]
     title = f"{sc['name']}: {sc['title']} ({result.ordering})"
+    if cosim.describe_set(sc):
+        title += f"\nwith {cosim.describe_set(sc)}"
 
+    # fixed margins: tight_layout would draw each figure once more just to measure it
     fig, axs = plt.subplots(2, 2, figsize=(12, 9))
+    top = 0.92 if "\n" not in title else 0.895
+    fig.subplots_adjust(left=0.06, right=0.985, bottom=0.06, top=top, wspace=0.2, hspace=0.25)
     fig.suptitle(title, fontsize=11)
 
     ax = axs[0, 0]
@@ -105,12 +118,12 @@ def plot_run(result, outdir):
     ax.set_ylabel("[N m]")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
     traj = outdir / "trajectory.png"
     fig.savefig(traj, dpi=110)
     plt.close(fig)
 
     fig, axs = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    fig.subplots_adjust(left=0.13, right=0.98, bottom=0.07, top=top - 0.01, hspace=0.2)
     fig.suptitle(title, fontsize=11)
     solved = d["status"] >= 0
     ax = axs[0]
@@ -132,7 +145,6 @@ def plot_run(result, outdir):
     ax.set_xlabel("t [s]")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
     solver = outdir / "solver.png"
     fig.savefig(solver, dpi=110)
     plt.close(fig)
@@ -150,7 +162,11 @@ def animate(result, path, every=2, fps=10):
     (trail,) = ax.plot([], [], color="0.6", lw=0.8)
     (arm,) = ax.plot([], [], "-o", color="tab:blue", lw=2.5, ms=5)
     label = ax.text(0.02, 0.95, "", transform=ax.transAxes, fontsize=9, va="top")
-    frames = list(range(0, len(d), every))
+    # frames over the motion and one second after: a resting arm makes identical frames
+    moving = np.flatnonzero(np.hypot(d["omega1"], d["omega2"]) > 0.05)
+    hold = int(round(1.0 / (d["time"][1] - d["time"][0]))) if len(d) > 1 else 0
+    last = min(len(d) - 1, (moving[-1] + hold) if moving.size else 0)
+    frames = list(range(0, last + 1, every))
 
     def draw(i):
         trail.set_data(d["tip_x"][: i + 1], d["tip_y"][: i + 1])
@@ -164,8 +180,6 @@ def animate(result, path, every=2, fps=10):
 
 
 def main():
-    import cosim
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", help="scenario name (default: the default scenario)")
     parser.add_argument("--gif", action="store_true", help="also write the animated GIF")
