@@ -925,7 +925,7 @@ def main(argv=None):
     parser.add_argument("--ordering", choices=ORDERINGS, default="gauss-seidel")
     parser.add_argument("--plot", action=argparse.BooleanOptionalAction, default=True,
                         help="write the plots under target/results/<scenario>/ (default: on)")
-    parser.add_argument("--gif", action="store_true", help="also write the animated arm.gif (slow: about a minute)")
+    parser.add_argument("--gif", action="store_true", help="also write the animated arm.gif")
     parser.add_argument("--csv", metavar="PATH", help="write the trajectory (a directory when several scenarios run)")
     parser.add_argument("--markdown", metavar="PATH",
                         help="write the results table (default with --all of the project's scenarios, no --set: "

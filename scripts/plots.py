@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import cosim  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+from PIL import Image  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 SNAPSHOT_EVERY = 0.5  # [s]
@@ -174,8 +174,20 @@ def animate(result, path, every=2, fps=10):
         label.set_text(f"t = {d['time'][i]:4.1f} s  u = ({d['u1'][i]:+5.1f}, {d['u2'][i]:+5.1f}) N m")
         return trail, arm, label
 
-    FuncAnimation(fig, draw, frames=frames, blit=True).save(path, writer=PillowWriter(fps=fps), dpi=72)
+    # blitting by hand: the axes, obstacles and labels are drawn once and each frame redraws only the
+    # arm, its trail and the time label (a full redraw per frame is what makes a GIF take a minute)
+    fig.set_dpi(72)
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for i in frames:
+        fig.canvas.restore_region(background)
+        for artist in draw(i):
+            ax.draw_artist(artist)
+        rgba = np.asarray(fig.canvas.buffer_rgba())
+        images.append(Image.fromarray(rgba[..., :3].copy()).quantize(colors=64, method=Image.Quantize.FASTOCTREE))
     plt.close(fig)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
     return path
 
 
