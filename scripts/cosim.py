@@ -6,6 +6,13 @@ every communication point; ``checks(result, scenario)`` computes convergence, cl
 solve times and status counts from it. Run as a script it prints the checks as a table, writes the
 plots (``scripts/plots.py``) and exits non-zero when a scenario's outcome differs from its expectation.
 
+User scenarios: ``load_scenarios(FILE)`` reads any file of the same TOML form over the built-in
+``[common]``; ``prepare(scenario, parse_set(["arm_nmpc.horizon=25"]))`` applies parameter overrides.
+A scenario dict may carry ``"set": {"arm_nmpc": {name: value}, "two_link_arm": {name: value}}``
+(values typed as the model description declares them), which ``simulate`` gives each FMU after the
+scenario's own parameters (and, for the controller, after its measurement inputs); ``prepare`` also
+makes the target, ``x0`` and the ``controller`` table agree with it, so the checks use the values set.
+
 Master sequences (``t_k = k dt``, both FMUs initialised with the plant at ``x0`` and the controller's
 inputs set to ``x0`` during initialisation, so the controller's init-time solve ``u_init`` plans from
 ``x0``):
