@@ -945,6 +945,9 @@ def main(argv=None):
     except ScenarioError as e:
         print(f"cosim.py: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # an output path that cannot be written
+        print(f"cosim.py: error: cannot write {e.filename}: {e.strerror}", file=sys.stderr)
+        return 2
 
 
 def _run(args):

@@ -179,6 +179,7 @@ BAD_FILE = "[scenario.a]\ncontoller = { horizon = 25 }\n"
                                       "fmi2ExitInitializationMode: horizon must be >= 1, was 0"),
     (["--set", "two_link_arm.damping1=nan"], "two_link_arm.damping1=nan (set) refused by the FMU"),
     (["--scenarios", "missing.toml"], "cannot read missing.toml: No such file or directory"),
+    (["--stop-time", "0.2", "--no-progress", "--csv", "{tmp}/typo.toml/run.csv"], "cannot write {tmp}/typo.toml"),
     (["--scenarios", "{tmp}/broken.toml"], "broken.toml: not valid TOML: "),
     (["--scenarios", "{tmp}/typo.toml"], "typo.toml: scenario 'a': unknown key 'contoller' (did you mean controller?)"),
 ])
@@ -186,6 +187,7 @@ def test_user_errors_are_one_line_and_exit_2(tmp_path, argv, message):
     write(tmp_path, "[scenario.a\n", "broken.toml")
     write(tmp_path, BAD_FILE, "typo.toml")
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    message = message.replace("{tmp}", str(tmp_path))
     rc, out, err = run_cli(*argv, "--no-plot")
     assert rc == 2, (out, err)
     lines = err.splitlines()
