@@ -913,7 +913,7 @@ def check_stop_time(stop_time, scenario):
     return steps
 
 
-def _delay_compensation(scenario, ordering):
+def delay_compensation_for(scenario, ordering):
     """The delay_compensation a run uses: an explicit ``set`` value, else on for Jacobi."""
     return bool(scenario["set"].get("arm_nmpc", {}).get("delay_compensation", ordering == "jacobi"))
 
@@ -964,7 +964,7 @@ def _run(args):
     prepared = [prepare(scenarios[n], set_values) for n in names]
     for sc in prepared:
         check_stop_time(sc["stop_time"] if args.stop_time is None else args.stop_time, sc)
-        preflight(sc, _delay_compensation(sc, args.ordering))
+        preflight(sc, delay_compensation_for(sc, args.ordering))
 
     if args.plot or args.gif:
         import plots  # matplotlib only when plotting
@@ -975,7 +975,7 @@ def _run(args):
         name = sc["name"]
         try:
             res = simulate(sc, stop_time=args.stop_time, ordering=args.ordering, progress=progress,
-                           delay_compensation=_delay_compensation(sc, args.ordering))
+                           delay_compensation=delay_compensation_for(sc, args.ordering))
         except RuntimeError as e:
             raise ScenarioError(str(e).splitlines()[0] + _fmu_errors(str(e))) from None
         chk = checks(res, sc)

@@ -133,7 +133,7 @@ def test_set_of_the_target_limits_and_delay_compensation_changes_the_checks():
                             "arm_nmpc.target_theta1=3.141592653589793", "arm_nmpc.u1_max=4", "arm_nmpc.delay_compensation=true"])
     sc = cosim.prepare("A_N20_Q15", sets)
     assert sc["target"] == [math.pi, DOWN] and sc["controller"]["u1_max"] == 4.0
-    assert cosim._delay_compensation(sc, "gauss-seidel") is True
+    assert cosim.delay_compensation_for(sc, "gauss-seidel") is True
     assert cosim.main(["--scenario", "A_N20_Q15", "--stop-time", "1.0", "--no-plot", "--no-progress",
                        "--set", "arm_nmpc.delay_compensation=true"]) == 0
     res = cosim.simulate(sc, stop_time=1.0, delay_compensation=True)
