@@ -205,6 +205,49 @@ def _controller_row(ctrl):
 NO_SOLVE = {**{n: math.nan for n in CONTROLLER_REAL}, "u1": 0.0, "u2": 0.0, "status": -1, "iterations": 0}
 
 
+class Loop:
+    """The two FMU instances of a closed loop, loaded once and reused by :func:`simulate`.
+
+    Each run after the first resets both instances (``fmi2Reset``: every variable back to its start
+    value, the controller's warm start gone), so a run on a reused loop gives the same rows as a run
+    on a fresh one while the archive is extracted and the binary loaded only once. An instance that
+    refuses the reset (it failed in the run before) is freed and instantiated again.
+    """
+
+    def __init__(self):
+        self.plant = Slave("two_link_arm", instance_name="plant")
+        self.ctrl = Slave("arm_nmpc", instance_name="controller", logging_on=True)
+        self.runs = 0
+
+    def prepare(self):
+        """Make both instances ready for ``initialize`` with empty logs."""
+        if self.runs:
+            for attr, model_id, name, logging_on in (
+                ("plant", "two_link_arm", "plant", False),
+                ("ctrl", "arm_nmpc", "controller", True),
+            ):
+                slave = getattr(self, attr)
+                try:
+                    slave.fmu.reset()
+                except Exception:  # noqa: BLE001 - an instance in a failed state: start a new one
+                    slave.close()
+                    setattr(self, attr, Slave(model_id, instance_name=name, logging_on=logging_on))
+                    continue
+                del slave.log[:]
+        self.runs += 1
+        self.ctrl.fmu.setDebugLogging(True, list(LOG_CATEGORIES))
+
+    def close(self):
+        self.ctrl.close()
+        self.plant.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
 def simulate(
     scenario=None,
     stop_time=None,
@@ -212,11 +255,20 @@ def simulate(
     progress=False,
     delay_compensation=None,
     zero_start=False,
+    loop=None,
+    measure=None,
+    actuate=None,
 ):
     """Run a scenario (name or dict) through both FMUs; return a :class:`Result`.
 
     ``delay_compensation`` defaults to ``ordering == "jacobi"``; ``zero_start`` (Jacobi only) starts
-    every exchanged value at 0 the way ``fmpy.ssp.simulate_ssp`` does.
+    every exchanged value at 0 the way ``fmpy.ssp.simulate_ssp`` does. The scenario's ``set`` table,
+    ``{"arm_nmpc": {name: value}, "two_link_arm": {name: value}}``, overrides FMU parameters after
+    the scenario's own. ``loop`` (a :class:`Loop`) reuses loaded FMUs, otherwise the run loads its
+    own and frees them. ``measure(t, x)`` returns the measurement the controller gets from the
+    plant state ``x`` (e.g. with noise), ``actuate(t, u)`` the command the plant holds for the
+    controller's ``u`` (e.g. an actuator fault); the rows keep the plant's state and the
+    controller's command.
     """
     sc = _resolve(scenario)
     if ordering not in ORDERINGS:
@@ -230,19 +282,23 @@ def simulate(
     steps = int(round(stop_time / dt))
     if steps < 1 or abs(steps * dt - stop_time) > 1e-9 * max(1.0, stop_time):
         raise ValueError(f"stop_time must be a positive multiple of dt = {dt}, was {stop_time}")
+    overrides = sc.get("set", {})
+    measure = measure or (lambda _t, x: x)
+    actuate = actuate or (lambda _t, u: u)
 
     started = time.perf_counter()
     bar = _Progress(sc["name"], steps, progress)
     rows = []
     log = []
-    plant = Slave("two_link_arm", instance_name="plant")
-    ctrl = Slave("arm_nmpc", instance_name="controller", logging_on=True)
+    own = loop is None
+    loop = Loop() if own else loop
+    loop.prepare()
+    plant, ctrl = loop.plant, loop.ctrl
     try:
-        ctrl.fmu.setDebugLogging(True, list(LOG_CATEGORIES))
-        plant.initialize(**plant_parameters(sc))
+        plant.initialize(**{**plant_parameters(sc), **overrides.get("two_link_arm", {})})
         x = plant.get(*STATE)
         ctrl.initialize(
-            **controller_parameters(sc, delay_compensation),
+            **{**controller_parameters(sc, delay_compensation), **overrides.get("arm_nmpc", {})},
             **dict(zip(STATE, x)),
         )
         seen = 0
@@ -260,18 +316,22 @@ def simulate(
         def row(t, y, c):
             rows.append((t, *y, *(c[n] for n in CONTROLLER_REAL), *(c[n] for n in CONTROLLER_INT)))
 
+        def command(t, c):
+            u1, u2 = actuate(t, (c["u1"], c["u2"]))
+            plant.set(u1=u1, u2=u2)
+
         if ordering == "gauss-seidel":
             for k in range(steps + 1):
                 t = k * dt
                 y = plant.get(*PLANT_OUTPUTS)
-                ctrl.set(**dict(zip(STATE, y[:4])))
+                ctrl.set(**dict(zip(STATE, measure(t, y[:4]))))
                 ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
                 collect(t)
                 c = _controller_row(ctrl)
                 row(t, y, c)
                 if k == steps:
                     break
-                plant.set(u1=c["u1"], u2=c["u2"])
+                command(t, c)
                 plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
                 bar.update(k + 1)
         else:
@@ -280,7 +340,7 @@ def simulate(
                 c = dict(NO_SOLVE)
             else:
                 c = dict(init_outputs)
-            plant.set(u1=c["u1"], u2=c["u2"])
+            command(0.0, c)
             for k in range(steps + 1):
                 t = k * dt
                 y = plant.get(*PLANT_OUTPUTS)
@@ -291,8 +351,8 @@ def simulate(
                 plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
                 collect(t)
                 c = _controller_row(ctrl)
-                ctrl.set(**dict(zip(STATE, plant.get(*STATE))))
-                plant.set(u1=c["u1"], u2=c["u2"])
+                ctrl.set(**dict(zip(STATE, measure(t + dt, plant.get(*STATE)))))
+                command(t + dt, c)
                 bar.update(k + 1)
     except Exception as e:
         raise RuntimeError(
@@ -301,8 +361,8 @@ def simulate(
         ) from e
     finally:
         bar.close()
-        ctrl.close()
-        plant.close()
+        if own:
+            loop.close()
     return Result(
         scenario=sc,
         ordering=ordering,
