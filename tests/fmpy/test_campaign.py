@@ -1,0 +1,221 @@
+"""Campaigns (scripts/campaign.py) on a local Dask cluster of two workers, through the real FMUs."""
+
+import json
+import math
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+import campaign
+import cosim
+
+TIMING = set(campaign.TIMING)
+
+GRID = """
+[campaign]
+title = "test grid"
+source = "grid"
+base = "A_N20_Q15"
+stop_time = 2.0
+batch = 2
+[budget]
+time_limit = 1000.0
+max_iterations = 30
+[grid]
+"controller.horizon" = [8, 12]
+"obstacles.0.2" = [0.3, 0.4]
+"""
+
+RANDOM = """
+[campaign]
+title = "test random"
+source = "random"
+base = "A_N20_Q15"
+stop_time = 2.0
+seed = 5
+problems = 6
+[budget]
+time_limit = 1000.0
+max_iterations = 30
+[random]
+"controller.horizon" = { integers = [8, 12] }
+"x0.0" = { uniform = [-3.0, 3.0] }
+"target.0" = { uniform = [-3.0, 3.0] }
+"set.two_link_arm.M2" = { uniform = [0.9, 1.1] }
+obstacles = { count = [1, 2], distance = [0.6, 1.8], radius = [0.1, 0.3] }
+noise = { theta = 0.001, omega = 0.01 }
+fault = { probability = 0.5, gain = [0.3, 0.9], time = [0.0, 1.0] }
+[accept]
+min_clearance = 0.05
+"""
+
+# The paper's failure case 1: without state constraints the arm goes through the obstacle.
+PENETRATING = """
+[campaign]
+title = "test penetrations"
+source = "grid"
+base = "A_N5_unconstrained"
+stop_time = 4.0
+[budget]
+time_limit = 1000.0
+max_iterations = 30
+[grid]
+"controller.horizon" = [5, 8]
+"""
+
+
+def _file(tmp_path, text, name="c.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _run(capsys, *argv):
+    code = campaign.main([str(a) for a in argv])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    return err
+
+
+def _rows(out):
+    return pq.read_table(out / "results.parquet").to_pylist()
+
+
+def _same(a, b):
+    """Rows equal outside the load-dependent timing columns (NaN equal to NaN)."""
+    assert [r["problem_id"] for r in a] == [r["problem_id"] for r in b]
+    for ra, rb in zip(a, b):
+        for key in set(ra) | set(rb):
+            if key in TIMING:
+                continue
+            va, vb = ra.get(key), rb.get(key)
+            if isinstance(va, float) and isinstance(vb, float) and math.isnan(va) and math.isnan(vb):
+                continue
+            assert va == vb, f"problem {ra['problem_id']}: {key} {va!r} != {vb!r}"
+
+
+def test_loop_reused_across_runs_gives_the_rows_of_fresh_fmus():
+    sc = cosim.get_scenario("A_N20_Q15")
+    other = cosim.get_scenario("B_N15_eps0.1")
+    fresh = cosim.simulate(sc, stop_time=2.0).data
+    with cosim.Loop() as loop:
+        cosim.simulate(other, stop_time=1.0, loop=loop)
+        reused = cosim.simulate(sc, stop_time=2.0, loop=loop).data
+        assert loop.runs == 2
+    for name in fresh.dtype.names:
+        if name != "solve_time":
+            np.testing.assert_array_equal(fresh[name], reused[name], err_msg=name)
+
+
+def test_scenario_set_overrides_reach_each_fmu():
+    sc = cosim.get_scenario("A_N20_Q15")
+    sc["set"] = {"two_link_arm": {"theta1_0": 1.0}, "arm_nmpc": {"horizon": 7}}
+    res = cosim.simulate(sc, stop_time=0.2)
+    assert res["theta1"][0] == 1.0
+    base = cosim.simulate(cosim.get_scenario("A_N20_Q15"), stop_time=0.2)
+    assert res["iterations"][0] != base["iterations"][0] or res["cost"][0] != base["cost"][0]
+
+
+def test_grid_campaign_writes_one_row_per_problem(tmp_path, capsys):
+    path = _file(tmp_path, GRID)
+    out = tmp_path / "grid"
+    err = _run(capsys, path, "--out", out, "--workers", 2, "--no-report")
+    rows = _rows(out)
+    assert [r["problem_id"] for r in rows] == [0, 1, 2, 3]
+    assert [(r["p.controller.horizon"], r["p.obstacles.0.2"]) for r in rows] == [(8, 0.3), (8, 0.4), (12, 0.3), (12, 0.4)]
+    for r in rows:
+        assert r["error"] == ""
+        assert r["steps"] == 20 and sum(r[f"status_{s}"] for s in range(4)) == 20
+        assert r["solve_time_max"] >= r["solve_time_median"] > 0
+    # The row of problem 3 is what the harness measures on that scenario directly.
+    c = campaign.load_campaign(path)
+    (task,) = campaign.tasks(c, 0, [3])
+    _, sc = campaign.build(c, task["base"], 0, 3)
+    chk = cosim.checks(cosim.simulate(sc), sc)
+    assert rows[3]["min_clearance"] == chk["min_clearance"] and rows[3]["cost"] == chk["cost"]
+    assert rows[3]["converged"] == chk["converged"]
+    assert "4 to run" in err and not list((out / "parts").iterdir())
+
+    # A rerun with more problems runs only the new ones and keeps the old rows as they were.
+    err = _run(capsys, path, "--out", out, "--workers", 2, "--problems", 4, "--no-report")
+    assert "4 already in" in err and "0 to run" in err
+    assert _rows(out) == rows
+
+
+def test_rerun_skips_done_problems_and_a_killed_worker_loses_nothing(tmp_path, capsys):
+    path = _file(tmp_path, RANDOM)
+    first = tmp_path / "resumed"
+    _run(capsys, path, "--out", first, "--workers", 2, "--problems", 3, "--no-report")
+    before = _rows(first)
+    err = _run(capsys, path, "--out", first, "--workers", 2, "--crash-on", 4, "--no-report")
+    assert "3 already in" in err and "3 to run" in err
+    after = _rows(first)
+    assert after[:3] == before  # wall_time and worker included: not run again
+    assert [r["problem_id"] for r in after] == list(range(6))
+    assert (first / ".crash-4").exists()  # the worker running problem 4 did die
+    assert all(r["error"] == "" for r in after)
+
+    # One worker from scratch: the same rows (timing aside) whatever the number of workers.
+    one = tmp_path / "one"
+    _run(capsys, path, "--out", one, "--workers", 1, "--no-report")
+    _same(_rows(one), after)
+    faults = [r for r in after if r["p.fault.joint"]]
+    assert faults and any(r["p.set.two_link_arm.M2"] != 1.0 for r in after)
+
+
+def test_a_campaign_of_another_seed_refuses_an_existing_output(tmp_path, capsys):
+    path = _file(tmp_path, GRID)
+    out = tmp_path / "o"
+    _run(capsys, path, "--out", out, "--workers", 1, "--problems", 1, "--no-report")
+    assert campaign.main([str(path), "--out", str(out), "--seed", "9", "--no-report"]) != 0
+    assert "another campaign or seed" in capsys.readouterr().err
+
+
+def test_monte_carlo_campaign_runs_the_rust_problems_with_their_assertions(tmp_path, capsys):
+    out = tmp_path / "mc"
+    mc = campaign.ROOT / "scripts" / "campaigns" / "monte_carlo.toml"
+    _run(capsys, mc, "--out", out, "--workers", 2, "--problems", 10)
+    rows = _rows(out)
+    rust = campaign.monte_carlo_problems(2024, 10)
+    assert [r["problem_id"] for r in rows] == [p["id"] for p in rust] == list(range(10))
+    for r, p in zip(rows, rust):
+        assert r["error"] == "", r["error"]
+        assert json.loads(r["p.x0"]) == p["x0"] and json.loads(r["p.obstacles"]) == p["obstacles"]
+        assert r["p.controller.horizon"] == p["horizon"] and r["p.arm.convention"] == p["convention"]
+        assert r["steps"] == 80
+        assert (r["violations"], r["silent_collisions"], r["inexact_predicting_collision"]) == (0, 0, 0), r["findings"]
+    assert {r["p.controller.approach"] for r in rows} == {0, 1}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["problems"] == 10 and summary["violations"] == 0
+
+
+def test_step_assertions_catch_a_silent_collision():
+    sc = cosim.get_scenario("A_N20_Q15")
+    data = cosim.simulate(sc, stop_time=1.0).data.copy()
+    assert campaign.step_assertions(data, sc) == ([], [], [])
+    data["clearance"][4] = -0.01
+    data["status"][2:4] = 0
+    data["u1"][6] = 11.0
+    violations, silent, _ = campaign.step_assertions(data, sc)
+    assert silent and "step 3" in silent[0]
+    assert violations and "step 6" in violations[0]
+
+
+def test_report_lists_every_penetration_with_a_replay_command(tmp_path, capsys):
+    path = _file(tmp_path, PENETRATING)
+    out = tmp_path / "pen"
+    _run(capsys, path, "--out", out, "--workers", 2)
+    rows = _rows(out)
+    penetrating = [r["problem_id"] for r in rows if r["min_clearance"] < -1e-6]
+    assert penetrating, "the unconstrained arm went through the obstacle in no problem"
+    page = (out / "report.html").read_text()
+    assert f"Penetrations ({len(penetrating)})" in page
+    for k in penetrating:
+        assert f"--replay {k}</code>" in page
+    for png in ("outcomes.png", "solver.png"):
+        assert (out / png).stat().st_size > 10_000
+    # The replay prints the same penetration.
+    assert campaign.main([str(path), "--replay", str(penetrating[0])]) == 0
+    text = capsys.readouterr().out
+    assert f"{rows[penetrating[0]]['min_clearance']:+.3f}" in text and "penetration at t =" in text
