@@ -27,8 +27,9 @@ A campaign file (``scripts/campaigns/*.toml``)::
     obstacles = { count = [1, 2], distance = [0.5, 1.8], radius = [0.1, 0.4] }
     noise = { theta = 0.002, omega = 0.02 }       # measurement noise sd [rad, rad/s]
     fault = { probability = 0.1, gain = [0.0, 0.5], time = [0.0, 4.0] }   # actuator gain loss
-    [accept]
-    min_clearance = 0.05        # start and goal clear of every obstacle (resampled otherwise)
+    [accept]                    # resample a problem (same generator) until it passes
+    min_clearance = 0.05        # start and goal clear of every obstacle
+    path = true                 # the goal reachable without collision (path_exists)
 
 Paths: ``controller.NAME`` / ``arm.NAME`` (both FMUs' model), ``x0.I``, ``target.I``,
 ``obstacles.I.J``, ``set.arm_nmpc.NAME`` / ``set.two_link_arm.NAME`` (one FMU only), ``stop_time``.
@@ -158,6 +159,55 @@ def arm_clearance(scenario, x):
                default=math.inf)
 
 
+#: cells per 2 pi of the configuration-space grid of :func:`path_exists`
+PATH_GRID = 144
+
+
+def _free_cells(sc, n):
+    """Collision-free cells of an n x n grid over (theta1, theta2) in the scenario's convention."""
+    arm = sc["arm"]
+    a = np.arange(n) * (2 * math.pi / n)
+    t1, t2 = np.meshgrid(a, a, indexing="ij")
+    t2 = t2 + (t1 if int(arm["convention"]) == 1 else 0.0)
+    ex, ey = arm["L1"] * np.cos(t1), arm["L1"] * np.sin(t1)
+    tx, ty = ex + arm["L2"] * np.cos(t2), ey + arm["L2"] * np.sin(t2)
+    free = np.ones((n, n), dtype=bool)
+    for cx, cy, r in sc["obstacles"]:
+        for px, py, qx, qy in ((0.0 * ex, 0.0 * ey, ex, ey), (ex, ey, tx, ty)):
+            dx, dy = qx - px, qy - py
+            u = np.clip(((cx - px) * dx + (cy - py) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+            free &= np.hypot(px + u * dx - cx, py + u * dy - cy) > r
+    return free
+
+
+def path_exists(sc, n=PATH_GRID):
+    """Whether start and goal lie in one collision-free component of the configuration space
+    (a torus; an n x n grid, 4-connected), i.e. whether the goal is reachable without collision."""
+    from scipy import ndimage
+
+    free = _free_cells(sc, n)
+    labels, count = ndimage.label(free)
+    parent = list(range(count + 1))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for a, b in ((labels[0, :], labels[-1, :]), (labels[:, 0], labels[:, -1])):  # the torus wraps
+        for i, j in zip(a, b):
+            if i and j:
+                parent[find(i)] = find(j)
+
+    def cell(t1, t2):
+        return labels[int(round(t1 % (2 * math.pi) / (2 * math.pi) * n)) % n,
+                      int(round(t2 % (2 * math.pi) / (2 * math.pi) * n)) % n]
+
+    start, goal = cell(sc["x0"][0], sc["x0"][2]), cell(*sc["target"])
+    return bool(start and goal and find(start) == find(goal))
+
+
 def _assign(sc, path, value):
     parts = path.split(".")
     node = sc
@@ -217,13 +267,16 @@ def sample(c, base, seed, k):
                 params["fault.time"] = float(rng.uniform(*spec["time"])) if hit else 0.0
             else:
                 params[path] = _draw(rng, spec, path)
-        need = c["accept"].get("min_clearance")
-        if need is None:
+        need, path = c["accept"].get("min_clearance"), c["accept"].get("path", False)
+        if need is None and not path:
             return params
         sc = scenario_for(c, base, params)
         goal = [sc["target"][0], 0.0, sc["target"][1], 0.0]
-        if arm_clearance(sc, sc["x0"]) >= need and arm_clearance(sc, goal) >= need:
-            return params
+        if need is not None and (arm_clearance(sc, sc["x0"]) < need or arm_clearance(sc, goal) < need):
+            continue
+        if path and not path_exists(sc):
+            continue
+        return params
     raise RuntimeError(f"problem {k}: no accepted draw in 1000 attempts (see [accept])")
 
 
@@ -355,8 +408,9 @@ def _value(v):
     return json.dumps(v) if isinstance(v, (list, dict)) else v
 
 
-def row_of(k, seed, params, sc, res):
-    """The Parquet row of a finished problem."""
+def row_of(k, seed, params, sc, res, path=None):
+    """The Parquet row of a finished problem (``path``: whether a collision-free path exists, when
+    the sampling already established it)."""
     chk = cosim.checks(res, sc)
     data = res.data
     status = data["status"][:-1]  # the solves whose command was applied
@@ -365,6 +419,7 @@ def row_of(k, seed, params, sc, res):
     row = {"problem_id": k, "seed": seed, **{f"p.{n}": _value(v) for n, v in params.items()}}
     row.update({
         "error": "",
+        "path_exists": path_exists(sc) if path is None else path,
         "converged": chk["converged"],
         "convergence_time": math.nan if chk["convergence_time"] is None else chk["convergence_time"],
         "final_error": chk["final_error"],
@@ -427,7 +482,7 @@ def run_problem(task):
         params, sc = build(task["campaign"], task["base"], seed, k, task["mc"])
         measure, actuate = hooks(params, seed, k)
         res = cosim.simulate(sc, loop=_loop(_worker_fmu_dir(task["fmu_dir"])), measure=measure, actuate=actuate)
-        row = row_of(k, seed, params, sc, res)
+        row = row_of(k, seed, params, sc, res, path=True if task["campaign"]["accept"].get("path") else None)
     except Exception as e:  # noqa: BLE001 - a failed problem is a row, not a lost campaign
         _LOOP.clear()
         row = {"problem_id": k, "seed": seed, **{f"p.{n}": _value(v) for n, v in params.items()},

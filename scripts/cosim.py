@@ -313,21 +313,35 @@ def simulate(
         collect(0.0)
         init_outputs = _controller_row(ctrl)
 
+        # One getReal / setReal call per exchange rather than one per variable.
+        plant_out = [plant.vars[n].valueReference for n in PLANT_OUTPUTS]
+        ctrl_in = [ctrl.vars[n].valueReference for n in STATE]
+        ctrl_real = [ctrl.vars[n].valueReference for n in CONTROLLER_REAL]
+        ctrl_int = [ctrl.vars[n].valueReference for n in CONTROLLER_INT]
+        plant_u = [plant.vars[n].valueReference for n in ("u1", "u2")]
+
+        def outputs():
+            values = dict(zip(CONTROLLER_REAL, ctrl.fmu.getReal(ctrl_real)))
+            values.update(zip(CONTROLLER_INT, ctrl.fmu.getInteger(ctrl_int)))
+            return values
+
         def row(t, y, c):
             rows.append((t, *y, *(c[n] for n in CONTROLLER_REAL), *(c[n] for n in CONTROLLER_INT)))
 
         def command(t, c):
-            u1, u2 = actuate(t, (c["u1"], c["u2"]))
-            plant.set(u1=u1, u2=u2)
+            plant.fmu.setReal(plant_u, [float(v) for v in actuate(t, (c["u1"], c["u2"]))])
+
+        def measurement(t, x):
+            ctrl.fmu.setReal(ctrl_in, [float(v) for v in measure(t, x)])
 
         if ordering == "gauss-seidel":
             for k in range(steps + 1):
                 t = k * dt
-                y = plant.get(*PLANT_OUTPUTS)
-                ctrl.set(**dict(zip(STATE, measure(t, y[:4]))))
+                y = plant.fmu.getReal(plant_out)
+                measurement(t, y[:4])
                 ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
                 collect(t)
-                c = _controller_row(ctrl)
+                c = outputs()
                 row(t, y, c)
                 if k == steps:
                     break
@@ -343,15 +357,15 @@ def simulate(
             command(0.0, c)
             for k in range(steps + 1):
                 t = k * dt
-                y = plant.get(*PLANT_OUTPUTS)
+                y = plant.fmu.getReal(plant_out)
                 row(t, y, c)
                 if k == steps:
                     break
                 ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
                 plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
                 collect(t)
-                c = _controller_row(ctrl)
-                ctrl.set(**dict(zip(STATE, measure(t + dt, plant.get(*STATE)))))
+                c = outputs()
+                measurement(t + dt, plant.fmu.getReal(plant_out[:4]))
                 command(t + dt, c)
                 bar.update(k + 1)
     except Exception as e:
