@@ -6,7 +6,8 @@
 //! (the multiple-shooting OCP and its QP subproblem), [`swept`] (clearance between the
 //! nodes), [`qp`] (QP trait, Clarabel and Riccati
 //! backends), [`sqp`] (the SQP), [`controller`] (one NMPC step: warm start, status, fallback, snapshots),
-//! [`closed_loop`] (controller + accurate plant), [`guess`] (initial-guess planner).
+//! [`closed_loop`] (controller + accurate plant), [`guess`] (initial-guess planner), [`monte_carlo`]
+//! (the seeded problems of the reliability Monte Carlo).
 #![forbid(unsafe_code)]
 
 pub mod closed_loop;
@@ -15,6 +16,7 @@ pub mod error;
 pub mod fmu;
 pub mod guess;
 pub mod model;
+pub mod monte_carlo;
 pub mod ocp;
 pub mod qp;
 pub mod settings;

@@ -12,7 +12,9 @@
 //! planner on cold starts); a step reported as solved (0) has no active slack and no constraint
 //! violation; and no collision deeper than `COLLISION_TOL` in the plant on any step whose status
 //! was 0 or 1, unless the controller announced trouble (status 2/3) on this or the previous step.
-//! The distribution of outcomes goes to `target/results/reliability/monte_carlo_<n>.txt`.
+//! The distribution of outcomes goes to `target/results/reliability/monte_carlo_<n>.txt`. The
+//! problems come from `arm_nmpc::monte_carlo`; `RELIABILITY_MC_EMIT` writes them as JSON for
+//! `scripts/campaigns/monte_carlo.toml`, which runs them through the FMUs with the same assertions.
 //!
 //! `RELIABILITY_MC_PROBLEMS` (default 60, about 3 min; 500 take about 25 min on 2 shared cores), `RELIABILITY_MC_SECONDS` (simulated seconds per
 //! problem, default 8), `RELIABILITY_MC_THREADS` (default 2), `RELIABILITY_SEED`.
@@ -22,15 +24,11 @@ mod reliability_support;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use arm_model::{Circle, Convention, State, clearance};
 use arm_nmpc::closed_loop::{self, ClosedLoopConfig, ClosedLoopRun};
-use arm_nmpc::guess::{self, GuessProblem};
-use arm_nmpc::{Approach, Integrator, Nmpc, Settings, SolveStatus};
-use nalgebra::Vector2;
-use reliability_support::Rng;
+use arm_nmpc::monte_carlo::{Problem, TIME_LIMIT, problem};
+use arm_nmpc::{Nmpc, SolveStatus};
 use reliability_support::{env_usize, write_result};
 
-const TIME_LIMIT: f64 = 0.5;
 /// Allowed overrun of the time limit: the limit is checked between SQP iterations, and the
 /// initial-guess planner of a cold start runs before the first check.
 const TIME_SLACK: f64 = 0.25;
@@ -39,117 +37,6 @@ const TIME_SLACK: f64 = 0.25;
 /// the margin ramp on the applied interval covers that (without it: 14 of 40 000 steps, at most
 /// 4.8 mm deep, in the 500-problem run).
 const COLLISION_TOL: f64 = 1e-4;
-/// Clearance required at the start and at the goal [m].
-const END_CLEARANCE: f64 = 0.05;
-
-#[derive(Debug, Clone)]
-struct Problem {
-    id: usize,
-    settings: Settings,
-    x0: State,
-}
-
-impl Problem {
-    fn describe(&self) -> String {
-        let s = &self.settings;
-        format!(
-            "problem {}: {:?} {:?} {:?} N = {} eps = {:.3} q = {:?} x0 = [{:.3}, {:.3}, {:.3}, \
-             {:.3}] target = [{:.3}, {:.3}] obstacles = {:?}",
-            self.id,
-            s.arm.convention,
-            s.approach,
-            s.integrator,
-            s.horizon,
-            s.epsilon,
-            s.q,
-            self.x0[0],
-            self.x0[1],
-            self.x0[2],
-            self.x0[3],
-            s.target[0],
-            s.target[1],
-            s.obstacles
-                .iter()
-                .map(|c| (c.center[0], c.center[1], c.r))
-                .collect::<Vec<_>>()
-        )
-    }
-}
-
-/// A random problem whose goal the planner can reach (rejection sampling, seeded by `id`).
-fn problem(seed: u64, id: usize) -> Problem {
-    let mut rng = Rng::new(seed.wrapping_mul(1_000_003).wrapping_add(id as u64));
-    loop {
-        let mut s = Settings::default();
-        s.arm.convention = if rng.chance(0.5) {
-            Convention::Absolute
-        } else {
-            Convention::Relative
-        };
-        s.integrator = if rng.chance(0.5) {
-            Integrator::Euler
-        } else {
-            Integrator::Rk4
-        };
-        if rng.chance(0.5) {
-            s.approach = Approach::A;
-            s.horizon = 10 + rng.below(21);
-            let q = *rng.pick(&[1.0, 5.0, 15.0]);
-            s.q = [q, 0.0, q, 0.0];
-        } else {
-            s.approach = Approach::B;
-            s.horizon = 15 + rng.below(16);
-            s.epsilon = rng.range(0.01, 0.5);
-            s.q = [15.0, 0.0, 15.0, 0.0];
-        }
-        s.solver.time_limit = TIME_LIMIT;
-        let n_obstacles = if rng.chance(0.7) { 1 } else { 2 };
-        s.obstacles = (0..n_obstacles)
-            .map(|_| {
-                let d = rng.range(0.5, 1.8);
-                let a = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
-                Circle {
-                    center: Vector2::new(d * a.cos(), d * a.sin()),
-                    r: rng.range(0.1, 0.4),
-                }
-            })
-            .collect();
-        let pi = std::f64::consts::PI;
-        let x0 = State::new(
-            rng.range(-pi, pi),
-            rng.range(-1.0, 1.0),
-            rng.range(-pi, pi),
-            rng.range(-1.0, 1.0),
-        );
-        s.target = [rng.range(-pi, pi), rng.range(-pi, pi)];
-        let goal = State::new(s.target[0], 0.0, s.target[1], 0.0);
-        if clearance(&s.arm, &x0, &s.obstacles) < END_CLEARANCE
-            || clearance(&s.arm, &goal, &s.obstacles) < END_CLEARANCE
-        {
-            continue;
-        }
-        let g = guess::plan(&GuessProblem {
-            arm: &s.arm,
-            obstacles: &s.obstacles,
-            x0,
-            target: s.target,
-            omega_max: s.omega_max,
-            u_max: s.u_max,
-            dt: s.dt,
-            steps: s.horizon,
-        });
-        match g {
-            Ok(g) if g.path_found && !g.start_in_collision => {
-                return Problem {
-                    id,
-                    settings: s.validated().expect("valid settings"),
-                    x0,
-                };
-            }
-            _ => continue,
-        }
-    }
-}
 
 /// Outcome counts over all problems.
 #[derive(Debug, Default)]
@@ -296,6 +183,24 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     }
     v.sort_by(f64::total_cmp);
     v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// `RELIABILITY_MC_EMIT=<path>`: write problems `0..RELIABILITY_MC_PROBLEMS` of `RELIABILITY_SEED`
+/// as a JSON list to `path` (`Problem::to_json`), for `scripts/campaign.py`, which runs them through
+/// the FMUs; no closed loop runs here. The test binary is the one `cargo test` already built, so
+/// the campaign needs no build of its own.
+#[test]
+fn monte_carlo_emit_problems_when_asked() {
+    let Ok(path) = std::env::var("RELIABILITY_MC_EMIT") else {
+        return;
+    };
+    let problems = env_usize("RELIABILITY_MC_PROBLEMS", 60);
+    let seed = env_usize("RELIABILITY_SEED", 2024) as u64;
+    let items: Vec<String> = (0..problems)
+        .map(|id| format!("  {}", problem(seed, id).to_json()))
+        .collect();
+    std::fs::write(&path, format!("[\n{}\n]\n", items.join(",\n")))
+        .unwrap_or_else(|e| panic!("RELIABILITY_MC_EMIT={path}: {e}"));
 }
 
 /// `RELIABILITY_MC_ONLY=<id>`: print one problem's closed loop step by step (for bug reports).

@@ -1,6 +1,6 @@
 //! Two-link planar arm physics shared by both FMUs: parameters, forward and inverse dynamics in two
 //! angle conventions, analytic Jacobians, energy, kinematics, exact whole-body clearance to circles,
-//! equivalent-angle helpers and accurate integrators.
+//! equivalent-angle helpers and accurate integrators, and the seeded generator of the tests.
 //!
 //! State `x = [theta1, omega1, theta2, omega2]`, input `u = [u1, u2]`. Point masses at the link ends
 //! (paper eqs 1-7). Equations are derived from the Lagrangian; see DESIGN.md section 2.
@@ -13,6 +13,7 @@ mod dynamics;
 mod geometry;
 mod integrate;
 mod params;
+mod rng;
 
 use nalgebra::{Vector2, Vector4};
 
@@ -22,6 +23,7 @@ pub use geometry::{
 };
 pub use integrate::{IntervalResult, euler_step, integrate_interval, rk4_step};
 pub use params::{ArmParams, Convention, ParamError};
+pub use rng::Rng;
 
 /// State `[theta1, omega1, theta2, omega2]` [rad, rad/s].
 pub type State = Vector4<f64>;
