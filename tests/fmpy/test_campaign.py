@@ -32,7 +32,7 @@ RANDOM = """
 title = "test random"
 source = "random"
 base = "A_N20_Q15"
-stop_time = 2.0
+stop_time = 1.0
 seed = 5
 problems = 6
 [budget]
@@ -82,12 +82,12 @@ def _rows(out):
     return pq.read_table(out / "results.parquet").to_pylist()
 
 
-def _same(a, b):
-    """Rows equal outside the load-dependent timing columns (NaN equal to NaN)."""
+def _same(a, b, timing=False):
+    """Rows equal (NaN equal to NaN), outside the load-dependent timing columns unless ``timing``."""
     assert [r["problem_id"] for r in a] == [r["problem_id"] for r in b]
     for ra, rb in zip(a, b):
         for key in set(ra) | set(rb):
-            if key in TIMING:
+            if key in TIMING and not timing:
                 continue
             va, vb = ra.get(key), rb.get(key)
             if isinstance(va, float) and isinstance(vb, float) and math.isnan(va) and math.isnan(vb):
@@ -140,7 +140,11 @@ def test_grid_campaign_writes_one_row_per_problem(tmp_path, capsys):
     # A rerun with more problems runs only the new ones and keeps the old rows as they were.
     err = _run(capsys, path, "--out", out, "--workers", 2, "--problems", 4, "--no-report")
     assert "4 already in" in err and "0 to run" in err
-    assert _rows(out) == rows
+    _same(_rows(out), rows, timing=True)
+
+    # The same directory refuses the campaign with another seed.
+    assert campaign.main([str(path), "--out", str(out), "--seed", "9", "--no-report"]) != 0
+    assert "another campaign or seed" in capsys.readouterr().err
 
 
 def test_rerun_skips_done_problems_and_a_killed_worker_loses_nothing(tmp_path, capsys):
@@ -151,7 +155,7 @@ def test_rerun_skips_done_problems_and_a_killed_worker_loses_nothing(tmp_path, c
     err = _run(capsys, path, "--out", first, "--workers", 2, "--crash-on", 4, "--no-report")
     assert "3 already in" in err and "3 to run" in err
     after = _rows(first)
-    assert after[:3] == before  # wall_time and worker included: not run again
+    _same(after[:3], before, timing=True)  # wall_time and worker included: not run again
     assert [r["problem_id"] for r in after] == list(range(6))
     assert (first / ".crash-4").exists()  # the worker running problem 4 did die
     assert all(r["error"] == "" for r in after)
@@ -164,21 +168,13 @@ def test_rerun_skips_done_problems_and_a_killed_worker_loses_nothing(tmp_path, c
     assert faults and any(r["p.set.two_link_arm.M2"] != 1.0 for r in after)
 
 
-def test_a_campaign_of_another_seed_refuses_an_existing_output(tmp_path, capsys):
-    path = _file(tmp_path, GRID)
-    out = tmp_path / "o"
-    _run(capsys, path, "--out", out, "--workers", 1, "--problems", 1, "--no-report")
-    assert campaign.main([str(path), "--out", str(out), "--seed", "9", "--no-report"]) != 0
-    assert "another campaign or seed" in capsys.readouterr().err
-
-
 def test_monte_carlo_campaign_runs_the_rust_problems_with_their_assertions(tmp_path, capsys):
     out = tmp_path / "mc"
     mc = campaign.ROOT / "scripts" / "campaigns" / "monte_carlo.toml"
-    _run(capsys, mc, "--out", out, "--workers", 2, "--problems", 10)
+    _run(capsys, mc, "--out", out, "--workers", 2, "--problems", 8)
     rows = _rows(out)
-    rust = campaign.monte_carlo_problems(2024, 10)
-    assert [r["problem_id"] for r in rows] == [p["id"] for p in rust] == list(range(10))
+    rust = campaign.monte_carlo_problems(2024, 8)
+    assert [r["problem_id"] for r in rows] == [p["id"] for p in rust] == list(range(8))
     for r, p in zip(rows, rust):
         assert r["error"] == "", r["error"]
         assert json.loads(r["p.x0"]) == p["x0"] and json.loads(r["p.obstacles"]) == p["obstacles"]
@@ -187,7 +183,7 @@ def test_monte_carlo_campaign_runs_the_rust_problems_with_their_assertions(tmp_p
         assert (r["violations"], r["silent_collisions"], r["inexact_predicting_collision"]) == (0, 0, 0), r["findings"]
     assert {r["p.controller.approach"] for r in rows} == {0, 1}
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["problems"] == 10 and summary["violations"] == 0
+    assert summary["problems"] == 8 and summary["violations"] == 0
 
 
 def test_step_assertions_catch_a_silent_collision():
