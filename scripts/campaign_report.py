@@ -58,21 +58,36 @@ def _figures(c, out):
     ok = _ok(c)
     paths = []
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     conv = c["convergence_time"][ok & c["converged"]]
     ax = axes[0]
     if conv.size:
         ax.hist(conv, bins=40, color="tab:blue")
+    else:
+        ax.text(0.5, 0.5, "no problem converged", ha="center", va="center", transform=ax.transAxes)
     ax.set_xlabel("convergence time [s]")
     ax.set_ylabel("problems")
     n_ok = int(ok.sum())
     ax.set_title(f"converged: {conv.size} of {n_ok} problems")
     ax = axes[1]
+    err = c["final_error"][ok]
+    err = err[np.isfinite(err)]
+    if err.size:
+        ax.hist(err, bins=50, color="tab:purple")
+    ax.axvline(0.05, color="k", ls="--", lw=1, label="tolerance 0.05")
+    ax.set_xlabel("|x - x_target| at the stop time (angles wrapped)")
+    ax.set_ylabel("problems")
+    ax.set_title("final error")
+    ax.legend()
+    ax = axes[2]
     clear = c["min_clearance"][ok]
     finite = clear[np.isfinite(clear)]
     if finite.size:
-        ax.hist(finite, bins=60, color="tab:green")
-    ax.axvline(0.0, color="tab:red", lw=1)
+        bins = np.linspace(min(finite.min(), -1e-3), finite.max(), 61)
+        ax.hist(finite[finite >= PENETRATION], bins=bins, color="tab:green", label="clear")
+        ax.hist(finite[finite < PENETRATION], bins=bins, color="tab:red", label="penetration")
+        ax.legend()
+    ax.axvline(0.0, color="k", lw=1)
     ax.set_xlabel("minimum plant clearance over the run [m]")
     ax.set_ylabel("problems")
     ax.set_yscale("log")
@@ -93,6 +108,7 @@ def _figures(c, out):
     ax.set_xscale("log")
     ax.set_xlabel("solve time [ms]")
     ax.set_ylabel("fraction of problems")
+    ax.set_ylim(0.0, 1.02)
     ax.set_title("solve-time CDF (load-dependent)")
     ax.legend(loc="lower right")
     ax = axes[1]
