@@ -635,10 +635,11 @@ def _ship(client, args):
     if not args.scheduler:
         return str(FMU_DIR)
     here = Path(__file__).resolve().parent
-    for name in ("fmu_tools.py", "cosim.py", "campaign.py"):
-        client.upload_file(str(here / name))
-    for m in MODELS:
-        client.upload_file(str(FMU_DIR / f"{m}.fmu"), load=False)
+    # Saved, not imported: every Dask server has its directory on sys.path, so the workers import
+    # them when the first task arrives, and a scheduler in this process (a LocalCluster) does not
+    # replace this process's modules.
+    for path in [FMU_DIR / f"{m}.fmu" for m in MODELS] + [here / n for n in ("fmu_tools.py", "cosim.py", "campaign.py")]:
+        client.upload_file(str(path), load=False)
     return "uploaded"
 
 

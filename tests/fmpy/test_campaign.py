@@ -117,10 +117,14 @@ def test_scenario_set_overrides_reach_each_fmu():
     assert res["iterations"][0] != base["iterations"][0] or res["cost"][0] != base["cost"][0]
 
 
-def test_grid_campaign_writes_one_row_per_problem(tmp_path, capsys):
+def test_grid_campaign_on_an_existing_cluster_writes_one_row_per_problem(tmp_path, capsys):
+    from distributed import LocalCluster
+
     path = _file(tmp_path, GRID)
     out = tmp_path / "grid"
-    err = _run(capsys, path, "--out", out, "--workers", 2, "--no-report")
+    # --scheduler: the client uploads the scripts and the FMUs to the cluster's workers.
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
+        err = _run(capsys, path, "--out", out, "--scheduler", cluster.scheduler_address, "--no-report")
     rows = _rows(out)
     assert [r["problem_id"] for r in rows] == [0, 1, 2, 3]
     assert [(r["p.controller.horizon"], r["p.obstacles.0.2"]) for r in rows] == [(8, 0.3), (8, 0.4), (12, 0.3), (12, 0.4)]
