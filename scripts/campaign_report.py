@@ -152,6 +152,7 @@ def summary(c):
         "errors": int((~ok).sum()),
         "converged": int((ok & c["converged"]).sum()),
         "penetrations": int(pen.sum()),
+        "penetrations_silent": int((pen & (c["silent_collisions"] > 0)).sum()),
         "deepest_penetration": float(np.max(c["penetration_depth"][ok])) if ok.any() else math.nan,
         "violations": int(np.nansum(c["violations"][ok])) if "violations" in c else 0,
         "silent_collisions": int(np.nansum(c["silent_collisions"][ok])) if "silent_collisions" in c else 0,
@@ -226,10 +227,11 @@ td,th{{border:1px solid #ccc;padding:2px 6px;vertical-align:top}} pre{{margin:0;
 column depends only on the campaign file, the seed and the problem id.</p>
 {run_line}
 <h2>Outcome</h2>
-{_table(["problems", "loop errors", "converged", "not converged", "penetrations", "deepest [m]",
+{_table(["problems", "loop errors", "converged", "not converged", "penetrations (of which silent)", "deepest [m]",
          "assertion violations", "silent collisions", "status 1 predicting collision",
          "steps: 0 / 1 / 2 / 3", "problems with a solve > dt"],
-        [(s['problems'], s['errors'], s['converged'], not_conv, s['penetrations'], f"{s['deepest_penetration']:.4f}",
+        [(s['problems'], s['errors'], s['converged'], not_conv, f"{s['penetrations']} ({s['penetrations_silent']})",
+          f"{s['deepest_penetration']:.4f}",
           s['violations'], s['silent_collisions'], s['inexact_predicting_collision'],
           f"{st[0]} / {st[1]} / {st[2]} / {st[3]}", s['problems_over_dt'])])}
 <p>Converged: |x - x_target| &lt; 0.05 (angles wrapped) from some time to the end, for at least 1 s.
