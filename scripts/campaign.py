@@ -484,6 +484,11 @@ def run_problem(task):
         res = cosim.simulate(sc, loop=_loop(_worker_fmu_dir(task["fmu_dir"])), measure=measure, actuate=actuate)
         row = row_of(k, seed, params, sc, res, path=True if task["campaign"]["accept"].get("path") else None)
     except Exception as e:  # noqa: BLE001 - a failed problem is a row, not a lost campaign
+        for loop in _LOOP.values():  # the next problem starts on freshly loaded FMUs
+            try:
+                loop.close()
+            except Exception:  # noqa: BLE001, S110 - a broken instance may refuse to close
+                pass
         _LOOP.clear()
         row = {"problem_id": k, "seed": seed, **{f"p.{n}": _value(v) for n, v in params.items()},
                "error": f"{type(e).__name__}: {e}"[:4000]}
