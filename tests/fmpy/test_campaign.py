@@ -50,7 +50,8 @@ fault = { probability = 0.5, gain = [0.3, 0.9], time = [0.0, 1.0] }
 min_clearance = 0.05
 """
 
-# The paper's failure case 1: without state constraints the arm goes through the obstacle.
+# The paper's failure case 1: without state constraints the arm goes through the obstacle; and a
+# horizon the controller refuses (0), which must give an error row, not a lost campaign.
 PENETRATING = """
 [campaign]
 title = "test penetrations"
@@ -61,7 +62,7 @@ stop_time = 4.0
 time_limit = 1000.0
 max_iterations = 30
 [grid]
-"controller.horizon" = [5, 8]
+"controller.horizon" = [5, 0, 8]
 """
 
 
@@ -207,9 +208,12 @@ def test_report_lists_every_penetration_with_a_replay_command(tmp_path, capsys):
     out = tmp_path / "pen"
     _run(capsys, path, "--out", out, "--workers", 2)
     rows = _rows(out)
-    penetrating = [r["problem_id"] for r in rows if r["min_clearance"] < -1e-6]
+    assert "horizon must be >= 1, was 0" in rows[1]["error"]
+    assert rows[0]["error"] == rows[2]["error"] == ""
+    penetrating = [r["problem_id"] for r in rows if r["error"] == "" and r["min_clearance"] < -1e-6]
     assert penetrating, "the unconstrained arm went through the obstacle in no problem"
     page = (out / "report.html").read_text()
+    assert "Loop errors (1)" in page
     assert f"Penetrations ({len(penetrating)})" in page
     for k in penetrating:
         assert f"--replay {k}</code>" in page
