@@ -117,6 +117,7 @@ def _figures(c, out):
     bars = ax.bar(names, counts, color=["tab:green", "tab:olive", "tab:orange", "tab:red"])
     ax.bar_label(bars, labels=[str(v) for v in counts])
     ax.set_yscale("symlog")
+    ax.set_ylim(0, 10 * max(counts + [1]))  # room for the bar labels under the title
     ax.set_ylabel("steps")
     ax.set_title(f"controller status over {sum(counts)} steps")
     fig.tight_layout()
