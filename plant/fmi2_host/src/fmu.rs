@@ -12,8 +12,23 @@ use crate::error::FmiError;
 use crate::instance::{Instance, InstanceOptions};
 use crate::library::Library;
 
-/// The platform folder under `binaries/` this host loads from.
+/// The platform folder under `binaries/` this host loads from (FMI 2.0 section 2.1.1).
+#[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 pub const PLATFORM: &str = "linux64";
+/// The platform folder under `binaries/` this host loads from (FMI 2.0 section 2.1.1).
+#[cfg(all(target_os = "windows", target_pointer_width = "64"))]
+pub const PLATFORM: &str = "win64";
+/// The platform folder under `binaries/` this host loads from (FMI 2.0 section 2.1.1).
+#[cfg(all(target_os = "macos", target_pointer_width = "64"))]
+pub const PLATFORM: &str = "darwin64";
+#[cfg(not(all(
+    any(target_os = "linux", target_os = "windows", target_os = "macos"),
+    target_pointer_width = "64"
+)))]
+compile_error!("fmi2_host knows the FMI 2.0 platform folder of linux64, win64 and darwin64 only");
+
+/// The file extension of an FMU binary on this host: `so`, `dll` or `dylib`.
+pub const LIBRARY_EXTENSION: &str = std::env::consts::DLL_EXTENSION;
 
 /// What every instance shares. Field order is drop order: the library is unloaded before the
 /// folder it was loaded from is removed.
@@ -43,12 +58,23 @@ fn archive_error(path: &Path, message: String) -> FmiError {
 
 /// `file://` URI of a local folder, percent-encoding everything outside the unreserved set.
 fn file_uri(dir: &Path) -> String {
+    file_uri_of(dir.as_os_str().as_encoded_bytes(), cfg!(windows))
+}
+
+/// The URI of the path `bytes`; a Windows path `C:\a\b` becomes `file:///C:/a/b` (RFC 8089).
+fn file_uri_of(bytes: &[u8], windows: bool) -> String {
     let mut uri = String::from("file://");
-    for b in dir.as_os_str().as_encoded_bytes() {
+    let drive = windows && bytes.len() >= 2 && bytes[0].is_ascii_alphabetic() && bytes[1] == b':';
+    if drive {
+        uri.push('/');
+    }
+    for (i, b) in bytes.iter().enumerate() {
         match b {
             b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' | b'/' => {
                 uri.push(char::from(*b))
             }
+            b'\\' if windows => uri.push('/'),
+            b':' if drive && i == 1 => uri.push(':'),
             _ => uri.push_str(&format!("%{b:02X}")),
         }
     }
@@ -58,7 +84,8 @@ fn file_uri(dir: &Path) -> String {
 impl Fmu {
     /// Unpack and load the FMU at `path`. Refuses (naming the problem): a file that is not a zip,
     /// an archive without modelDescription.xml, a description that is not FMI 2.0 Co-Simulation, a
-    /// missing `binaries/linux64/<modelIdentifier>.so`, and a library lacking any of the 34
+    /// missing `binaries/<PLATFORM>/<modelIdentifier>.<LIBRARY_EXTENSION>` (`binaries/linux64/
+    /// <modelIdentifier>.so` on Linux), and a library lacking any of the 34
     /// Co-Simulation functions.
     pub fn open(path: impl AsRef<Path>) -> Result<Fmu, FmiError> {
         let path = path.as_ref();
@@ -103,7 +130,10 @@ impl Fmu {
         })?;
         let description = ModelDescription::parse(&xml)?;
 
-        let rel = format!("binaries/{PLATFORM}/{}.so", description.model_identifier);
+        let rel = format!(
+            "binaries/{PLATFORM}/{}.{LIBRARY_EXTENSION}",
+            description.model_identifier
+        );
         let library_path = dir.path().join(&rel);
         if !library_path.is_file() {
             let prefix = format!("binaries/{PLATFORM}/");
@@ -201,5 +231,29 @@ mod tests {
             file_uri(Path::new("/tmp/a b/c%d")),
             "file:///tmp/a%20b/c%25d"
         );
+    }
+
+    #[test]
+    fn file_uri_of_a_windows_path_has_a_drive_and_slashes() {
+        assert_eq!(
+            file_uri_of(br"C:\Users\a b\Temp\x:y", true),
+            "file:///C:/Users/a%20b/Temp/x%3Ay"
+        );
+        assert_eq!(
+            file_uri_of(br"C:\a", false),
+            "file://C%3A%5Ca",
+            "a backslash is a plain byte in a Unix path"
+        );
+    }
+
+    #[test]
+    fn the_platform_folder_matches_the_library_extension() {
+        let want = match PLATFORM {
+            "linux64" => "so",
+            "win64" => "dll",
+            "darwin64" => "dylib",
+            other => panic!("unexpected platform folder {other}"),
+        };
+        assert_eq!(LIBRARY_EXTENSION, want);
     }
 }

@@ -22,6 +22,6 @@ pub use description::{
     Causality, DefaultExperiment, ModelDescription, Value, VarType, Variability, Variable,
 };
 pub use error::{CallWarning, FmiError, LogLine, Status};
-pub use fmu::{Fmu, PLATFORM};
+pub use fmu::{Fmu, LIBRARY_EXTENSION, PLATFORM};
 pub use instance::{FmuState, Instance, InstanceOptions};
 pub use library::CO_SIMULATION_FUNCTIONS;
