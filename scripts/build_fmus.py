@@ -158,11 +158,15 @@ def cargo_build(platform, packages, bins=()):
     return folders
 
 
-def strip(src, dst, extension):
+def strip(src, dst, extension, model_id):
     """Copy the binary `src` to `dst` without symbols or debug info. A Mach-O keeps its global
-    symbols (the exports), as Apple's `strip -x` does for a dylib."""
+    symbols (the exports), as Apple's `strip -x` does for a dylib, and is named
+    `@rpath/<id>.dylib` rather than by its build path (both tools re-sign the arm64 slice)."""
     flags = ["-x"] if extension == "dylib" else ["--strip-all"]
     subprocess.run([llvm_tool("llvm-strip"), *flags, "-o", str(dst), str(src)], check=True)
+    if extension == "dylib":
+        install_name = f"@rpath/{model_id}.dylib"
+        subprocess.run([llvm_tool("llvm-install-name-tool"), "-id", install_name, str(dst)], check=True)
 
 
 def platform_binaries(platform, ids, stage):
@@ -179,7 +183,7 @@ def platform_binaries(platform, ids, stage):
             if not src.is_file():
                 sys.exit(f"cargo produced no {src}")
             dst = out / f"{target or 'host'}-{i}.{platform.extension}"
-            strip(src, dst, platform.extension)
+            strip(src, dst, platform.extension, i)
             slices.append(dst)
         if len(slices) == 1:
             result[i] = slices[0]

@@ -99,6 +99,12 @@ def test_the_archive_holds_one_binary_per_platform(model_id):
     )
 
 
+@pytest.mark.parametrize("platform", sorted(PLATFORMS))
+@pytest.mark.parametrize("model_id", IDS)
+def test_no_binary_names_the_build_folder(unpacked, model_id, platform):
+    assert str(ROOT).encode() not in unpacked[(model_id, platform)].read_bytes()
+
+
 @pytest.mark.parametrize("model_id", IDS)
 def test_linux64_needs_no_glibc_above_2_17(unpacked, model_id):
     so = unpacked[(model_id, "linux64")]
@@ -149,6 +155,8 @@ def test_darwin64_slice_exports_the_34_functions_and_links_only_the_os(unpacked,
     headers = llvm("llvm-objdump", "--macho", "--arch", arch, "--private-headers", dylib)
     filetype_and_flags = headers.splitlines()[3]
     assert re.search(r"\bDYLIB\b.*\bTWOLEVEL\b", filetype_and_flags), filetype_and_flags
+    own = re.findall(r"cmd LC_ID_DYLIB\n\s+cmdsize \d+\n\s+name (\S+)", headers)
+    assert own == [f"@rpath/{model_id}.dylib"]
     dylibs = set(re.findall(r"cmd LC_LOAD(?:_WEAK)?_DYLIB\n\s+cmdsize \d+\n\s+name (\S+)", headers))
     assert "/usr/lib/libSystem.B.dylib" in dylibs and dylibs <= MACOS_DYLIBS, dylibs - MACOS_DYLIBS
     # Every undefined symbol is looked up in one of those libraries by name (two-level namespace).
