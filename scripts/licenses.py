@@ -7,8 +7,8 @@ proc-macro crates run at build time and are not linked in. Each crate's licence 
 its source directory (``manifest_path``'s folder); a crate that ships none gets the standard text of
 its SPDX licences from ``scripts/license_texts/<id>.txt``, which must then exist.
 
-Usage: ``python3 scripts/licenses.py <package> [out_dir]`` writes what ``write_licenses`` would put
-into the FMU to ``out_dir`` (default: print the notice to stdout).
+Usage: ``python3 scripts/licenses.py <package> [out_dir]`` writes the FMU's ``documentation/licenses/``
+files to ``out_dir`` (default: print the notice to stdout).
 """
 
 import functools
@@ -175,12 +175,6 @@ def files(package):
     out = {f"documentation/licenses/{n}": (ROOT / n).read_text() for n in PROJECT_FILES}
     out[NOTICE] = notice(package, linked_crates(package))
     return out
-
-
-def write_licenses(zip_file, package):
-    """Write documentation/licenses/ of `package`'s FMU into the open ZipFile `zip_file`."""
-    for path, text in files(package).items():
-        zip_file.writestr(path, text)
 
 
 def main():
