@@ -46,6 +46,6 @@ if [ "$host_only" = 0 ]; then
   fi
   # zig and cargo-zigbuild are pinned in scripts/requirements.txt.
   source "$ROOT/scripts/venv.sh"
-  "$VENV/bin/cargo-zigbuild" --version >/dev/null
-  "$VENV/bin/python" -m ziglang version >/dev/null
+  "$(dirname "$PY")/cargo-zigbuild" --version >/dev/null
+  "$PY" -m ziglang version >/dev/null
 fi
