@@ -64,7 +64,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import cosim  # noqa: E402
-from fmu_tools import FMU_DIR, ROOT  # noqa: E402
+from fmu_tools import FMU_DIR, ROOT, STATUS_NAMES  # noqa: E402
 
 MODELS = ("arm_nmpc", "two_link_arm")
 #: columns that depend on the machine's load, not on the problem
@@ -366,7 +366,7 @@ def step_assertions(data, sc):
 
     Step k is the solve at t_k (row k) and the plant interval it commands (row k + 1's clearance).
     Status 3 *is* the fallback in the FMU interface, so "a fallback exactly on status 3" reduces to
-    a status in 0..3; the constraint violation is not an FMU output (``max_slack`` stands in)."""
+    a known status code; the constraint violation is not an FMU output (``max_slack`` stands in)."""
     ctl = sc["controller"]
     limit = sc.get("set", {}).get("arm_nmpc", {}).get("time_limit", DEFAULT_TIME_LIMIT)
     violations, silent, inexact = [], [], []
@@ -379,7 +379,7 @@ def step_assertions(data, sc):
         def bad(what):
             violations.append(f"step {k} (t = {t:.1f}): {what}")
 
-        if code not in (0, 1, 2, 3):
+        if code not in range(len(STATUS_NAMES)):
             bad(f"status {code}")
         u = (float(r["u1"]), float(r["u2"]))
         if not (all(math.isfinite(v) for v in u) and abs(u[0]) <= ctl["u1_max"] and abs(u[1]) <= ctl["u2_max"]):
@@ -428,7 +428,7 @@ def row_of(k, seed, params, sc, res, path=None):
         "penetration_steps": int(np.sum(clearance < PENETRATION)),
         "penetration_time": float(data["time"][np.argmin(clearance)]) if chk["min_clearance"] < PENETRATION else math.nan,
         "steps": int(status.size),
-        **{f"status_{s}": int(np.sum(status == s)) for s in range(4)},
+        **{f"status_{s}": int(np.sum(status == s)) for s in range(len(STATUS_NAMES))},
         "infeasible_at_start": chk["infeasible_at_start"],
         "u_within_limits": chk["u_within_limits"],
         "omega_within_limits": chk["omega_within_limits"],

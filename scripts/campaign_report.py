@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fmu_tools import ROOT  # noqa: E402
+from fmu_tools import ROOT, STATUS_NAMES  # noqa: E402
 
 PENETRATION = -1e-6
 DT = 0.1
@@ -112,9 +112,9 @@ def _figures(c, out):
     ax.set_title("solve-time CDF (load-dependent)")
     ax.legend(loc="lower right")
     ax = axes[1]
-    counts = [int(np.nansum(c[f"status_{s}"][ok])) for s in range(4)]
-    names = ["0 solved", "1 inexact", "2 infeasible", "3 fallback"]
-    bars = ax.bar(names, counts, color=["tab:green", "tab:olive", "tab:orange", "tab:red"])
+    counts = [int(np.nansum(c[f"status_{s}"][ok])) for s in range(len(STATUS_NAMES))]
+    names = [f"{s} {name}" for s, name in enumerate(STATUS_NAMES)]
+    bars = ax.bar(names, counts, color=["tab:green", "tab:olive", "tab:orange", "tab:red", "tab:purple"])
     ax.bar_label(bars, labels=[str(v) for v in counts])
     ax.set_yscale("symlog")
     ax.set_ylim(0, 10 * max(counts + [1]))  # room for the bar labels under the title
@@ -159,7 +159,8 @@ def summary(c):
         "silent_collisions": int(np.nansum(c["silent_collisions"][ok])) if "silent_collisions" in c else 0,
         "inexact_predicting_collision": int(np.nansum(c["inexact_predicting_collision"][ok])) if ok.any() else 0,
         "steps": int(np.nansum(c["steps"][ok])) if ok.any() else 0,
-        "status": [int(np.nansum(c[f"status_{s}"][ok])) for s in range(4)] if ok.any() else [0] * 4,
+        "status": [int(np.nansum(c[f"status_{s}"][ok])) if ok.any() else 0
+                   for s in range(len(STATUS_NAMES))],
         "convergence_time_median": float(np.nanmedian(c["convergence_time"][ok & c["converged"]]))
         if (ok & c["converged"]).any() else math.nan,
         "solve_time_max": float(np.nanmax(c["solve_time_max"][ok])) if ok.any() else math.nan,
@@ -177,7 +178,7 @@ def write_report(table, out, meta, run=None):
         for name in ("convergence_time", "min_clearance", "penetration_depth", "solve_time_median",
                      "solve_time_max", "cost", "final_error", "violations", "silent_collisions",
                      "inexact_predicting_collision", "steps", "penetration_steps", "penetration_time",
-                     *(f"status_{s}" for s in range(4))):
+                     *(f"status_{s}" for s in range(len(STATUS_NAMES)))):
             c[name] = np.full(len(c["problem_id"]), math.nan)
         c.setdefault("findings", np.array([""] * len(c["problem_id"]), dtype=object))
     c["converged"] = c["converged"].astype(bool)

@@ -131,7 +131,7 @@ def test_grid_campaign_on_an_existing_cluster_writes_one_row_per_problem(tmp_pat
     assert [(r["p.controller.horizon"], r["p.obstacles.0.2"]) for r in rows] == [(8, 0.3), (8, 0.4), (12, 0.3), (12, 0.4)]
     for r in rows:
         assert r["error"] == ""
-        assert r["steps"] == 20 and sum(r[f"status_{s}"] for s in range(4)) == 20
+        assert r["steps"] == 20 and sum(r[f"status_{s}"] for s in range(len(campaign.STATUS_NAMES))) == 20
         assert r["solve_time_max"] >= r["solve_time_median"] > 0
     # The row of problem 3 is what the harness measures on that scenario directly.
     c = campaign.load_campaign(path)
