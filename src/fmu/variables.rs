@@ -471,23 +471,15 @@ fn integrator_type() -> Enumeration {
     }
 }
 
-/// `Convention` (the plant declares the same type): its items are [`Convention::index`].
+/// `Convention`, from [`Convention::ITEMS`] (the plant declares the same type).
 fn convention_type() -> Enumeration {
     Enumeration {
         name: "Convention",
-        description: "angle convention of theta2 and u",
-        items: vec![
-            (
-                "absolute",
-                Convention::Absolute.index(),
-                "theta2 is the absolute angle of link 2, u the generalised forces (paper)",
-            ),
-            (
-                "relative",
-                Convention::Relative.index(),
-                "theta2 is the elbow angle, u the joint torques",
-            ),
-        ],
+        description: Convention::DESCRIPTION,
+        items: Convention::ITEMS
+            .iter()
+            .map(|&(c, name, what)| (name, c.index(), what))
+            .collect(),
     }
 }
 

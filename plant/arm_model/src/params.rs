@@ -32,6 +32,22 @@ pub enum Convention {
 }
 
 impl Convention {
+    /// What the FMUs' `Convention` type says of the convention.
+    pub const DESCRIPTION: &str = "angle convention of theta2 and u";
+    /// Each convention with its name and meaning, in index order (the FMUs' `Convention` items).
+    pub const ITEMS: [(Convention, &str, &str); 2] = [
+        (
+            Convention::Absolute,
+            "absolute",
+            "theta2 is the absolute angle of link 2, u the generalised forces (paper)",
+        ),
+        (
+            Convention::Relative,
+            "relative",
+            "theta2 is the elbow angle, u the joint torques",
+        ),
+    ];
+
     /// 0 = absolute, 1 = relative (the FMU integer encoding).
     pub fn from_index(i: i32) -> Option<Convention> {
         match i {
