@@ -238,8 +238,7 @@ fn exact_hessian_and_second_order_correction_reach_the_same_optimum() {
 }
 
 /// The filter line search is an option: off, the first OCP of A N=30 Q15 (the peer's exact node
-/// constraint) reaches the same optimum with the l1 merit test alone, in more iterations (60
-/// against 19 at 397da39).
+/// constraint) reaches the same optimum with the l1 merit test alone, in more iterations.
 #[test]
 fn the_filter_line_search_can_be_switched_off_and_saves_iterations() {
     let base = Settings {
