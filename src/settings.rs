@@ -354,19 +354,19 @@ pub mod limits {
     /// dt [s]
     pub const DT: (f64, f64) = (1e-3, 10.0);
     /// L1, L2 [m]
-    pub const LENGTH: (f64, f64) = (arm::MIN_LENGTH, arm::MAX_LENGTH);
+    pub const LENGTH: (f64, f64) = arm::LENGTH;
     /// obstacle centre coordinates [m]
-    pub const COORDINATE: (f64, f64) = (-arm::MAX_LENGTH, arm::MAX_LENGTH);
+    pub const COORDINATE: (f64, f64) = arm::COORDINATE;
     /// obstacle radius [m] (> 0 for an active obstacle), clearance_margin [m]
-    pub const RADIUS: (f64, f64) = (0.0, arm::MAX_LENGTH);
+    pub const RADIUS: (f64, f64) = arm::RADIUS;
     /// M1, M2 [kg]
-    pub const MASS: (f64, f64) = (arm::MIN_MASS, arm::MAX_MASS);
+    pub const MASS: (f64, f64) = arm::MASS;
     /// damping [N m s/rad]
-    pub const DAMPING: (f64, f64) = (0.0, arm::MAX_DAMPING);
+    pub const DAMPING: (f64, f64) = arm::DAMPING;
     /// u1_max, u2_max [N m]
     pub const TORQUE: (f64, f64) = (1e-3, 1e6);
     /// g [m/s^2]
-    pub const G: (f64, f64) = (0.0, arm::MAX_GRAVITY);
+    pub const G: (f64, f64) = arm::GRAVITY;
     /// omega1_max, omega2_max [rad/s]
     pub const SPEED: (f64, f64) = (1e-3, 1e4);
     /// target angles [rad]

@@ -19,15 +19,9 @@ const STATE_TAG: &[u8] = b"two_link_arm/2";
 // Accepted ranges (min, max) of the parameters, declared as min/max in the model description from
 // these same constants: beyond them products such as L^2 M omega^2 overflow, or a step would take
 // unbounded time. Generous for any real arm. The arm's and the obstacles' are shared with the controller.
-const LENGTH: (f64, f64) = (limits::MIN_LENGTH, limits::MAX_LENGTH);
-const MASS: (f64, f64) = (limits::MIN_MASS, limits::MAX_MASS);
-const GRAVITY: (f64, f64) = (0.0, limits::MAX_GRAVITY);
-const DAMPING: (f64, f64) = (0.0, limits::MAX_DAMPING);
+use limits::{COORDINATE, DAMPING, GRAVITY, LENGTH, MASS, RADIUS};
 const ANGLE: (f64, f64) = (-1e6, 1e6);
 const RATE: (f64, f64) = (-1e3, 1e3);
-const COORDINATE: (f64, f64) = (-limits::MAX_LENGTH, limits::MAX_LENGTH);
-/// an active obstacle's radius must also be > 0
-const RADIUS: (f64, f64) = (0.0, limits::MAX_LENGTH);
 const SUBSTEP: (f64, f64) = (1e-6, 1.0);
 const SATURATION: (f64, f64) = (0.0, 1e6);
 /// Most RK4 substeps one fmi2DoStep may take (keeps every call bounded in time).

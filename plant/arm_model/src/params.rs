@@ -7,18 +7,18 @@ use crate::{Input, State};
 /// beyond them products such as `L^2 M omega^2` overflow or the mass matrix becomes singular in
 /// floating point; generous for any real arm.
 pub mod limits {
-    /// smallest L1, L2 \[m\]
-    pub const MIN_LENGTH: f64 = 1e-3;
-    /// largest L1, L2, |obstacle centre coordinate| and obstacle radius \[m\]
-    pub const MAX_LENGTH: f64 = 1e3;
-    /// smallest M1, M2 \[kg\]
-    pub const MIN_MASS: f64 = 1e-3;
-    /// largest M1, M2 \[kg\]
-    pub const MAX_MASS: f64 = 1e6;
-    /// largest g \[m/s^2\]
-    pub const MAX_GRAVITY: f64 = 1e3;
-    /// largest damping \[N m s/rad\]
-    pub const MAX_DAMPING: f64 = 1e6;
+    /// L1, L2 \[m\]
+    pub const LENGTH: (f64, f64) = (1e-3, 1e3);
+    /// obstacle centre coordinates \[m\]
+    pub const COORDINATE: (f64, f64) = (-LENGTH.1, LENGTH.1);
+    /// obstacle radius \[m\] (> 0 for an active obstacle)
+    pub const RADIUS: (f64, f64) = (0.0, LENGTH.1);
+    /// M1, M2 \[kg\]
+    pub const MASS: (f64, f64) = (1e-3, 1e6);
+    /// g \[m/s^2\]
+    pub const GRAVITY: (f64, f64) = (0.0, 1e3);
+    /// damping1, damping2 \[N m s/rad\]
+    pub const DAMPING: (f64, f64) = (0.0, 1e6);
 }
 
 /// Which angle convention `theta2` and `u` use.
