@@ -19,7 +19,7 @@ const STATE_TAG: &[u8] = b"two_link_arm/2";
 // Accepted ranges (min, max) of the parameters, declared as min/max in the model description from
 // these same constants: beyond them products such as L^2 M omega^2 overflow, or a step would take
 // unbounded time. Generous for any real arm. The arm's and the obstacles' are shared with the controller.
-use limits::{COORDINATE, DAMPING, GRAVITY, LENGTH, MASS, RADIUS};
+use limits::{DAMPING, GRAVITY, LENGTH, MASS};
 const ANGLE: (f64, f64) = (-1e6, 1e6);
 const RATE: (f64, f64) = (-1e3, 1e3);
 const SUBSTEP: (f64, f64) = (1e-6, 1.0);
@@ -130,7 +130,7 @@ impl Parameters {
         }
         // every slot, active or not, stays in its declared range
         for (names, o) in obstacles::NAMES.iter().zip(&self.obstacles) {
-            for ((name, &v), range) in names.iter().zip(o).zip([COORDINATE, COORDINATE, RADIUS]) {
+            for ((name, &v), range) in names.iter().zip(o).zip(limits::OBSTACLE) {
                 check_range(name, v, range)?;
             }
         }

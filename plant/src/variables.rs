@@ -204,9 +204,7 @@ pub fn model_info() -> ModelInfo {
 /// `[min, max]` of every parameter: the validator's own ranges, so that the declaration and the
 /// refusal cannot drift apart.
 fn declare_ranges(v: &mut [Variable]) {
-    use crate::{
-        ANGLE, COORDINATE, DAMPING, GRAVITY, LENGTH, MASS, RADIUS, RATE, SATURATION, SUBSTEP,
-    };
+    use crate::{ANGLE, DAMPING, GRAVITY, LENGTH, MASS, RATE, SATURATION, SUBSTEP};
     let mut ranges = vec![
         ("L1", LENGTH),
         ("L2", LENGTH),
@@ -225,11 +223,7 @@ fn declare_ranges(v: &mut [Variable]) {
         ("obstacle_count", (0.0, MAX_OBSTACLES as f64)),
     ];
     for names in obstacles::NAMES {
-        ranges.extend([
-            (names[0], COORDINATE),
-            (names[1], COORDINATE),
-            (names[2], RADIUS),
-        ]);
+        ranges.extend(names.into_iter().zip(arm_model::limits::OBSTACLE));
     }
     fmi2_cs::description::declare_ranges(v, &ranges);
 }

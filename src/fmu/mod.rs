@@ -27,7 +27,7 @@ use nalgebra::Vector2;
 use crate::controller::{Fallback, Nmpc, STATE_NAMES, SolveStatus, StepReport};
 use crate::error::NmpcError;
 use crate::ocp::ConstraintFamily;
-use crate::settings::{Approach, Integrator, Mode, QpBackend, Settings, limits};
+use crate::settings::{Approach, Integrator, Mode, QpBackend, Settings};
 use variables::*;
 
 /// Leading bytes of a saved controller state (format version 2).
@@ -140,8 +140,7 @@ impl Parameters {
         }
         // inactive slots too stay in their declared range, so that the description holds for them
         for i in self.obstacle_count as usize..MAX_OBSTACLES {
-            let ranges = [limits::COORDINATE, limits::COORDINATE, limits::RADIUS];
-            for (c, (min, max)) in ranges.into_iter().enumerate() {
+            for (c, (min, max)) in arm_model::limits::OBSTACLE.into_iter().enumerate() {
                 let v = self.obstacles[i][c];
                 if !(min..=max).contains(&v) {
                     let requirement = format!("in [{min}, {max}] (also when inactive)");

@@ -426,11 +426,7 @@ fn declare_ranges(v: &mut [Variable]) {
         ("clearance_margin", RADIUS),
     ];
     for names in fmi2_cs::description::obstacles::NAMES {
-        ranges.extend([
-            (names[0], COORDINATE),
-            (names[1], COORDINATE),
-            (names[2], RADIUS),
-        ]);
+        ranges.extend(names.into_iter().zip(arm_model::limits::OBSTACLE));
     }
     fmi2_cs::description::declare_ranges(v, &ranges);
 }

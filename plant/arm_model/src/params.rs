@@ -13,6 +13,8 @@ pub mod limits {
     pub const COORDINATE: (f64, f64) = (-LENGTH.1, LENGTH.1);
     /// obstacle radius \[m\] (> 0 for an active obstacle)
     pub const RADIUS: (f64, f64) = (0.0, LENGTH.1);
+    /// an obstacle's x, y and r, in the order of its FMU parameters
+    pub const OBSTACLE: [(f64, f64); 3] = [COORDINATE, COORDINATE, RADIUS];
     /// M1, M2 \[kg\]
     pub const MASS: (f64, f64) = (1e-3, 1e6);
     /// g \[m/s^2\]
