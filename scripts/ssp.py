@@ -57,7 +57,6 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
-from fmpy import read_model_description
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
@@ -83,24 +82,21 @@ NS = (
 )
 
 
-def _variables(model_id):
-    return {v.name: v for v in read_model_description(str(fmu_path(model_id))).modelVariables}
-
-
 def parameter_values(scenario, measurement_check=True):
-    """{component: [(variable name, FMI type, value)]} of a scenario, the controller set up for a
-    Jacobi master."""
+    """{component: [(variable name, FMI type, value)]} of a scenario (its ``set`` values included), the
+    controller set up for a Jacobi master."""
     per_component = {
         "controller": {
             **cosim.controller_parameters(scenario, delay_compensation=True),
             "measurement_check": bool(measurement_check),
             **dict(zip(cosim.STATE, scenario["x0"])),
+            **cosim.overrides(scenario, "arm_nmpc"),
         },
-        "plant": cosim.plant_parameters(scenario),
+        "plant": cosim.applied_parameters(scenario, "two_link_arm"),
     }
     out = {}
     for element, params in per_component.items():
-        variables = _variables(COMPONENTS[element])
+        variables = cosim.model_variables(COMPONENTS[element])
         out[element] = []
         for name, value in params.items():
             if name not in variables:
@@ -144,7 +140,7 @@ def _ssd(scenario):
         "    <ssd:Elements>",
     ]
     for element, model_id in COMPONENTS.items():
-        variables = _variables(model_id)
+        variables = cosim.model_variables(model_id)
         lines.append(
             f'      <ssd:Component name="{element}" type="application/x-fmu-sharedlibrary" '
             f'source="resources/{model_id}.fmu">'
@@ -275,7 +271,7 @@ def simulate_libcosim(path=SSP_PATH, stop_time=None):
     for p in params:
         element, name = p.name.split(".", 1)
         if name not in refs[element]:
-            start = _variables(COMPONENTS[element])[name].start
+            start = cosim.model_variables(COMPONENTS[element])[name].start
             if start is None or int(start) != int(p.value):
                 unapplied.append(f"{p.name} = {p.value} (start {start})")
     if unapplied:

@@ -70,6 +70,13 @@ def test_parameter_sets_carry_the_scenario_for_a_jacobi_master(default_ssp):
     assert raw.name == sc["name"] and "horizon" in {p.name for p in raw.parameters}
 
 
+def test_a_scenarios_set_values_are_bound_in_the_ssp(tmp_path):
+    sc = cosim.prepare(cosim.get_scenario(), cosim.parse_set(["two_link_arm.M2=1.2", "arm_nmpc.horizon=25"]))
+    values = {p.name: p.value for p in ssp.parameter_set(ssp.write_ssp(sc, path=tmp_path / "set.ssp")).parameters}
+    assert float(values["plant.M2"]) == 1.2 and float(values["controller.M2"]) == 1.0
+    assert int(values["controller.horizon"]) == 25
+
+
 def test_false_booleans_survive_fmpys_value_test(tmp_path):
     # fmpy sets a Boolean as `value != 0.0`; read_ssv gives the string "false", which would be true
     path = ssp.write_ssp("A_N5_unconstrained", path=tmp_path / "unconstrained.ssp")
