@@ -1,4 +1,4 @@
-"""Benchmark the two co-simulation hosts on the same closed loop: the Rust host (``plant/fmi2_host``,
+"""Benchmark the two co-simulation hosts on the same closed loop: the Rust host (``plant/tools/fmi2_host``,
 binary ``cosim``) against the fmpy harness (``scripts/cosim.py``), both loading the packaged FMUs.
 
 Usage (from the repository root, after ``source scripts/venv.sh`` and ``$PY scripts/build_fmus.py``)::

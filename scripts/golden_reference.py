@@ -34,7 +34,7 @@ SAMPLES_PER_STEP = 10
 N_SAMPLES = 500
 TOL = 1e-12
 HEADER = ["time", "theta1", "omega1", "theta2", "omega2", "u1", "u2"]
-OUT_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests", "golden")
+OUT_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "plant", "shared", "arm_model", "tests", "golden")
 
 
 def derive(convention):

@@ -8,8 +8,6 @@
     any(target_arch = "x86_64", target_arch = "aarch64")
 ))]
 
-mod reliability_support;
-
 use std::f64::consts::FRAC_PI_2;
 
 use arm_nmpc::fmu::variables::*;

@@ -9,8 +9,6 @@
 //! `harness = false` (Cargo.toml): `main` runs the test alone, see
 //! `reliability_support::run_alone`.
 
-mod reliability_support;
-
 use std::f64::consts::FRAC_PI_2;
 use std::sync::atomic::Ordering;
 

@@ -10,8 +10,6 @@
     any(target_arch = "x86_64", target_arch = "aarch64")
 ))]
 
-mod reliability_support;
-
 use std::sync::Barrier;
 
 use arm_nmpc::fmu::variables::*;

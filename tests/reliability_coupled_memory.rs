@@ -10,8 +10,6 @@
 //! `harness = false` (Cargo.toml): `main` runs the test alone, see
 //! `reliability_support::run_alone`.
 
-mod reliability_support;
-
 use arm_nmpc::fmu::variables::*;
 use reliability_support::coupled::{ControllerVrs, Pair};
 use reliability_support::*;

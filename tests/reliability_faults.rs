@@ -13,8 +13,6 @@
 //! the collision, the one before or the one after. The numbers of every case go to
 //! `target/results/reliability/faults.txt`.
 
-mod reliability_support;
-
 use arm_model::{ArmParams, Input, State, integrate_interval};
 use arm_nmpc::closed_loop::CONVERGENCE_TOL;
 use arm_nmpc::controller::wrapped_error;

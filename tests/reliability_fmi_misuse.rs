@@ -1,15 +1,13 @@
 //! Reliability of the controller FMU under misuse: a seeded random run of at least 100 000 calls
 //! through the crate's own exported FMI functions (in-process), with random call sequences, value
 //! references, values, step sizes (h != dt, 0, negative, NaN) and pointers, against the oracle of
-//! `tests/reliability_support/misuse.rs`. Every successful DoStep is a real NMPC solve, so they
-//! and the NMPC builds are budgeted (most calls are cheap gets, sets and illegal calls).
+//! `plant/tools/reliability_support/src/misuse.rs`. Every successful DoStep is a real NMPC solve, so
+//! they and the NMPC builds are budgeted (most calls are cheap gets, sets and illegal calls).
 //! `RELIABILITY_CALLS` and `RELIABILITY_SEED` change the length and the seed.
 #![cfg(all(
     target_os = "linux",
     any(target_arch = "x86_64", target_arch = "aarch64")
 ))]
-
-mod reliability_support;
 
 use arm_nmpc::fmu::variables::{
     VR_DT, VR_HORIZON, VR_ITERATIONS, VR_MAX_ITERATIONS, VR_OBSTACLE0, VR_SOLVE_TIME, VR_STATUS,

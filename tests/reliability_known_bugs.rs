@@ -5,8 +5,6 @@
     any(target_arch = "x86_64", target_arch = "aarch64")
 ))]
 
-mod reliability_support;
-
 use arm_nmpc::fmu::variables::*;
 use reliability_support::*;
 

@@ -11,8 +11,6 @@
 //! `harness = false` (Cargo.toml): `main` runs the test alone, see
 //! `reliability_support::run_alone`.
 
-mod reliability_support;
-
 use std::sync::atomic::Ordering;
 
 use arm_model::{Input, State, integrate_interval};

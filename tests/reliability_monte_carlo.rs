@@ -19,8 +19,6 @@
 //! `RELIABILITY_MC_PROBLEMS` (default 60, about 3 min; 500 take about 25 min on 2 shared cores), `RELIABILITY_MC_SECONDS` (simulated seconds per
 //! problem, default 8), `RELIABILITY_MC_THREADS` (default 2), `RELIABILITY_SEED`.
 
-mod reliability_support;
-
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 

@@ -10,7 +10,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_tools import ROOT, Slave, fmu_path
 
-GOLDEN = ROOT / "tests" / "golden"
+GOLDEN = ROOT / "plant" / "shared" / "arm_model" / "tests" / "golden"
 
 
 def run_plant(inputs, dt=0.1, **params):

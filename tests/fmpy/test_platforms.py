@@ -56,7 +56,7 @@ LINUX_NEEDED = {
 
 def cs_functions():
     """The 34 FMI 2.0 Co-Simulation functions, from the list the FMU crates export."""
-    src = (ROOT / "plant/fmi2_cs/src/ffi.rs").read_text()
+    src = (ROOT / "plant/shared/fmi2_cs/src/ffi.rs").read_text()
     block = src[src.index("macro_rules! with_cs_functions") :]
     names = re.findall(r"=\s*(fmi2\w+)\s*:", block[: block.index("\n}\n")])
     assert len(names) == 34 and len(set(names)) == 34, names

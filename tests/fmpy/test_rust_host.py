@@ -1,4 +1,4 @@
-"""The Rust co-simulation host (plant/fmi2_host, binary ``cosim``) against the fmpy harness
+"""The Rust co-simulation host (plant/tools/fmi2_host, binary ``cosim``) against the fmpy harness
 (scripts/cosim.py) on the same scenarios: the same CSV columns, the same trajectory bit for bit (the
 wall-clock column ``solve_time`` excepted), the same check table and the same exit status.
 

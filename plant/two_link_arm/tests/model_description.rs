@@ -4,16 +4,14 @@
 use arm_model::Convention;
 use fmi2_cs::Model;
 use fmi2_cs::description::{Causality, Start};
+use reliability_support::dl::workspace_root;
 use two_link_arm::Plant;
 use two_link_arm::variables::{LOG_CATEGORIES, model_info};
 
 #[test]
 fn committed_xml_is_generated_from_the_variable_table() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../modelDescription/two_link_arm.xml"
-    );
-    model_info().check_committed(path.as_ref()).unwrap();
+    let path = workspace_root(env!("CARGO_MANIFEST_DIR")).join("modelDescription/two_link_arm.xml");
+    model_info().check_committed(&path).unwrap();
 }
 
 #[test]

@@ -1,15 +1,12 @@
 //! Reliability of the plant FMU under misuse: a seeded random run of at least 100 000 calls through
 //! the crate's own exported FMI functions (in-process), with random call sequences, value
 //! references, values, step sizes and pointers, against the oracle of
-//! `tests/reliability_support/misuse.rs`. `RELIABILITY_CALLS` and `RELIABILITY_SEED` change the
-//! length and the seed.
+//! `plant/tools/reliability_support/src/misuse.rs`. `RELIABILITY_CALLS` and `RELIABILITY_SEED`
+//! change the length and the seed.
 #![cfg(all(
     target_os = "linux",
     any(target_arch = "x86_64", target_arch = "aarch64")
 ))]
-
-#[path = "../../tests/reliability_support/mod.rs"]
-mod reliability_support;
 
 use reliability_support::misuse::{Run, Stats, Target, Value, outputs_not_nan};
 use reliability_support::*;

@@ -5,9 +5,6 @@
     any(target_arch = "x86_64", target_arch = "aarch64")
 ))]
 
-#[path = "../../tests/reliability_support/mod.rs"]
-mod reliability_support;
-
 use std::sync::mpsc;
 use std::time::Duration;
 

@@ -9,9 +9,6 @@
 //! `harness = false` (Cargo.toml): `main` runs the test alone, see
 //! `reliability_support::run_alone`.
 
-#[path = "../../tests/reliability_support/mod.rs"]
-mod reliability_support;
-
 use reliability_support::*;
 use two_link_arm::variables::*;
 

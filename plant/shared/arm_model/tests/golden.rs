@@ -1,6 +1,7 @@
 //! Golden test: `integrate_interval` against the independent sympy/scipy reference trajectories in
-//! tests/golden (scripts/golden_reference.py, DOP853 at 1e-12), stepped like the plant FMU: 0.1 s
-//! communication steps with the input held, 1 ms RK4 substeps (0.5 ms where 1 ms is not enough).
+//! this crate's tests/golden (scripts/golden_reference.py, DOP853 at 1e-12), stepped like the plant
+//! FMU: 0.1 s communication steps with the input held, 1 ms RK4 substeps (0.5 ms where 1 ms is not
+//! enough).
 
 use std::path::PathBuf;
 
@@ -18,7 +19,7 @@ struct Row {
 
 fn load(name: &str) -> Vec<Row> {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/golden")
+        .join("tests/golden")
         .join(name);
     let text = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));

@@ -14,7 +14,7 @@ use crate::description::{Causality, ModelDescription, Value, VarType, Variabilit
 pub const STATE: [&str; 4] = ["theta1", "omega1", "theta2", "omega2"];
 
 /// scripts/scenarios.toml as built: its `[common]` is the default of every scenario file.
-pub const BUILTIN: &str = include_str!("../../../scripts/scenarios.toml");
+pub const BUILTIN: &str = include_str!(concat!(env!("ARM_NMPC_ROOT"), "/scripts/scenarios.toml"));
 
 /// The model identifiers and the instance names the harness gives them (accepted as aliases).
 pub const MODELS: [(&str, &str); 2] = [("arm_nmpc", "controller"), ("two_link_arm", "plant")];
@@ -850,7 +850,7 @@ expect = { converged = true }
 
     #[test]
     fn the_project_scenario_file_parses() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/scenarios.toml");
+        let path = Path::new(env!("ARM_NMPC_ROOT")).join("scripts/scenarios.toml");
         let f = ScenarioFile::read(&path).unwrap();
         assert!(f.scenarios.len() >= 5);
         assert!(f.get(None).is_ok());

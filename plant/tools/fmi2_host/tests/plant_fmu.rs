@@ -49,7 +49,9 @@ fn plant_binary_agrees_with_its_model_description() {
 #[test]
 fn plant_follows_the_independent_golden_trajectory() {
     let fmu = plant();
-    let (header, rows) = common::read_csv(&common::root().join("tests/golden/forced_absolute.csv"));
+    let (header, rows) = common::read_csv(
+        &common::root().join("plant/shared/arm_model/tests/golden/forced_absolute.csv"),
+    );
     let col = |n: &str| header.iter().position(|h| h == n).unwrap();
     let x0 = STATE.map(|n| rows[0][col(n)]);
     let mut p = common::initialised(

@@ -106,6 +106,7 @@ impl ControllerVrs {
 }
 
 /// One controller + plant pair.
+#[derive(Debug)]
 pub struct Pair {
     pub controller: Fmu,
     pub plant: Fmu,

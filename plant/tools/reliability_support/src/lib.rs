@@ -4,9 +4,10 @@
 //! only these tests need: a seeded generator, environment knobs, the result files, and the
 //! oracle (`misuse`), the dlopen'ed FMU (`dl`) and the coupled pair (`coupled`).
 //!
-//! Used from `tests/reliability_*.rs` (controller) and, through `#[path]`, from
-//! `plant/tests/reliability_*.rs` (plant): the two FMU crates cannot be linked into one binary, so
-//! each binary fills its `Api` from the one crate it links.
+//! A dev-dependency of the controller (`tests/reliability_*.rs`) and of the plant
+//! (`plant/two_link_arm/tests/reliability_*.rs`); it links neither FMU crate: the two cannot be
+//! linked into one binary (same C symbols), so each test binary fills its `Api` from the one FMU
+//! crate it links.
 #![allow(dead_code)]
 
 pub mod coupled;

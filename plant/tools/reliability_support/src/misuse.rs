@@ -3,7 +3,8 @@
 //! zero, plausible), step sizes and pointers (NULL, misaligned), against an oracle.
 //!
 //! The oracle is written from the FMI 2.0 Co-Simulation call table (standard section 4.2.4), not
-//! from the layer's code, plus the layer's documented phase policy (plant/fmi2_cs/src/instance.rs):
+//! from the layer's code, plus the layer's documented phase policy
+//! (plant/shared/fmi2_cs/src/instance.rs):
 //! - a call not allowed in the phase returns fmi2Error, logs "Illegal call sequence" and moves to
 //!   Error, where only getters, status queries, FMU-state calls, Reset and FreeInstance are legal;
 //! - fmi2Error from a transition (Enter/Exit initialisation, DoStep, Terminate, Reset,
@@ -40,6 +41,7 @@ pub enum Value {
 }
 
 /// What the misuse run needs to know about one FMU.
+#[derive(Debug)]
 pub struct Target {
     pub api: Api,
     pub vars: Vec<Variable>,
@@ -164,6 +166,7 @@ impl Layer {
     }
 }
 
+#[derive(Debug)]
 struct Slot {
     fmu: Fmu,
     layer: Layer,
@@ -389,6 +392,7 @@ const BAD_STEPS: &[f64] = &[
 ];
 
 /// The run. Panics (with the call, the arguments and the log) on the first violation.
+#[derive(Debug)]
 pub struct Run<'t> {
     t: &'t Target,
     rng: Rng,

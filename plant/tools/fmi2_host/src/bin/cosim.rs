@@ -4,7 +4,7 @@
 //! Exit status: 0 when every outcome matches its expectation, 1 on a mismatch, 2 on an error.
 #![forbid(unsafe_code)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use fmi2_host::cosim::{self, Options, Ordering};
@@ -46,8 +46,7 @@ struct Args {
 }
 
 fn repo_root() -> PathBuf {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    root.canonicalize().unwrap_or(root)
+    PathBuf::from(env!("ARM_NMPC_ROOT"))
 }
 
 fn parse_args(mut it: impl Iterator<Item = String>) -> Result<Args, String> {

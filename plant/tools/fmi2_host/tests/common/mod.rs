@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use fmi2_host::{Causality, Fmu, Instance, InstanceOptions, Value};
 
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    PathBuf::from(env!("ARM_NMPC_ROOT"))
 }
 
 /// target/fmu/<id>.fmu; panics with the command that builds it when it is missing.
