@@ -13,13 +13,13 @@ use variables::*;
 
 pub use variables::GUID;
 
-/// Leading bytes of a saved plant state (format version 2).
-const STATE_TAG: &[u8] = b"two_link_arm/2";
+/// Leading bytes of a saved plant state; a new layout gets a new tag, so that an older state is
+/// refused by name.
+const STATE_TAG: &[u8] = b"two_link_arm/3";
 
 // Accepted ranges (min, max) of the parameters, declared as min/max in the model description from
 // these same constants: beyond them products such as L^2 M omega^2 overflow, or a step would take
-// unbounded time. Generous for any real arm. The arm's and the obstacles' are shared with the controller.
-use limits::{DAMPING, GRAVITY, LENGTH, MASS};
+// unbounded time. The arm's and the obstacles' are shared with the controller.
 const ANGLE: (f64, f64) = (-1e6, 1e6);
 const RATE: (f64, f64) = (-1e3, 1e3);
 const SUBSTEP: (f64, f64) = (1e-6, 1.0);
@@ -47,9 +47,10 @@ fn check_range(name: &str, v: f64, (min, max): (f64, f64)) -> Result<(), String>
     }
 }
 
-/// The plant's parameters as set by the importer (validated at `fmi2ExitInitializationMode`).
+/// The plant's parameters as set by the importer (validated at `fmi2ExitInitializationMode`);
+/// [`REALS`] and [`INTEGERS`] say which FMU variable each field is.
 #[derive(Debug, Clone, PartialEq)]
-struct Parameters {
+pub(crate) struct Parameters {
     arm: ArmParams,
     convention: i32,
     x0: [f64; 4],
@@ -69,7 +70,7 @@ impl Default for Parameters {
         }
         Parameters {
             arm: ArmParams::default(),
-            convention: 0,
+            convention: Convention::Absolute.index(),
             x0: [
                 std::f64::consts::FRAC_PI_2,
                 0.0,
@@ -95,32 +96,12 @@ impl Parameters {
             )
         })?;
         arm.validate().map_err(|e| e.to_string())?;
-        let a = &arm;
-        for (name, v, range) in [
-            ("L1", a.l1, LENGTH),
-            ("L2", a.l2, LENGTH),
-            ("M1", a.m1, MASS),
-            ("M2", a.m2, MASS),
-            ("g", a.g, GRAVITY),
-            ("damping1", a.damping1, DAMPING),
-            ("damping2", a.damping2, DAMPING),
-        ] {
-            check_range(name, v, range)?;
-        }
-        let names = ["theta1_0", "omega1_0", "theta2_0", "omega2_0"];
-        let ranges = [ANGLE, RATE, ANGLE, RATE];
-        for ((name, v), range) in names.iter().zip(self.x0).zip(ranges) {
-            if !v.is_finite() {
-                return Err(format!("{name} must be finite, was {v}"));
+        for p in REALS {
+            let v = *(p.get)(self);
+            if p.finite && !v.is_finite() {
+                return Err(format!("{} must be finite, was {v}", p.name));
             }
-            check_range(name, v, range)?;
-        }
-        check_range("max_substep", self.max_substep, SUBSTEP)?;
-        for (name, v) in ["u1_saturation", "u2_saturation"]
-            .iter()
-            .zip(self.saturation)
-        {
-            check_range(name, v, SATURATION)?;
+            p.range.map_or(Ok(()), |r| check_range(p.name, v, r))?;
         }
         if !(0..=MAX_OBSTACLES as i32).contains(&self.obstacle_count) {
             return Err(format!(
@@ -147,6 +128,47 @@ impl Parameters {
             });
         }
         Ok((circles, arm))
+    }
+
+    /// The Real parameter behind `vr` (a row of [`REALS`] or an obstacle slot) with its FMU name.
+    fn real(&mut self, vr: ValueRef) -> Option<(&'static str, &mut f64)> {
+        if let Some(p) = Param::find(REALS, vr) {
+            return Some((p.name, (p.slot)(self)));
+        }
+        let (i, c) = obstacles::component(vr)?;
+        Some((obstacles::NAMES[i][c], &mut self.obstacles[i][c]))
+    }
+
+    /// The Integer parameter behind `vr` with its FMU name.
+    fn integer(&mut self, vr: ValueRef) -> Option<(&'static str, &mut i32)> {
+        if vr == VR_OBSTACLE_COUNT {
+            return Some(("obstacle_count", &mut self.obstacle_count));
+        }
+        Param::find(INTEGERS, vr).map(|p| (p.name, (p.slot)(self)))
+    }
+
+    /// Every parameter, in table order (the FMU-state form; `read` reads it back).
+    fn write(&self, w: &mut StateWriter) {
+        let reals: Vec<f64> = REALS.iter().map(|p| *(p.get)(self)).collect();
+        w.put_f64_slice(&reals);
+        for p in INTEGERS {
+            w.put_i32(*(p.get)(self));
+        }
+        obstacles::put(w, self.obstacle_count, &self.obstacles);
+    }
+
+    fn read(r: &mut StateReader) -> Result<Parameters, FmuError> {
+        let mut p = Parameters::default();
+        let mut reals = [0.0; REALS.len()];
+        r.get_f64_into(&mut reals)?;
+        for (row, v) in REALS.iter().zip(reals) {
+            *(row.slot)(&mut p) = v;
+        }
+        for row in INTEGERS {
+            *(row.slot)(&mut p) = r.get_i32()?;
+        }
+        (p.obstacle_count, p.obstacles) = obstacles::get(r)?;
+        Ok(p)
     }
 }
 
@@ -183,30 +205,6 @@ impl Plant {
         let s = self.params.saturation;
         Input::new(self.u[0].clamp(-s[0], s[0]), self.u[1].clamp(-s[1], s[1]))
     }
-}
-
-/// The Real parameter behind `vr` with its FMU name (one table for get and set).
-fn real_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, &mut f64)> {
-    Some(match vr {
-        VR_L1 => ("L1", &mut p.arm.l1),
-        VR_L2 => ("L2", &mut p.arm.l2),
-        VR_M1 => ("M1", &mut p.arm.m1),
-        VR_M2 => ("M2", &mut p.arm.m2),
-        VR_G => ("g", &mut p.arm.g),
-        VR_DAMPING1 => ("damping1", &mut p.arm.damping1),
-        VR_DAMPING2 => ("damping2", &mut p.arm.damping2),
-        VR_THETA1_0 => ("theta1_0", &mut p.x0[0]),
-        VR_OMEGA1_0 => ("omega1_0", &mut p.x0[1]),
-        VR_THETA2_0 => ("theta2_0", &mut p.x0[2]),
-        VR_OMEGA2_0 => ("omega2_0", &mut p.x0[3]),
-        VR_MAX_SUBSTEP => ("max_substep", &mut p.max_substep),
-        VR_U1_SATURATION => ("u1_saturation", &mut p.saturation[0]),
-        VR_U2_SATURATION => ("u2_saturation", &mut p.saturation[1]),
-        _ => {
-            let (i, c) = obstacles::component(vr)?;
-            return Some((obstacles::NAMES[i][c], &mut p.obstacles[i][c]));
-        }
-    })
 }
 
 fn unknown(kind: &str, vr: ValueRef) -> FmuError {
@@ -252,22 +250,23 @@ impl Model for Plant {
             VR_TIP_Y => self.arm.tip(x)[1],
             VR_CLEARANCE => self.clearance,
             VR_ENERGY => self.arm.energy(x),
-            _ => {
-                // parameters: read through the table the setter uses
-                let mut p = self.params.clone();
-                real_param(&mut p, vr)
-                    .map(|(_, v)| *v)
-                    .ok_or_else(|| unknown("Real", vr))?
-            }
+            _ => match Param::find(REALS, vr) {
+                Some(p) => *(p.get)(&self.params),
+                None => {
+                    let (i, c) = obstacles::component(vr).ok_or_else(|| unknown("Real", vr))?;
+                    self.params.obstacles[i][c]
+                }
+            },
         })
     }
 
     fn get_integer(&self, vr: ValueRef) -> Result<i32, FmuError> {
-        match vr {
-            VR_CONVENTION => Ok(self.params.convention),
-            VR_OBSTACLE_COUNT => Ok(self.params.obstacle_count),
-            _ => Err(unknown("Integer", vr)),
+        if vr == VR_OBSTACLE_COUNT {
+            return Ok(self.params.obstacle_count);
         }
+        Param::find(INTEGERS, vr)
+            .map(|p| *(p.get)(&self.params))
+            .ok_or_else(|| unknown("Integer", vr))
     }
 
     fn get_boolean(&self, vr: ValueRef) -> Result<bool, FmuError> {
@@ -295,8 +294,7 @@ impl Model for Plant {
                 "value reference {vr} is an output and cannot be set"
             ))),
             _ => {
-                let (name, slot) =
-                    real_param(&mut self.params, vr).ok_or_else(|| unknown("Real", vr))?;
+                let (name, slot) = self.params.real(vr).ok_or_else(|| unknown("Real", vr))?;
                 parameter_phase_check(name, phase)?;
                 if value.is_nan() {
                     return Err(FmuError::Error(format!("{name} must not be NaN")));
@@ -308,11 +306,10 @@ impl Model for Plant {
     }
 
     fn set_integer(&mut self, vr: ValueRef, value: i32, phase: Phase) -> Result<(), FmuError> {
-        let (name, slot) = match vr {
-            VR_CONVENTION => ("convention", &mut self.params.convention),
-            VR_OBSTACLE_COUNT => ("obstacle_count", &mut self.params.obstacle_count),
-            _ => return Err(unknown("Integer", vr)),
-        };
+        let (name, slot) = self
+            .params
+            .integer(vr)
+            .ok_or_else(|| unknown("Integer", vr))?;
         parameter_phase_check(name, phase)?;
         *slot = value;
         Ok(())
@@ -408,15 +405,9 @@ impl Model for Plant {
     }
 
     fn save_state(&self) -> Vec<u8> {
-        let p = &self.params;
         let mut w = StateWriter::new();
         w.put_bytes(STATE_TAG);
-        put_arm(&mut w, &p.arm);
-        w.put_i32(p.convention)
-            .put_f64_slice(&p.x0)
-            .put_f64(p.max_substep);
-        w.put_f64_slice(&p.saturation);
-        obstacles::put(&mut w, p.obstacle_count, &p.obstacles);
+        self.params.write(&mut w);
         // the model in use (validated at initialisation; the defaults before it)
         put_arm(&mut w, &self.arm);
         w.put_i32(self.arm.convention.index());
@@ -433,13 +424,7 @@ impl Model for Plant {
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), FmuError> {
         let mut r = StateReader::new(bytes);
         r.expect_bytes(STATE_TAG)?;
-        let mut p = Parameters::default();
-        get_arm(&mut r, &mut p.arm)?;
-        p.convention = r.get_i32()?;
-        r.get_f64_into(&mut p.x0)?;
-        p.max_substep = r.get_f64()?;
-        r.get_f64_into(&mut p.saturation)?;
-        (p.obstacle_count, p.obstacles) = obstacles::get(&mut r)?;
+        let p = Parameters::read(&mut r)?;
         let mut arm = ArmParams::default();
         get_arm(&mut r, &mut arm)?;
         let convention = r.get_i32()?;

@@ -1,12 +1,15 @@
 //! The plant's variable table: the single source of every value reference, name, type, causality,
-//! variability, unit, start value and description. `modelDescription/two_link_arm.xml` is generated
-//! from it (a test checks the committed file), and the get/set dispatch uses the same constants.
+//! variability, unit, start value, range and description. `modelDescription/two_link_arm.xml` is
+//! generated from it (a test checks the committed file); the get/set dispatch, the parameter check
+//! and the FMU state use the same rows ([`REALS`], [`INTEGERS`]).
 
 use arm_model::Convention;
 use fmi2_cs::description::obstacles;
 use fmi2_cs::description::{
     Causality, Enumeration, InitialDependencies, ModelInfo, Start, Variability, Variable,
 };
+
+use crate::Parameters;
 
 /// The obstacle scheme shared with the controller: `obstacle_count` <= `MAX_OBSTACLES`, obstacle i
 /// (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
@@ -66,13 +69,117 @@ pub fn obstacle_start(i: usize, component: usize) -> f64 {
     }
 }
 
+/// One parameter of the plant: everything its get, set, check, FMU state and description know.
+pub(crate) struct Param<T: 'static> {
+    pub name: &'static str,
+    pub vr: u32,
+    pub unit: &'static str,
+    pub description: &'static str,
+    /// Accepted `(min, max)`, declared as `min`/`max`.
+    pub range: Option<(f64, f64)>,
+    /// Refuse a non-finite value by that name before the range (initial states).
+    pub finite: bool,
+    pub enumeration: Option<fn() -> Enumeration>,
+    pub get: fn(&Parameters) -> &T,
+    pub slot: fn(&mut Parameters) -> &mut T,
+}
+
+impl<T> Param<T> {
+    /// The value-reference lookup of `table`.
+    pub fn find(table: &'static [Param<T>], vr: u32) -> Option<&'static Param<T>> {
+        table.iter().find(|p| p.vr == vr)
+    }
+}
+
+/// A row of [`REALS`].
+macro_rules! real {
+    ($name:literal, $vr:expr, $unit:literal, $range:expr, $description:literal, $($field:tt)+) => {
+        Param {
+            name: $name,
+            vr: $vr,
+            unit: $unit,
+            description: $description,
+            range: Some($range),
+            finite: false,
+            enumeration: None,
+            get: |p| &p.$($field)+,
+            slot: |p| &mut p.$($field)+,
+        }
+    };
+}
+
+/// A row of [`REALS`] for an initial state, refused by name when not finite.
+macro_rules! initial {
+    ($($row:tt)+) => {
+        Param {
+            finite: true,
+            ..real!($($row)+)
+        }
+    };
+}
+
+/// The Real parameters (besides the obstacle slots), in value-reference order: a new parameter is
+/// one row here plus its field in [`Parameters`] and its default.
+#[rustfmt::skip]
+pub(crate) const REALS: &[Param<f64>] = {
+    use crate::{ANGLE, RATE, SATURATION, SUBSTEP};
+    use arm_model::limits::{DAMPING, GRAVITY, LENGTH, MASS};
+    &[
+        // name, value reference, unit, range, description, field
+        real!("L1", VR_L1, "m", LENGTH, "length of link 1", arm.l1),
+        real!("L2", VR_L2, "m", LENGTH, "length of link 2", arm.l2),
+        real!("M1", VR_M1, "kg", MASS, "point mass at the elbow", arm.m1),
+        real!("M2", VR_M2, "kg", MASS, "point mass at the tip", arm.m2),
+        real!("g", VR_G, "m/s2", GRAVITY, "gravitational acceleration", arm.g),
+        real!("damping1", VR_DAMPING1, "N.m.s/rad", DAMPING, "viscous damping on theta1", arm.damping1),
+        real!("damping2", VR_DAMPING2, "N.m.s/rad", DAMPING, "viscous damping on theta2", arm.damping2),
+        initial!("theta1_0", VR_THETA1_0, "rad", ANGLE, "initial theta1", x0[0]),
+        initial!("omega1_0", VR_OMEGA1_0, "rad/s", RATE, "initial omega1", x0[1]),
+        initial!("theta2_0", VR_THETA2_0, "rad", ANGLE, "initial theta2", x0[2]),
+        initial!("omega2_0", VR_OMEGA2_0, "rad/s", RATE, "initial omega2", x0[3]),
+        real!("max_substep", VR_MAX_SUBSTEP, "s", SUBSTEP, "largest internal RK4 substep", max_substep),
+        real!("u1_saturation", VR_U1_SATURATION, "N.m", SATURATION, "actuator saturation: the plant clips |u1| to this", saturation[0]),
+        real!("u2_saturation", VR_U2_SATURATION, "N.m", SATURATION, "actuator saturation: the plant clips |u2| to this", saturation[1]),
+    ]
+};
+
+/// The Integer parameters besides `obstacle_count` (which belongs to the obstacle slots).
+pub(crate) const INTEGERS: &[Param<i32>] = &[Param {
+    name: "convention",
+    vr: VR_CONVENTION,
+    unit: "",
+    description: "angle convention of theta2 and u",
+    range: None,
+    finite: false,
+    enumeration: Some(convention_type),
+    get: |p| &p.convention,
+    slot: |p| &mut p.convention,
+}];
+
+/// The description row of a parameter that starts at `start`.
+fn row<T>(start: Start, p: &Param<T>) -> Variable {
+    let (causality, variability) = (Causality::Parameter, Variability::Fixed);
+    let mut var = Variable::new(
+        p.name,
+        p.vr,
+        causality,
+        variability,
+        start,
+        p.unit,
+        p.description,
+    );
+    (var.min, var.max) = (p.range.map(|r| r.0), p.range.map(|r| r.1));
+    match p.enumeration {
+        Some(e) => var.enumerated(e()),
+        None => var,
+    }
+}
+
 /// The whole model description.
 pub fn model_info() -> ModelInfo {
     use Causality::{Input, Output, Parameter};
     use Variability::{Continuous, Fixed};
-    let half_pi = std::f64::consts::FRAC_PI_2;
     let out = Variable::calculated_reals(Output, Continuous);
-    let par = Variable::reals(Parameter, Fixed);
     let mut v = vec![
         Variable::new(
             "u1",
@@ -117,76 +224,37 @@ pub fn model_info() -> ModelInfo {
             "minimum distance of any point of either link to any obstacle minus its radius, over the last communication step (dense in time); +inf without obstacles",
         ),
         out("energy", VR_ENERGY, "J", "kinetic plus potential energy"),
-        par("L1", VR_L1, 1.0, "m", "length of link 1"),
-        par("L2", VR_L2, 1.0, "m", "length of link 2"),
-        par("M1", VR_M1, 1.0, "kg", "point mass at the elbow"),
-        par("M2", VR_M2, 1.0, "kg", "point mass at the tip"),
-        par("g", VR_G, 9.81, "m/s2", "gravitational acceleration"),
-        par(
-            "damping1",
-            VR_DAMPING1,
-            0.0,
-            "N.m.s/rad",
-            "viscous damping on theta1",
-        ),
-        par(
-            "damping2",
-            VR_DAMPING2,
-            0.0,
-            "N.m.s/rad",
-            "viscous damping on theta2",
-        ),
-        par("theta1_0", VR_THETA1_0, half_pi, "rad", "initial theta1"),
-        par("omega1_0", VR_OMEGA1_0, 0.0, "rad/s", "initial omega1"),
-        par("theta2_0", VR_THETA2_0, half_pi, "rad", "initial theta2"),
-        par("omega2_0", VR_OMEGA2_0, 0.0, "rad/s", "initial omega2"),
-        par(
-            "max_substep",
-            VR_MAX_SUBSTEP,
-            5e-4,
-            "s",
-            "largest internal RK4 substep",
-        ),
-        par(
-            "u1_saturation",
-            VR_U1_SATURATION,
-            1e6,
-            "N.m",
-            "actuator saturation: the plant clips |u1| to this",
-        ),
-        par(
-            "u2_saturation",
-            VR_U2_SATURATION,
-            1e6,
-            "N.m",
-            "actuator saturation: the plant clips |u2| to this",
-        ),
     ];
-    v.extend(obstacles::variables(Fixed, |i| {
-        [0, 1, 2].map(|c| obstacle_start(i, c))
-    }));
-    v.push(
-        Variable::new(
-            "convention",
-            VR_CONVENTION,
-            Parameter,
-            Fixed,
-            Start::Integer(Some(Convention::Absolute.index())),
-            "",
-            "angle convention of theta2 and u",
-        )
-        .enumerated(convention_type()),
+    let d = Parameters::default();
+    v.extend(
+        REALS
+            .iter()
+            .map(|p| row(Start::Real(Some(*(p.get)(&d))), p)),
     );
-    v.push(Variable::new(
+    let mut slots = obstacles::variables(Fixed, |i| [0, 1, 2].map(|c| obstacle_start(i, c)));
+    let ranges = obstacles::NAMES
+        .iter()
+        .flat_map(|_| arm_model::limits::OBSTACLE);
+    for (var, (min, max)) in slots.iter_mut().zip(ranges) {
+        (var.min, var.max) = (Some(min), Some(max));
+    }
+    v.extend(slots);
+    v.extend(
+        INTEGERS
+            .iter()
+            .map(|p| row(Start::Integer(Some(*(p.get)(&d))), p)),
+    );
+    let mut count = Variable::new(
         "obstacle_count",
         VR_OBSTACLE_COUNT,
         Parameter,
         Fixed,
-        Start::Integer(Some(1)),
+        Start::Integer(Some(d.obstacle_count)),
         "",
         format!("number of active obstacles, 0 to {MAX_OBSTACLES}"),
-    ));
-    declare_ranges(&mut v);
+    );
+    (count.min, count.max) = (Some(0.0), Some(MAX_OBSTACLES as f64));
+    v.push(count);
     declare_initial_dependencies(&mut v);
     ModelInfo {
         model_identifier: "two_link_arm",
@@ -199,33 +267,6 @@ pub fn model_info() -> ModelInfo {
         can_handle_variable_step: true,
         variables: v,
     }
-}
-
-/// `[min, max]` of every parameter: the validator's own ranges, so that the declaration and the
-/// refusal cannot drift apart.
-fn declare_ranges(v: &mut [Variable]) {
-    use crate::{ANGLE, DAMPING, GRAVITY, LENGTH, MASS, RATE, SATURATION, SUBSTEP};
-    let mut ranges = vec![
-        ("L1", LENGTH),
-        ("L2", LENGTH),
-        ("M1", MASS),
-        ("M2", MASS),
-        ("g", GRAVITY),
-        ("damping1", DAMPING),
-        ("damping2", DAMPING),
-        ("theta1_0", ANGLE),
-        ("omega1_0", RATE),
-        ("theta2_0", ANGLE),
-        ("omega2_0", RATE),
-        ("max_substep", SUBSTEP),
-        ("u1_saturation", SATURATION),
-        ("u2_saturation", SATURATION),
-        ("obstacle_count", (0.0, MAX_OBSTACLES as f64)),
-    ];
-    for names in obstacles::NAMES {
-        ranges.extend(names.into_iter().zip(arm_model::limits::OBSTACLE));
-    }
-    fmi2_cs::description::declare_ranges(v, &ranges);
 }
 
 /// What each output is at the end of initialisation: a function of the start state and the
@@ -261,7 +302,7 @@ fn declare_initial_dependencies(v: &mut [Variable]) {
 }
 
 /// `Convention`, from [`Convention::ITEMS`] (the controller declares the same type).
-fn convention_type() -> Enumeration {
+pub(crate) fn convention_type() -> Enumeration {
     Enumeration {
         name: "Convention",
         description: Convention::DESCRIPTION,

@@ -185,7 +185,9 @@ impl<'a> StateReader<'a> {
         let got = self.take(tag.len(), "tag")?;
         if got != tag {
             return Err(FmuError::Error(format!(
-                "FMU state is not a state of this model: tag at offset {at} is {got:?}, expected {tag:?}"
+                "FMU state is not a state of this model and version: tag at offset {at} is {:?}, expected {:?}",
+                String::from_utf8_lossy(got),
+                String::from_utf8_lossy(tag)
             )));
         }
         Ok(())
