@@ -37,7 +37,7 @@ use crate::guess::{self, ConfigGrid, GuessProblem};
 use crate::model;
 use crate::ocp::{Ocp, SlackInfo, Trajectory};
 use crate::qp::{ClarabelQp, QpData, QpSolver, RiccatiQp, RiccatiWithFallback, StageColumn};
-use crate::settings::{Approach, Hessian, Mode, QpBackend, Settings};
+use crate::settings::{Approach, Mode, QpBackend, Settings};
 use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
 
 /// Damping of the braking fallback [N m s/rad].
@@ -387,7 +387,7 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
 const QP_ACCURACY: f64 = 0.1;
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 9.0;
+const SNAPSHOT_VERSION: f64 = 10.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
@@ -832,54 +832,8 @@ impl Nmpc {
         let s = &self.settings;
         let n = s.horizon;
         let mut v = Vec::with_capacity(64 + 8 * (n + 1) + 4 * n + 3 * s.obstacles.len());
-        v.extend_from_slice(&[
-            SNAPSHOT_MAGIC,
-            SNAPSHOT_VERSION,
-            n as f64,
-            s.obstacles.len() as f64,
-            f64::from(s.approach.index()),
-            f64::from(s.integrator.index()),
-            f64::from(s.arm.convention.index()),
-            f64::from(u8::from(s.state_constraints)),
-        ]);
-        v.extend_from_slice(&[s.dt, s.epsilon]);
-        v.extend_from_slice(&s.q);
-        v.extend_from_slice(&s.r);
-        v.extend_from_slice(&s.u_max);
-        v.extend_from_slice(&s.omega_max);
-        v.extend_from_slice(&s.target);
-        for c in &s.obstacles {
-            v.extend_from_slice(&[c.center[0], c.center[1], c.r]);
-        }
-        let a = &s.arm;
-        v.extend_from_slice(&[a.l1, a.l2, a.m1, a.m2, a.g, a.damping1, a.damping2]);
-        v.push(match s.mode {
-            Mode::Sqp => 0.0,
-            Mode::Rti => 1.0,
-        });
-        v.push(f64::from(u8::from(s.delay_compensation)));
-        v.push(f64::from(u8::from(s.measurement_check)));
-        v.push(s.clearance_margin);
-        let o = &s.solver;
-        v.extend_from_slice(&[
-            o.max_iterations as f64,
-            o.time_limit,
-            o.kkt_tol,
-            o.feasibility_tol,
-            o.reduced_factor,
-            o.slack_penalty,
-            o.terminal_penalty,
-            o.slack_threshold,
-            o.regularization,
-            match o.hessian {
-                Hessian::GaussNewton => 0.0,
-                Hessian::Exact => 1.0,
-                Hessian::ExactRiccati => 2.0,
-            },
-            f64::from(u8::from(o.second_order_correction)),
-            f64::from(u8::from(o.filter_line_search)),
-            f64::from(o.qp_solver.index()),
-        ]);
+        v.extend_from_slice(&[SNAPSHOT_MAGIC, SNAPSHOT_VERSION]);
+        s.encode(&mut v);
         v.push(f64::from(u8::from(self.plan_valid)));
         v.extend_from_slice(&self.target_lift);
         for x in &self.traj.xs {
@@ -944,78 +898,22 @@ impl Nmpc {
                 "not an arm_nmpc snapshot of this version".into(),
             ));
         }
-        let s0 = &self.settings;
-        let n = s0.horizon;
-        let header = [
-            ("horizon", n as f64),
-            ("obstacle_count", s0.obstacles.len() as f64),
-            ("approach", f64::from(s0.approach.index())),
-            ("integrator", f64::from(s0.integrator.index())),
-            ("convention", f64::from(s0.arm.convention.index())),
-            (
-                "state_constraints",
-                f64::from(u8::from(s0.state_constraints)),
-            ),
-        ];
-        for (name, want) in header {
-            let got = r.take()?;
-            if got != want {
-                return Err(NmpcError::Snapshot(format!(
-                    "{name} is {got} in the snapshot, {want} in this controller"
-                )));
-            }
-        }
-        let mut s = s0.clone();
-        s.dt = r.take()?;
-        s.epsilon = r.take()?;
-        r.fill(&mut s.q)?;
-        r.fill(&mut s.r)?;
-        r.fill(&mut s.u_max)?;
-        r.fill(&mut s.omega_max)?;
-        r.fill(&mut s.target)?;
-        for c in s.obstacles.iter_mut() {
-            c.center[0] = r.take()?;
-            c.center[1] = r.take()?;
-            c.r = r.take()?;
-        }
-        let a = &mut s.arm;
-        for f in [
-            &mut a.l1,
-            &mut a.l2,
-            &mut a.m1,
-            &mut a.m2,
-            &mut a.g,
-            &mut a.damping1,
-            &mut a.damping2,
-        ] {
-            *f = r.take()?;
-        }
-        s.mode = if r.take()? == 0.0 {
-            Mode::Sqp
-        } else {
-            Mode::Rti
-        };
-        s.delay_compensation = r.take()? != 0.0;
-        s.measurement_check = r.take()? != 0.0;
-        s.clearance_margin = r.take()?;
-        let o = &mut s.solver;
-        o.max_iterations = r.take_count()?;
-        o.time_limit = r.take()?;
-        o.kkt_tol = r.take()?;
-        o.feasibility_tol = r.take()?;
-        o.reduced_factor = r.take()?;
-        o.slack_penalty = r.take()?;
-        o.terminal_penalty = r.take()?;
-        o.slack_threshold = r.take()?;
-        o.regularization = r.take()?;
-        o.hessian = match r.take()? {
-            0.0 => Hessian::GaussNewton,
-            1.0 => Hessian::Exact,
-            _ => Hessian::ExactRiccati,
-        };
-        o.second_order_correction = r.take()? != 0.0;
-        o.filter_line_search = r.take()? != 0.0;
-        o.qp_solver = QpBackend::from_index(r.take()? as i32).unwrap_or_default();
+        let (s, used) = Settings::decode(&v[r.pos..])?;
+        r.pos += used;
+        // the plan's layout depends on the structure: refuse another before reading it
+        self.settings
+            .check_same_structure(&s)
+            .map_err(|e| match e {
+                NmpcError::Structural {
+                    field,
+                    current,
+                    requested,
+                } => NmpcError::Snapshot(format!(
+                    "{field} is {requested} in the snapshot, {current} in this controller"
+                )),
+                e => e,
+            })?;
+        let n = s.horizon;
         let plan_valid = r.take()? != 0.0;
         let mut target_lift = [0.0; 2];
         r.fill(&mut target_lift)?;

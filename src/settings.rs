@@ -73,6 +73,23 @@ pub enum Mode {
     Rti,
 }
 
+impl Mode {
+    /// FMU integer encoding: 0 = SQP, 1 = RTI.
+    pub fn from_index(i: i32) -> Option<Mode> {
+        match i {
+            0 => Some(Mode::Sqp),
+            1 => Some(Mode::Rti),
+            _ => None,
+        }
+    }
+    pub fn index(self) -> i32 {
+        match self {
+            Mode::Sqp => 0,
+            Mode::Rti => 1,
+        }
+    }
+}
+
 /// Hessian of the SQP's QP subproblems.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Hessian {
@@ -91,11 +108,28 @@ pub enum Hessian {
     /// `R + B' P B` are). Where it is not, curvature along the last QP's active rows is added,
     /// then the input blocks still indefinite are mirrored; only beyond that, or with a slack
     /// positive at the last QP, that QP uses the Gauss-Newton Hessian (`crate::ocp::Curvature`).
-    /// Newton steps near a solution, Gauss-Newton's robustness away from one: on A, N = 30 the
-    /// SQP takes 5 iterations per step at the median instead of 41 (its linear rate with
-    /// Gauss-Newton is 0.75 there; with `Exact`'s block projection 0.43). The default.
+    /// The default: Newton steps near a solution, Gauss-Newton's robustness away from one.
     #[default]
     ExactRiccati,
+}
+
+impl Hessian {
+    /// Encoding in the settings codec: 0 Gauss-Newton, 1 exact, 2 exact Riccati-convexified.
+    pub fn from_index(i: i32) -> Option<Hessian> {
+        match i {
+            0 => Some(Hessian::GaussNewton),
+            1 => Some(Hessian::Exact),
+            2 => Some(Hessian::ExactRiccati),
+            _ => None,
+        }
+    }
+    pub fn index(self) -> i32 {
+        match self {
+            Hessian::GaussNewton => 0,
+            Hessian::Exact => 1,
+            Hessian::ExactRiccati => 2,
+        }
+    }
 }
 
 /// Which QP backend solves the SQP's subproblems.
@@ -172,10 +206,9 @@ pub struct SolverOptions {
     pub second_order_correction: bool,
     /// Also accept a trial step that the filter of the SQP run accepts (Fletcher-Leyffer, with
     /// the switching and Armijo rules of Waechter and Biegler's IPOPT), not only one that
-    /// decreases the l1 merit function enough. On by default: the merit test alone cut the
-    /// steps of curved constraints to 1/16 (Maratos effect; A N=30 Q15 cold start: 60 instead
-    /// of 19 SQP iterations, `tests/nmpc_solver.rs`). Never in elastic mode (a slack positive at
-    /// the last QP), where the merit test alone decides.
+    /// decreases the l1 merit function enough. On by default, because the merit test alone cuts
+    /// the steps along curved constraints short (the Maratos effect). Never in elastic mode (a
+    /// slack positive at the last QP), where the merit test alone decides.
     pub filter_line_search: bool,
     /// QP backend.
     pub qp_solver: QpBackend,
@@ -240,8 +273,8 @@ pub struct Settings {
     pub measurement_check: bool,
     /// Safety margin [m] of the obstacle constraint: `d - r >= clearance_margin` at the nodes.
     /// The constraint holds at the nodes only while the plant sweeps between them; 0 is the
-    /// paper's exact node constraint, the default keeps the measured closed loops' dense-in-time
-    /// clearance >= 0 (see [`DEFAULT_CLEARANCE_MARGIN`]).
+    /// paper's exact node constraint, and the default ([`DEFAULT_CLEARANCE_MARGIN`]) covers the
+    /// sweep between nodes.
     pub clearance_margin: f64,
     /// The obstacle constraint also holds along the predicted path between the nodes
     /// ([`crate::swept`]): `min_tau d - r >= 0` on every interval (structural). False is the
@@ -381,6 +414,326 @@ pub mod limits {
     pub const ITERATIONS: (usize, usize) = (1, 1_000_000);
 }
 
+/// How a setting is checked, and which FMI type the FMU gives it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// A Real, finite and > 0.
+    Positive,
+    /// A Real, finite and >= 0.
+    NonNegative,
+    /// A Real, finite.
+    Finite,
+    /// A Real, finite and >= 1.
+    AtLeastOne,
+    /// A whole number (FMU Integer) within its range.
+    Count,
+    /// An enumeration (FMU Integer); the text lists its items ("0 (A) or 1 (B)").
+    Choice(&'static str),
+    /// A Boolean.
+    Flag,
+}
+
+/// Reads and writes one setting in its encoding: Reals as they are, counts, enumeration indices and
+/// Booleans (0 or 1) as whole numbers.
+#[derive(Debug, Clone, Copy)]
+pub struct Access {
+    pub get: fn(&Settings) -> f64,
+    /// Store an encoded value; false when it encodes no value of the setting.
+    pub set: fn(&mut Settings, f64) -> bool,
+}
+
+/// What the FMU declares of a setting it exposes as a parameter.
+#[derive(Debug, Clone, Copy)]
+pub struct Declared {
+    pub vr: u32,
+    /// May change between steps (`variability="tunable"`), or only before initialisation ends.
+    pub tunable: bool,
+    pub unit: &'static str,
+    pub description: &'static str,
+    /// The declared enumeration type of a [`Kind::Choice`].
+    pub enumeration: Option<fn() -> fmi2_cs::description::Enumeration>,
+}
+
+/// One scalar setting: everything the validator, the codec and the FMU know of it.
+#[derive(Debug, Clone, Copy)]
+pub struct Field {
+    /// The FMU variable name, also in error messages.
+    pub name: &'static str,
+    pub kind: Kind,
+    /// Accepted `(min, max)`, declared as `min`/`max` by the FMU.
+    pub range: Option<(f64, f64)>,
+    pub access: Access,
+    /// `None`: a numerical option of the Rust API only.
+    pub fmu: Option<Declared>,
+}
+
+impl Field {
+    /// The one check of this setting: its kind's sign rule, then its range.
+    pub fn check(&self, v: f64) -> Result<(), NmpcError> {
+        let name = self.name;
+        match self.kind {
+            Kind::Positive => finite_positive(name, v)?,
+            Kind::NonNegative => finite_nonnegative(name, v)?,
+            Kind::Finite => finite(name, v)?,
+            Kind::AtLeastOne if !(v.is_finite() && v >= 1.0) => {
+                return Err(bad(name, "finite and >= 1", v));
+            }
+            _ => {}
+        }
+        self.range.map_or(Ok(()), |r| within(name, v, r))
+    }
+
+    /// Store `v`, refused (by its check, or by what the encoding allows) when it encodes no value.
+    fn store(&self, s: &mut Settings, v: f64) -> Result<(), NmpcError> {
+        if (self.access.set)(s, v) {
+            return Ok(());
+        }
+        self.check(v)?;
+        Err(bad(
+            self.name,
+            match self.kind {
+                Kind::Choice(items) => items,
+                Kind::Flag => "0 or 1",
+                _ => "a whole number",
+            },
+            v,
+        ))
+    }
+}
+
+/// A count from its encoding.
+fn count(v: f64) -> Option<usize> {
+    (v >= 0.0 && v.fract() == 0.0 && v < 9e15).then_some(v as usize)
+}
+
+macro_rules! real {
+    ($($field:tt)+) => {
+        Access {
+            get: |s| s.$($field)+,
+            set: |s, v| {
+                s.$($field)+ = v;
+                true
+            },
+        }
+    };
+}
+
+macro_rules! whole {
+    ($($field:tt)+) => {
+        Access {
+            get: |s| s.$($field)+ as f64,
+            set: |s, v| count(v).map(|n| s.$($field)+ = n).is_some(),
+        }
+    };
+}
+
+macro_rules! flag {
+    ($($field:tt)+) => {
+        Access {
+            get: |s| f64::from(u8::from(s.$($field)+)),
+            set: |s, v| {
+                s.$($field)+ = v == 1.0;
+                v == 0.0 || v == 1.0
+            },
+        }
+    };
+}
+
+macro_rules! choice {
+    ($type:ty, $($field:tt)+) => {
+        Access {
+            get: |s| f64::from(s.$($field)+.index()),
+            set: |s, v| {
+                let item = (v.fract() == 0.0).then(|| <$type>::from_index(v as i32)).flatten();
+                item.map(|c| s.$($field)+ = c).is_some()
+            },
+        }
+    };
+}
+
+/// A row of [`FIELDS`]: a setting the FMU declares.
+const fn param(
+    name: &'static str,
+    kind: Kind,
+    range: Option<(f64, f64)>,
+    access: Access,
+    (vr, tunable, unit, description): (u32, bool, &'static str, &'static str),
+) -> Field {
+    Field {
+        name,
+        kind,
+        range,
+        access,
+        fmu: Some(Declared {
+            vr,
+            tunable,
+            unit,
+            description,
+            enumeration: None,
+        }),
+    }
+}
+
+/// [`param`] of an enumeration, declared with its type.
+const fn enumerated(
+    name: &'static str,
+    items: &'static str,
+    access: Access,
+    (vr, tunable, description): (u32, bool, &'static str),
+    enumeration: fn() -> fmi2_cs::description::Enumeration,
+) -> Field {
+    let mut f = param(
+        name,
+        Kind::Choice(items),
+        None,
+        access,
+        (vr, tunable, "", description),
+    );
+    if let Some(d) = &mut f.fmu {
+        d.enumeration = Some(enumeration);
+    }
+    f
+}
+
+/// A row of [`FIELDS`] that only the Rust API sets.
+const fn option(
+    name: &'static str,
+    kind: Kind,
+    range: Option<(f64, f64)>,
+    access: Access,
+) -> Field {
+    Field {
+        name,
+        kind,
+        range,
+        access,
+        fmu: None,
+    }
+}
+
+const fn counts((min, max): (usize, usize)) -> Option<(f64, f64)> {
+    Some((min as f64, max as f64))
+}
+
+/// Every scalar setting, in the order they are checked and encoded: the one table from which
+/// [`Settings::validate`], the settings codec ([`Settings::fields`], [`Settings::with_fields`]) and
+/// the FMU's parameters (get, set, FMU state, model description) are derived. The obstacles are the
+/// one list outside it. A new setting is one row here plus its field in [`Settings`].
+#[rustfmt::skip]
+pub const FIELDS: &[Field] = {
+    use crate::fmu::variables::*;
+    use Kind::*;
+    use limits::*;
+    const T: bool = true;
+    const F: bool = false;
+    &[
+        // name, kind, range, field; FMU: (value reference, tunable, unit, description)
+        param("horizon", Count, counts(HORIZON), whole!(horizon), (VR_HORIZON, F, "", "prediction horizon N")),
+        param("dt", Positive, Some(DT), real!(dt), (VR_DT, F, "s", "sampling time of the OCP; fmi2DoStep must use this step")),
+        param("epsilon", NonNegative, Some(WEIGHT), real!(epsilon), (VR_EPSILON, T, "1", "approach B terminal region: |x_N - x_target|^2 <= epsilon (state components as numbers: rad, rad/s)")),
+        param("q1", NonNegative, Some(WEIGHT), real!(q[0]), (VR_Q1, T, "1/rad2", "state weight Q[1,1]")),
+        param("q2", NonNegative, Some(WEIGHT), real!(q[1]), (VR_Q1 + 1, T, "s2/rad2", "state weight Q[2,2]")),
+        param("q3", NonNegative, Some(WEIGHT), real!(q[2]), (VR_Q1 + 2, T, "1/rad2", "state weight Q[3,3]")),
+        param("q4", NonNegative, Some(WEIGHT), real!(q[3]), (VR_Q1 + 3, T, "s2/rad2", "state weight Q[4,4]")),
+        param("r1", Positive, Some(INPUT_WEIGHT), real!(r[0]), (VR_R1, T, "1/(N.m)2", "input weight R[1,1]")),
+        param("r2", Positive, Some(INPUT_WEIGHT), real!(r[1]), (VR_R2, T, "1/(N.m)2", "input weight R[2,2]")),
+        param("u1_max", Positive, Some(TORQUE), real!(u_max[0]), (VR_U1_MAX, T, "N.m", "limit |u1| <= u1_max")),
+        param("u2_max", Positive, Some(TORQUE), real!(u_max[1]), (VR_U2_MAX, T, "N.m", "limit |u2| <= u2_max")),
+        param("omega1_max", Positive, Some(SPEED), real!(omega_max[0]), (VR_OMEGA1_MAX, T, "rad/s", "limit |omega1| <= omega1_max at nodes 1..N")),
+        param("omega2_max", Positive, Some(SPEED), real!(omega_max[1]), (VR_OMEGA2_MAX, T, "rad/s", "limit |omega2| <= omega2_max at nodes 1..N")),
+        param("target_theta1", Finite, Some(ANGLE), real!(target[0]), (VR_TARGET_THETA1, T, "rad", "target theta1 (any representative: the controller picks the equivalent one)")),
+        param("target_theta2", Finite, Some(ANGLE), real!(target[1]), (VR_TARGET_THETA2, T, "rad", "target theta2 (any representative)")),
+        param("L1", Positive, Some(LENGTH), real!(arm.l1), (VR_L1, F, "m", "model: length of link 1")),
+        param("L2", Positive, Some(LENGTH), real!(arm.l2), (VR_L2, F, "m", "model: length of link 2")),
+        param("M1", Positive, Some(MASS), real!(arm.m1), (VR_M1, F, "kg", "model: point mass at the elbow")),
+        param("M2", Positive, Some(MASS), real!(arm.m2), (VR_M2, F, "kg", "model: point mass at the tip")),
+        param("g", NonNegative, Some(G), real!(arm.g), (VR_G, F, "m/s2", "model: gravitational acceleration")),
+        option("damping1", NonNegative, Some(DAMPING), real!(arm.damping1)),
+        option("damping2", NonNegative, Some(DAMPING), real!(arm.damping2)),
+        param("clearance_margin", NonNegative, Some(RADIUS), real!(clearance_margin), (VR_CLEARANCE_MARGIN, T, "m", "safety margin of the obstacle constraint: d - r >= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)")),
+        param("max_iterations", Count, counts(ITERATIONS), whole!(solver.max_iterations), (VR_MAX_ITERATIONS, T, "", "SQP iteration limit per step (status 1 when hit)")),
+        param("time_limit", Positive, Some(TIME_LIMIT), real!(solver.time_limit), (VR_TIME_LIMIT, T, "s", "wall-time limit of one solve (status 1 when hit)")),
+        option("kkt_tol", Positive, None, real!(solver.kkt_tol)),
+        option("feasibility_tol", Positive, None, real!(solver.feasibility_tol)),
+        option("reduced_factor", AtLeastOne, None, real!(solver.reduced_factor)),
+        option("slack_penalty", Positive, None, real!(solver.slack_penalty)),
+        option("terminal_penalty", Positive, None, real!(solver.terminal_penalty)),
+        option("slack_threshold", Positive, None, real!(solver.slack_threshold)),
+        option("regularization", NonNegative, None, real!(solver.regularization)),
+        enumerated("approach", "0 (A) or 1 (B)", choice!(Approach, approach), (VR_APPROACH, F, "formulation: A long horizon, B terminal region |e_N|^2 <= epsilon"), approach_type),
+        enumerated("integrator", "0 (Euler) or 1 (RK4)", choice!(Integrator, integrator), (VR_INTEGRATOR, F, "prediction model: forward Euler (paper) or RK4"), integrator_type),
+        enumerated("convention", "0 (absolute) or 1 (relative)", choice!(arm_model::Convention, arm.convention), (VR_CONVENTION, F, "angle convention of theta2 and u"), convention_type),
+        enumerated("mode", "0 (SQP) or 1 (RTI)", choice!(Mode, mode), (VR_MODE, F, "how much optimisation each step does"), mode_type),
+        enumerated("qp_solver", "0 (auto), 1 (Clarabel) or 2 (Riccati)", choice!(QpBackend, solver.qp_solver), (VR_QP_SOLVER, F, "QP solver of the SQP's subproblems"), qp_solver_type),
+        option("hessian", Choice("0 (Gauss-Newton), 1 (exact) or 2 (exact, Riccati-convexified)"), None, choice!(Hessian, solver.hessian)),
+        option("second_order_correction", Flag, None, flag!(solver.second_order_correction)),
+        option("filter_line_search", Flag, None, flag!(solver.filter_line_search)),
+        param("delay_compensation", Flag, None, flag!(delay_compensation), (VR_DELAY_COMPENSATION, F, "", "plan from the state predicted one step ahead with the command in flight (for Jacobi masters)")),
+        param("state_constraints", Flag, None, flag!(state_constraints), (VR_STATE_CONSTRAINTS, F, "", "false drops the obstacle and speed constraints (the paper's failure case 1)")),
+        param("swept_clearance", Flag, None, flag!(swept_clearance), (VR_SWEPT_CLEARANCE, F, "", "the obstacle constraint also holds along the predicted path between the nodes (false: the paper's node-only constraint)")),
+        param("measurement_check", Flag, None, flag!(measurement_check), (VR_MEASUREMENT_CHECK, F, "", "reject a measurement no arm within the limits can reach in one step from the expected state (status 4) and plan from the expected state; the first step is checked against the measurement set during initialisation")),
+    ]
+};
+
+/// Number of [`FIELDS`].
+pub const FIELD_COUNT: usize = FIELDS.len();
+
+impl Settings {
+    /// Every field's encoding, in [`FIELDS`] order (the obstacles are not in it).
+    pub fn fields(&self) -> [f64; FIELD_COUNT] {
+        std::array::from_fn(|i| (FIELDS[i].access.get)(self))
+    }
+
+    /// `self` with every field set from `values` ([`Settings::fields`]'s form), not yet
+    /// validated; refused when a value encodes no value of its field (an unknown enumeration item,
+    /// a negative count).
+    pub fn with_fields(mut self, values: &[f64; FIELD_COUNT]) -> Result<Settings, NmpcError> {
+        for (f, &v) in FIELDS.iter().zip(values) {
+            f.store(&mut self, v)?;
+        }
+        Ok(self)
+    }
+
+    /// Append the settings codec's form: [`Settings::fields`], the obstacle count, (x, y, r) per
+    /// obstacle.
+    pub fn encode(&self, out: &mut Vec<f64>) {
+        out.extend_from_slice(&self.fields());
+        out.push(self.obstacles.len() as f64);
+        for c in &self.obstacles {
+            out.extend_from_slice(&[c.center[0], c.center[1], c.r]);
+        }
+    }
+
+    /// Read what [`Settings::encode`] wrote at the front of `v`: the settings (not yet validated)
+    /// and how many values they took.
+    pub fn decode(v: &[f64]) -> Result<(Settings, usize), NmpcError> {
+        let short = || NmpcError::Snapshot(format!("settings truncated at {} values", v.len()));
+        let fields = v.get(..FIELD_COUNT).ok_or_else(short)?;
+        let values: &[f64; FIELD_COUNT] = fields.try_into().map_err(|_| short())?;
+        let mut s = Settings::default()
+            .with_fields(values)
+            .map_err(|e| NmpcError::Snapshot(e.to_string()))?;
+        let n = v
+            .get(FIELD_COUNT)
+            .copied()
+            .and_then(count)
+            .ok_or_else(short)?;
+        let circles = v
+            .get(FIELD_COUNT + 1..)
+            .filter(|rest| n <= rest.len() / 3)
+            .ok_or_else(short)?;
+        s.obstacles = circles
+            .chunks_exact(3)
+            .take(n)
+            .map(|c| Circle {
+                center: Vector2::new(c[0], c[1]),
+                r: c[2],
+            })
+            .collect();
+        Ok((s, FIELD_COUNT + 1 + 3 * n))
+    }
+}
+
 /// FMU name of a coordinate of obstacle `i` (0-based): `obstacle_x`, `obstacle2_x`, ...
 pub fn obstacle_field(i: usize, coordinate: &str) -> String {
     if i == 0 {
@@ -393,100 +746,24 @@ pub fn obstacle_field(i: usize, coordinate: &str) -> String {
 impl Settings {
     /// Check every field; the error names the FMU variable ("horizon must be >= 1, was 0").
     pub fn validate(&self) -> Result<(), NmpcError> {
-        use limits::*;
-        let n = self.horizon;
-        if n < HORIZON.0 {
-            return Err(bad("horizon", format!(">= {}", HORIZON.0), n as f64));
+        for f in FIELDS {
+            f.check((f.access.get)(self))?;
         }
-        if n > HORIZON.1 {
-            return Err(bad("horizon", format!("<= {}", HORIZON.1), n as f64));
-        }
-        if self.obstacles.len() > OBSTACLES {
+        if self.obstacles.len() > limits::OBSTACLES {
             let count = self.obstacles.len() as f64;
-            return Err(bad("obstacle_count", format!("<= {OBSTACLES}"), count));
-        }
-        finite_positive("dt", self.dt)?;
-        within("dt", self.dt, DT)?;
-        finite_nonnegative("epsilon", self.epsilon)?;
-        within("epsilon", self.epsilon, WEIGHT)?;
-        for (i, &q) in self.q.iter().enumerate() {
-            let name = ["q1", "q2", "q3", "q4"][i];
-            finite_nonnegative(name, q)?;
-            within(name, q, WEIGHT)?;
-        }
-        for (i, &r) in self.r.iter().enumerate() {
-            let name = ["r1", "r2"][i];
-            finite_positive(name, r)?;
-            within(name, r, INPUT_WEIGHT)?;
-        }
-        for (name, v) in [("u1_max", self.u_max[0]), ("u2_max", self.u_max[1])] {
-            finite_positive(name, v)?;
-            within(name, v, TORQUE)?;
-        }
-        for (name, v) in [
-            ("omega1_max", self.omega_max[0]),
-            ("omega2_max", self.omega_max[1]),
-        ] {
-            finite_positive(name, v)?;
-            within(name, v, SPEED)?;
-        }
-        for (name, v) in [
-            ("target_theta1", self.target[0]),
-            ("target_theta2", self.target[1]),
-        ] {
-            finite(name, v)?;
-            within(name, v, ANGLE)?;
+            let requirement = format!("<= {}", limits::OBSTACLES);
+            return Err(bad("obstacle_count", requirement, count));
         }
         for (i, c) in self.obstacles.iter().enumerate() {
             for (coordinate, v) in [("x", c.center[0]), ("y", c.center[1])] {
                 let name = obstacle_field(i, coordinate);
                 finite(&name, v)?;
-                within(&name, v, COORDINATE)?;
+                within(&name, v, limits::COORDINATE)?;
             }
             let name = obstacle_field(i, "r");
             finite_positive(&name, c.r)?;
-            within(&name, c.r, RADIUS)?;
+            within(&name, c.r, limits::RADIUS)?;
         }
-        for (name, v) in [("L1", self.arm.l1), ("L2", self.arm.l2)] {
-            finite_positive(name, v)?;
-            within(name, v, LENGTH)?;
-        }
-        for (name, v) in [("M1", self.arm.m1), ("M2", self.arm.m2)] {
-            finite_positive(name, v)?;
-            within(name, v, MASS)?;
-        }
-        finite_nonnegative("g", self.arm.g)?;
-        within("g", self.arm.g, G)?;
-        for (name, v) in [
-            ("damping1", self.arm.damping1),
-            ("damping2", self.arm.damping2),
-        ] {
-            finite_nonnegative(name, v)?;
-            within(name, v, DAMPING)?;
-        }
-        finite_nonnegative("clearance_margin", self.clearance_margin)?;
-        within("clearance_margin", self.clearance_margin, RADIUS)?;
-        let s = &self.solver;
-        let iterations = s.max_iterations;
-        if iterations < ITERATIONS.0 {
-            let requirement = format!(">= {}", ITERATIONS.0);
-            return Err(bad("max_iterations", requirement, iterations as f64));
-        }
-        if iterations > ITERATIONS.1 {
-            let requirement = format!("<= {}", ITERATIONS.1);
-            return Err(bad("max_iterations", requirement, iterations as f64));
-        }
-        finite_positive("time_limit", s.time_limit)?;
-        within("time_limit", s.time_limit, TIME_LIMIT)?;
-        finite_positive("kkt_tol", s.kkt_tol)?;
-        finite_positive("feasibility_tol", s.feasibility_tol)?;
-        if !(s.reduced_factor.is_finite() && s.reduced_factor >= 1.0) {
-            return Err(bad("reduced_factor", "finite and >= 1", s.reduced_factor));
-        }
-        finite_positive("slack_penalty", s.slack_penalty)?;
-        finite_positive("terminal_penalty", s.terminal_penalty)?;
-        finite_positive("slack_threshold", s.slack_threshold)?;
-        finite_nonnegative("regularization", s.regularization)?;
         Ok(())
     }
 
@@ -666,5 +943,79 @@ mod tests {
         assert!(e.to_string().contains("horizon"));
         let e = s.check_same_structure(&t).unwrap_err();
         assert!(e.to_string().starts_with("obstacle_count"));
+    }
+
+    #[test]
+    fn every_field_round_trips_through_the_codec() {
+        let mut s = Settings::default();
+        s.approach = Approach::B;
+        s.mode = Mode::Rti;
+        s.horizon = 7;
+        s.q = [3.0, 0.5, 2.0, 0.25];
+        s.arm.convention = arm_model::Convention::Relative;
+        s.solver.hessian = Hessian::Exact;
+        s.solver.qp_solver = QpBackend::Riccati;
+        s.delay_compensation = true;
+        s.obstacles.push(Circle {
+            center: Vector2::new(-0.5, 1.25),
+            r: 0.2,
+        });
+        let mut v = Vec::new();
+        s.encode(&mut v);
+        v.push(42.0);
+        let (back, used) = Settings::decode(&v).unwrap();
+        assert_eq!(back, s);
+        assert_eq!(used, v.len() - 1);
+        assert!(Settings::decode(&v[..used - 1]).is_err());
+    }
+
+    #[test]
+    fn a_value_no_field_can_hold_is_refused_by_name() {
+        let d = Settings::default();
+        let index = |name| FIELDS.iter().position(|f| f.name == name).unwrap();
+        let cases = [
+            ("horizon", -3.0, "horizon must be >= 1, was -3"),
+            ("approach", 2.0, "approach must be 0 (A) or 1 (B), was 2"),
+            (
+                "qp_solver",
+                0.5,
+                "qp_solver must be 0 (auto), 1 (Clarabel) or 2 (Riccati), was 0.5",
+            ),
+            (
+                "swept_clearance",
+                2.0,
+                "swept_clearance must be 0 or 1, was 2",
+            ),
+        ];
+        for (name, value, message) in cases {
+            let mut fields = d.fields();
+            fields[index(name)] = value;
+            let e = d.clone().with_fields(&fields).unwrap_err();
+            assert_eq!(e.to_string(), message);
+        }
+    }
+
+    #[test]
+    fn fmu_rows_have_distinct_names_and_value_references_per_type() {
+        let declared: Vec<_> = FIELDS.iter().filter(|f| f.fmu.is_some()).collect();
+        for (i, a) in declared.iter().enumerate() {
+            for b in &declared[i + 1..] {
+                assert_ne!(a.name, b.name);
+                let same_type = matches!(
+                    (a.kind, b.kind),
+                    (Kind::Count | Kind::Choice(_), Kind::Count | Kind::Choice(_))
+                        | (Kind::Flag, Kind::Flag)
+                ) || ![a.kind, b.kind]
+                    .iter()
+                    .any(|k| matches!(k, Kind::Count | Kind::Choice(_) | Kind::Flag));
+                let (va, vb) = (a.fmu.unwrap().vr, b.fmu.unwrap().vr);
+                assert!(
+                    !same_type || va != vb,
+                    "{} and {} share {va}",
+                    a.name,
+                    b.name
+                );
+            }
+        }
     }
 }

@@ -19,7 +19,7 @@ pub mod variables;
 
 fmi2_cs::export_fmu!(crate::fmu::Controller);
 
-use arm_model::{Circle, Convention, Input, State};
+use arm_model::{Circle, Input, State};
 use fmi2_cs::description::obstacles;
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
 use nalgebra::Vector2;
@@ -27,30 +27,30 @@ use nalgebra::Vector2;
 use crate::controller::{Fallback, Nmpc, STATE_NAMES, SolveStatus, StepReport};
 use crate::error::NmpcError;
 use crate::ocp::ConstraintFamily;
-use crate::settings::{Approach, Integrator, Mode, QpBackend, Settings};
+use crate::settings::{FIELD_COUNT, Settings};
 use variables::*;
 
-/// Leading bytes of a saved controller state (format version 2).
-const STATE_TAG: &[u8] = b"arm_nmpc/5";
+/// Leading bytes of a saved controller state; a new layout gets a new tag, so that an older state is
+/// refused by name.
+const STATE_TAG: &[u8] = b"arm_nmpc/6";
 
 /// Relative tolerance on `communicationStepSize == dt`.
 const STEP_TOLERANCE: f64 = 1e-9;
 
-/// Parameters as set by the importer; turned into validated [`Settings`] at initialisation and
-/// whenever a tunable one changes.
+impl From<NmpcError> for FmuError {
+    fn from(e: NmpcError) -> FmuError {
+        FmuError::Error(e.to_string())
+    }
+}
+
+/// Parameters as set by the importer, in the settings codec's form (so that a negative horizon or
+/// an unknown enumeration item is reported as set); turned into validated [`Settings`] at
+/// initialisation and whenever a tunable one changes.
 #[derive(Debug, Clone, PartialEq)]
 struct Parameters {
-    /// Real and Boolean parameters live here directly; integers are kept raw so that a negative
-    /// horizon is reported as such.
-    settings: Settings,
-    approach: i32,
-    horizon: i32,
-    integrator: i32,
-    convention: i32,
-    mode: i32,
-    max_iterations: i32,
-    obstacle_count: i32,
-    qp_solver: i32,
+    /// Every row of [`FIELDS`], the FMU's parameters and the Rust API's options alike.
+    fields: [f64; FIELD_COUNT],
+    obstacle_count: f64,
     obstacles: obstacles::Obstacles,
 }
 
@@ -62,24 +62,10 @@ impl Default for Parameters {
             *o = [c.center[0], c.center[1], c.r];
         }
         Parameters {
-            approach: settings.approach.index(),
-            horizon: settings.horizon as i32,
-            integrator: settings.integrator.index(),
-            convention: settings.arm.convention.index(),
-            mode: mode_index(settings.mode),
-            max_iterations: settings.solver.max_iterations as i32,
-            obstacle_count: settings.obstacles.len() as i32,
-            qp_solver: settings.solver.qp_solver.index(),
+            fields: settings.fields(),
+            obstacle_count: settings.obstacles.len() as f64,
             obstacles,
-            settings,
         }
-    }
-}
-
-fn mode_index(m: Mode) -> i32 {
-    match m {
-        Mode::Sqp => 0,
-        Mode::Rti => 1,
     }
 }
 
@@ -94,52 +80,15 @@ fn setting_error(field: &str, requirement: impl Into<String>, value: f64) -> Nmp
 impl Parameters {
     /// The validated settings these parameters describe.
     fn settings(&self) -> Result<Settings, NmpcError> {
-        let mut s = self.settings.clone();
-        s.approach = Approach::from_index(self.approach)
-            .ok_or_else(|| setting_error("approach", "0 (A) or 1 (B)", self.approach as f64))?;
-        if self.horizon < 1 {
-            return Err(setting_error("horizon", ">= 1", self.horizon as f64));
+        let mut s = Settings::default().with_fields(&self.fields)?;
+        let count = self.obstacle_count;
+        if !(0.0..=MAX_OBSTACLES as f64).contains(&count) {
+            let requirement = format!("between 0 and {MAX_OBSTACLES}");
+            return Err(setting_error("obstacle_count", requirement, count));
         }
-        s.horizon = self.horizon as usize;
-        s.integrator = Integrator::from_index(self.integrator).ok_or_else(|| {
-            setting_error("integrator", "0 (Euler) or 1 (RK4)", self.integrator as f64)
-        })?;
-        s.arm.convention = Convention::from_index(self.convention).ok_or_else(|| {
-            setting_error(
-                "convention",
-                "0 (absolute) or 1 (relative)",
-                self.convention as f64,
-            )
-        })?;
-        s.mode = match self.mode {
-            0 => Mode::Sqp,
-            1 => Mode::Rti,
-            m => return Err(setting_error("mode", "0 (SQP) or 1 (RTI)", m as f64)),
-        };
-        if self.max_iterations < 1 {
-            return Err(setting_error(
-                "max_iterations",
-                ">= 1",
-                self.max_iterations as f64,
-            ));
-        }
-        s.solver.max_iterations = self.max_iterations as usize;
-        s.solver.qp_solver = QpBackend::from_index(self.qp_solver).ok_or_else(|| {
-            setting_error(
-                "qp_solver",
-                "0 (auto), 1 (Clarabel) or 2 (Riccati)",
-                self.qp_solver as f64,
-            )
-        })?;
-        if !(0..=MAX_OBSTACLES as i32).contains(&self.obstacle_count) {
-            return Err(setting_error(
-                "obstacle_count",
-                format!("between 0 and {MAX_OBSTACLES}"),
-                self.obstacle_count as f64,
-            ));
-        }
+        let count = count as usize;
         // inactive slots too stay in their declared range, so that the description holds for them
-        for i in self.obstacle_count as usize..MAX_OBSTACLES {
+        for i in count..MAX_OBSTACLES {
             for (c, (min, max)) in arm_model::limits::OBSTACLE.into_iter().enumerate() {
                 let v = self.obstacles[i][c];
                 if !(min..=max).contains(&v) {
@@ -148,7 +97,7 @@ impl Parameters {
                 }
             }
         }
-        s.obstacles = self.obstacles[..self.obstacle_count as usize]
+        s.obstacles = self.obstacles[..count]
             .iter()
             .map(|&[x, y, r]| Circle {
                 center: Vector2::new(x, y),
@@ -157,64 +106,35 @@ impl Parameters {
             .collect();
         s.validated()
     }
-}
 
-/// The Real parameter behind `vr`: its FMU name, whether it is tunable, and its slot.
-fn real_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, bool, &mut f64)> {
-    let s = &mut p.settings;
-    Some(match vr {
-        VR_EPSILON => ("epsilon", true, &mut s.epsilon),
-        VR_R1 => ("r1", true, &mut s.r[0]),
-        VR_R2 => ("r2", true, &mut s.r[1]),
-        VR_U1_MAX => ("u1_max", true, &mut s.u_max[0]),
-        VR_U2_MAX => ("u2_max", true, &mut s.u_max[1]),
-        VR_OMEGA1_MAX => ("omega1_max", true, &mut s.omega_max[0]),
-        VR_OMEGA2_MAX => ("omega2_max", true, &mut s.omega_max[1]),
-        VR_DT => ("dt", false, &mut s.dt),
-        VR_TARGET_THETA1 => ("target_theta1", true, &mut s.target[0]),
-        VR_TARGET_THETA2 => ("target_theta2", true, &mut s.target[1]),
-        VR_L1 => ("L1", false, &mut s.arm.l1),
-        VR_L2 => ("L2", false, &mut s.arm.l2),
-        VR_M1 => ("M1", false, &mut s.arm.m1),
-        VR_M2 => ("M2", false, &mut s.arm.m2),
-        VR_G => ("g", false, &mut s.arm.g),
-        VR_TIME_LIMIT => ("time_limit", true, &mut s.solver.time_limit),
-        VR_CLEARANCE_MARGIN => ("clearance_margin", true, &mut s.clearance_margin),
-        _ if (VR_Q1..VR_Q1 + 4).contains(&vr) => {
-            let i = (vr - VR_Q1) as usize;
-            (["q1", "q2", "q3", "q4"][i], true, &mut s.q[i])
+    /// The parameter of type `ty` behind `vr`: its FMU name, whether it is tunable, and its slot.
+    fn slot(&mut self, ty: Type, vr: ValueRef) -> Option<(&'static str, bool, &mut f64)> {
+        if let Some((i, f, d)) = parameter(ty, vr) {
+            return Some((f.name, d.tunable, &mut self.fields[i]));
         }
-        _ => {
-            let (i, c) = obstacles::component(vr)?;
-            (obstacles::NAMES[i][c], true, &mut p.obstacles[i][c])
+        match ty {
+            Type::Integer if vr == VR_OBSTACLE_COUNT => {
+                Some(("obstacle_count", false, &mut self.obstacle_count))
+            }
+            Type::Real => {
+                let (i, c) = obstacles::component(vr)?;
+                Some((obstacles::NAMES[i][c], true, &mut self.obstacles[i][c]))
+            }
+            _ => None,
         }
-    })
-}
+    }
 
-/// The Integer parameter behind `vr`: its FMU name, whether it is tunable, and its slot.
-fn integer_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, bool, &mut i32)> {
-    Some(match vr {
-        VR_APPROACH => ("approach", false, &mut p.approach),
-        VR_HORIZON => ("horizon", false, &mut p.horizon),
-        VR_INTEGRATOR => ("integrator", false, &mut p.integrator),
-        VR_CONVENTION => ("convention", false, &mut p.convention),
-        VR_OBSTACLE_COUNT => ("obstacle_count", false, &mut p.obstacle_count),
-        VR_MODE => ("mode", false, &mut p.mode),
-        VR_QP_SOLVER => ("qp_solver", false, &mut p.qp_solver),
-        VR_MAX_ITERATIONS => ("max_iterations", true, &mut p.max_iterations),
-        _ => return None,
-    })
-}
-
-/// The Boolean parameter behind `vr` (both are fixed).
-fn boolean_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, &mut bool)> {
-    Some(match vr {
-        VR_DELAY_COMPENSATION => ("delay_compensation", &mut p.settings.delay_compensation),
-        VR_STATE_CONSTRAINTS => ("state_constraints", &mut p.settings.state_constraints),
-        VR_SWEPT_CLEARANCE => ("swept_clearance", &mut p.settings.swept_clearance),
-        VR_MEASUREMENT_CHECK => ("measurement_check", &mut p.settings.measurement_check),
-        _ => return None,
-    })
+    /// The value of the parameter of type `ty` behind `vr`.
+    fn value(&self, ty: Type, vr: ValueRef) -> Option<f64> {
+        if let Some((i, _, _)) = parameter(ty, vr) {
+            return Some(self.fields[i]);
+        }
+        match ty {
+            Type::Integer if vr == VR_OBSTACLE_COUNT => Some(self.obstacle_count),
+            Type::Real => obstacles::component(vr).map(|(i, c)| self.obstacles[i][c]),
+            _ => None,
+        }
+    }
 }
 
 /// May a parameter change in `phase`? Fixed ones only before the end of initialisation; tunable ones
@@ -232,8 +152,8 @@ fn check_phase(name: &str, tunable: bool, phase: Phase) -> Result<(), FmuError> 
     }
 }
 
-fn unknown(kind: &str, vr: ValueRef) -> FmuError {
-    FmuError::Error(format!("unknown {kind} value reference {vr}"))
+fn unknown(ty: Type, vr: ValueRef) -> FmuError {
+    FmuError::Error(format!("unknown {} value reference {vr}", ty.name()))
 }
 
 fn output_error(vr: ValueRef) -> FmuError {
@@ -396,6 +316,36 @@ fn describe(t: f64, r: &StepReport) -> String {
 }
 
 impl Controller {
+    /// The value of the parameter of type `ty` behind `vr`.
+    fn parameter(&self, ty: Type, vr: ValueRef) -> Result<f64, FmuError> {
+        self.params.value(ty, vr).ok_or_else(|| unknown(ty, vr))
+    }
+
+    /// Set the parameter of type `ty` behind `vr` to `value` (its encoding). A change between
+    /// steps is checked now and used at the next step.
+    fn set_parameter(
+        &mut self,
+        ty: Type,
+        vr: ValueRef,
+        value: f64,
+        phase: Phase,
+    ) -> Result<(), FmuError> {
+        // Parameters hold no heap data: trying the change on a copy costs no allocation
+        let mut candidate = self.params.clone();
+        let (name, tunable, slot) = candidate.slot(ty, vr).ok_or_else(|| unknown(ty, vr))?;
+        check_phase(name, tunable, phase)?;
+        if value.is_nan() {
+            return Err(FmuError::Error(format!("{name} must not be NaN")));
+        }
+        *slot = value;
+        if phase == Phase::StepComplete {
+            candidate.settings()?;
+            self.retune = true;
+        }
+        self.params = candidate;
+        Ok(())
+    }
+
     fn fresh() -> Controller {
         Controller {
             params: Parameters::default(),
@@ -415,19 +365,13 @@ impl Controller {
             .as_mut()
             .ok_or_else(|| FmuError::Error("not initialised".into()))?;
         if self.retune {
-            let settings = self
-                .params
-                .settings()
-                .map_err(|e| FmuError::Error(e.to_string()))?;
-            nmpc.update_settings(settings)
-                .map_err(|e| FmuError::Error(e.to_string()))?;
+            let settings = self.params.settings()?;
+            nmpc.update_settings(settings)?;
             self.retune = false;
         }
         let x = State::from(self.x);
         let u_in_flight = Input::from(self.out.u);
-        let report = nmpc
-            .step(&x, &u_in_flight)
-            .map_err(|e| FmuError::Error(e.to_string()))?;
+        let report = nmpc.step(&x, &u_in_flight)?;
         self.out = Outputs::from_report(&report);
         log.log(
             LogStatus::Ok,
@@ -491,12 +435,7 @@ impl Model for Controller {
             VR_TERMINAL_ERROR => o.terminal_error,
             VR_KKT_RESIDUAL => o.kkt_residual,
             VR_MAX_SLACK => o.max_slack,
-            _ => {
-                let mut p = self.params.clone();
-                real_param(&mut p, vr)
-                    .map(|(_, _, v)| *v)
-                    .ok_or_else(|| unknown("Real", vr))?
-            }
+            _ => self.parameter(Type::Real, vr)?,
         })
     }
 
@@ -504,24 +443,17 @@ impl Model for Controller {
         match vr {
             VR_STATUS => Ok(self.out.status),
             VR_ITERATIONS => Ok(self.out.iterations),
-            _ => {
-                let mut p = self.params.clone();
-                integer_param(&mut p, vr)
-                    .map(|(_, _, v)| *v)
-                    .ok_or_else(|| unknown("Integer", vr))
-            }
+            // set from an i32, so the cast is exact
+            _ => Ok(self.parameter(Type::Integer, vr)? as i32),
         }
     }
 
     fn get_boolean(&self, vr: ValueRef) -> Result<bool, FmuError> {
-        let mut p = self.params.clone();
-        boolean_param(&mut p, vr)
-            .map(|(_, v)| *v)
-            .ok_or_else(|| unknown("Boolean", vr))
+        Ok(self.parameter(Type::Boolean, vr)? != 0.0)
     }
 
     fn get_string(&self, vr: ValueRef) -> Result<&str, FmuError> {
-        Err(unknown("String", vr))
+        Err(unknown(Type::String, vr))
     }
 
     fn set_real(&mut self, vr: ValueRef, value: f64, phase: Phase) -> Result<(), FmuError> {
@@ -541,25 +473,7 @@ impl Model for Controller {
                 Ok(())
             }
             VR_U1..=VR_MAX_SLACK => Err(output_error(vr)),
-            _ => {
-                let mut candidate = self.params.clone();
-                let (name, tunable, slot) =
-                    real_param(&mut candidate, vr).ok_or_else(|| unknown("Real", vr))?;
-                check_phase(name, tunable, phase)?;
-                if value.is_nan() {
-                    return Err(FmuError::Error(format!("{name} must not be NaN")));
-                }
-                *slot = value;
-                if phase == Phase::StepComplete {
-                    // a tunable change during stepping is checked now and used at the next step
-                    candidate
-                        .settings()
-                        .map_err(|e| FmuError::Error(e.to_string()))?;
-                    self.retune = true;
-                }
-                self.params = candidate;
-                Ok(())
-            }
+            _ => self.set_parameter(Type::Real, vr, value, phase),
         }
     }
 
@@ -567,31 +481,15 @@ impl Model for Controller {
         if vr == VR_STATUS || vr == VR_ITERATIONS {
             return Err(output_error(vr));
         }
-        let mut candidate = self.params.clone();
-        let (name, tunable, slot) =
-            integer_param(&mut candidate, vr).ok_or_else(|| unknown("Integer", vr))?;
-        check_phase(name, tunable, phase)?;
-        *slot = value;
-        if phase == Phase::StepComplete {
-            candidate
-                .settings()
-                .map_err(|e| FmuError::Error(e.to_string()))?;
-            self.retune = true;
-        }
-        self.params = candidate;
-        Ok(())
+        self.set_parameter(Type::Integer, vr, f64::from(value), phase)
     }
 
     fn set_boolean(&mut self, vr: ValueRef, value: bool, phase: Phase) -> Result<(), FmuError> {
-        let (name, slot) =
-            boolean_param(&mut self.params, vr).ok_or_else(|| unknown("Boolean", vr))?;
-        check_phase(name, false, phase)?;
-        *slot = value;
-        Ok(())
+        self.set_parameter(Type::Boolean, vr, f64::from(u8::from(value)), phase)
     }
 
     fn set_string(&mut self, vr: ValueRef, _value: &str, _phase: Phase) -> Result<(), FmuError> {
-        Err(unknown("String", vr))
+        Err(unknown(Type::String, vr))
     }
 
     fn enter_initialization(&mut self, _log: &mut dyn Log) -> Result<(), FmuError> {
@@ -599,16 +497,13 @@ impl Model for Controller {
     }
 
     fn exit_initialization(&mut self, log: &mut dyn Log) -> Result<(), FmuError> {
-        let settings = self
-            .params
-            .settings()
-            .map_err(|e| FmuError::Error(e.to_string()))?;
+        let settings = self.params.settings()?;
         log.log(
             LogStatus::Ok,
             LOG_EVENTS,
             &format!("building the NMPC: {settings:?}"),
         );
-        let nmpc = Nmpc::new(settings).map_err(|e| FmuError::Error(e.to_string()))?;
+        let nmpc = Nmpc::new(settings)?;
         self.nmpc = Some(nmpc);
         self.retune = false;
         // Solve once so that u1, u2 are valid before the first step, then put the controller back
@@ -620,8 +515,7 @@ impl Model for Controller {
             .unwrap_or_default();
         self.solve(0.0, log)?;
         if let Some(n) = self.nmpc.as_mut() {
-            n.restore_bytes(&before)
-                .map_err(|e| FmuError::Error(e.to_string()))?;
+            n.restore_bytes(&before)?;
             if self.measured_at_init {
                 n.expect_measurement(&State::from(self.x));
             }
@@ -631,7 +525,7 @@ impl Model for Controller {
     }
 
     fn do_step(&mut self, t: f64, h: f64, log: &mut dyn Log) -> Result<(), FmuError> {
-        let dt = self.params.settings.dt;
+        let dt = self.parameter(Type::Real, VR_DT)?;
         if !(h.is_finite() && (h - dt).abs() <= STEP_TOLERANCE * dt) {
             return Err(FmuError::Error(format!(
                 "communicationStepSize must equal dt = {dt} s (the OCP's sampling time), was {h}"
@@ -649,26 +543,8 @@ impl Model for Controller {
         let mut w = StateWriter::new();
         w.put_bytes(STATE_TAG);
         let p = &self.params;
-        let s = &p.settings;
-        w.put_i32(p.approach)
-            .put_i32(p.horizon)
-            .put_i32(p.integrator)
-            .put_i32(p.convention);
-        w.put_i32(p.mode)
-            .put_i32(p.max_iterations)
-            .put_i32(p.qp_solver);
-        obstacles::put(&mut w, p.obstacle_count, &p.obstacles);
-        w.put_f64_slice(&[s.epsilon, s.dt, s.solver.time_limit, s.clearance_margin]);
-        w.put_f64_slice(&s.q)
-            .put_f64_slice(&s.r)
-            .put_f64_slice(&s.u_max);
-        w.put_f64_slice(&s.omega_max).put_f64_slice(&s.target);
-        let a = &s.arm;
-        w.put_f64_slice(&[a.l1, a.l2, a.m1, a.m2, a.g]);
-        w.put_bool(s.delay_compensation)
-            .put_bool(s.state_constraints)
-            .put_bool(s.swept_clearance)
-            .put_bool(s.measurement_check);
+        w.put_f64_slice(&p.fields);
+        obstacles::put(&mut w, p.obstacle_count as i32, &p.obstacles);
         w.put_bool(self.retune).put_f64_slice(&self.x);
         self.out.write(&mut w);
         w.put_i32(self.logged_status)
@@ -683,33 +559,10 @@ impl Model for Controller {
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), FmuError> {
         let mut r = StateReader::new(bytes);
         r.expect_bytes(STATE_TAG)?;
-        let mut p = Parameters {
-            approach: r.get_i32()?,
-            horizon: r.get_i32()?,
-            integrator: r.get_i32()?,
-            convention: r.get_i32()?,
-            mode: r.get_i32()?,
-            max_iterations: r.get_i32()?,
-            qp_solver: r.get_i32()?,
-            ..Parameters::default()
-        };
-        (p.obstacle_count, p.obstacles) = obstacles::get(&mut r)?;
-        let s = &mut p.settings;
-        let mut v4 = [0.0; 4];
-        r.get_f64_into(&mut v4)?;
-        [s.epsilon, s.dt, s.solver.time_limit, s.clearance_margin] = v4;
-        r.get_f64_into(&mut s.q)?;
-        r.get_f64_into(&mut s.r)?;
-        r.get_f64_into(&mut s.u_max)?;
-        r.get_f64_into(&mut s.omega_max)?;
-        r.get_f64_into(&mut s.target)?;
-        let mut arm = [0.0; 5];
-        r.get_f64_into(&mut arm)?;
-        [s.arm.l1, s.arm.l2, s.arm.m1, s.arm.m2, s.arm.g] = arm;
-        s.delay_compensation = r.get_bool()?;
-        s.state_constraints = r.get_bool()?;
-        s.swept_clearance = r.get_bool()?;
-        s.measurement_check = r.get_bool()?;
+        let mut p = Parameters::default();
+        r.get_f64_into(&mut p.fields)?;
+        let (count, slots) = obstacles::get(&mut r)?;
+        (p.obstacle_count, p.obstacles) = (f64::from(count), slots);
         let retune = r.get_bool()?;
         let mut x = [0.0; 4];
         r.get_f64_into(&mut x)?;
@@ -718,18 +571,16 @@ impl Model for Controller {
         let measured_at_init = r.get_bool()?;
         let nmpc = if r.get_bool()? {
             let block = r.get_block()?;
-            let settings = p.settings().map_err(|e| FmuError::Error(e.to_string()))?;
+            let settings = p.settings()?;
             // reuse the solver when the structure is unchanged (the common roll-back case)
             let mut n = match self.nmpc.take() {
                 Some(mut n) if n.settings().check_same_structure(&settings).is_ok() => {
-                    n.update_settings(settings)
-                        .map_err(|e| FmuError::Error(e.to_string()))?;
+                    n.update_settings(settings)?;
                     n
                 }
-                _ => Nmpc::new(settings).map_err(|e| FmuError::Error(e.to_string()))?,
+                _ => Nmpc::new(settings)?,
             };
-            n.restore_bytes(block)
-                .map_err(|e| FmuError::Error(e.to_string()))?;
+            n.restore_bytes(block)?;
             Some(n)
         } else {
             None
@@ -745,5 +596,54 @@ impl Model for Controller {
             measured_at_init,
         };
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameters_round_trip_through_the_fmu_state_and_an_older_layout_is_refused_by_name() {
+        let mut a = Controller::fresh();
+        a.set_real(VR_EPSILON, 0.02, Phase::Instantiated).unwrap();
+        a.set_integer(VR_HORIZON, -4, Phase::Instantiated).unwrap();
+        a.set_boolean(VR_SWEPT_CLEARANCE, false, Phase::Instantiated)
+            .unwrap();
+        a.set_real(obstacles::vr(2, 1), 0.5, Phase::Instantiated)
+            .unwrap();
+        let bytes = a.save_state();
+        let mut b = Controller::fresh();
+        b.restore_state(&bytes).unwrap();
+        assert_eq!(b.get_real(VR_EPSILON).unwrap(), 0.02);
+        assert_eq!(b.get_integer(VR_HORIZON).unwrap(), -4);
+        assert!(!b.get_boolean(VR_SWEPT_CLEARANCE).unwrap());
+        assert_eq!(b.get_real(obstacles::vr(2, 1)).unwrap(), 0.5);
+        assert_eq!(b.save_state(), bytes);
+
+        let mut older = bytes.clone();
+        older[..STATE_TAG.len()].copy_from_slice(b"arm_nmpc/5");
+        let FmuError::Error(why) = b.restore_state(&older).unwrap_err() else {
+            panic!("not an error");
+        };
+        assert!(
+            why.contains("\"arm_nmpc/5\"") && why.contains("\"arm_nmpc/6\""),
+            "{why}"
+        );
+    }
+
+    #[test]
+    fn a_parameter_is_refused_by_name_where_its_row_says() {
+        let mut c = Controller::fresh();
+        let e = c.set_real(VR_DT, 0.05, Phase::StepComplete).unwrap_err();
+        assert!(matches!(e, FmuError::Error(m) if m.starts_with("dt is a fixed parameter")));
+        let e = c.set_integer(VR_HORIZON, 0, Phase::Instantiated);
+        assert!(e.is_ok());
+        let e = c
+            .exit_initialization(&mut fmi2_cs::VecLog::default())
+            .unwrap_err();
+        assert!(matches!(e, FmuError::Error(m) if m == "horizon must be >= 1, was 0"));
+        let e = c.get_integer(VR_OBSTACLE0).unwrap_err();
+        assert!(matches!(e, FmuError::Error(m) if m == "unknown Integer value reference 200"));
     }
 }

@@ -1,12 +1,14 @@
-//! The controller's variable table: the single source of every value reference, name, type,
-//! causality, variability, unit, start value and description of `arm_nmpc`.
-//! `modelDescription/arm_nmpc.xml` is generated from it (a test checks the committed file), and the
-//! FMU's get/set dispatch uses the same constants.
+//! The controller's variable table: its inputs, outputs, value references and enumeration types,
+//! and its parameters as the rows of [`crate::settings::FIELDS`] that the FMU declares (with the
+//! obstacle slots). `modelDescription/arm_nmpc.xml` is generated from it (a test checks the
+//! committed file), and the FMU's get/set dispatch uses the same rows.
 
 use arm_model::Convention;
 use fmi2_cs::description::{Causality, Enumeration, ModelInfo, Start, Variability, Variable};
 
-use crate::settings::{Approach, Integrator, Mode, QpBackend, Settings, limits};
+use crate::settings::{
+    Approach, Declared, FIELDS, Field, Integrator, Kind, Mode, QpBackend, Settings,
+};
 
 /// Start values of the measurement inputs: the paper's x0 (straight up, at rest).
 pub const MEASUREMENT_START: [f64; 4] = [
@@ -95,17 +97,52 @@ pub const VR_STATE_CONSTRAINTS: u32 = 2;
 pub const VR_SWEPT_CLEARANCE: u32 = 3;
 pub const VR_MEASUREMENT_CHECK: u32 = 4;
 
+/// The FMI type of a variable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Type {
+    Real,
+    Integer,
+    Boolean,
+    String,
+}
+
+impl Type {
+    /// How an FMU declares a setting of this kind.
+    fn of(kind: Kind) -> Type {
+        match kind {
+            Kind::Count | Kind::Choice(_) => Type::Integer,
+            Kind::Flag => Type::Boolean,
+            _ => Type::Real,
+        }
+    }
+
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            Type::Real => "Real",
+            Type::Integer => "Integer",
+            Type::Boolean => "Boolean",
+            Type::String => "String",
+        }
+    }
+}
+
+/// The row of [`FIELDS`] that the FMU declares as the parameter of type `ty` at `vr`, with its
+/// index.
+pub(crate) fn parameter(ty: Type, vr: u32) -> Option<(usize, &'static Field, &'static Declared)> {
+    FIELDS.iter().enumerate().find_map(|(i, f)| {
+        let d = f.fmu.as_ref()?;
+        (d.vr == vr && Type::of(f.kind) == ty).then_some((i, f, d))
+    })
+}
+
 /// The whole model description. Start values are `Settings::default()`: the paper's setup
 /// (approach A, N = 20).
 pub fn model_info() -> ModelInfo {
-    use Causality::{Input, Output, Parameter};
-    use Variability::{Continuous, Discrete, Fixed, Tunable};
-    let d = Settings::default();
+    use Causality::{Input, Output};
+    use Variability::{Continuous, Discrete};
     let x0 = MEASUREMENT_START;
     let input = Variable::reals(Input, Continuous);
     let out = Variable::calculated_reals(Output, Discrete);
-    let fixed = Variable::reals(Parameter, Fixed);
-    let tunable = Variable::reals(Parameter, Tunable);
     let mut v = vec![
         input(
             "theta1",
@@ -189,198 +226,8 @@ pub fn model_info() -> ModelInfo {
             "1",
             "largest constraint slack of the returned solution, in its constraint's unit (m, rad/s or state norm; > 0: the OCP was infeasible)",
         ),
-        tunable(
-            "epsilon",
-            VR_EPSILON,
-            d.epsilon,
-            "1",
-            "approach B terminal region: |x_N - x_target|^2 <= epsilon (state components as numbers: rad, rad/s)",
-        ),
     ];
-    for (i, start) in d.q.into_iter().enumerate() {
-        let units = ["1/rad2", "s2/rad2", "1/rad2", "s2/rad2"];
-        let d = format!("state weight Q[{i},{i}]", i = i + 1);
-        v.push(tunable(
-            &format!("q{}", i + 1),
-            VR_Q1 + i as u32,
-            start,
-            units[i],
-            &d,
-        ));
-    }
-    v.extend([
-        tunable("r1", VR_R1, d.r[0], "1/(N.m)2", "input weight R[1,1]"),
-        tunable("r2", VR_R2, d.r[1], "1/(N.m)2", "input weight R[2,2]"),
-        tunable(
-            "u1_max",
-            VR_U1_MAX,
-            d.u_max[0],
-            "N.m",
-            "limit |u1| <= u1_max",
-        ),
-        tunable(
-            "u2_max",
-            VR_U2_MAX,
-            d.u_max[1],
-            "N.m",
-            "limit |u2| <= u2_max",
-        ),
-        tunable(
-            "omega1_max",
-            VR_OMEGA1_MAX,
-            d.omega_max[0],
-            "rad/s",
-            "limit |omega1| <= omega1_max at nodes 1..N",
-        ),
-        tunable(
-            "omega2_max",
-            VR_OMEGA2_MAX,
-            d.omega_max[1],
-            "rad/s",
-            "limit |omega2| <= omega2_max at nodes 1..N",
-        ),
-        fixed(
-            "dt",
-            VR_DT,
-            d.dt,
-            "s",
-            "sampling time of the OCP; fmi2DoStep must use this step",
-        ),
-        tunable(
-            "target_theta1",
-            VR_TARGET_THETA1,
-            d.target[0],
-            "rad",
-            "target theta1 (any representative: the controller picks the equivalent one)",
-        ),
-        tunable(
-            "target_theta2",
-            VR_TARGET_THETA2,
-            d.target[1],
-            "rad",
-            "target theta2 (any representative)",
-        ),
-        fixed("L1", VR_L1, d.arm.l1, "m", "model: length of link 1"),
-        fixed("L2", VR_L2, d.arm.l2, "m", "model: length of link 2"),
-        fixed(
-            "M1",
-            VR_M1,
-            d.arm.m1,
-            "kg",
-            "model: point mass at the elbow",
-        ),
-        fixed("M2", VR_M2, d.arm.m2, "kg", "model: point mass at the tip"),
-        fixed(
-            "g",
-            VR_G,
-            d.arm.g,
-            "m/s2",
-            "model: gravitational acceleration",
-        ),
-        tunable(
-            "time_limit",
-            VR_TIME_LIMIT,
-            d.solver.time_limit,
-            "s",
-            "wall-time limit of one solve (status 1 when hit)",
-        ),
-        tunable(
-            "clearance_margin",
-            VR_CLEARANCE_MARGIN,
-            d.clearance_margin,
-            "m",
-            "safety margin of the obstacle constraint: d - r >= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)",
-        ),
-    ]);
-    v.extend(fmi2_cs::description::obstacles::variables(Tunable, |i| {
-        d.obstacles
-            .get(i)
-            .map_or([0.0; 3], |c| [c.center[0], c.center[1], c.r])
-    }));
-    let int = |name: &str, vr, var, start, d: &str| {
-        Variable::new(name, vr, Parameter, var, Start::Integer(Some(start)), "", d)
-    };
-    v.extend([
-        int(
-            "approach",
-            VR_APPROACH,
-            Fixed,
-            d.approach.index(),
-            "formulation: A long horizon, B terminal region |e_N|^2 <= epsilon",
-        )
-        .enumerated(approach_type()),
-        int(
-            "horizon",
-            VR_HORIZON,
-            Fixed,
-            d.horizon as i32,
-            "prediction horizon N",
-        ),
-        int(
-            "integrator",
-            VR_INTEGRATOR,
-            Fixed,
-            d.integrator.index(),
-            "prediction model: forward Euler (paper) or RK4",
-        )
-        .enumerated(integrator_type()),
-        int(
-            "convention",
-            VR_CONVENTION,
-            Fixed,
-            d.arm.convention.index(),
-            "angle convention of theta2 and u",
-        )
-        .enumerated(convention_type()),
-        int(
-            "obstacle_count",
-            VR_OBSTACLE_COUNT,
-            Fixed,
-            d.obstacles.len() as i32,
-            &format!("number of active obstacles, 0 to {MAX_OBSTACLES}"),
-        ),
-        int(
-            "mode",
-            VR_MODE,
-            Fixed,
-            super::mode_index(d.mode),
-            "how much optimisation each step does",
-        )
-        .enumerated(mode_type()),
-        int(
-            "max_iterations",
-            VR_MAX_ITERATIONS,
-            Tunable,
-            d.solver.max_iterations as i32,
-            "SQP iteration limit per step (status 1 when hit)",
-        ),
-        int(
-            "qp_solver",
-            VR_QP_SOLVER,
-            Fixed,
-            d.solver.qp_solver.index(),
-            "QP solver of the SQP's subproblems",
-        )
-        .enumerated(qp_solver_type()),
-    ]);
-    let boolean = |name: &str, vr, start, d: &str| {
-        Variable::new(
-            name,
-            vr,
-            Parameter,
-            Fixed,
-            Start::Boolean(Some(start)),
-            "",
-            d,
-        )
-    };
-    v.extend([
-        boolean("delay_compensation", VR_DELAY_COMPENSATION, d.delay_compensation, "plan from the state predicted one step ahead with the command in flight (for Jacobi masters)"),
-        boolean("state_constraints", VR_STATE_CONSTRAINTS, d.state_constraints, "false drops the obstacle and speed constraints (the paper's failure case 1)"),
-        boolean("swept_clearance", VR_SWEPT_CLEARANCE, d.swept_clearance, "the obstacle constraint also holds along the predicted path between the nodes (false: the paper's node-only constraint)"),
-        boolean("measurement_check", VR_MEASUREMENT_CHECK, d.measurement_check, "reject a measurement no arm within the limits can reach in one step from the expected state (status 4) and plan from the expected state; the first step is checked against the measurement set during initialisation"),
-    ]);
-    declare_ranges(&mut v);
+    v.extend(parameters());
     ModelInfo {
         model_identifier: "arm_nmpc",
         guid: GUID,
@@ -394,45 +241,74 @@ pub fn model_info() -> ModelInfo {
     }
 }
 
-/// `[min, max]` of every bounded parameter: the validator's own ranges ([`limits`]), so that the
-/// declaration and the refusal cannot drift apart.
-fn declare_ranges(v: &mut [Variable]) {
-    use limits::*;
-    let int = |(min, max): (usize, usize)| (min as f64, max as f64);
-    let mut ranges = vec![
-        ("horizon", int(HORIZON)),
-        ("max_iterations", int(ITERATIONS)),
-        ("obstacle_count", (0.0, MAX_OBSTACLES as f64)),
-        ("epsilon", WEIGHT),
-        ("q1", WEIGHT),
-        ("q2", WEIGHT),
-        ("q3", WEIGHT),
-        ("q4", WEIGHT),
-        ("r1", INPUT_WEIGHT),
-        ("r2", INPUT_WEIGHT),
-        ("u1_max", TORQUE),
-        ("u2_max", TORQUE),
-        ("omega1_max", SPEED),
-        ("omega2_max", SPEED),
-        ("dt", DT),
-        ("target_theta1", ANGLE),
-        ("target_theta2", ANGLE),
-        ("L1", LENGTH),
-        ("L2", LENGTH),
-        ("M1", MASS),
-        ("M2", MASS),
-        ("g", G),
-        ("time_limit", TIME_LIMIT),
-        ("clearance_margin", RADIUS),
-    ];
-    for names in fmi2_cs::description::obstacles::NAMES {
-        ranges.extend(names.into_iter().zip(arm_model::limits::OBSTACLE));
+/// The parameter rows: every declared row of [`FIELDS`], the obstacle slots and `obstacle_count`,
+/// Reals, then Integers, then Booleans, each in value-reference order.
+fn parameters() -> Vec<Variable> {
+    use Variability::{Fixed, Tunable};
+    let d = Settings::default();
+    let start = d.fields();
+    let mut v: Vec<Variable> = FIELDS
+        .iter()
+        .zip(start)
+        .filter_map(|(f, start)| {
+            let fmu = f.fmu.as_ref()?;
+            let variability = if fmu.tunable { Tunable } else { Fixed };
+            let start = match Type::of(f.kind) {
+                Type::Integer => Start::Integer(Some(start as i32)),
+                Type::Boolean => Start::Boolean(Some(start != 0.0)),
+                _ => Start::Real(Some(start)),
+            };
+            let mut var = Variable::new(
+                f.name,
+                fmu.vr,
+                Causality::Parameter,
+                variability,
+                start,
+                fmu.unit,
+                fmu.description,
+            );
+            (var.min, var.max) = (f.range.map(|r| r.0), f.range.map(|r| r.1));
+            Some(match fmu.enumeration {
+                Some(e) => var.enumerated(e()),
+                None => var,
+            })
+        })
+        .collect();
+    let mut slots = fmi2_cs::description::obstacles::variables(Tunable, |i| {
+        d.obstacles
+            .get(i)
+            .map_or([0.0; 3], |c| [c.center[0], c.center[1], c.r])
+    });
+    let names = fmi2_cs::description::obstacles::NAMES;
+    for (var, range) in slots
+        .iter_mut()
+        .zip(names.iter().flat_map(|_| arm_model::limits::OBSTACLE))
+    {
+        (var.min, var.max) = (Some(range.0), Some(range.1));
     }
-    fmi2_cs::description::declare_ranges(v, &ranges);
+    v.extend(slots);
+    let mut count = Variable::new(
+        "obstacle_count",
+        VR_OBSTACLE_COUNT,
+        Causality::Parameter,
+        Fixed,
+        Start::Integer(Some(d.obstacles.len() as i32)),
+        "",
+        format!("number of active obstacles, 0 to {MAX_OBSTACLES}"),
+    );
+    (count.min, count.max) = (Some(0.0), Some(MAX_OBSTACLES as f64));
+    v.push(count);
+    let order = |t: &Start| match t {
+        Start::Real(_) => 0,
+        Start::Integer(_) => 1,
+        Start::Boolean(_) => 2,
+    };
+    v.sort_by_key(|var| (order(&var.start), var.vr));
+    v
 }
 
 /// `Approach` of the FMU: its items are [`Approach::index`].
-fn approach_type() -> Enumeration {
+pub(crate) fn approach_type() -> Enumeration {
     Enumeration {
         name: "Approach",
         description: "formulation of the OCP",
@@ -452,7 +328,7 @@ fn approach_type() -> Enumeration {
 }
 
 /// `Integrator` of the FMU: its items are [`Integrator::index`].
-fn integrator_type() -> Enumeration {
+pub(crate) fn integrator_type() -> Enumeration {
     Enumeration {
         name: "Integrator",
         description: "discretisation of the prediction model over one dt",
@@ -468,7 +344,7 @@ fn integrator_type() -> Enumeration {
 }
 
 /// `Convention`, from [`Convention::ITEMS`] (the plant declares the same type).
-fn convention_type() -> Enumeration {
+pub(crate) fn convention_type() -> Enumeration {
     Enumeration {
         name: "Convention",
         description: Convention::DESCRIPTION,
@@ -480,19 +356,19 @@ fn convention_type() -> Enumeration {
 }
 
 /// `Mode` of the FMU: its items are the FMU's mode indices.
-fn mode_type() -> Enumeration {
+pub(crate) fn mode_type() -> Enumeration {
     Enumeration {
         name: "Mode",
         description: "how much optimisation each controller step does",
         items: vec![
             (
                 "SQP",
-                super::mode_index(Mode::Sqp),
+                Mode::Sqp.index(),
                 "SQP to tolerance (or a limit) every step",
             ),
             (
                 "RTI",
-                super::mode_index(Mode::Rti),
+                Mode::Rti.index(),
                 "real-time iteration: one QP per step (a cold start runs the full SQP)",
             ),
         ],
@@ -500,7 +376,7 @@ fn mode_type() -> Enumeration {
 }
 
 /// `QpSolver` of the FMU: its items are [`QpBackend::index`].
-fn qp_solver_type() -> Enumeration {
+pub(crate) fn qp_solver_type() -> Enumeration {
     Enumeration {
         name: "QpSolver",
         description: "QP solver of the SQP's subproblems",
