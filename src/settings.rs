@@ -1,5 +1,6 @@
-//! Controller settings: the paper's defaults, validation with FMU variable names, and which settings
-//! fix the problem structure (and so cannot change after construction).
+//! Controller settings: the paper's defaults, the table of every scalar setting ([`FIELDS`]) from
+//! which their validation with FMU variable names, their one codec and the FMU's parameters are
+//! derived, and which settings fix the problem structure (and so cannot change after construction).
 
 use arm_model::{ArmParams, Circle};
 use nalgebra::Vector2;
