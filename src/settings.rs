@@ -948,15 +948,17 @@ mod tests {
 
     #[test]
     fn every_field_round_trips_through_the_codec() {
-        let mut s = Settings::default();
-        s.approach = Approach::B;
-        s.mode = Mode::Rti;
-        s.horizon = 7;
-        s.q = [3.0, 0.5, 2.0, 0.25];
+        let mut s = Settings {
+            approach: Approach::B,
+            mode: Mode::Rti,
+            horizon: 7,
+            q: [3.0, 0.5, 2.0, 0.25],
+            delay_compensation: true,
+            ..Settings::default()
+        };
         s.arm.convention = arm_model::Convention::Relative;
         s.solver.hessian = Hessian::Exact;
         s.solver.qp_solver = QpBackend::Riccati;
-        s.delay_compensation = true;
         s.obstacles.push(Circle {
             center: Vector2::new(-0.5, 1.25),
             r: 0.2,
