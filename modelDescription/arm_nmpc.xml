@@ -22,6 +22,7 @@
       <Enumeration>
         <Item name="A" value="0" description="long horizon, no terminal constraint"/>
         <Item name="B" value="1" description="terminal region |x_N - x_target|^2 &lt;= epsilon"/>
+        <Item name="minimum_time" value="2" description="each step the shortest horizon (up to horizon) whose terminal-region OCP is feasible; a regulator inside the region"/>
       </Enumeration>
     </SimpleType>
     <SimpleType name="Integrator" description="discretisation of the prediction model over one dt">
@@ -237,10 +238,10 @@
     <ScalarVariable name="obstacle8_r" valueReference="223" causality="parameter" variability="tunable" description="obstacle 8 radius (&gt; 0 when active)">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="approach" valueReference="1" causality="parameter" variability="fixed" description="formulation: A long horizon, B terminal region |e_N|^2 &lt;= epsilon">
+    <ScalarVariable name="approach" valueReference="1" causality="parameter" variability="fixed" description="formulation: A long horizon, B terminal region |e_N|^2 &lt;= epsilon, minimum_time the shortest feasible horizon up to horizon">
       <Enumeration declaredType="Approach" start="0"/>
     </ScalarVariable>
-    <ScalarVariable name="horizon" valueReference="2" causality="parameter" variability="fixed" description="prediction horizon N">
+    <ScalarVariable name="horizon" valueReference="2" causality="parameter" variability="fixed" description="prediction horizon N (minimum_time: its upper bound)">
       <Integer min="1" max="1000" start="20"/>
     </ScalarVariable>
     <ScalarVariable name="integrator" valueReference="3" causality="parameter" variability="fixed" description="prediction model: forward Euler (paper) or RK4">

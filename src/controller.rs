@@ -34,6 +34,7 @@ use arm_model::{ArmParams, Input, State, integrate_interval, nearest_equivalent,
 
 use crate::error::NmpcError;
 use crate::guess::{self, ConfigGrid, GuessProblem};
+use crate::min_time::MinTime;
 use crate::model;
 use crate::ocp::{Ocp, SlackInfo, Trajectory};
 use crate::qp::{ClarabelQp, QpData, QpSolver, RiccatiQp, RiccatiWithFallback, StageColumn};
@@ -154,6 +155,9 @@ pub struct StepReport {
     pub planned_from: State,
     /// The measurement was rejected (the plan starts from the expected state).
     pub rejected: Option<Rejection>,
+    /// Horizon of the OCP whose plan is applied: `horizon`, or with the minimum-time approach
+    /// the one it decided (0: its regulator).
+    pub horizon: usize,
 }
 
 impl StepReport {
@@ -235,6 +239,10 @@ pub struct Nmpc {
     expected_from_rejected: Option<State>,
     /// Rejected measurements in a row.
     rejections: u32,
+    /// The next step starts from the plan [`Nmpc::seed_plan`] put in, unshifted.
+    seeded: bool,
+    /// The minimum-time search (approach `MinTime` only), which plans instead of this OCP.
+    min_time: Option<Box<MinTime>>,
 }
 
 impl std::fmt::Debug for Nmpc {
@@ -401,7 +409,21 @@ impl Nmpc {
         Nmpc::build(settings, Some(factory))
     }
 
+    /// [`Nmpc::new`] on a planner grid already built for the same arm and obstacles (the
+    /// minimum-time search's candidate solvers share one).
+    pub(crate) fn with_grid(settings: Settings, grid: ConfigGrid) -> Result<Nmpc, NmpcError> {
+        Nmpc::build_on(settings, None, Some(grid))
+    }
+
     fn build(settings: Settings, factory: Option<QpFactory>) -> Result<Nmpc, NmpcError> {
+        Nmpc::build_on(settings, factory, None)
+    }
+
+    fn build_on(
+        settings: Settings,
+        factory: Option<QpFactory>,
+        grid: Option<ConfigGrid>,
+    ) -> Result<Nmpc, NmpcError> {
         settings.validate()?;
         let mut ocp = Ocp::new(&settings);
         let qp = build_qp(
@@ -409,7 +431,15 @@ impl Nmpc {
             factory.unwrap_or(factory_for(settings.solver.qp_solver)),
         )?;
         let ws = SqpWorkspace::new(&ocp);
-        let grid = build_grid(&settings)?;
+        let grid = match grid {
+            Some(g) => g,
+            None => build_grid(&settings)?,
+        };
+        let min_time = if settings.approach == Approach::MinTime {
+            Some(Box::new(MinTime::new(&settings, &grid)?))
+        } else {
+            None
+        };
         let n = settings.horizon;
         Ok(Nmpc {
             ocp,
@@ -428,8 +458,32 @@ impl Nmpc {
             expected: None,
             expected_from_rejected: None,
             rejections: 0,
+            seeded: false,
+            min_time,
             settings,
         })
+    }
+
+    /// The minimum-time search (approach `MinTime` only): its last decision and plan.
+    pub fn min_time(&self) -> Option<&MinTime> {
+        self.min_time.as_deref()
+    }
+
+    /// Change the SQP iteration limit (not a structural setting; the OCP and QP are unchanged).
+    pub(crate) fn set_iteration_limit(&mut self, max_iterations: usize) {
+        self.settings.solver.max_iterations = max_iterations.max(1);
+    }
+
+    /// Make `xs`, `us` (this controller's horizon) the next step's warm start as they are (no
+    /// shift; `xs[0]` is replaced by the state planned from), with the equivalent target
+    /// `target_lift`. The multipliers are dropped: they belong to another problem.
+    pub(crate) fn seed_plan(&mut self, xs: &[State], us: &[Input], target_lift: [f64; 2]) {
+        self.traj.xs.copy_from_slice(xs);
+        self.traj.us.copy_from_slice(us);
+        self.target_lift = target_lift;
+        self.ws.forget_duals();
+        self.plan_valid = true;
+        self.seeded = true;
     }
 
     pub fn settings(&self) -> &Settings {
@@ -462,6 +516,10 @@ impl Nmpc {
         self.expected = None;
         self.expected_from_rejected = None;
         self.rejections = 0;
+        self.seeded = false;
+        if let Some(m) = self.min_time.as_mut() {
+            m.reset();
+        }
     }
 
     /// Check the next measurement against `x` (e.g. the measurement an FMU was given during
@@ -540,6 +598,9 @@ impl Nmpc {
         } else {
             None
         };
+        if let Some(m) = self.min_time.as_mut() {
+            m.update_settings(&settings)?;
+        }
         self.ocp = ocp;
         self.qp = qp;
         if let Some(g) = grid {
@@ -579,17 +640,33 @@ impl Nmpc {
             *x
         };
 
+        if let Some(m) = self.min_time.as_mut() {
+            let mut report = m.step(&x_start);
+            report.planned_from = x_start;
+            report.rejected = rejected;
+            if self.settings.measurement_check {
+                self.predict_next_measurement(x, &x_start, u_in_flight, &report);
+            }
+            self.last_u = report.u;
+            self.steps += 1;
+            report.solve_time = start.elapsed().as_secs_f64();
+            return Ok(report);
+        }
+
         let cold = !self.plan_valid;
+        let seeded = std::mem::take(&mut self.seeded) && !cold;
         if cold {
             // The last QP's multipliers belong to the dropped plan.
             self.ws.forget_duals();
             self.cold_guess(&x_start);
+        } else if seeded {
+            self.traj.xs[0] = x_start;
         } else {
             self.shift_plan(&x_start);
         }
         let xt = State::new(self.target_lift[0], 0.0, self.target_lift[1], 0.0);
         self.ocp.set_problem(x_start, xt);
-        if !cold {
+        if !cold && !seeded {
             self.choose_tail();
         }
         let s = &self.settings;
@@ -636,6 +713,7 @@ impl Nmpc {
             target: self.target_lift,
             planned_from: x_start,
             rejected,
+            horizon: n,
         };
         let plan_finite = self.traj.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
             && self.traj.us.iter().all(|u| u.iter().all(|v| v.is_finite()));
@@ -909,6 +987,9 @@ impl Nmpc {
             }
             None => v.push(0.0),
         }
+        if let Some(m) = &self.min_time {
+            m.snapshot_into(&mut v);
+        }
         v
     }
 
@@ -1054,6 +1135,15 @@ impl Nmpc {
         } else {
             None
         };
+        let min_time_part = match &self.min_time {
+            Some(_) => {
+                let len = 2 + 4 * (n + 1) + 2 * n;
+                let mut part = vec![0.0; len];
+                r.fill(&mut part)?;
+                part
+            }
+            None => Vec::new(),
+        };
         if r.pos != v.len() {
             return Err(NmpcError::Snapshot(format!(
                 "{} trailing values",
@@ -1076,6 +1166,14 @@ impl Nmpc {
                 .as_ref()
                 .map(|(y, qp_y)| (y.as_slice(), qp_y.as_slice())),
         );
+        if let Some(m) = self.min_time.as_mut() {
+            let mut values = min_time_part.iter().copied();
+            m.restore_from(|| {
+                values
+                    .next()
+                    .ok_or_else(|| NmpcError::Snapshot("truncated minimum-time part".into()))
+            })?;
+        }
         Ok(())
     }
 }

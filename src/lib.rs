@@ -17,6 +17,7 @@ pub mod fmu;
 pub mod guess;
 pub mod model;
 pub mod monte_carlo;
+pub mod min_time;
 pub mod ocp;
 pub mod qp;
 pub mod settings;

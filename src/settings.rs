@@ -14,14 +14,19 @@ pub enum Approach {
     A,
     /// Terminal region `|e_N|^2 <= epsilon`, as an exact second-order cone (FMU `approach = 1`).
     B,
+    /// Minimum time (FMU `approach = 2`): each step solves B's OCP with the shortest horizon, up
+    /// to `horizon`, that reaches the terminal region; inside it a regulator holds the target
+    /// ([`crate::min_time`]).
+    MinTime,
 }
 
 impl Approach {
-    /// FMU integer encoding: 0 = A, 1 = B.
+    /// FMU integer encoding: 0 = A, 1 = B, 2 = minimum time.
     pub fn from_index(i: i32) -> Option<Approach> {
         match i {
             0 => Some(Approach::A),
             1 => Some(Approach::B),
+            2 => Some(Approach::MinTime),
             _ => None,
         }
     }
@@ -29,6 +34,7 @@ impl Approach {
         match self {
             Approach::A => 0,
             Approach::B => 1,
+            Approach::MinTime => 2,
         }
     }
 }

@@ -306,7 +306,7 @@ pub fn model_info() -> ModelInfo {
             VR_APPROACH,
             Fixed,
             d.approach.index(),
-            "formulation: A long horizon, B terminal region |e_N|^2 <= epsilon",
+            "formulation: A long horizon, B terminal region |e_N|^2 <= epsilon, minimum_time the shortest feasible horizon up to horizon",
         )
         .enumerated(approach_type()),
         int(
@@ -314,7 +314,7 @@ pub fn model_info() -> ModelInfo {
             VR_HORIZON,
             Fixed,
             d.horizon as i32,
-            "prediction horizon N",
+            "prediction horizon N (minimum_time: its upper bound)",
         ),
         int(
             "integrator",
@@ -446,6 +446,11 @@ fn approach_type() -> Enumeration {
                 "B",
                 Approach::B.index(),
                 "terminal region |x_N - x_target|^2 <= epsilon",
+            ),
+            (
+                "minimum_time",
+                Approach::MinTime.index(),
+                "each step the shortest horizon (up to horizon) whose terminal-region OCP is feasible; a regulator inside the region",
             ),
         ],
     }
