@@ -39,7 +39,7 @@ def test_simulate_fmu_standalone_with_a_constant_measurement():
     [
         ("horizon", 0),
         ("horizon", -3),
-        ("approach", 2),
+        ("approach", 3),
         ("integrator", 5),
         ("convention", -1),
         ("obstacle_count", 9),
