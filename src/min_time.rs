@@ -13,12 +13,13 @@
 //!   [`SEARCH_ITERATIONS`] SQP iterations; if it reaches the region it is taken. Otherwise the
 //!   shifted plan itself (shrinking horizon: when the plant follows the plan it is still feasible),
 //!   and where that fails (model error, a disturbance) the horizon grows one stage at a time, the
-//!   plan extended by holding at its end, for at most [`WARM_PROBES`] candidates.
+//!   plan extended by holding at its end, for at most [`WARM_PROBES`] candidates. All candidates
+//!   of such a step share [`STEP_ITERATIONS`] SQP iterations.
 //!
 //! Feasibility is monotone in N (a plan that ends at rest in the region can hold there one stage
 //! more), which is what makes the bisection valid. A candidate is feasible when its SQP returns a
-//! plan with no slack above `slack_threshold` (status 0 or 1). Every step solves at most
-//! 1 + [`WARM_PROBES`] candidates with iteration limits, never a clock. A step where no candidate
+//! plan with no slack above `slack_threshold` (status 0 or 1). Every step's work is bounded by
+//! iteration counts, never a clock. A step where no candidate
 //! is feasible reports status 2 (infeasible) with the plan of the longest candidate, which the
 //! next step starts from; one with no usable plan at all, status 3 and the fallback input.
 //!
@@ -27,8 +28,8 @@
 //!
 //! The regulator: the infinite-horizon LQR of the prediction model linearised at the target with
 //! the holding input, weights Q + [`REGULATOR_Q_FLOOR`] I and R, `u = u_ss - K e` (angles
-//! wrapped), clipped to the limits. It takes over once `|e| <= sqrt(epsilon)` and hands back to
-//! the search when `|e| > 2 sqrt(epsilon)`.
+//! wrapped), clipped to the limits. It takes over once `|e| <= 1.5 sqrt(epsilon)` and hands back
+//! to the search when `|e| > 2 sqrt(epsilon)`.
 
 use arm_model::{Input, State, nearest_equivalent, wrap_angle};
 use nalgebra::{Matrix2, Matrix2x4, Matrix4};
@@ -45,6 +46,13 @@ pub const WARM_PROBES: usize = 3;
 /// SQP iteration limit of a bisection candidate shorter than the shifted plan: one that has not
 /// reached the region within it counts as infeasible (a longer plan is kept: safe, only slower).
 pub const SEARCH_ITERATIONS: usize = 10;
+/// SQP iterations of all candidates of a step with a plan together (and at most
+/// `max_iterations`): the bound on a step's work that keeps it within the sampling time.
+pub const STEP_ITERATIONS: usize = 30;
+/// The regulator takes over within this many times the region's radius `sqrt(epsilon)`: the
+/// plant lands a little off the plan's terminal state, and the region's edge would otherwise be
+/// chased by one-stage plans.
+pub const REGULATOR_ENTRY_FACTOR: f64 = 1.5;
 /// Added to the diagonal of Q for the regulator: a stabilising solution whatever Q is (Q may
 /// weigh no speed), and gains that damp the swing within the region before the free
 /// oscillation turns its angle error into speed.
@@ -219,7 +227,7 @@ impl MinTime {
         let radius = s.epsilon.sqrt();
         let error = wrapped_error(x, s.target);
         let exit = REGULATOR_EXIT_FACTOR * radius;
-        if error <= radius || (self.regulating && error <= exit) {
+        if error <= REGULATOR_ENTRY_FACTOR * radius || (self.regulating && error <= exit) {
             return self.regulate(x, error);
         }
         self.regulating = false;
@@ -365,25 +373,30 @@ impl MinTime {
         self.lo = self.lo.saturating_sub(1).max(1);
         let mut totals = (0, 0);
         let mut probes = 0;
+        let budget = self.settings.solver.max_iterations.min(STEP_ITERATIONS);
         if self.lo < shifted {
             let mid = self.lo + (shifted - self.lo) / 2;
             probes += 1;
             self.fill_compressed(x, mid);
-            if let Some(r) = self.probe_counted(x, mid, true, SEARCH_ITERATIONS, &mut totals) {
+            let cap = SEARCH_ITERATIONS.min(budget);
+            if let Some(r) = self.probe_counted(x, mid, true, cap, &mut totals) {
                 if feasible(&r) {
                     return self.finish(x, Some((mid, r)), totals, probes, false);
                 }
             }
             self.lo = mid + 1;
         }
-        let first = shifted.max(self.lo.min(shifted));
+        let first = shifted.max(self.lo).min(n_max);
         let last = (first + WARM_PROBES - 1).min(n_max);
         let mut outcome: Option<(usize, StepReport)> = None;
-        let limit = self.settings.solver.max_iterations;
         for n in first..=last {
+            if totals.0 >= budget {
+                break;
+            }
             self.fill_seed(x, n);
             probes += 1;
-            let Some(r) = self.probe_counted(x, n, true, limit, &mut totals) else {
+            let cap = budget - totals.0;
+            let Some(r) = self.probe_counted(x, n, true, cap, &mut totals) else {
                 continue;
             };
             let ok = feasible(&r);

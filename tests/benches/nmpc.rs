@@ -1,7 +1,9 @@
 //! Criterion benchmarks of the NMPC: one full SQP solve and one real-time iteration (warm, from a
 //! state in the middle of the swing and from a settled one) for N = 10, 20, 30, 50 with each QP
 //! backend (Clarabel, Riccati), one QP solve of each backend at the swing, the cold first solve
-//! (planner + SQP) for N = 20, and a whole 20 s closed loop (A, N = 20, Q = diag(15, 0, 15, 0)).
+//! (planner + SQP) for N = 20, a whole 20 s closed loop (A, N = 20, Q = diag(15, 0, 15, 0)), and
+//! every step of approach 2's (minimum time, bound 25) swing on the default task: the worst of
+//! them is its real-time figure.
 //!
 //! Each warm measurement restores the same controller snapshot and steps once, so every sample
 //! solves the same OCP from the same warm start.
@@ -12,7 +14,7 @@ use std::hint::black_box;
 use arm_nmpc::closed_loop::{self, ClosedLoopConfig};
 use arm_nmpc::ocp::Ocp;
 use arm_nmpc::qp::{ClarabelQp, QpSolver, RiccatiQp};
-use arm_nmpc::{Input, Mode, Nmpc, QpBackend, Settings, State};
+use arm_nmpc::{Approach, Input, Integrator, Mode, Nmpc, QpBackend, Settings, State};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
 const Q15: [f64; 4] = [15.0, 0.0, 15.0, 0.0];
@@ -139,11 +141,51 @@ fn closed_loop_20s(c: &mut Criterion) {
     group.finish();
 }
 
+/// Each step of approach 2's swing (scenario MT_N25) until it reaches the regulator, from the
+/// controller's snapshot before that step.
+fn min_time_steps(c: &mut Criterion) {
+    let s = Settings {
+        approach: Approach::MinTime,
+        horizon: 25,
+        epsilon: 0.0009,
+        q: Q15,
+        integrator: Integrator::Rk4,
+        ..Settings::default()
+    };
+    let mut nmpc = Nmpc::new(s.clone()).expect("valid settings");
+    let one_step = ClosedLoopConfig::matching(&s, s.dt);
+    let mut steps = Vec::new();
+    let mut x = paper_x0();
+    for _ in 0..25 {
+        let snap = nmpc.snapshot();
+        let run = closed_loop::run_with(&mut nmpc, x, &one_step).expect("closed loop");
+        if run.records[0].report.horizon == 0 {
+            break;
+        }
+        steps.push((snap, x));
+        x = run.final_state;
+    }
+    let mut group = c.benchmark_group("min_time_step");
+    group.sample_size(10);
+    group.warm_up_time(std::time::Duration::from_millis(300));
+    group.measurement_time(std::time::Duration::from_secs(1));
+    for (k, (snap, x)) in steps.iter().enumerate() {
+        group.bench_with_input(BenchmarkId::new("mt_n25", k), x, |b, x| {
+            b.iter(|| {
+                nmpc.restore(snap).expect("own snapshot");
+                black_box(nmpc.step(x, &Input::zeros()).expect("finite"))
+            })
+        });
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
     qp_solve,
     warm_steps,
     cold_first_solve,
-    closed_loop_20s
+    closed_loop_20s,
+    min_time_steps
 );
 criterion_main!(benches);
