@@ -95,8 +95,13 @@ impl Parameters {
     /// The validated settings these parameters describe.
     fn settings(&self) -> Result<Settings, NmpcError> {
         let mut s = self.settings.clone();
-        s.approach = Approach::from_index(self.approach)
-            .ok_or_else(|| setting_error("approach", "0 (A), 1 (B) or 2 (minimum_time)", self.approach as f64))?;
+        s.approach = Approach::from_index(self.approach).ok_or_else(|| {
+            setting_error(
+                "approach",
+                "0 (A), 1 (B) or 2 (minimum_time)",
+                self.approach as f64,
+            )
+        })?;
         if self.horizon < 1 {
             return Err(setting_error("horizon", ">= 1", self.horizon as f64));
         }
