@@ -379,10 +379,10 @@ impl MinTime {
             probes += 1;
             self.fill_compressed(x, mid);
             let cap = SEARCH_ITERATIONS.min(budget);
-            if let Some(r) = self.probe_counted(x, mid, true, cap, &mut totals) {
-                if feasible(&r) {
-                    return self.finish(x, Some((mid, r)), totals, probes, false);
-                }
+            if let Some(r) = self.probe_counted(x, mid, true, cap, &mut totals)
+                && feasible(&r)
+            {
+                return self.finish(x, Some((mid, r)), totals, probes, false);
             }
             self.lo = mid + 1;
         }
