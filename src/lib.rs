@@ -15,6 +15,7 @@ pub mod controller;
 pub mod error;
 pub mod fmu;
 pub mod guess;
+pub mod min_time;
 pub mod model;
 pub mod monte_carlo;
 pub mod ocp;

@@ -15,14 +15,19 @@ pub enum Approach {
     A,
     /// Terminal region `|e_N|^2 <= epsilon`, as an exact second-order cone (FMU `approach = 1`).
     B,
+    /// Minimum time (FMU `approach = 2`): each step solves B's OCP with the shortest horizon, up
+    /// to `horizon`, that reaches the terminal region; inside it a regulator holds the target
+    /// ([`crate::min_time`]).
+    MinTime,
 }
 
 impl Approach {
-    /// FMU integer encoding: 0 = A, 1 = B.
+    /// FMU integer encoding: 0 = A, 1 = B, 2 = minimum time.
     pub fn from_index(i: i32) -> Option<Approach> {
         match i {
             0 => Some(Approach::A),
             1 => Some(Approach::B),
+            2 => Some(Approach::MinTime),
             _ => None,
         }
     }
@@ -30,6 +35,7 @@ impl Approach {
         match self {
             Approach::A => 0,
             Approach::B => 1,
+            Approach::MinTime => 2,
         }
     }
 }
@@ -629,7 +635,7 @@ pub const FIELDS: &[Field] = {
     const F: bool = false;
     &[
         // name, kind, range, field; FMU: (value reference, tunable, unit, description)
-        param("horizon", Count, counts(HORIZON), whole!(horizon), (VR_HORIZON, F, "", "prediction horizon N")),
+        param("horizon", Count, counts(HORIZON), whole!(horizon), (VR_HORIZON, F, "", "prediction horizon N (minimum_time: its upper bound)")),
         param("dt", Positive, Some(DT), real!(dt), (VR_DT, F, "s", "sampling time of the OCP; fmi2DoStep must use this step")),
         param("epsilon", NonNegative, Some(WEIGHT), real!(epsilon), (VR_EPSILON, T, "1", "approach B terminal region: |x_N - x_target|^2 <= epsilon (state components as numbers: rad, rad/s)")),
         param("q1", NonNegative, Some(WEIGHT), real!(q[0]), (VR_Q1, T, "1/rad2", "state weight Q[1,1]")),
@@ -661,7 +667,7 @@ pub const FIELDS: &[Field] = {
         option("terminal_penalty", Positive, None, real!(solver.terminal_penalty)),
         option("slack_threshold", Positive, None, real!(solver.slack_threshold)),
         option("regularization", NonNegative, None, real!(solver.regularization)),
-        enumerated("approach", "0 (A) or 1 (B)", choice!(Approach, approach), (VR_APPROACH, F, "formulation: A long horizon, B terminal region |e_N|^2 <= epsilon"), approach_type),
+        enumerated("approach", "0 (A), 1 (B) or 2 (minimum_time)", choice!(Approach, approach), (VR_APPROACH, F, "formulation: A long horizon, B terminal region |e_N|^2 <= epsilon, minimum_time the shortest feasible horizon up to horizon"), approach_type),
         enumerated("integrator", "0 (Euler) or 1 (RK4)", choice!(Integrator, integrator), (VR_INTEGRATOR, F, "prediction model: forward Euler (paper) or RK4"), integrator_type),
         enumerated("convention", "0 (absolute) or 1 (relative)", choice!(arm_model::Convention, arm.convention), (VR_CONVENTION, F, "angle convention of theta2 and u"), convention_type),
         enumerated("mode", "0 (SQP) or 1 (RTI)", choice!(Mode, mode), (VR_MODE, F, "how much optimisation each step does"), mode_type),
@@ -978,7 +984,7 @@ mod tests {
         let index = |name| FIELDS.iter().position(|f| f.name == name).unwrap();
         let cases = [
             ("horizon", -3.0, "horizon must be >= 1, was -3"),
-            ("approach", 2.0, "approach must be 0 (A) or 1 (B), was 2"),
+            ("approach", 3.0, "approach must be 0 (A), 1 (B) or 2 (minimum_time), was 3"),
             (
                 "qp_solver",
                 0.5,

@@ -323,6 +323,11 @@ pub(crate) fn approach_type() -> Enumeration {
                 Approach::B.index(),
                 "terminal region |x_N - x_target|^2 <= epsilon",
             ),
+            (
+                "minimum_time",
+                Approach::MinTime.index(),
+                "each step the shortest horizon (up to horizon) whose terminal-region OCP is feasible; a regulator inside the region",
+            ),
         ],
     }
 }
