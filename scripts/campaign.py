@@ -64,6 +64,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import cosim  # noqa: E402
+import obstacle  # noqa: E402
 from fmu_tools import FMU_DIR, ROOT, STATUS_NAMES  # noqa: E402
 
 MODELS = ("arm_nmpc", "two_link_arm")
@@ -141,22 +142,11 @@ def _draw(rng, spec, what):
     raise ValueError(f"{what}: unknown distribution {kind!r}")
 
 
-def _segment_clearance(p, q, circle):
-    cx, cy, r = circle
-    dx, dy = q[0] - p[0], q[1] - p[1]
-    s = min(1.0, max(0.0, ((cx - p[0]) * dx + (cy - p[1]) * dy) / (dx * dx + dy * dy)))
-    return math.hypot(p[0] + s * dx - cx, p[1] + s * dy - cy) - r
-
-
 def arm_clearance(scenario, x):
-    """Exact whole-body clearance of state x to the scenario's obstacles (DESIGN.md section 3)."""
+    """Exact whole-body clearance of state(s) x to the scenario's obstacles (DESIGN.md section 3)."""
     arm = scenario["arm"]
-    t1 = x[0]
-    t2 = x[2] + (t1 if int(arm["convention"]) == 1 else 0.0)
-    elbow = (arm["L1"] * math.cos(t1), arm["L1"] * math.sin(t1))
-    tip = (elbow[0] + arm["L2"] * math.cos(t2), elbow[1] + arm["L2"] * math.sin(t2))
-    return min((_segment_clearance(p, q, c) for c in scenario["obstacles"] for p, q in (((0.0, 0.0), elbow), (elbow, tip))),
-               default=math.inf)
+    c = obstacle.clearance(x, scenario["obstacles"], arm["L1"], arm["L2"], int(arm["convention"]) == 1)
+    return float(c[0]) if np.ndim(x) == 1 else c
 
 
 #: cells per 2 pi of the configuration-space grid of :func:`path_exists`
@@ -165,19 +155,11 @@ PATH_GRID = 144
 
 def _free_cells(sc, n):
     """Collision-free cells of an n x n grid over (theta1, theta2) in the scenario's convention."""
-    arm = sc["arm"]
     a = np.arange(n) * (2 * math.pi / n)
     t1, t2 = np.meshgrid(a, a, indexing="ij")
-    t2 = t2 + (t1 if int(arm["convention"]) == 1 else 0.0)
-    ex, ey = arm["L1"] * np.cos(t1), arm["L1"] * np.sin(t1)
-    tx, ty = ex + arm["L2"] * np.cos(t2), ey + arm["L2"] * np.sin(t2)
-    free = np.ones((n, n), dtype=bool)
-    for cx, cy, r in sc["obstacles"]:
-        for px, py, qx, qy in ((0.0 * ex, 0.0 * ey, ex, ey), (ex, ey, tx, ty)):
-            dx, dy = qx - px, qy - py
-            u = np.clip(((cx - px) * dx + (cy - py) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
-            free &= np.hypot(px + u * dx - cx, py + u * dy - cy) > r
-    return free
+    zero = np.zeros(t1.size)
+    xs = np.stack([t1.ravel(), zero, t2.ravel(), zero], axis=1)
+    return (arm_clearance(sc, xs) > 0.0).reshape(n, n)
 
 
 def path_exists(sc, n=PATH_GRID):

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import obstacle
 from fmu_tools import ROOT, Slave, fmu_path
 
 SCENARIOS = ROOT / "scripts" / "scenarios.toml"
@@ -246,11 +247,7 @@ def _resolve(scenario):
 
 def obstacle_parameters(scenario):
     """obstacle_count and obstacle_x/y/r, obstacle2_x/y/r, ... (the same names in both FMUs)."""
-    params = {"obstacle_count": len(scenario["obstacles"])}
-    for i, (x, y, r) in enumerate(scenario["obstacles"]):
-        prefix = "obstacle" if i == 0 else f"obstacle{i + 1}"
-        params.update({f"{prefix}_x": x, f"{prefix}_y": y, f"{prefix}_r": r})
-    return params
+    return obstacle.parameters(scenario["obstacles"])
 
 
 def controller_parameters(scenario, delay_compensation=False):
@@ -284,12 +281,7 @@ def applied_parameters(scenario, model_id):
 
 def obstacles_seen(scenario, model_id):
     """The circles [(x, y, r)] one FMU works with, ``set`` values included."""
-    p = applied_parameters(scenario, model_id)
-    out = []
-    for i in range(int(p.get("obstacle_count", 0))):
-        prefix = "obstacle" if i == 0 else f"obstacle{i + 1}"
-        out.append(tuple(float(p.get(f"{prefix}_{a}", math.nan)) for a in "xyr"))
-    return out
+    return obstacle.from_parameters(applied_parameters(scenario, model_id))
 
 
 # ------------------------------------------------------------------------------ names and values

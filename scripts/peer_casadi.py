@@ -35,6 +35,7 @@ import time
 
 import casadi as ca
 import numpy as np
+import obstacle
 from scipy.integrate import solve_ivp
 
 PAPER_PARAMS = {"L1": 1.0, "L2": 1.0, "M1": 1.0, "M2": 1.0, "g": 9.81}
@@ -233,28 +234,12 @@ def clearance_sq_sx(x, obstacles, params=PAPER_PARAMS, convention="absolute"):
 
 def pair_clearances_np(xs, obstacles, params=PAPER_PARAMS, convention="absolute"):
     """Clearance d - r [m] of each (circle, link) pair for states xs (n x 4): an n x 2*circles array."""
-    xs = np.atleast_2d(np.asarray(xs, dtype=float))
-    l1, l2 = params["L1"], params["L2"]
-    phi1 = xs[:, 0]
-    phi2 = xs[:, 2] if convention == "absolute" else xs[:, 0] + xs[:, 2]
-    e1 = np.stack([np.cos(phi1), np.sin(phi1)], axis=1)
-    e2 = np.stack([np.cos(phi2), np.sin(phi2)], axis=1)
-    elbow = l1 * e1
-    out = []
-    for cx, cy, rad in obstacles:
-        c = np.array([cx, cy])
-        for p, e, length in ((np.zeros_like(elbow), e1, l1), (elbow, e2, l2)):
-            s = np.clip(np.sum((c - p) * e, axis=1), 0.0, length)
-            out.append(np.linalg.norm(p + s[:, None] * e - c, axis=1) - rad)
-    return np.stack(out, axis=1) if out else np.zeros((xs.shape[0], 0))
+    return obstacle.pair_clearances(xs, obstacles, params["L1"], params["L2"], convention != "absolute")
 
 
 def clearance_np(xs, obstacles, params=PAPER_PARAMS, convention="absolute"):
     """Whole-body clearance d - r [m] (min over both links and all circles) for states xs (n x 4)."""
-    xs = np.atleast_2d(np.asarray(xs, dtype=float))
-    if not obstacles:
-        return np.full(xs.shape[0], np.inf)
-    return pair_clearances_np(xs, obstacles, params, convention).min(axis=1)
+    return obstacle.clearance(xs, obstacles, params["L1"], params["L2"], convention != "absolute")
 
 
 # --------------------------------------------------------------------------- OCP

@@ -30,6 +30,7 @@
 use std::f64::consts::PI;
 use std::time::Instant;
 
+use arm_model::obstacle::NONE;
 use arm_model::{ArmParams, Input, State, integrate_interval, nearest_equivalent, wrap_angle};
 
 use crate::error::NmpcError;
@@ -574,7 +575,7 @@ impl Nmpc {
                     });
                 }
             }
-            integrate_interval(&s.arm, x, u_in_flight, s.dt, &[], PREDICTION_SUBSTEP).x
+            integrate_interval(&s.arm, x, u_in_flight, s.dt, NONE, PREDICTION_SUBSTEP).x
         } else {
             *x
         };
@@ -715,7 +716,7 @@ impl Nmpc {
             report.u
         };
         let predict = |from: &State| {
-            let next = integrate_interval(&s.arm, from, &held, s.dt, &[], PREDICTION_SUBSTEP).x;
+            let next = integrate_interval(&s.arm, from, &held, s.dt, NONE, PREDICTION_SUBSTEP).x;
             next.iter().all(|v| v.is_finite()).then_some(next)
         };
         self.expected = if s.delay_compensation {

@@ -68,6 +68,16 @@ impl fmt::Display for NmpcError {
 
 impl std::error::Error for NmpcError {}
 
+impl From<arm_model::ObstacleError> for NmpcError {
+    fn from(e: arm_model::ObstacleError) -> NmpcError {
+        NmpcError::Setting {
+            field: e.field.to_string(),
+            requirement: e.requirement,
+            value: e.value,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -120,23 +120,10 @@ fn project_psd(h: &Matrix6<f64>, m: usize) -> Matrix6<f64> {
     }
 }
 
-/// Below this centre distance [m] the gradient of `d` is taken as that of `d^2 / (2 d_min)`.
-const MIN_DISTANCE: f64 = 1e-9;
-
 /// The obstacle constraints of one node in the optimiser's form `h = d - r - margin >= 0` [m], each
 /// (link, circle) pair with its gradient, into `out` (cleared first; link 1 first, as arm_model).
-///
-/// arm_model gives `d^2 - r^2`, smooth everywhere, but its gradient `2 d grad d` vanishes where a
-/// link crosses a circle's centre: an elastic SQP whose plan cut through an obstacle stalled
-/// there with slack ~ r^2 (measured on approach B, N = 20, eps = 0.01). `d - r` has a unit-size
-/// gradient and is C1 wherever d > 0, in particular on and near the feasible set.
 fn obstacle_rows(s: &Settings, x: &State, out: &mut Vec<ClearanceConstraint>) {
-    clearance_constraints(&s.arm, x, &s.obstacles, out);
-    for c in out.iter_mut() {
-        let d = c.clearance + s.obstacles[c.circle].r;
-        c.gradient /= 2.0 * d.max(MIN_DISTANCE);
-        c.value = c.clearance - s.clearance_margin;
-    }
+    clearance_constraints(&s.arm, x, &s.obstacles, s.clearance_margin, out);
 }
 
 /// The margin ramp (m(0), m(1)) of interval k's swept rows ([`crate::swept`]): on the applied
@@ -424,13 +411,7 @@ pub struct Ocp {
     pub(crate) curvature: Curvature,
 }
 
-const EMPTY_CONSTRAINT: ClearanceConstraint = ClearanceConstraint {
-    link: arm_model::Link::Link1,
-    circle: 0,
-    value: 0.0,
-    gradient: State::new(0.0, 0.0, 0.0, 0.0),
-    clearance: 0.0,
-};
+const EMPTY_CONSTRAINT: ClearanceConstraint = ClearanceConstraint::EMPTY;
 
 impl Ocp {
     /// Allocates the QP pattern and every buffer a solve needs (nothing is allocated later).

@@ -349,15 +349,11 @@ pub mod limits {
 
     /// horizon N
     pub const HORIZON: (usize, usize) = (1, 1000);
-    /// number of circles of the Rust API (the FMU has `MAX_OBSTACLES` slots)
-    pub const OBSTACLES: usize = 64;
     /// dt [s]
     pub const DT: (f64, f64) = (1e-3, 10.0);
     /// L1, L2 [m]
     pub const LENGTH: (f64, f64) = arm::LENGTH;
-    /// obstacle centre coordinates [m]
-    pub const COORDINATE: (f64, f64) = arm::COORDINATE;
-    /// obstacle radius [m] (> 0 for an active obstacle), clearance_margin [m]
+    /// clearance_margin [m] (an obstacle radius's range; obstacles: `arm_model::obstacle`)
     pub const RADIUS: (f64, f64) = arm::RADIUS;
     /// M1, M2 [kg]
     pub const MASS: (f64, f64) = arm::MASS;
@@ -381,15 +377,6 @@ pub mod limits {
     pub const ITERATIONS: (usize, usize) = (1, 1_000_000);
 }
 
-/// FMU name of a coordinate of obstacle `i` (0-based): `obstacle_x`, `obstacle2_x`, ...
-pub fn obstacle_field(i: usize, coordinate: &str) -> String {
-    if i == 0 {
-        format!("obstacle_{coordinate}")
-    } else {
-        format!("obstacle{}_{coordinate}", i + 1)
-    }
-}
-
 impl Settings {
     /// Check every field; the error names the FMU variable ("horizon must be >= 1, was 0").
     pub fn validate(&self) -> Result<(), NmpcError> {
@@ -400,10 +387,6 @@ impl Settings {
         }
         if n > HORIZON.1 {
             return Err(bad("horizon", format!("<= {}", HORIZON.1), n as f64));
-        }
-        if self.obstacles.len() > OBSTACLES {
-            let count = self.obstacles.len() as f64;
-            return Err(bad("obstacle_count", format!("<= {OBSTACLES}"), count));
         }
         finite_positive("dt", self.dt)?;
         within("dt", self.dt, DT)?;
@@ -437,16 +420,7 @@ impl Settings {
             finite(name, v)?;
             within(name, v, ANGLE)?;
         }
-        for (i, c) in self.obstacles.iter().enumerate() {
-            for (coordinate, v) in [("x", c.center[0]), ("y", c.center[1])] {
-                let name = obstacle_field(i, coordinate);
-                finite(&name, v)?;
-                within(&name, v, COORDINATE)?;
-            }
-            let name = obstacle_field(i, "r");
-            finite_positive(&name, c.r)?;
-            within(&name, c.r, RADIUS)?;
-        }
+        arm_model::obstacle::validate_all(&self.obstacles)?;
         for (name, v) in [("L1", self.arm.l1), ("L2", self.arm.l2)] {
             finite_positive(name, v)?;
             within(name, v, LENGTH)?;

@@ -21,7 +21,8 @@
 //! tau^3, and the ramp covers it. The predicted intervals use 0 (their nodes carry the margin).
 
 use arm_model::{
-    ArmParams, Circle, ClearanceConstraint, Input, State, clearance_constraints, segment_clearance,
+    ArmParams, Circle, ClearanceConstraint, Input, Link, State, clearance_constraints,
+    link_clearance,
 };
 use nalgebra::{Vector2, Vector4};
 
@@ -32,8 +33,6 @@ const REFINE: usize = 14;
 /// A pair is refined unless its sampled minimum, less the most it can dip between two samples,
 /// stays above this [m]: then the row is inactive whatever the exact minimum.
 const REFINE_BELOW: f64 = 0.05;
-/// Below this centre distance [m] the gradient of `d` is taken as that of `d^2 / (2 d_min)`.
-const MIN_DISTANCE: f64 = 1e-9;
 
 /// One swept-clearance row: the minimum of `d - r` over an interval and its gradient.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -116,22 +115,12 @@ impl Path {
 
 /// `d - r` of pair `j` (link 1 to every circle, then link 2) at configuration `x`.
 fn pair_clearance(arm: &ArmParams, circles: &[Circle], x: &State, j: usize) -> f64 {
-    let (phi1, phi2) = arm.link_angles(x);
-    let e1 = nalgebra::Vector2::new(phi1.cos(), phi1.sin());
     let n = circles.len();
     if j < n {
-        segment_clearance(&nalgebra::Vector2::zeros(), &e1, arm.l1, &circles[j])
+        link_clearance(arm, x, Link::Link1, &circles[j])
     } else {
-        let e2 = nalgebra::Vector2::new(phi2.cos(), phi2.sin());
-        segment_clearance(&(e1 * arm.l1), &e2, arm.l2, &circles[j - n])
+        link_clearance(arm, x, Link::Link2, &circles[j - n])
     }
-}
-
-/// `d - r` of pair `j` and its configuration gradient, from a constraint of arm_model (`d^2 - r^2`).
-fn distance_form(c: &ClearanceConstraint, r: f64) -> (f64, f64, f64) {
-    let d = c.clearance + r;
-    let scale = 1.0 / (2.0 * d.max(MIN_DISTANCE));
-    (c.clearance, c.gradient[0] * scale, c.gradient[2] * scale)
 }
 
 /// The swept-clearance rows of one interval into `out` (one per (link, circle) pair, link 1
@@ -152,7 +141,6 @@ pub fn swept_clearances(
     debug_assert_eq!(out.len(), pairs);
     let path = Path::new(arm, x, u, dt);
     let m = |tau: f64| margin[0] + (margin[1] - margin[0]) * tau;
-    let radius = |j: usize| circles[j % circles.len()].r;
     // best sample per pair: (value, tau)
     for o in out.iter_mut() {
         o.value = f64::INFINITY;
@@ -160,7 +148,7 @@ pub fn swept_clearances(
     }
     for i in 0..=SAMPLES {
         let tau = i as f64 / SAMPLES as f64;
-        clearance_constraints(arm, &path.at(tau), circles, scratch);
+        clearance_constraints(arm, &path.at(tau), circles, 0.0, scratch);
         for (o, c) in out.iter_mut().zip(scratch.iter()) {
             // NaN (a non-finite path) is kept, so that the caller sees it.
             let v = c.clearance - m(tau);
@@ -200,11 +188,11 @@ pub fn swept_clearances(
                 o.tau = tau;
             }
         }
-        clearance_constraints(arm, &path.at(o.tau), circles, scratch);
-        let (v, g1, g2) = distance_form(&scratch[j], radius(j));
-        o.clearance = v;
-        o.value = v - m(o.tau);
-        let (gx, gu) = path.pull_back(o.tau, g1, g2);
+        clearance_constraints(arm, &path.at(o.tau), circles, 0.0, scratch);
+        let c = &scratch[j];
+        o.clearance = c.clearance;
+        o.value = c.clearance - m(o.tau);
+        let (gx, gu) = path.pull_back(o.tau, c.gradient[0], c.gradient[2]);
         o.gx = gx;
         o.gu = gu;
     }

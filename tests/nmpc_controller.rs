@@ -5,6 +5,7 @@ use std::f64::consts::FRAC_PI_2;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use arm_model::obstacle::NONE;
 use arm_nmpc::closed_loop::PLANT_SUBSTEP;
 use arm_nmpc::controller::{BRAKING_GAIN, PREDICTION_SUBSTEP, QpFactory};
 use arm_nmpc::qp::{ClarabelQp, QpData, QpOutcome, QpSolver, QpStatus, StageColumn};
@@ -360,7 +361,7 @@ fn delay_compensation_plans_from_the_predicted_state() {
     let in_flight = Input::new(2.0, -1.0);
     let r = c.step(&x, &in_flight).unwrap();
     let want =
-        arm_model::integrate_interval(&s.arm, &x, &in_flight, s.dt, &[], PREDICTION_SUBSTEP).x;
+        arm_model::integrate_interval(&s.arm, &x, &in_flight, s.dt, NONE, PREDICTION_SUBSTEP).x;
     assert_eq!(r.planned_from, want);
     assert_eq!(c.plan().xs[0], want);
     assert_eq!(r.status, SolveStatus::Solved);

@@ -5,6 +5,7 @@
 
 use std::f64::consts::{FRAC_PI_2, TAU};
 
+use arm_model::obstacle::NONE;
 use arm_model::{ArmParams, Input, State, integrate_interval};
 use arm_nmpc::closed_loop::{self, ClosedLoopConfig};
 use arm_nmpc::controller::{MAX_REJECTIONS, STATUS_MEASUREMENT_REJECTED, measurement_bound};
@@ -22,7 +23,7 @@ fn q15() -> Settings {
 }
 
 fn plant_step(arm: &ArmParams, x: &State, u: &Input, dt: f64) -> State {
-    integrate_interval(arm, x, u, dt, &[], 1e-3).x
+    integrate_interval(arm, x, u, dt, NONE, 1e-3).x
 }
 
 #[test]
@@ -149,7 +150,7 @@ fn a_zero_first_measurement_is_rejected_and_planned_from_the_expected_state() {
             (x0(), State::zeros(), 1)
         );
         let from = if delay_compensation {
-            integrate_interval(&s.arm, &x0(), &u_in_flight, s.dt, &[], 1e-3).x
+            integrate_interval(&s.arm, &x0(), &u_in_flight, s.dt, NONE, 1e-3).x
         } else {
             x0()
         };

@@ -4,6 +4,7 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
+use arm_model::obstacle::NONE;
 use arm_nmpc::controller::wrapped_error;
 use arm_nmpc::qp::{ClarabelQp, Cone, Csc, QpData, QpSolver, QpStatus};
 use arm_nmpc::{
@@ -323,7 +324,7 @@ fn the_clearance_margin_shifts_the_node_constraint() {
             assert_eq!(r.predicted_clearance, plan_min);
             assert!(plan_min >= margin - 1e-6, "{plan_min} vs margin {margin}");
             closest = closest.min(plan_min);
-            x = arm_model::integrate_interval(&s.arm, &x, &r.u, s.dt, &[], 1e-3).x;
+            x = arm_model::integrate_interval(&s.arm, &x, &r.u, s.dt, NONE, 1e-3).x;
         }
         // The swing's overshoot presses the plan onto the (shifted) constraint.
         assert!(

@@ -5,10 +5,9 @@
 
 pub mod variables;
 
+use arm_model::obstacle;
 use arm_model::{ArmParams, Circle, Convention, Input, State, limits};
-use fmi2_cs::description::obstacles;
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
-use nalgebra::Vector2;
 use variables::*;
 
 pub use variables::GUID;
@@ -56,7 +55,7 @@ struct Parameters {
     max_substep: f64,
     saturation: [f64; 2],
     obstacle_count: i32,
-    obstacles: obstacles::Obstacles,
+    obstacles: obstacle::Slots,
 }
 
 impl Default for Parameters {
@@ -122,30 +121,9 @@ impl Parameters {
         {
             check_range(name, v, SATURATION)?;
         }
-        if !(0..=MAX_OBSTACLES as i32).contains(&self.obstacle_count) {
-            return Err(format!(
-                "obstacle_count must be between 0 and {MAX_OBSTACLES}, was {}",
-                self.obstacle_count
-            ));
-        }
         // every slot, active or not, stays in its declared range
-        for (names, o) in obstacles::NAMES.iter().zip(&self.obstacles) {
-            for ((name, &v), range) in names.iter().zip(o).zip(limits::OBSTACLE) {
-                check_range(name, v, range)?;
-            }
-        }
-        let mut circles = Vec::with_capacity(self.obstacle_count as usize);
-        for i in 0..self.obstacle_count as usize {
-            let names = obstacles::NAMES[i];
-            let [x, y, r] = self.obstacles[i];
-            if r <= 0.0 {
-                return Err(format!("{} must be > 0, was {r}", names[2]));
-            }
-            circles.push(Circle {
-                center: Vector2::new(x, y),
-                r,
-            });
-        }
+        let circles = obstacle::circles_from_slots(self.obstacle_count, &self.obstacles)
+            .map_err(|e| e.to_string())?;
         Ok((circles, arm))
     }
 }
@@ -203,8 +181,8 @@ fn real_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, &mut f6
         VR_U1_SATURATION => ("u1_saturation", &mut p.saturation[0]),
         VR_U2_SATURATION => ("u2_saturation", &mut p.saturation[1]),
         _ => {
-            let (i, c) = obstacles::component(vr)?;
-            return Some((obstacles::NAMES[i][c], &mut p.obstacles[i][c]));
+            let (i, c) = obstacle::component(vr)?;
+            return Some((obstacle::NAMES[i][c], &mut p.obstacles[i][c]));
         }
     })
 }
@@ -416,13 +394,16 @@ impl Model for Plant {
             .put_f64_slice(&p.x0)
             .put_f64(p.max_substep);
         w.put_f64_slice(&p.saturation);
-        obstacles::put(&mut w, p.obstacle_count, &p.obstacles);
+        w.put_i32(p.obstacle_count);
+        for o in &p.obstacles {
+            w.put_f64_slice(o);
+        }
         // the model in use (validated at initialisation; the defaults before it)
         put_arm(&mut w, &self.arm);
         w.put_i32(self.arm.convention.index());
         w.put_u64(self.circles.len() as u64);
         for c in &self.circles {
-            w.put_f64_slice(&[c.center[0], c.center[1], c.r]);
+            w.put_f64_slice(&c.slot());
         }
         w.put_f64_slice(self.x.as_slice())
             .put_f64_slice(self.u.as_slice());
@@ -439,7 +420,10 @@ impl Model for Plant {
         r.get_f64_into(&mut p.x0)?;
         p.max_substep = r.get_f64()?;
         r.get_f64_into(&mut p.saturation)?;
-        (p.obstacle_count, p.obstacles) = obstacles::get(&mut r)?;
+        p.obstacle_count = r.get_i32()?;
+        for o in p.obstacles.iter_mut() {
+            r.get_f64_into(o)?;
+        }
         let mut arm = ArmParams::default();
         get_arm(&mut r, &mut arm)?;
         let convention = r.get_i32()?;
@@ -454,10 +438,7 @@ impl Model for Plant {
         for _ in 0..n {
             let mut c = [0.0; 3];
             r.get_f64_into(&mut c)?;
-            circles.push(Circle {
-                center: Vector2::new(c[0], c[1]),
-                r: c[2],
-            });
+            circles.push(Circle::from_slot(&c));
         }
         let mut x = [0.0; 4];
         let mut u = [0.0; 2];

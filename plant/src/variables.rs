@@ -3,14 +3,14 @@
 //! from it (a test checks the committed file), and the get/set dispatch uses the same constants.
 
 use arm_model::Convention;
-use fmi2_cs::description::obstacles;
+use arm_model::obstacle;
 use fmi2_cs::description::{
     Causality, Enumeration, InitialDependencies, ModelInfo, Start, Variability, Variable,
 };
 
-/// The obstacle scheme shared with the controller: `obstacle_count` <= `MAX_OBSTACLES`, obstacle i
-/// (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
-pub use fmi2_cs::description::obstacles::{MAX_OBSTACLES, VR_OBSTACLE0};
+/// The obstacle scheme shared with the controller ([`arm_model::obstacle`]): `obstacle_count` <=
+/// `MAX_OBSTACLES`, obstacle i (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
+pub use arm_model::obstacle::{MAX_OBSTACLES, VR_OBSTACLE0};
 
 // Value references. Reals and Integers have separate vr spaces in FMI 2.0.
 pub const VR_U1: u32 = 1;
@@ -162,8 +162,9 @@ pub fn model_info() -> ModelInfo {
             "actuator saturation: the plant clips |u2| to this",
         ),
     ];
-    v.extend(obstacles::variables(Fixed, |i| {
-        [0, 1, 2].map(|c| obstacle_start(i, c))
+    v.extend(obstacle::variables().map(|(i, c, name, vr, what)| {
+        let start = Start::Real(Some(obstacle_start(i, c)));
+        Variable::new(name, vr, Parameter, Fixed, start, "m", what)
     }));
     v.push(
         Variable::new(
@@ -222,7 +223,7 @@ fn declare_ranges(v: &mut [Variable]) {
         ("u2_saturation", SATURATION),
         ("obstacle_count", (0.0, MAX_OBSTACLES as f64)),
     ];
-    for names in obstacles::NAMES {
+    for names in obstacle::NAMES {
         ranges.extend(names.into_iter().zip(arm_model::limits::OBSTACLE));
     }
     fmi2_cs::description::declare_ranges(v, &ranges);
@@ -235,7 +236,7 @@ fn declare_initial_dependencies(v: &mut [Variable]) {
     let pose = ["L1", "L2", "convention", "theta1_0", "theta2_0"];
     let mut clearance: Vec<&str> = pose.to_vec();
     clearance.push("obstacle_count");
-    clearance.extend(obstacles::NAMES.iter().flatten());
+    clearance.extend(obstacle::NAMES.iter().flatten());
     let mut energy: Vec<&str> = vec!["L1", "L2", "M1", "M2", "g", "convention"];
     energy.extend(STATE);
     let dependencies: [(&str, &[&str]); 10] = [

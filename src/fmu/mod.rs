@@ -19,10 +19,9 @@ pub mod variables;
 
 fmi2_cs::export_fmu!(crate::fmu::Controller);
 
-use arm_model::{Circle, Convention, Input, State};
-use fmi2_cs::description::obstacles;
+use arm_model::obstacle;
+use arm_model::{Convention, Input, State};
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
-use nalgebra::Vector2;
 
 use crate::controller::{Fallback, Nmpc, STATE_NAMES, SolveStatus, StepReport};
 use crate::error::NmpcError;
@@ -51,7 +50,7 @@ struct Parameters {
     max_iterations: i32,
     obstacle_count: i32,
     qp_solver: i32,
-    obstacles: obstacles::Obstacles,
+    obstacles: obstacle::Slots,
 }
 
 impl Default for Parameters {
@@ -59,7 +58,7 @@ impl Default for Parameters {
         let settings = Settings::default();
         let mut obstacles = [[0.0; 3]; MAX_OBSTACLES];
         for (o, c) in obstacles.iter_mut().zip(&settings.obstacles) {
-            *o = [c.center[0], c.center[1], c.r];
+            *o = c.slot();
         }
         Parameters {
             approach: settings.approach.index(),
@@ -131,30 +130,8 @@ impl Parameters {
                 self.qp_solver as f64,
             )
         })?;
-        if !(0..=MAX_OBSTACLES as i32).contains(&self.obstacle_count) {
-            return Err(setting_error(
-                "obstacle_count",
-                format!("between 0 and {MAX_OBSTACLES}"),
-                self.obstacle_count as f64,
-            ));
-        }
         // inactive slots too stay in their declared range, so that the description holds for them
-        for i in self.obstacle_count as usize..MAX_OBSTACLES {
-            for (c, (min, max)) in arm_model::limits::OBSTACLE.into_iter().enumerate() {
-                let v = self.obstacles[i][c];
-                if !(min..=max).contains(&v) {
-                    let requirement = format!("in [{min}, {max}] (also when inactive)");
-                    return Err(setting_error(obstacles::NAMES[i][c], requirement, v));
-                }
-            }
-        }
-        s.obstacles = self.obstacles[..self.obstacle_count as usize]
-            .iter()
-            .map(|&[x, y, r]| Circle {
-                center: Vector2::new(x, y),
-                r,
-            })
-            .collect();
+        s.obstacles = obstacle::circles_from_slots(self.obstacle_count, &self.obstacles)?;
         s.validated()
     }
 }
@@ -185,8 +162,8 @@ fn real_param(p: &mut Parameters, vr: ValueRef) -> Option<(&'static str, bool, &
             (["q1", "q2", "q3", "q4"][i], true, &mut s.q[i])
         }
         _ => {
-            let (i, c) = obstacles::component(vr)?;
-            (obstacles::NAMES[i][c], true, &mut p.obstacles[i][c])
+            let (i, c) = obstacle::component(vr)?;
+            (obstacle::NAMES[i][c], true, &mut p.obstacles[i][c])
         }
     })
 }
@@ -657,7 +634,10 @@ impl Model for Controller {
         w.put_i32(p.mode)
             .put_i32(p.max_iterations)
             .put_i32(p.qp_solver);
-        obstacles::put(&mut w, p.obstacle_count, &p.obstacles);
+        w.put_i32(p.obstacle_count);
+        for o in &p.obstacles {
+            w.put_f64_slice(o);
+        }
         w.put_f64_slice(&[s.epsilon, s.dt, s.solver.time_limit, s.clearance_margin]);
         w.put_f64_slice(&s.q)
             .put_f64_slice(&s.r)
@@ -693,7 +673,10 @@ impl Model for Controller {
             qp_solver: r.get_i32()?,
             ..Parameters::default()
         };
-        (p.obstacle_count, p.obstacles) = obstacles::get(&mut r)?;
+        p.obstacle_count = r.get_i32()?;
+        for o in p.obstacles.iter_mut() {
+            r.get_f64_into(o)?;
+        }
         let s = &mut p.settings;
         let mut v4 = [0.0; 4];
         r.get_f64_into(&mut v4)?;

@@ -16,9 +16,9 @@ pub const MEASUREMENT_START: [f64; 4] = [
     0.0,
 ];
 
-/// The obstacle scheme shared with the plant: `obstacle_count` <= `MAX_OBSTACLES`, obstacle i
-/// (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
-pub use fmi2_cs::description::obstacles::{MAX_OBSTACLES, VR_OBSTACLE0};
+/// The obstacle scheme shared with the plant ([`arm_model::obstacle`]): `obstacle_count` <=
+/// `MAX_OBSTACLES`, obstacle i (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
+pub use arm_model::obstacle::{MAX_OBSTACLES, VR_OBSTACLE0};
 
 /// GUID of the model description.
 pub const GUID: &str = "{db6dc134-0cca-4df9-8566-1c732d499b87}";
@@ -292,11 +292,20 @@ pub fn model_info() -> ModelInfo {
             "safety margin of the obstacle constraint: d - r >= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)",
         ),
     ]);
-    v.extend(fmi2_cs::description::obstacles::variables(Tunable, |i| {
-        d.obstacles
-            .get(i)
-            .map_or([0.0; 3], |c| [c.center[0], c.center[1], c.r])
-    }));
+    v.extend(
+        arm_model::obstacle::variables().map(|(i, c, name, vr, what)| {
+            let start = d.obstacles.get(i).map_or([0.0; 3], |o| o.slot())[c];
+            Variable::new(
+                name,
+                vr,
+                Parameter,
+                Tunable,
+                Start::Real(Some(start)),
+                "m",
+                what,
+            )
+        }),
+    );
     let int = |name: &str, vr, var, start, d: &str| {
         Variable::new(name, vr, Parameter, var, Start::Integer(Some(start)), "", d)
     };
@@ -425,7 +434,7 @@ fn declare_ranges(v: &mut [Variable]) {
         ("time_limit", TIME_LIMIT),
         ("clearance_margin", RADIUS),
     ];
-    for names in fmi2_cs::description::obstacles::NAMES {
+    for names in arm_model::obstacle::NAMES {
         ranges.extend(names.into_iter().zip(arm_model::limits::OBSTACLE));
     }
     fmi2_cs::description::declare_ranges(v, &ranges);
@@ -517,20 +526,5 @@ fn qp_solver_type() -> Enumeration {
                 "the Riccati interior-point solver alone",
             ),
         ],
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use fmi2_cs::description::obstacles::NAMES;
-
-    // The settings' error messages name obstacles with their own rule: it must be the FMU's.
-    #[test]
-    fn settings_name_obstacles_as_the_fmu_does() {
-        for (i, names) in NAMES.iter().enumerate() {
-            for (name, coordinate) in names.iter().zip(["x", "y", "r"]) {
-                assert_eq!(crate::settings::obstacle_field(i, coordinate), *name);
-            }
-        }
     }
 }

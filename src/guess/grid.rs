@@ -252,22 +252,14 @@ fn lipschitz(arm: &ArmParams) -> [f64; 2] {
     ]
 }
 
+/// The one obstacle check of arm_model; the error names the FMU variable (`obstacle2_y`).
 pub(crate) fn validate_obstacles(obstacles: &[Circle]) -> Result<(), GuessError> {
-    for (k, c) in obstacles.iter().enumerate() {
-        if !(c.center[0].is_finite() && c.center[1].is_finite()) {
-            return Err(GuessError::new(
-                format!("obstacles[{k}].center"),
-                format!("must be finite, was ({}, {})", c.center[0], c.center[1]),
-            ));
-        }
-        if !(c.r.is_finite() && c.r > 0.0) {
-            return Err(GuessError::new(
-                format!("obstacles[{k}].r"),
-                format!("must be finite and > 0, was {}", c.r),
-            ));
-        }
-    }
-    Ok(())
+    arm_model::obstacle::validate_all(obstacles).map_err(|e| {
+        GuessError::new(
+            e.field,
+            format!("must be {}, was {}", e.requirement, e.value),
+        )
+    })
 }
 
 #[cfg(test)]
@@ -425,7 +417,7 @@ mod tests {
             r: 0.4,
         }];
         let e = ConfigGrid::new(&arm, &bad, 180, 0.02).unwrap_err();
-        assert_eq!(e.field, "obstacles[0].center");
+        assert_eq!(e.field, "obstacle_y");
         assert!(e.to_string().contains("NaN"), "{e}");
     }
 }

@@ -1,25 +1,20 @@
-//! Kinematics (link directions, elbow and tip) and exact whole-body clearance of both links to
-//! circular obstacles, with the smooth constraint `d^2 - r^2` and its state gradient.
+//! Kinematics (link directions, elbow and tip) and exact whole-body clearance `d - r` of both links
+//! to obstacles of any [`Obstacle`] shape, with its gradient in the joint angles. The optimiser's
+//! constraint is `d - r`, not the smoother `d^2 - r^2`, whose gradient vanishes where a link
+//! crosses a circle's centre and traps a penalised SQP there.
 //!
 //! ```text
-//! link from P, unit direction e, length L; circle (C, r):
-//!   s* = clamp((C - P).e, 0, L)     w = P + s* e - C     d = |w|     clearance h = d - r
-//! d^2 is C1 in the state: s* minimises |P + s e - C|^2 on [0, L], so (envelope theorem, or the
+//! link from P, unit direction e, length L; obstacle core nearest at K:
+//!   w = P + s* e - K     d = |w|     clearance h = d - r
+//! d^2 is C1 in the state: s* minimises the distance on [0, L], so (envelope theorem, or the
 //! chain rule through s*, whose own term vanishes) d(d^2)/dtheta = 2 w . (dP/dtheta + s* de/dtheta)
+//! and dh/dtheta = d(d^2)/dtheta / (2 d), taken at d >= MIN_DISTANCE.
 //! ```
 
 use nalgebra::{Vector2, Vector4};
 
+use crate::obstacle::{MIN_DISTANCE, Obstacle, segment_clearance};
 use crate::{ArmParams, Convention, State};
-
-/// A circular obstacle.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Circle {
-    /// centre \[m\]
-    pub center: Vector2<f64>,
-    /// radius \[m\], > 0
-    pub r: f64,
-}
 
 /// Which link a clearance value belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,19 +23,30 @@ pub enum Link {
     Link2,
 }
 
-/// One smooth clearance constraint `c(x) = d^2 - r^2 >= 0` between one link and one circle, with its
+/// One clearance constraint `d - r >= margin` between one link and one obstacle, with its
 /// gradient in the state (entries 1 and 3, the rates, are zero).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClearanceConstraint {
     pub link: Link,
-    /// index of the circle in the slice passed in
-    pub circle: usize,
-    /// `d^2 - r^2` \[m^2\]
+    /// index of the obstacle in the slice passed in
+    pub obstacle: usize,
+    /// `d - r - margin` \[m\], the constraint's value
     pub value: f64,
-    /// d value / d x
+    /// d value / d x (that of `d - r`)
     pub gradient: Vector4<f64>,
     /// `d - r` \[m\]
     pub clearance: f64,
+}
+
+impl ClearanceConstraint {
+    /// A placeholder for preallocated buffers.
+    pub const EMPTY: ClearanceConstraint = ClearanceConstraint {
+        link: Link::Link1,
+        obstacle: 0,
+        value: 0.0,
+        gradient: Vector4::new(0.0, 0.0, 0.0, 0.0),
+        clearance: 0.0,
+    };
 }
 
 fn unit(phi: f64) -> Vector2<f64> {
@@ -51,39 +57,6 @@ fn unit(phi: f64) -> Vector2<f64> {
 /// `e` turned by +90 deg: d e(phi) / d phi.
 fn perp(e: &Vector2<f64>) -> Vector2<f64> {
     Vector2::new(-e[1], e[0])
-}
-
-/// Closest point parameter and offset `w = P + s* e - C`.
-fn closest(p: &Vector2<f64>, e: &Vector2<f64>, len: f64, c: &Vector2<f64>) -> (f64, Vector2<f64>) {
-    let s = (c - p).dot(e).clamp(0.0, len);
-    (s, p + e * s - c)
-}
-
-impl Circle {
-    /// A circle with a finite centre and a finite radius > 0.
-    pub fn new(center: Vector2<f64>, r: f64) -> Result<Circle, crate::ParamError> {
-        for (field, value) in [
-            ("obstacle_x", center[0]),
-            ("obstacle_y", center[1]),
-            ("obstacle_r", r),
-        ] {
-            if !value.is_finite() {
-                return Err(crate::ParamError {
-                    field,
-                    value,
-                    reason: "must be finite",
-                });
-            }
-        }
-        if r <= 0.0 {
-            return Err(crate::ParamError {
-                field: "obstacle_r",
-                value: r,
-                reason: "must be > 0",
-            });
-        }
-        Ok(Circle { center, r })
-    }
 }
 
 impl ArmParams {
@@ -105,104 +78,119 @@ impl ArmParams {
         let (phi1, phi2) = self.link_angles(x);
         unit(phi1) * self.l1 + unit(phi2) * self.l2
     }
+
+    /// The two links as segments `(start, unit direction, length)`, link 1 first.
+    pub fn segments(&self, x: &State) -> [(Vector2<f64>, Vector2<f64>, f64); 2] {
+        let (phi1, phi2) = self.link_angles(x);
+        let e1 = unit(phi1);
+        [
+            (Vector2::zeros(), e1, self.l1),
+            (e1 * self.l1, unit(phi2), self.l2),
+        ]
+    }
 }
 
-/// Exact distance from the segment `P + s e, s in [0, len]` (unit `e`) to the circle's centre, minus r.
-pub fn segment_clearance(p: &Vector2<f64>, e: &Vector2<f64>, len: f64, circle: &Circle) -> f64 {
-    let (_, w) = closest(p, e, len, &circle.center);
-    w.norm() - circle.r
+/// Clearance `d - r` \[m\] of one link to one obstacle.
+pub fn link_clearance<O: Obstacle>(params: &ArmParams, x: &State, link: Link, obstacle: &O) -> f64 {
+    let (p, e, len) = params.segments(x)[link as usize];
+    segment_clearance(&p, &e, len, obstacle)
 }
 
-/// Minimum clearance `d - r` \[m\] of the whole arm (both links) to all circles; +inf with no circles.
-pub fn clearance(params: &ArmParams, x: &State, circles: &[Circle]) -> f64 {
-    let (phi1, phi2) = params.link_angles(x);
-    let e1 = unit(phi1);
-    let e2 = unit(phi2);
-    let origin = Vector2::zeros();
-    let elbow = e1 * params.l1;
-    circles
+/// Minimum clearance `d - r` \[m\] of the whole arm (both links) to all obstacles; +inf with none.
+pub fn clearance<O: Obstacle>(params: &ArmParams, x: &State, obstacles: &[O]) -> f64 {
+    let [(origin, e1, l1), (elbow, e2, l2)] = params.segments(x);
+    obstacles
         .iter()
-        .map(|c| {
-            segment_clearance(&origin, &e1, params.l1, c)
-                .min(segment_clearance(&elbow, &e2, params.l2, c))
-        })
+        .map(|c| segment_clearance(&origin, &e1, l1, c).min(segment_clearance(&elbow, &e2, l2, c)))
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Every (link, circle) constraint with its gradient, link 1 first, circle order kept; appended to `out`
-/// (cleared first) so the caller can reuse the allocation.
-pub fn clearance_constraints(
+/// Every (link, obstacle) constraint `d - r >= margin` with its gradient, link 1 first, obstacle
+/// order kept; appended to `out` (cleared first) so the caller can reuse the allocation.
+pub fn clearance_constraints<O: Obstacle>(
     params: &ArmParams,
     x: &State,
-    circles: &[Circle],
+    obstacles: &[O],
+    margin: f64,
     out: &mut Vec<ClearanceConstraint>,
 ) {
     out.clear();
-    let (phi1, phi2) = params.link_angles(x);
-    let e1 = unit(phi1);
-    let e2 = unit(phi2);
+    let [(origin, e1, l1), (elbow, e2, l2)] = params.segments(x);
     let n1 = perp(&e1);
     let n2 = perp(&e2);
-    let origin = Vector2::zeros();
-    let elbow = e1 * params.l1;
-    for (i, c) in circles.iter().enumerate() {
-        let (s, w) = closest(&origin, &e1, params.l1, &c.center);
+    for (i, c) in obstacles.iter().enumerate() {
+        let (s, w) = c.closest(&origin, &e1, l1);
         // Link 1 turns with phi1 = theta1 in both conventions.
         let g_th1 = 2.0 * s * w.dot(&n1);
-        out.push(constraint(Link::Link1, i, &w, c.r, g_th1, 0.0));
+        out.push(constraint(
+            Link::Link1,
+            i,
+            &w,
+            c.radius(),
+            margin,
+            g_th1,
+            0.0,
+        ));
     }
-    for (i, c) in circles.iter().enumerate() {
-        let (s, w) = closest(&elbow, &e2, params.l2, &c.center);
+    for (i, c) in obstacles.iter().enumerate() {
+        let (s, w) = c.closest(&elbow, &e2, l2);
         // The elbow moves with theta1; the direction of link 2 depends on phi2.
-        let via_elbow = 2.0 * params.l1 * w.dot(&n1);
+        let via_elbow = 2.0 * l1 * w.dot(&n1);
         let via_dir = 2.0 * s * w.dot(&n2);
         let (g_th1, g_th2) = match params.convention {
             Convention::Absolute => (via_elbow, via_dir),
             Convention::Relative => (via_elbow + via_dir, via_dir),
         };
-        out.push(constraint(Link::Link2, i, &w, c.r, g_th1, g_th2));
+        out.push(constraint(
+            Link::Link2,
+            i,
+            &w,
+            c.radius(),
+            margin,
+            g_th1,
+            g_th2,
+        ));
     }
 }
 
+/// The constraint from the offset `w` and the gradient of `d^2` in (theta1, theta2).
 fn constraint(
     link: Link,
-    circle: usize,
+    obstacle: usize,
     w: &Vector2<f64>,
     r: f64,
+    margin: f64,
     g_th1: f64,
     g_th2: f64,
 ) -> ClearanceConstraint {
-    let d2 = w.norm_squared();
+    let d = w.norm_squared().sqrt();
+    let clearance = d - r;
+    let scale = 2.0 * d.max(MIN_DISTANCE);
     ClearanceConstraint {
         link,
-        circle,
-        value: d2 - r * r,
-        gradient: Vector4::new(g_th1, 0.0, g_th2, 0.0),
-        clearance: d2.sqrt() - r,
+        obstacle,
+        value: clearance - margin,
+        gradient: Vector4::new(g_th1 / scale, 0.0, g_th2 / scale, 0.0),
+        clearance,
     }
 }
 
-/// Squared distance `d^2` of one link to one circle's centre: smooth in time even where the link
-/// sweeps through the centre, which is what makes it the quantity to minimise.
-pub(crate) fn link_distance_sq(params: &ArmParams, x: &State, link: Link, circle: &Circle) -> f64 {
-    let (phi1, phi2) = params.link_angles(x);
-    let e1 = unit(phi1);
-    let (_, w) = match link {
-        Link::Link1 => closest(&Vector2::zeros(), &e1, params.l1, &circle.center),
-        Link::Link2 => closest(&(e1 * params.l1), &unit(phi2), params.l2, &circle.center),
-    };
-    w.norm_squared()
-}
-
-/// Clearance `d - r` of one link to one circle.
-#[cfg(test)]
-fn link_clearance(params: &ArmParams, x: &State, link: Link, circle: &Circle) -> f64 {
-    link_distance_sq(params, x, link, circle).sqrt() - circle.r
+/// Squared distance `d^2` of one link to one obstacle's core: smooth in time even where the link
+/// sweeps through the core, which is what makes it the quantity to minimise.
+pub(crate) fn link_distance_sq<O: Obstacle>(
+    params: &ArmParams,
+    x: &State,
+    link: Link,
+    obstacle: &O,
+) -> f64 {
+    let (p, e, len) = params.segments(x)[link as usize];
+    obstacle.closest(&p, &e, len).1.norm_squared()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::obstacle::{Circle, NONE};
     use std::f64::consts::PI;
 
     fn circle(x: f64, y: f64, r: f64) -> Circle {
@@ -310,7 +298,7 @@ mod tests {
                     center: turn(cx, cy),
                     r,
                 };
-                clearance_constraints(&p, &x, &[c], &mut cons);
+                clearance_constraints(&p, &x, &[c], 0.0, &mut cons);
                 assert_eq!(cons.len(), 2);
                 assert_eq!(cons[0].link, Link::Link1);
                 assert_eq!(cons[1].link, Link::Link2);
@@ -325,14 +313,8 @@ mod tests {
                     "{what}: link 2 {}",
                     cons[1].clearance
                 );
-                assert!(
-                    (cons[0].value - ((h1 + r).powi(2) - r * r)).abs() < 1e-12,
-                    "{what}"
-                );
-                assert!(
-                    (cons[1].value - ((h2 + r).powi(2) - r * r)).abs() < 1e-12,
-                    "{what}"
-                );
+                assert_eq!(cons[0].value, cons[0].clearance, "{what}");
+                assert_eq!(cons[1].value, cons[1].clearance, "{what}");
                 assert!((link_clearance(&p, &x, Link::Link1, &c) - h1).abs() < 1e-12);
                 assert!((link_clearance(&p, &x, Link::Link2, &c) - h2).abs() < 1e-12);
                 assert!(
@@ -347,7 +329,7 @@ mod tests {
     fn clearance_with_several_circles_and_none() {
         let p = ArmParams::default();
         let x = State::new(0.0, 0.0, 0.0, 0.0);
-        assert_eq!(clearance(&p, &x, &[]), f64::INFINITY);
+        assert_eq!(clearance(&p, &x, NONE), f64::INFINITY);
         let cs = [
             circle(1.0, 2.0, 0.5),
             circle(1.5, -0.7, 0.2),
@@ -355,8 +337,8 @@ mod tests {
         ];
         assert!((clearance(&p, &x, &cs) - 0.5).abs() < 1e-12);
         let mut cons = Vec::new();
-        clearance_constraints(&p, &x, &cs, &mut cons);
-        let order: Vec<(Link, usize)> = cons.iter().map(|c| (c.link, c.circle)).collect();
+        clearance_constraints(&p, &x, &cs, 0.0, &mut cons);
+        let order: Vec<(Link, usize)> = cons.iter().map(|c| (c.link, c.obstacle)).collect();
         assert_eq!(
             order,
             vec![
@@ -368,7 +350,7 @@ mod tests {
                 (Link::Link2, 2)
             ]
         );
-        clearance_constraints(&p, &x, &cs[..1], &mut cons);
+        clearance_constraints(&p, &x, &cs[..1], 0.0, &mut cons);
         assert_eq!(cons.len(), 2);
     }
 
@@ -423,13 +405,13 @@ mod tests {
             let mut plus = Vec::new();
             let mut minus = Vec::new();
             for x in states {
-                clearance_constraints(&p, &x, &circles, &mut cons);
+                clearance_constraints(&p, &x, &circles, 0.02, &mut cons);
                 for j in 0..4 {
                     let eps = 1e-6;
                     let mut dx = State::zeros();
                     dx[j] = eps;
-                    clearance_constraints(&p, &(x + dx), &circles, &mut plus);
-                    clearance_constraints(&p, &(x - dx), &circles, &mut minus);
+                    clearance_constraints(&p, &(x + dx), &circles, 0.02, &mut plus);
+                    clearance_constraints(&p, &(x - dx), &circles, 0.02, &mut minus);
                     for k in 0..cons.len() {
                         let fd = (plus[k].value - minus[k].value) / (2.0 * eps);
                         let g = cons[k].gradient[j];
@@ -437,15 +419,16 @@ mod tests {
                             (g - fd).abs() < 1e-6 * (1.0 + fd.abs()),
                             "{conv:?} x={x:?} {:?} circle {} d/dx{j}: {g} vs {fd}",
                             cons[k].link,
-                            cons[k].circle
+                            cons[k].obstacle
                         );
                     }
                 }
                 for c in &cons {
                     assert_eq!(c.gradient[1], 0.0);
                     assert_eq!(c.gradient[3], 0.0);
-                    let d = (c.value + circles[c.circle].r.powi(2)).sqrt();
-                    assert!((d - circles[c.circle].r - c.clearance).abs() < 1e-12);
+                    assert_eq!(c.value, c.clearance - 0.02);
+                    let o = &circles[c.obstacle];
+                    assert_eq!(c.clearance, link_clearance(&p, &x, c.link, o));
                 }
             }
         }
@@ -463,18 +446,5 @@ mod tests {
         assert!((rel.tip(&x) - Vector2::new(-1.0, 1.0)).norm() < 1e-12);
         assert!((rel.elbow(&x) - Vector2::new(0.0, 1.0)).norm() < 1e-12);
         assert_eq!(rel.link_angles(&x), (PI / 2.0, PI));
-    }
-
-    #[test]
-    fn circle_validation_names_the_field() {
-        assert!(Circle::new(Vector2::new(0.0, 0.0), 0.0).is_err());
-        let e = Circle::new(Vector2::new(f64::NAN, 0.0), 1.0).unwrap_err();
-        assert_eq!(e.field, "obstacle_x");
-        assert_eq!(
-            Circle::new(Vector2::new(0.0, 0.0), -1.0)
-                .unwrap_err()
-                .to_string(),
-            "obstacle_r must be > 0, was -1"
-        );
     }
 }

@@ -2,7 +2,7 @@
 //! plant's accurate interval integrator with a minimum clearance that is dense in time.
 
 use crate::geometry::link_distance_sq;
-use crate::{ArmParams, Circle, ClearanceConstraint, Input, State, clearance_constraints};
+use crate::{ArmParams, ClearanceConstraint, Input, Obstacle, State, clearance_constraints};
 
 /// One classical RK4 step of `f` with `u` held.
 pub fn rk4_step(params: &ArmParams, x: &State, u: &Input, h: f64) -> State {
@@ -42,16 +42,16 @@ const GOLDEN_ITERATIONS: usize = 12;
 /// is not rising at the start of a substep and rising at its end, the minimum inside is located by a
 /// golden-section search on the cubic Hermite interpolant of the angles (exact to O(dt^4)).
 /// `h <= 0` or non-finite returns the start state; `max_substep` that is not > 0 gives one substep.
-pub fn integrate_interval(
+pub fn integrate_interval<O: Obstacle>(
     params: &ArmParams,
     x: &State,
     u: &Input,
     h: f64,
-    circles: &[Circle],
+    circles: &[O],
     max_substep: f64,
 ) -> IntervalResult {
     let mut cons: Vec<ClearanceConstraint> = Vec::with_capacity(2 * circles.len());
-    clearance_constraints(params, x, circles, &mut cons);
+    clearance_constraints(params, x, circles, 0.0, &mut cons);
     let mut min_clearance = cons
         .iter()
         .map(|c| c.clearance)
@@ -72,12 +72,12 @@ pub fn integrate_interval(
         let xb = rk4_with_k1(params, &xa, &fa, u, dt);
         let fb = params.dynamics(&xb, u);
         if !circles.is_empty() {
-            clearance_constraints(params, &xb, circles, &mut cons);
+            clearance_constraints(params, &xb, circles, 0.0, &mut cons);
             for (j, c) in cons.iter().enumerate() {
                 min_clearance = min_clearance.min(c.clearance);
                 let rate_b = rate(c, &xb);
                 if rates[j] <= 0.0 && rate_b > 0.0 {
-                    let inner = refine(params, &xa, &xb, dt, c, &circles[c.circle]);
+                    let inner = refine(params, &xa, &xb, dt, c, &circles[c.obstacle]);
                     min_clearance = min_clearance.min(inner);
                 }
                 rates[j] = rate_b;
@@ -101,7 +101,7 @@ fn substep_count(h: f64, max_substep: f64) -> usize {
     (ratio.ceil() as usize).max(1)
 }
 
-/// Time derivative of `d^2 - r^2` along the motion (only the angles move the links).
+/// Time derivative of `d - r` along the motion (only the angles move the links).
 fn rate(c: &ClearanceConstraint, x: &State) -> f64 {
     c.gradient[0] * x[1] + c.gradient[2] * x[3]
 }
@@ -110,13 +110,13 @@ fn rate(c: &ClearanceConstraint, x: &State) -> f64 {
 /// golden-section search on `d^2`, then one parabolic step on the final bracket (exact when `d^2` is
 /// quadratic in time near its minimum, also where the link sweeps through the centre and `d` has
 /// a kink).
-fn refine(
+fn refine<O: Obstacle>(
     params: &ArmParams,
     xa: &State,
     xb: &State,
     dt: f64,
     c: &ClearanceConstraint,
-    circle: &Circle,
+    circle: &O,
 ) -> f64 {
     let at = |tau: f64| {
         let t2 = tau * tau;
@@ -161,13 +161,14 @@ fn refine(
         let vertex = (m - 0.5 * num / den).clamp(a, b);
         best = best.min(at(vertex));
     }
-    best.max(0.0).sqrt() - circle.r
+    best.max(0.0).sqrt() - circle.radius()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Convention, clearance};
+    use crate::obstacle::NONE;
+    use crate::{Circle, Convention, clearance};
     use nalgebra::Vector2;
     use std::f64::consts::PI;
 
@@ -184,7 +185,7 @@ mod tests {
             };
             let x0 = p.from_absolute(&free_swing());
             let e0 = p.energy(&x0);
-            let r = integrate_interval(&p, &x0, &Input::zeros(), 20.0, &[], 1e-3);
+            let r = integrate_interval(&p, &x0, &Input::zeros(), 20.0, NONE, 1e-3);
             let drift = (p.energy(&r.x) - e0).abs();
             println!("{conv:?}: energy drift over 20 s {drift:e} J");
             assert!(drift < 1e-6, "{conv:?}: energy drift {drift} J");
@@ -205,7 +206,7 @@ mod tests {
         let mut e = p.energy(&x);
         let e0 = e;
         for _ in 0..50 {
-            x = integrate_interval(&p, &x, &Input::zeros(), 0.1, &[], 1e-3).x;
+            x = integrate_interval(&p, &x, &Input::zeros(), 0.1, NONE, 1e-3).x;
             let e_next = p.energy(&x);
             assert!(e_next < e + 1e-12, "energy rose from {e} to {e_next}");
             e = e_next;
@@ -229,17 +230,17 @@ mod tests {
         let p = ArmParams::default();
         let x0 = free_swing();
         let u = Input::new(1.0, -0.5);
-        let r = integrate_interval(&p, &x0, &u, 0.1, &[], 0.01);
+        let r = integrate_interval(&p, &x0, &u, 0.1, NONE, 0.01);
         let mut x = x0;
         for _ in 0..10 {
             x = rk4_step(&p, &x, &u, 0.01);
         }
         assert!((r.x - x).norm() < 1e-14);
         // a step shorter than max_substep is one RK4 step
-        let r = integrate_interval(&p, &x0, &u, 0.004, &[], 0.01);
+        let r = integrate_interval(&p, &x0, &u, 0.004, NONE, 0.01);
         assert!((r.x - rk4_step(&p, &x0, &u, 0.004)).norm() < 1e-15);
         // h <= 0 keeps the state
-        assert_eq!(integrate_interval(&p, &x0, &u, 0.0, &[], 0.01).x, x0);
+        assert_eq!(integrate_interval(&p, &x0, &u, 0.0, NONE, 0.01).x, x0);
     }
 
     #[test]
@@ -271,7 +272,7 @@ mod tests {
         // the substep samples alone miss it by far
         let sampled = (0..=6)
             .map(|k| {
-                let x = integrate_interval(&p, &x0, &Input::zeros(), 0.1 * k as f64, &[], 0.1).x;
+                let x = integrate_interval(&p, &x0, &Input::zeros(), 0.1 * k as f64, NONE, 0.1).x;
                 clearance(&p, &x, &c)
             })
             .fold(f64::INFINITY, f64::min);
@@ -333,7 +334,7 @@ mod tests {
                         assert!((dense - truth).abs() < 1e-8, "{conv:?}: {dense} vs {truth}");
                         // 10 ms substeps: this also holds the RK4 trajectory error at 10 ms
                         let end_err =
-                            (integrate_interval(&p, &x, &u, 0.1, &[], 1e-2).x - xf).amax();
+                            (integrate_interval(&p, &x, &u, 0.1, NONE, 1e-2).x - xf).amax();
                         worst_coarse = worst_coarse.max((coarse - truth).abs());
                         worst_end = worst_end.max(end_err);
                         assert!(
@@ -347,7 +348,7 @@ mod tests {
                         assert!(truth - dense < 1e-4, "{conv:?}: {dense} vs {truth}");
                     }
                 }
-                x = integrate_interval(&p, &x, &u, 0.1, &[], 1e-3).x;
+                x = integrate_interval(&p, &x, &u, 0.1, NONE, 1e-3).x;
             }
             assert!(
                 kinked > 0 && kinked < 40,

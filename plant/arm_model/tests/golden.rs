@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+use arm_model::obstacle::NONE;
 use arm_model::{ArmParams, Convention, Input, State, integrate_interval};
 
 const COMM_STEP: f64 = 0.1;
@@ -65,10 +66,10 @@ fn max_errors(name: &str, convention: Convention, max_substep: f64) -> (f64, f64
         let mut xs = x;
         for j in 1..=SAMPLES_PER_STEP {
             let row = &rows[k * SAMPLES_PER_STEP + j];
-            xs = integrate_interval(&p, &xs, &start.u, COMM_STEP / 10.0, &[], max_substep).x;
+            xs = integrate_interval(&p, &xs, &start.u, COMM_STEP / 10.0, NONE, max_substep).x;
             sample_err = sample_err.max((xs - row.x).amax());
         }
-        x = integrate_interval(&p, &x, &start.u, COMM_STEP, &[], max_substep).x;
+        x = integrate_interval(&p, &x, &start.u, COMM_STEP, NONE, max_substep).x;
         comm_err = comm_err.max((x - end.x).amax());
     }
     (comm_err, sample_err)

@@ -4,8 +4,6 @@
 //! the XML and the binary cannot drift apart.
 #![forbid(unsafe_code)]
 
-pub mod obstacles;
-
 use std::fmt::Write;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -485,13 +485,8 @@ impl Scenario {
         let count = i32::try_from(self.obstacles.len()).unwrap_or(i32::MAX);
         let mut out = vec![("obstacle_count".to_owned(), Value::Integer(count))];
         for (i, [x, y, r]) in self.obstacles.iter().enumerate() {
-            let prefix = if i == 0 {
-                "obstacle".to_owned()
-            } else {
-                format!("obstacle{}", i + 1)
-            };
             for (axis, v) in [("x", x), ("y", y), ("r", r)] {
-                out.push((format!("{prefix}_{axis}"), Value::Real(*v)));
+                out.push((arm_model::obstacle::name(i, axis), Value::Real(*v)));
             }
         }
         out

@@ -1,0 +1,463 @@
+//! Obstacles, one concept for every shape and every user: the [`Obstacle`] trait a shape
+//! implements, the [`Circle`] of both FMUs, the one validator with the one set of bounds, and the
+//! one naming and value-reference scheme of the obstacle variables that both FMUs declare.
+//!
+//! A shape is a convex core (a point for a circle, a segment for a capsule, ...) inflated by a
+//! radius: all it answers is the closest point of its core to a link segment. From that,
+//! [`crate::clearance_constraints`] derives the clearance `d - r` and its gradient in the joint
+//! angles for every shape alike, so a new shape is a new type behind this trait.
+//!
+//! ```text
+//! link P + s e, s in [0, L]; core point K(s) nearest to it:  w = P + s* e - K   d = |w|
+//! clearance h = d - r;  dh/dq = (w / d) . (dP/dq + s* de/dq)   (envelope theorem: s*, K move freely)
+//! ```
+
+use nalgebra::Vector2;
+
+use crate::limits;
+
+/// Below this distance \[m\] from an obstacle's core the clearance gradient is that of
+/// `d^2 / (2 MIN_DISTANCE)`: finite where a link crosses the core and `d - r` has a kink.
+pub const MIN_DISTANCE: f64 = 1e-9;
+
+/// A shape the arm must keep clear of.
+pub trait Obstacle {
+    /// Closest approach of the segment `p + s e`, `s in [0, len]` (unit `e`) to the core:
+    /// `(s*, w)` with `w` the offset from the nearest core point to the segment point `p + s* e`.
+    fn closest(&self, p: &Vector2<f64>, e: &Vector2<f64>, len: f64) -> (f64, Vector2<f64>);
+
+    /// The radius the core is inflated by \[m\]: the clearance is `|w| - radius`.
+    fn radius(&self) -> f64;
+
+    /// The same shape moved by `offset` \[m\] (a moving obstacle at a later time).
+    fn translated(&self, offset: &Vector2<f64>) -> Self
+    where
+        Self: Sized;
+
+    /// Finite and within [`limits`]; `index` (0-based) names the FMU variable in the error.
+    fn validate(&self, index: usize) -> Result<(), ObstacleError>;
+}
+
+/// Clearance `d - r` \[m\] of the segment `p + s e`, `s in [0, len]` (unit `e`) to one obstacle.
+pub fn segment_clearance<O: Obstacle>(
+    p: &Vector2<f64>,
+    e: &Vector2<f64>,
+    len: f64,
+    obstacle: &O,
+) -> f64 {
+    let (_, w) = obstacle.closest(p, e, len);
+    w.norm() - obstacle.radius()
+}
+
+/// A circular obstacle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Circle {
+    /// centre \[m\]
+    pub center: Vector2<f64>,
+    /// radius \[m\], > 0
+    pub r: f64,
+}
+
+impl Circle {
+    /// A validated circle (named as obstacle 1 in an error).
+    pub fn new(center: Vector2<f64>, r: f64) -> Result<Circle, ObstacleError> {
+        let c = Circle { center, r };
+        c.validate(0)?;
+        Ok(c)
+    }
+
+    /// The circle of one FMU slot `(x, y, r)`, unchecked.
+    pub fn from_slot(&[x, y, r]: &Slot) -> Circle {
+        Circle {
+            center: Vector2::new(x, y),
+            r,
+        }
+    }
+
+    /// This circle as an FMU slot `(x, y, r)`.
+    pub fn slot(&self) -> Slot {
+        [self.center[0], self.center[1], self.r]
+    }
+}
+
+impl Obstacle for Circle {
+    fn closest(&self, p: &Vector2<f64>, e: &Vector2<f64>, len: f64) -> (f64, Vector2<f64>) {
+        let s = (self.center - p).dot(e).clamp(0.0, len);
+        (s, p + e * s - self.center)
+    }
+
+    fn radius(&self) -> f64 {
+        self.r
+    }
+
+    fn translated(&self, offset: &Vector2<f64>) -> Circle {
+        Circle {
+            center: self.center + offset,
+            r: self.r,
+        }
+    }
+
+    fn validate(&self, index: usize) -> Result<(), ObstacleError> {
+        validate_slot(index, &self.slot(), true)
+    }
+}
+
+/// No obstacle, for the generic functions (`&[]` alone names no shape).
+pub const NONE: &[Circle] = &[];
+
+/// Maximum number of obstacles, in both FMUs and in the Rust API.
+pub const MAX_OBSTACLES: usize = 8;
+
+/// Value reference of `obstacle_x` in both FMUs; obstacle i's (x, y, r) follow at `+ 3 i + c`.
+pub const VR_OBSTACLE0: u32 = 200;
+
+/// One FMU obstacle slot: centre x, centre y, radius \[m\].
+pub type Slot = [f64; 3];
+
+/// Every FMU obstacle slot, active or not.
+pub type Slots = [Slot; MAX_OBSTACLES];
+
+/// The FMU names, `NAMES[i][c]` for obstacle i (0-based) and component c (0 = x, 1 = y, 2 = r):
+/// `obstacle_x` for the first, `obstacle2_x` after; static so that errors name them with a
+/// `&'static str`.
+pub const NAMES: [[&str; 3]; MAX_OBSTACLES] = [
+    ["obstacle_x", "obstacle_y", "obstacle_r"],
+    ["obstacle2_x", "obstacle2_y", "obstacle2_r"],
+    ["obstacle3_x", "obstacle3_y", "obstacle3_r"],
+    ["obstacle4_x", "obstacle4_y", "obstacle4_r"],
+    ["obstacle5_x", "obstacle5_y", "obstacle5_r"],
+    ["obstacle6_x", "obstacle6_y", "obstacle6_r"],
+    ["obstacle7_x", "obstacle7_y", "obstacle7_r"],
+    ["obstacle8_x", "obstacle8_y", "obstacle8_r"],
+];
+
+/// The naming rule behind [`NAMES`], for any obstacle `i` (0-based) and component `"x"`, `"y"`, `"r"`
+/// (a scenario with more obstacles than the FMUs take names the first one they lack).
+pub fn name(i: usize, component: &str) -> String {
+    if i == 0 {
+        format!("obstacle_{component}")
+    } else {
+        format!("obstacle{}_{component}", i + 1)
+    }
+}
+
+/// What each component of a slot is, for the variables' descriptions.
+pub const COMPONENTS: [&str; 3] = ["centre x", "centre y", "radius (> 0 when active)"];
+
+/// Value reference of component c of obstacle i.
+pub fn vr(i: usize, c: usize) -> u32 {
+    VR_OBSTACLE0 + (3 * i + c) as u32
+}
+
+/// (obstacle index, component) of an obstacle value reference.
+pub fn component(vr: u32) -> Option<(usize, usize)> {
+    let offset = vr.checked_sub(VR_OBSTACLE0)? as usize;
+    let i = offset / 3;
+    (i < MAX_OBSTACLES).then_some((i, offset % 3))
+}
+
+/// Every obstacle variable (unit m) as (obstacle i, component c, name, value reference,
+/// description), in value-reference order: what both FMUs declare.
+pub fn variables() -> impl Iterator<Item = (usize, usize, &'static str, u32, String)> {
+    (0..MAX_OBSTACLES).flat_map(|i| {
+        (0..3).map(move |c| {
+            let what = format!("obstacle {} {}", i + 1, COMPONENTS[c]);
+            (i, c, NAMES[i][c], vr(i, c), what)
+        })
+    })
+}
+
+/// A refused obstacle value: "obstacle2_y must be finite, was NaN".
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObstacleError {
+    /// the FMU variable
+    pub field: &'static str,
+    /// what it must be
+    pub requirement: String,
+    pub value: f64,
+}
+
+impl std::fmt::Display for ObstacleError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} must be {}, was {}",
+            self.field, self.requirement, self.value
+        )
+    }
+}
+
+impl std::error::Error for ObstacleError {}
+
+/// The one check of an obstacle slot: finite, within [`limits::OBSTACLE`], and a radius > 0 when
+/// `active` (an inactive slot keeps to the declared range so that the description holds for it).
+pub fn validate_slot(index: usize, slot: &Slot, active: bool) -> Result<(), ObstacleError> {
+    let names = NAMES.get(index).ok_or_else(|| ObstacleError {
+        field: "obstacle_count",
+        requirement: format!("<= {MAX_OBSTACLES}"),
+        value: (index + 1) as f64,
+    })?;
+    for ((&field, &value), (min, max)) in names.iter().zip(slot).zip(limits::OBSTACLE) {
+        let requirement = if field == names[2] && active && !(value.is_finite() && value > 0.0) {
+            "finite and > 0".to_string()
+        } else if !value.is_finite() {
+            "finite".to_string()
+        } else if !(min..=max).contains(&value) {
+            format!("in [{min}, {max}]")
+        } else {
+            continue;
+        };
+        return Err(ObstacleError {
+            field,
+            requirement,
+            value,
+        });
+    }
+    Ok(())
+}
+
+/// Validate `obstacles` as active obstacles 1, 2, ... (at most [`MAX_OBSTACLES`]).
+pub fn validate_all<O: Obstacle>(obstacles: &[O]) -> Result<(), ObstacleError> {
+    if obstacles.len() > MAX_OBSTACLES {
+        return Err(ObstacleError {
+            field: "obstacle_count",
+            requirement: format!("between 0 and {MAX_OBSTACLES}"),
+            value: obstacles.len() as f64,
+        });
+    }
+    obstacles
+        .iter()
+        .enumerate()
+        .try_for_each(|(i, o)| o.validate(i))
+}
+
+/// The active obstacles of FMU slots with `count` in use, every slot checked by [`validate_slot`].
+pub fn circles_from_slots(count: i32, slots: &Slots) -> Result<Vec<Circle>, ObstacleError> {
+    if !(0..=MAX_OBSTACLES as i32).contains(&count) {
+        return Err(ObstacleError {
+            field: "obstacle_count",
+            requirement: format!("between 0 and {MAX_OBSTACLES}"),
+            value: count as f64,
+        });
+    }
+    let count = count as usize;
+    for (i, s) in slots.iter().enumerate() {
+        validate_slot(i, s, i < count)?;
+    }
+    Ok(slots[..count].iter().map(Circle::from_slot).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_follow_the_rule_and_value_references_round_trip() {
+        for (i, names) in NAMES.iter().enumerate() {
+            for (c, coordinate) in ["x", "y", "r"].iter().enumerate() {
+                assert_eq!(names[c], name(i, coordinate));
+                assert_eq!(component(vr(i, c)), Some((i, c)));
+            }
+        }
+        assert_eq!(name(1, "y"), "obstacle2_y");
+        assert_eq!(component(VR_OBSTACLE0 - 1), None);
+        assert_eq!(component(vr(MAX_OBSTACLES, 0)), None);
+        let v: Vec<_> = variables().collect();
+        assert_eq!(v.len(), 3 * MAX_OBSTACLES);
+        assert!(v.windows(2).all(|w| w[1].3 == w[0].3 + 1));
+        let second_r = (
+            1,
+            2,
+            "obstacle2_r",
+            205,
+            "obstacle 2 radius (> 0 when active)".into(),
+        );
+        assert_eq!(v[5], second_r);
+    }
+
+    #[test]
+    fn one_validator_names_the_variable_and_the_rule() {
+        let msg = |i, s: Slot, active| validate_slot(i, &s, active).unwrap_err().to_string();
+        assert_eq!(
+            msg(0, [0.0, 0.0, 0.0], true),
+            "obstacle_r must be finite and > 0, was 0"
+        );
+        assert_eq!(
+            msg(1, [0.0, f64::NAN, 1.0], true),
+            "obstacle2_y must be finite, was NaN"
+        );
+        assert_eq!(
+            msg(0, [-5e3, 0.0, 1.0], true),
+            "obstacle_x must be in [-1000, 1000], was -5000"
+        );
+        assert_eq!(
+            msg(2, [0.0, 0.0, -1.0], false),
+            "obstacle3_r must be in [0, 1000], was -1"
+        );
+        assert_eq!(
+            msg(7, [0.0, 0.0, f64::INFINITY], false),
+            "obstacle8_r must be finite, was inf"
+        );
+        // an inactive slot may have radius 0, an active one may not
+        assert!(validate_slot(3, &[0.0, 0.0, 0.0], false).is_ok());
+        assert!(Circle::new(Vector2::new(0.75, 0.0), 0.4).is_ok());
+        let mut slots = [[0.0; 3]; MAX_OBSTACLES];
+        slots[0] = [0.75, 0.0, 0.4];
+        assert_eq!(circles_from_slots(1, &slots).unwrap().len(), 1);
+        assert_eq!(
+            circles_from_slots(2, &slots).unwrap_err().to_string(),
+            "obstacle2_r must be finite and > 0, was 0"
+        );
+        assert_eq!(
+            circles_from_slots(9, &slots).unwrap_err().to_string(),
+            "obstacle_count must be between 0 and 8, was 9"
+        );
+        let many = vec![Circle::from_slot(&slots[0]); MAX_OBSTACLES + 1];
+        assert!(validate_all(&many).is_err());
+        assert!(validate_all(&many[..MAX_OBSTACLES]).is_ok());
+    }
+
+    /// A second shape, to show that one is a type behind [`Obstacle`] and nothing else: a capsule
+    /// (a wall of thickness 2 r), the segment `a..b` inflated by `r`.
+    #[derive(Debug, Clone, Copy)]
+    struct Capsule {
+        a: Vector2<f64>,
+        b: Vector2<f64>,
+        r: f64,
+    }
+
+    /// Nearest point of the segment `a..b` to `q`, as its parameter in [0, 1].
+    fn nearest_on(a: &Vector2<f64>, b: &Vector2<f64>, q: &Vector2<f64>) -> f64 {
+        let ab = b - a;
+        ((q - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+    }
+
+    impl Obstacle for Capsule {
+        fn closest(&self, p: &Vector2<f64>, e: &Vector2<f64>, len: f64) -> (f64, Vector2<f64>) {
+            // Segment-segment distance (both convex): the minimum is at an end point of one of
+            // them unless they cross, when it is 0 at the crossing.
+            let ab = self.b - self.a;
+            let cross = |u: &Vector2<f64>, v: &Vector2<f64>| u[0] * v[1] - u[1] * v[0];
+            let den = cross(e, &ab);
+            if den != 0.0 {
+                let s = cross(&(self.a - p), &ab) / den;
+                let t = cross(&(self.a - p), e) / den;
+                if (0.0..=len).contains(&s) && (0.0..=1.0).contains(&t) {
+                    return (s, Vector2::zeros());
+                }
+            }
+            let q = p + e * len;
+            let link_end = |s: f64, at: &Vector2<f64>| {
+                let k = self.a + ab * nearest_on(&self.a, &self.b, at);
+                (s, at - k)
+            };
+            let core_end = |k: &Vector2<f64>| {
+                let s = (k - p).dot(e).clamp(0.0, len);
+                (s, p + e * s - k)
+            };
+            [
+                link_end(0.0, p),
+                link_end(len, &q),
+                core_end(&self.a),
+                core_end(&self.b),
+            ]
+            .into_iter()
+            .min_by(|x, y| x.1.norm().total_cmp(&y.1.norm()))
+            .unwrap()
+        }
+
+        fn radius(&self) -> f64 {
+            self.r
+        }
+
+        fn translated(&self, offset: &Vector2<f64>) -> Capsule {
+            Capsule {
+                a: self.a + offset,
+                b: self.b + offset,
+                r: self.r,
+            }
+        }
+
+        fn validate(&self, index: usize) -> Result<(), ObstacleError> {
+            validate_slot(index, &[self.a[0], self.a[1], self.r], true)?;
+            validate_slot(index, &[self.b[0], self.b[1], self.r], true)
+        }
+    }
+
+    #[test]
+    fn a_capsule_is_an_obstacle_for_the_clearance_its_gradient_and_the_plant() {
+        use crate::{ArmParams, Convention, Input, Link, State};
+        let walls = [
+            Capsule {
+                a: Vector2::new(0.6, -0.8),
+                b: Vector2::new(1.2, 0.3),
+                r: 0.1,
+            },
+            Capsule {
+                a: Vector2::new(-1.5, 1.0),
+                b: Vector2::new(-0.4, 1.6),
+                r: 0.05,
+            },
+        ];
+        assert!(validate_all(&walls).is_ok());
+        let mut rng = crate::Rng::new(7);
+        let mut cons = Vec::new();
+        let (mut plus, mut minus) = (Vec::new(), Vec::new());
+        for conv in [Convention::Absolute, Convention::Relative] {
+            let arm = ArmParams {
+                convention: conv,
+                ..ArmParams::default()
+            };
+            for _ in 0..200 {
+                let x = State::new(rng.range(-4.0, 4.0), 0.0, rng.range(-4.0, 4.0), 0.0);
+                crate::clearance_constraints(&arm, &x, &walls, 0.0, &mut cons);
+                for c in &cons {
+                    // brute force: 2000 points of the link against the core segment
+                    let (p, e, len) = arm.segments(&x)[c.link as usize];
+                    let wall = &walls[c.obstacle];
+                    let brute = (0..=2000)
+                        .map(|k| {
+                            let q = p + e * (len * k as f64 / 2000.0);
+                            let t = nearest_on(&wall.a, &wall.b, &q);
+                            (q - wall.a - (wall.b - wall.a) * t).norm()
+                        })
+                        .fold(f64::INFINITY, f64::min)
+                        - wall.r;
+                    assert!(c.clearance <= brute + 1e-12 && c.clearance > brute - 1e-3);
+                    assert_eq!(c.clearance, crate::link_clearance(&arm, &x, c.link, wall));
+                }
+                // the gradient of d - r, by central differences where the pair is clear of its core
+                for j in [0, 2] {
+                    let mut dx = State::zeros();
+                    dx[j] = 1e-6;
+                    crate::clearance_constraints(&arm, &(x + dx), &walls, 0.0, &mut plus);
+                    crate::clearance_constraints(&arm, &(x - dx), &walls, 0.0, &mut minus);
+                    for k in 0..cons.len() {
+                        if cons[k].clearance + walls[cons[k].obstacle].r > 1e-3 {
+                            let fd = (plus[k].clearance - minus[k].clearance) / 2e-6;
+                            let g = cons[k].gradient[j];
+                            assert!(
+                                (g - fd).abs() < 1e-5,
+                                "{conv:?} {x:?} pair {k}: {g} vs {fd}"
+                            );
+                        }
+                    }
+                }
+            }
+            // The plant's dense clearance sees a link swing through a wall within one substep.
+            let x0 = arm.from_absolute(&State::new(-1.3, 20.0, -1.3, 20.0));
+            let r = crate::integrate_interval(&arm, &x0, &Input::zeros(), 0.1, &walls, 0.1);
+            let end = crate::clearance(&arm, &r.x, &walls);
+            let start = crate::clearance(&arm, &x0, &walls);
+            assert!(
+                r.min_clearance < start.min(end) - 0.05,
+                "{start} {end} {}",
+                r.min_clearance
+            );
+            let moved = walls[0].translated(&Vector2::new(0.0, 5.0));
+            let x = State::new(-0.2, 0.0, -0.2, 0.0);
+            assert!(crate::link_clearance(&arm, &x, Link::Link1, &walls[0]) < 0.0);
+            assert!(crate::link_clearance(&arm, &x, Link::Link1, &moved) > 3.0);
+        }
+    }
+}
