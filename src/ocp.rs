@@ -28,7 +28,7 @@
 //! N n_ob, slacks],
 //! SOC(5) for approach B. All 4x4 and 4x2 Jacobian blocks are in the pattern, zeros included.
 
-use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
+use arm_model::{ClearanceConstraint, Input, State, clearance_constraints_at};
 use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6, Vector6};
 
 use crate::model;
@@ -121,9 +121,11 @@ fn project_psd(h: &Matrix6<f64>, m: usize) -> Matrix6<f64> {
 }
 
 /// The obstacle constraints of one node in the optimiser's form `h = d - r - margin >= 0` [m], each
-/// (link, circle) pair with its gradient, into `out` (cleared first; link 1 first, as arm_model).
-fn obstacle_rows(s: &Settings, x: &State, out: &mut Vec<ClearanceConstraint>) {
-    clearance_constraints(&s.arm, x, &s.obstacles, s.clearance_margin, out);
+/// (link, circle) pair with its gradient, into `out` (cleared first; link 1 first, as arm_model),
+/// at node `k`: each obstacle where its velocity takes it by then.
+fn obstacle_rows(s: &Settings, k: usize, x: &State, out: &mut Vec<ClearanceConstraint>) {
+    let (v, t) = (&s.obstacle_velocities, k as f64 * s.dt);
+    clearance_constraints_at(&s.arm, x, &s.obstacles, v, t, s.clearance_margin, out);
 }
 
 /// The margin ramp (m(0), m(1)) of interval k's swept rows ([`crate::swept`]): on the applied
@@ -631,7 +633,7 @@ impl Ocp {
         if self.lay.sc {
             let n_ob = self.lay.n_ob;
             for k in 1..=n {
-                obstacle_rows(&self.s, &traj.xs[k], &mut self.scratch);
+                obstacle_rows(&self.s, k, &traj.xs[k], &mut self.scratch);
                 for (j, c) in self.scratch.iter().enumerate() {
                     finite &= c.value.is_finite() && c.gradient.iter().all(|v| v.is_finite());
                     self.obs[(k - 1) * n_ob + j] = *c;
@@ -706,11 +708,11 @@ impl Ocp {
                     let mut xm = x;
                     xp[ia] += step;
                     xm[ia] -= step;
-                    obstacle_rows(s, &xp, &mut self.scratch);
+                    obstacle_rows(s, k, &xp, &mut self.scratch);
                     for (g, c) in self.grad_scratch.iter_mut().zip(&self.scratch) {
                         *g = [c.gradient[0], c.gradient[2]];
                     }
-                    obstacle_rows(s, &xm, &mut self.scratch);
+                    obstacle_rows(s, k, &xm, &mut self.scratch);
                     for (j, (gp, c)) in self.grad_scratch.iter().zip(&self.scratch).enumerate() {
                         // Column ia of d2 c_j (rows theta1, theta2); g = -c - s: enters with -mu.
                         let mu = y[base + j];
@@ -1214,7 +1216,7 @@ impl Ocp {
         }
         if l.sc {
             for k in 1..=n {
-                obstacle_rows(s, &trial.xs[k], &mut self.scratch);
+                obstacle_rows(s, k, &trial.xs[k], &mut self.scratch);
                 for (j, c) in self.scratch.iter().enumerate() {
                     let r = l.r_ob + (k - 1) * l.n_ob + j;
                     self.qp.b[r] = ad[r] + c.value;
@@ -1236,7 +1238,7 @@ impl Ocp {
     /// shifted plan is interval k + 1 of the last one (the key still decides what is reused).
     pub(crate) fn shift_swept_cache(&mut self) {
         let (n, n_sw) = (self.lay.n, self.lay.n_sw);
-        if n_sw == 0 || n < 2 {
+        if n_sw == 0 || n < 2 || !self.s.obstacle_velocities.is_empty() {
             self.sw_key.fill(None);
             return;
         }
@@ -1257,7 +1259,11 @@ impl Ocp {
         }
         swept_clearances(
             &self.s.arm,
-            &self.s.obstacles,
+            (
+                &self.s.obstacles,
+                &self.s.obstacle_velocities,
+                k as f64 * self.s.dt,
+            ),
             &traj.xs[k],
             &traj.us[k],
             self.s.dt,
@@ -1392,7 +1398,7 @@ impl Ocp {
                     let v = (x[2 * i + 1].abs() - self.s.omega_max[i]).max(0.0);
                     visit(ConstraintFamily::Speed, k, v);
                 }
-                obstacle_rows(&self.s, x, &mut self.scratch);
+                obstacle_rows(&self.s, k, x, &mut self.scratch);
                 for c in &self.scratch {
                     visit(ConstraintFamily::Obstacle, k, (-c.value).max(0.0));
                 }
@@ -1572,10 +1578,11 @@ impl Ocp {
     /// Minimum predicted clearance `d - r` [m] over nodes 1..N and, with `swept_clearance`, over
     /// the predicted path between the nodes (+inf without obstacles).
     pub fn predicted_clearance(&mut self, traj: &Trajectory) -> f64 {
-        let mut m = traj.xs[1..]
-            .iter()
-            .map(|x| arm_model::clearance(&self.s.arm, x, &self.s.obstacles))
-            .fold(f64::INFINITY, f64::min);
+        let mut m = f64::INFINITY;
+        for (k, x) in traj.xs.iter().enumerate().skip(1) {
+            obstacle_rows(&self.s, k, x, &mut self.scratch);
+            m = self.scratch.iter().map(|c| c.clearance).fold(m, f64::min);
+        }
         if self.lay.n_sw > 0 {
             for k in 0..self.lay.n {
                 self.swept_scratch(traj, k);

@@ -228,6 +228,10 @@ pub struct Settings {
     pub target: [f64; 2],
     /// Circular obstacles (their count is structural).
     pub obstacles: Vec<Circle>,
+    /// Velocity [m/s] of each obstacle, predicted constant over the horizon (none past the end of
+    /// this list: at rest): the plan keeps clear of obstacle i at `center + velocity t`, t after
+    /// the measurement.
+    pub obstacle_velocities: Vec<Vector2<f64>>,
     /// Arm model (its convention is structural).
     pub arm: ArmParams,
     /// Obstacle and speed constraints on; false is the paper's failure case 1 (structural).
@@ -283,6 +287,7 @@ impl Default for Settings {
             integrator: Integrator::Euler,
             target: [-std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2],
             obstacles: vec![paper_obstacle()],
+            obstacle_velocities: Vec::new(),
             arm: paper_arm(),
             state_constraints: true,
             delay_compensation: false,
@@ -421,6 +426,17 @@ impl Settings {
             within(name, v, ANGLE)?;
         }
         arm_model::obstacle::validate_all(&self.obstacles)?;
+        if self.obstacle_velocities.len() > self.obstacles.len() {
+            let count = self.obstacle_velocities.len() as f64;
+            return Err(bad(
+                "obstacle_velocities",
+                "no longer than obstacles",
+                count,
+            ));
+        }
+        for (i, v) in self.obstacle_velocities.iter().enumerate() {
+            arm_model::obstacle::validate_velocity(i, v)?;
+        }
         for (name, v) in [("L1", self.arm.l1), ("L2", self.arm.l2)] {
             finite_positive(name, v)?;
             within(name, v, LENGTH)?;

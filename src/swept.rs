@@ -21,7 +21,7 @@
 //! tau^3, and the ramp covers it. The predicted intervals use 0 (their nodes carry the margin).
 
 use arm_model::{
-    ArmParams, Circle, ClearanceConstraint, Input, Link, State, clearance_constraints,
+    ArmParams, Circle, ClearanceConstraint, Input, Link, Obstacle, State, clearance_constraints_at,
     link_clearance,
 };
 use nalgebra::{Vector2, Vector4};
@@ -113,15 +113,24 @@ impl Path {
     }
 }
 
-/// `d - r` of pair `j` (link 1 to every circle, then link 2) at configuration `x`.
-fn pair_clearance(arm: &ArmParams, circles: &[Circle], x: &State, j: usize) -> f64 {
+/// `d - r` of pair `j` (link 1 to every circle, then link 2) at configuration `x`, time `t`.
+fn pair_clearance(arm: &ArmParams, obstacles: Moving, x: &State, t: f64, j: usize) -> f64 {
+    let (circles, velocities, _) = obstacles;
     let n = circles.len();
-    if j < n {
-        link_clearance(arm, x, Link::Link1, &circles[j])
+    let (link, i) = if j < n {
+        (Link::Link1, j)
     } else {
-        link_clearance(arm, x, Link::Link2, &circles[j - n])
+        (Link::Link2, j - n)
+    };
+    match velocities.get(i) {
+        Some(v) => link_clearance(arm, x, link, &circles[i].translated(&(v * t))),
+        None => link_clearance(arm, x, link, &circles[i]),
     }
 }
+
+/// The obstacles of one interval: circles, their velocities (none past the end: at rest) and the
+/// time [s] of the interval's start after the one the circles' positions are for.
+pub type Moving<'a> = (&'a [Circle], &'a [Vector2<f64>], f64);
 
 /// The swept-clearance rows of one interval into `out` (one per (link, circle) pair, link 1
 /// first, as [`clearance_constraints`]); `scratch` is reused. `out.len()` must be `2 circles`.
@@ -129,7 +138,7 @@ fn pair_clearance(arm: &ArmParams, circles: &[Circle], x: &State, j: usize) -> f
 #[allow(clippy::too_many_arguments)]
 pub fn swept_clearances(
     arm: &ArmParams,
-    circles: &[Circle],
+    obstacles: Moving,
     x: &State,
     u: &Input,
     dt: f64,
@@ -137,6 +146,7 @@ pub fn swept_clearances(
     scratch: &mut Vec<ClearanceConstraint>,
     out: &mut [SweptClearance],
 ) {
+    let (circles, velocities, t0) = obstacles;
     let pairs = 2 * circles.len();
     debug_assert_eq!(out.len(), pairs);
     let path = Path::new(arm, x, u, dt);
@@ -148,7 +158,8 @@ pub fn swept_clearances(
     }
     for i in 0..=SAMPLES {
         let tau = i as f64 / SAMPLES as f64;
-        clearance_constraints(arm, &path.at(tau), circles, 0.0, scratch);
+        let t = t0 + tau * dt;
+        clearance_constraints_at(arm, &path.at(tau), circles, velocities, t, 0.0, scratch);
         for (o, c) in out.iter_mut().zip(scratch.iter()) {
             // NaN (a non-finite path) is kept, so that the caller sees it.
             let v = c.clearance - m(tau);
@@ -163,7 +174,8 @@ pub fn swept_clearances(
     for (j, o) in out.iter_mut().enumerate() {
         if o.value.is_finite() && o.value - dip < REFINE_BELOW {
             let (mut a, mut b) = ((o.tau - step).max(0.0), (o.tau + step).min(1.0));
-            let phi = |tau: f64| pair_clearance(arm, circles, &path.at(tau), j) - m(tau);
+            let phi =
+                |tau: f64| pair_clearance(arm, obstacles, &path.at(tau), t0 + tau * dt, j) - m(tau);
             let g = 0.5 * (5f64.sqrt() - 1.0);
             let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
             let (mut fc, mut fd) = (phi(c), phi(d));
@@ -188,7 +200,8 @@ pub fn swept_clearances(
                 o.tau = tau;
             }
         }
-        clearance_constraints(arm, &path.at(o.tau), circles, 0.0, scratch);
+        let t = t0 + o.tau * dt;
+        clearance_constraints_at(arm, &path.at(o.tau), circles, velocities, t, 0.0, scratch);
         let c = &scratch[j];
         o.clearance = c.clearance;
         o.value = c.clearance - m(o.tau);
@@ -224,7 +237,16 @@ mod tests {
     ) -> Vec<SweptClearance> {
         let mut scratch = Vec::new();
         let mut out = vec![SweptClearance::EMPTY; 2 * circles.len()];
-        swept_clearances(arm, circles, x, u, 0.1, margin, &mut scratch, &mut out);
+        swept_clearances(
+            arm,
+            (circles, &[], 0.0),
+            x,
+            u,
+            0.1,
+            margin,
+            &mut scratch,
+            &mut out,
+        );
         out
     }
 
@@ -345,5 +367,49 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A circle that moves across a link at rest between two nodes: the row is the minimum over the
+    /// interval of the clearance to the circle where it is at each instant, at the interval's time.
+    #[test]
+    fn a_moving_circle_is_seen_where_it_is_within_the_interval() {
+        let arm = paper_arm();
+        let x = State::new(0.0, 0.0, 0.0, 0.0);
+        let u = arm.holding_input(&x);
+        let c = [Circle {
+            center: Vector2::new(1.5, 0.3),
+            r: 0.1,
+        }];
+        let v = [Vector2::new(0.0, -3.0)];
+        for t0 in [0.0, 0.05] {
+            let mut scratch = Vec::new();
+            let mut out = vec![SweptClearance::EMPTY; 2];
+            let moving = (&c[..], &v[..], t0);
+            swept_clearances(&arm, moving, &x, &u, 0.1, [0.0; 2], &mut scratch, &mut out);
+            let path = Path::new(&arm, &x, &u, 0.1);
+            let brute = (0..=20_000)
+                .map(|i| {
+                    let tau = i as f64 / 20_000.0;
+                    let moved = c[0].translated(&(v[0] * (t0 + 0.1 * tau)));
+                    clearance(&arm, &path.at(tau), &[moved])
+                })
+                .fold(f64::INFINITY, f64::min);
+            let row = out[0].value.min(out[1].value);
+            assert!((row - brute).abs() < 1e-6, "t0 {t0}: {row} vs {brute}");
+        }
+        // from t0 = 0 it only reaches y = 0, the link's own line, at the interval's end
+        let mut scratch = Vec::new();
+        let mut out = vec![SweptClearance::EMPTY; 2];
+        swept_clearances(
+            &arm,
+            (&c, &v, 0.0),
+            &x,
+            &u,
+            0.1,
+            [0.0; 2],
+            &mut scratch,
+            &mut out,
+        );
+        assert!((out[1].value + 0.1).abs() < 1e-6, "{out:?}");
     }
 }

@@ -36,6 +36,8 @@ pub struct ClearanceConstraint {
     pub gradient: Vector4<f64>,
     /// `d - r` \[m\]
     pub clearance: f64,
+    /// `w / d`: d clearance / d (link point); an obstacle moving with `v` changes it by `-normal . v`
+    pub normal: Vector2<f64>,
 }
 
 impl ClearanceConstraint {
@@ -46,6 +48,7 @@ impl ClearanceConstraint {
         value: 0.0,
         gradient: Vector4::new(0.0, 0.0, 0.0, 0.0),
         clearance: 0.0,
+        normal: Vector2::new(0.0, 0.0),
     };
 }
 
@@ -114,11 +117,27 @@ pub fn clearance_constraints<O: Obstacle>(
     margin: f64,
     out: &mut Vec<ClearanceConstraint>,
 ) {
+    clearance_constraints_at(params, x, obstacles, &[], 0.0, margin, out);
+}
+
+/// [`clearance_constraints`] to obstacles moving at constant velocity, at time `t` \[s\] after
+/// the one their positions are for: obstacle i is moved by `velocities[i] t` (none past the end).
+pub fn clearance_constraints_at<O: Obstacle>(
+    params: &ArmParams,
+    x: &State,
+    obstacles: &[O],
+    velocities: &[Vector2<f64>],
+    t: f64,
+    margin: f64,
+    out: &mut Vec<ClearanceConstraint>,
+) {
     out.clear();
     let [(origin, e1, l1), (elbow, e2, l2)] = params.segments(x);
     let n1 = perp(&e1);
     let n2 = perp(&e2);
     for (i, c) in obstacles.iter().enumerate() {
+        let moved = velocities.get(i).map(|v| c.translated(&(v * t)));
+        let c = moved.as_ref().unwrap_or(c);
         let (s, w) = c.closest(&origin, &e1, l1);
         // Link 1 turns with phi1 = theta1 in both conventions.
         let g_th1 = 2.0 * s * w.dot(&n1);
@@ -133,6 +152,8 @@ pub fn clearance_constraints<O: Obstacle>(
         ));
     }
     for (i, c) in obstacles.iter().enumerate() {
+        let moved = velocities.get(i).map(|v| c.translated(&(v * t)));
+        let c = moved.as_ref().unwrap_or(c);
         let (s, w) = c.closest(&elbow, &e2, l2);
         // The elbow moves with theta1; the direction of link 2 depends on phi2.
         let via_elbow = 2.0 * l1 * w.dot(&n1);
@@ -172,6 +193,7 @@ fn constraint(
         value: clearance - margin,
         gradient: Vector4::new(g_th1 / scale, 0.0, g_th2 / scale, 0.0),
         clearance,
+        normal: w / d.max(MIN_DISTANCE),
     }
 }
 

@@ -2,7 +2,9 @@
 //! plant's accurate interval integrator with a minimum clearance that is dense in time.
 
 use crate::geometry::link_distance_sq;
-use crate::{ArmParams, ClearanceConstraint, Input, Obstacle, State, clearance_constraints};
+use nalgebra::Vector2;
+
+use crate::{ArmParams, ClearanceConstraint, Input, Obstacle, State, clearance_constraints_at};
 
 /// One classical RK4 step of `f` with `u` held.
 pub fn rk4_step(params: &ArmParams, x: &State, u: &Input, h: f64) -> State {
@@ -50,8 +52,22 @@ pub fn integrate_interval<O: Obstacle>(
     circles: &[O],
     max_substep: f64,
 ) -> IntervalResult {
+    integrate_interval_moving(params, x, u, h, circles, &[], max_substep)
+}
+
+/// [`integrate_interval`] with obstacle i moving at `velocities[i]` \[m/s\] from where it is at
+/// the start (none past the end of `velocities`): its clearance is that to the moving obstacle.
+pub fn integrate_interval_moving<O: Obstacle>(
+    params: &ArmParams,
+    x: &State,
+    u: &Input,
+    h: f64,
+    circles: &[O],
+    velocities: &[Vector2<f64>],
+    max_substep: f64,
+) -> IntervalResult {
     let mut cons: Vec<ClearanceConstraint> = Vec::with_capacity(2 * circles.len());
-    clearance_constraints(params, x, circles, 0.0, &mut cons);
+    clearance_constraints_at(params, x, circles, velocities, 0.0, 0.0, &mut cons);
     let mut min_clearance = cons
         .iter()
         .map(|c| c.clearance)
@@ -64,20 +80,27 @@ pub fn integrate_interval<O: Obstacle>(
     }
     let n = substep_count(h, max_substep);
     let dt = h / n as f64;
+    let velocity = |j: usize| velocities.get(j).copied().unwrap_or_else(Vector2::zeros);
 
-    let mut rates: Vec<f64> = cons.iter().map(|c| rate(c, x)).collect();
+    let mut rates: Vec<f64> = cons
+        .iter()
+        .map(|c| rate(c, x, &velocity(c.obstacle)))
+        .collect();
     let mut xa = *x;
     let mut fa = params.dynamics(&xa, u);
-    for _ in 0..n {
+    for k in 0..n {
         let xb = rk4_with_k1(params, &xa, &fa, u, dt);
         let fb = params.dynamics(&xb, u);
         if !circles.is_empty() {
-            clearance_constraints(params, &xb, circles, 0.0, &mut cons);
+            let (ta, tb) = (k as f64 * dt, (k + 1) as f64 * dt);
+            clearance_constraints_at(params, &xb, circles, velocities, tb, 0.0, &mut cons);
             for (j, c) in cons.iter().enumerate() {
                 min_clearance = min_clearance.min(c.clearance);
-                let rate_b = rate(c, &xb);
+                let v = velocity(c.obstacle);
+                let rate_b = rate(c, &xb, &v);
                 if rates[j] <= 0.0 && rate_b > 0.0 {
-                    let inner = refine(params, &xa, &xb, dt, c, &circles[c.obstacle]);
+                    let moving = (ta, v);
+                    let inner = refine(params, &xa, &xb, dt, c, &circles[c.obstacle], moving);
                     min_clearance = min_clearance.min(inner);
                 }
                 rates[j] = rate_b;
@@ -101,9 +124,9 @@ fn substep_count(h: f64, max_substep: f64) -> usize {
     (ratio.ceil() as usize).max(1)
 }
 
-/// Time derivative of `d - r` along the motion (only the angles move the links).
-fn rate(c: &ClearanceConstraint, x: &State) -> f64 {
-    c.gradient[0] * x[1] + c.gradient[2] * x[3]
+/// Time derivative of `d - r` along the motion (the angles move the links, `v` the obstacle).
+fn rate(c: &ClearanceConstraint, x: &State, v: &Vector2<f64>) -> f64 {
+    c.gradient[0] * x[1] + c.gradient[2] * x[3] - c.normal.dot(v)
 }
 
 /// Minimum of one link-circle clearance inside a substep, on the Hermite interpolant of the angles:
@@ -117,6 +140,7 @@ fn refine<O: Obstacle>(
     dt: f64,
     c: &ClearanceConstraint,
     circle: &O,
+    (t_start, velocity): (f64, Vector2<f64>),
 ) -> f64 {
     let at = |tau: f64| {
         let t2 = tau * tau;
@@ -127,7 +151,13 @@ fn refine<O: Obstacle>(
         let h11 = t3 - t2;
         let th1 = h00 * xa[0] + h10 * dt * xa[1] + h01 * xb[0] + h11 * dt * xb[1];
         let th2 = h00 * xa[2] + h10 * dt * xa[3] + h01 * xb[2] + h11 * dt * xb[3];
-        link_distance_sq(params, &State::new(th1, 0.0, th2, 0.0), c.link, circle)
+        let q = State::new(th1, 0.0, th2, 0.0);
+        if velocity == Vector2::zeros() {
+            link_distance_sq(params, &q, c.link, circle)
+        } else {
+            let moved = circle.translated(&(velocity * (t_start + tau * dt)));
+            link_distance_sq(params, &q, c.link, &moved)
+        }
     };
     let inv_phi = 0.5 * (5f64.sqrt() - 1.0);
     let (mut lo, mut hi) = (0.0, 1.0);
@@ -358,6 +388,27 @@ mod tests {
                 "{conv:?}: worst clearance error {worst:e} m (1 ms), {worst_coarse:e} m (10 ms, \
                  state error {worst_end:e}), {kinked} kinked minima"
             );
+        }
+    }
+
+    #[test]
+    fn a_moving_circle_is_caught_passing_through_a_link_at_rest() {
+        let p = ArmParams {
+            g: 0.0,
+            ..ArmParams::default()
+        };
+        let x = State::zeros();
+        let c = [Circle {
+            center: Vector2::new(0.5, 1.0),
+            r: 0.1,
+        }];
+        let down = [Vector2::new(0.0, -10.0)];
+        for substep in [0.2, 1e-3] {
+            let r = integrate_interval_moving(&p, &x, &Input::zeros(), 0.2, &c, &down, substep);
+            assert!((r.min_clearance + 0.1).abs() < 1e-9, "{}", r.min_clearance);
+            let fixed = integrate_interval(&p, &x, &Input::zeros(), 0.2, &c, substep);
+            assert!((fixed.min_clearance - 0.9).abs() < 1e-12);
+            assert_eq!(r.x, fixed.x);
         }
     }
 }

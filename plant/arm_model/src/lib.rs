@@ -21,8 +21,13 @@ mod rng;
 use nalgebra::{Vector2, Vector4};
 
 pub use angles::{nearest_equivalent, wrap_angle};
-pub use geometry::{ClearanceConstraint, Link, clearance, clearance_constraints, link_clearance};
-pub use integrate::{IntervalResult, euler_step, integrate_interval, rk4_step};
+pub use geometry::{
+    ClearanceConstraint, Link, clearance, clearance_constraints, clearance_constraints_at,
+    link_clearance,
+};
+pub use integrate::{
+    IntervalResult, euler_step, integrate_interval, integrate_interval_moving, rk4_step,
+};
 pub use obstacle::{Circle, Obstacle, ObstacleError, segment_clearance};
 pub use params::{ArmParams, Convention, ParamError, limits};
 pub use rng::Rng;

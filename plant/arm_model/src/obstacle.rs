@@ -141,6 +141,46 @@ pub fn name(i: usize, component: &str) -> String {
     }
 }
 
+/// The velocity names, `VELOCITY_NAMES[i][c]` for obstacle i and component c (0 = vx, 1 = vy).
+pub const VELOCITY_NAMES: [[&str; 2]; MAX_OBSTACLES] = [
+    ["obstacle_vx", "obstacle_vy"],
+    ["obstacle2_vx", "obstacle2_vy"],
+    ["obstacle3_vx", "obstacle3_vy"],
+    ["obstacle4_vx", "obstacle4_vy"],
+    ["obstacle5_vx", "obstacle5_vy"],
+    ["obstacle6_vx", "obstacle6_vy"],
+    ["obstacle7_vx", "obstacle7_vy"],
+    ["obstacle8_vx", "obstacle8_vy"],
+];
+
+/// Range of each velocity component \[m/s\].
+pub const VELOCITY: (f64, f64) = (-1e3, 1e3);
+
+/// A velocity of obstacle `index`: finite and within [`VELOCITY`].
+pub fn validate_velocity(index: usize, v: &Vector2<f64>) -> Result<(), ObstacleError> {
+    let names = VELOCITY_NAMES.get(index).ok_or_else(|| ObstacleError {
+        field: "obstacle_count",
+        requirement: format!("<= {MAX_OBSTACLES}"),
+        value: (index + 1) as f64,
+    })?;
+    let (min, max) = VELOCITY;
+    for (&field, &value) in names.iter().zip(v.iter()) {
+        let requirement = if !value.is_finite() {
+            "finite".to_string()
+        } else if !(min..=max).contains(&value) {
+            format!("in [{min}, {max}]")
+        } else {
+            continue;
+        };
+        return Err(ObstacleError {
+            field,
+            requirement,
+            value,
+        });
+    }
+    Ok(())
+}
+
 /// What each component of a slot is, for the variables' descriptions.
 pub const COMPONENTS: [&str; 3] = ["centre x", "centre y", "radius (> 0 when active)"];
 
@@ -260,6 +300,11 @@ mod tests {
             }
         }
         assert_eq!(name(1, "y"), "obstacle2_y");
+        for (i, names) in VELOCITY_NAMES.iter().enumerate() {
+            assert_eq!(names, &[name(i, "vx"), name(i, "vy")]);
+        }
+        let e = validate_velocity(1, &Vector2::new(0.0, f64::NAN)).unwrap_err();
+        assert_eq!(e.to_string(), "obstacle2_vy must be finite, was NaN");
         assert_eq!(component(VR_OBSTACLE0 - 1), None);
         assert_eq!(component(vr(MAX_OBSTACLES, 0)), None);
         let v: Vec<_> = variables().collect();
