@@ -7,7 +7,8 @@
 //! holds the previous command instead (the command reaches it one step late, as with fmpy's SSP
 //! runner); the controller is then told that command as the one in flight.
 
-use arm_model::{ArmParams, Circle, Input, State, integrate_interval};
+use arm_model::{ArmParams, Circle, Input, Obstacle, State, integrate_interval_moving};
+use nalgebra::Vector2;
 
 use crate::controller::{Nmpc, StepReport, wrapped_error};
 use crate::error::NmpcError;
@@ -25,8 +26,11 @@ pub struct ClosedLoopConfig {
     pub duration: f64,
     /// Plant parameters (the controller's model by default).
     pub plant: ArmParams,
-    /// Obstacles the plant's clearance is measured against.
+    /// Obstacles the plant's clearance is measured against, where they are at t = 0.
     pub obstacles: Vec<Circle>,
+    /// Their velocities [m/s] (none past the end: at rest); with any, the controller is told the
+    /// obstacles' positions at every step (its settings' velocities are its prediction).
+    pub obstacle_velocities: Vec<Vector2<f64>>,
     /// The command reaches the plant one step late (Jacobi master).
     pub jacobi: bool,
 }
@@ -38,6 +42,7 @@ impl ClosedLoopConfig {
             duration,
             plant: settings.arm,
             obstacles: settings.obstacles.clone(),
+            obstacle_velocities: settings.obstacle_velocities.clone(),
             jacobi: false,
         }
     }
@@ -119,6 +124,15 @@ impl ClosedLoopRun {
     }
 }
 
+/// `obstacles` where `velocities` take them by time `t`.
+fn moved(obstacles: &[Circle], velocities: &[Vector2<f64>], t: f64) -> Vec<Circle> {
+    let at = |(i, c): (usize, &Circle)| match velocities.get(i) {
+        Some(v) => c.translated(&(v * t)),
+        None => *c,
+    };
+    obstacles.iter().enumerate().map(at).collect()
+}
+
 /// Run a fresh controller with `settings` from `x0`.
 pub fn run(settings: &Settings, x0: State, duration: f64) -> Result<ClosedLoopRun, NmpcError> {
     let mut nmpc = Nmpc::new(settings.clone())?;
@@ -142,14 +156,21 @@ pub fn run_with(
     let mut in_flight = Input::zeros();
     for k in 0..steps {
         let t = k as f64 * dt;
+        let now: Vec<Circle> = moved(&config.obstacles, &config.obstacle_velocities, t);
+        if !config.obstacle_velocities.is_empty() {
+            let mut s = nmpc.settings().clone();
+            s.obstacles.clone_from(&now);
+            nmpc.update_settings(s)?;
+        }
         let report = nmpc.step(&x, &in_flight)?;
         let applied = if config.jacobi { in_flight } else { report.u };
-        let interval = integrate_interval(
+        let interval = integrate_interval_moving(
             &config.plant,
             &x,
             &applied,
             dt,
-            &config.obstacles,
+            &now,
+            &config.obstacle_velocities,
             PLANT_SUBSTEP,
         );
         records.push(StepRecord {

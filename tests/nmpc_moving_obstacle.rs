@@ -83,3 +83,27 @@ fn obstacle_velocities_are_validated() {
     s.obstacle_velocities.push(Vector2::zeros());
     assert!(s.validated().is_err());
 }
+
+/// The Rust closed loop (swept rows on: node rows alone miss the link passing the circle between
+/// nodes): the plant's dense clearance is to the moving circle and the controller is told where it
+/// is at every step; predicting its motion keeps the plant clear, predicting it fixed does not.
+#[test]
+fn a_circle_moving_into_the_swing_is_avoided_in_closed_loop() {
+    let x0 = State::new(FRAC_PI_2 + 0.1, 0.0, FRAC_PI_2 + 0.1, 0.0);
+    let (_, v) = falling();
+    let mut outcome = Vec::new();
+    for predict in [true, false] {
+        let s = settings(predict, true);
+        let mut config = arm_nmpc::closed_loop::ClosedLoopConfig::matching(&s, 3.0);
+        config.obstacle_velocities = vec![Vector2::zeros(), v];
+        let mut c = Nmpc::new(s).unwrap();
+        let run = arm_nmpc::closed_loop::run_with(&mut c, x0, &config).unwrap();
+        outcome.push(run.min_plant_clearance());
+    }
+    assert!(
+        outcome[0] >= 0.0,
+        "predicted: plant clearance {}",
+        outcome[0]
+    );
+    assert!(outcome[1] < 0.0, "fixed: plant clearance {}", outcome[1]);
+}
