@@ -268,6 +268,10 @@ pub struct Settings {
     pub target: [f64; 2],
     /// Circular obstacles (their count is structural).
     pub obstacles: Vec<Circle>,
+    /// Velocity [m/s] of each obstacle, predicted constant over the horizon (none past the end of
+    /// this list: at rest): the plan keeps clear of obstacle i at `center + velocity t`, t after
+    /// the measurement.
+    pub obstacle_velocities: Vec<Vector2<f64>>,
     /// Arm model (its convention is structural).
     pub arm: ArmParams,
     /// Obstacle and speed constraints on; false is the paper's failure case 1 (structural).
@@ -323,6 +327,7 @@ impl Default for Settings {
             integrator: Integrator::Euler,
             target: [-std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2],
             obstacles: vec![paper_obstacle()],
+            obstacle_velocities: Vec::new(),
             arm: paper_arm(),
             state_constraints: true,
             delay_compensation: false,
@@ -389,15 +394,11 @@ pub mod limits {
 
     /// horizon N
     pub const HORIZON: (usize, usize) = (1, 1000);
-    /// number of circles of the Rust API (the FMU has `MAX_OBSTACLES` slots)
-    pub const OBSTACLES: usize = 64;
     /// dt [s]
     pub const DT: (f64, f64) = (1e-3, 10.0);
     /// L1, L2 [m]
     pub const LENGTH: (f64, f64) = arm::LENGTH;
-    /// obstacle centre coordinates [m]
-    pub const COORDINATE: (f64, f64) = arm::COORDINATE;
-    /// obstacle radius [m] (> 0 for an active obstacle), clearance_margin [m]
+    /// clearance_margin [m] (an obstacle radius's range; obstacles: `arm_model::obstacle`)
     pub const RADIUS: (f64, f64) = arm::RADIUS;
     /// M1, M2 [kg]
     pub const MASS: (f64, f64) = arm::MASS;
@@ -741,14 +742,6 @@ impl Settings {
     }
 }
 
-/// FMU name of a coordinate of obstacle `i` (0-based): `obstacle_x`, `obstacle2_x`, ...
-pub fn obstacle_field(i: usize, coordinate: &str) -> String {
-    if i == 0 {
-        format!("obstacle_{coordinate}")
-    } else {
-        format!("obstacle{}_{coordinate}", i + 1)
-    }
-}
 
 impl Settings {
     /// Check every field; the error names the FMU variable ("horizon must be >= 1, was 0").
@@ -756,20 +749,17 @@ impl Settings {
         for f in FIELDS {
             f.check((f.access.get)(self))?;
         }
-        if self.obstacles.len() > limits::OBSTACLES {
-            let count = self.obstacles.len() as f64;
-            let requirement = format!("<= {}", limits::OBSTACLES);
-            return Err(bad("obstacle_count", requirement, count));
+        arm_model::obstacle::validate_all(&self.obstacles)?;
+        if self.obstacle_velocities.len() > self.obstacles.len() {
+            let count = self.obstacle_velocities.len() as f64;
+            return Err(bad(
+                "obstacle_velocities",
+                "no longer than obstacles",
+                count,
+            ));
         }
-        for (i, c) in self.obstacles.iter().enumerate() {
-            for (coordinate, v) in [("x", c.center[0]), ("y", c.center[1])] {
-                let name = obstacle_field(i, coordinate);
-                finite(&name, v)?;
-                within(&name, v, limits::COORDINATE)?;
-            }
-            let name = obstacle_field(i, "r");
-            finite_positive(&name, c.r)?;
-            within(&name, c.r, limits::RADIUS)?;
+        for (i, v) in self.obstacle_velocities.iter().enumerate() {
+            arm_model::obstacle::validate_velocity(i, v)?;
         }
         Ok(())
     }

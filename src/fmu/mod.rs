@@ -19,10 +19,9 @@ pub mod variables;
 
 fmi2_cs::export_fmu!(crate::fmu::Controller);
 
-use arm_model::{Circle, Input, State};
-use fmi2_cs::description::obstacles;
+use arm_model::obstacle;
+use arm_model::{Input, State};
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
-use nalgebra::Vector2;
 
 use crate::controller::{Fallback, Nmpc, STATE_NAMES, SolveStatus, StepReport};
 use crate::error::NmpcError;
@@ -51,7 +50,7 @@ struct Parameters {
     /// Every row of [`FIELDS`], the FMU's parameters and the Rust API's options alike.
     fields: [f64; FIELD_COUNT],
     obstacle_count: f64,
-    obstacles: obstacles::Obstacles,
+    obstacles: obstacle::Slots,
 }
 
 impl Default for Parameters {
@@ -59,7 +58,7 @@ impl Default for Parameters {
         let settings = Settings::default();
         let mut obstacles = [[0.0; 3]; MAX_OBSTACLES];
         for (o, c) in obstacles.iter_mut().zip(&settings.obstacles) {
-            *o = [c.center[0], c.center[1], c.r];
+            *o = c.slot();
         }
         Parameters {
             fields: settings.fields(),
@@ -82,28 +81,12 @@ impl Parameters {
     fn settings(&self) -> Result<Settings, NmpcError> {
         let mut s = Settings::default().with_fields(&self.fields)?;
         let count = self.obstacle_count;
-        if !(0.0..=MAX_OBSTACLES as f64).contains(&count) {
+        if count.fract() != 0.0 || !(0.0..=MAX_OBSTACLES as f64).contains(&count) {
             let requirement = format!("between 0 and {MAX_OBSTACLES}");
             return Err(setting_error("obstacle_count", requirement, count));
         }
-        let count = count as usize;
         // inactive slots too stay in their declared range, so that the description holds for them
-        for i in count..MAX_OBSTACLES {
-            for (c, (min, max)) in arm_model::limits::OBSTACLE.into_iter().enumerate() {
-                let v = self.obstacles[i][c];
-                if !(min..=max).contains(&v) {
-                    let requirement = format!("in [{min}, {max}] (also when inactive)");
-                    return Err(setting_error(obstacles::NAMES[i][c], requirement, v));
-                }
-            }
-        }
-        s.obstacles = self.obstacles[..count]
-            .iter()
-            .map(|&[x, y, r]| Circle {
-                center: Vector2::new(x, y),
-                r,
-            })
-            .collect();
+        s.obstacles = obstacle::circles_from_slots(count as i32, &self.obstacles)?;
         s.validated()
     }
 
@@ -117,8 +100,8 @@ impl Parameters {
                 Some(("obstacle_count", false, &mut self.obstacle_count))
             }
             Type::Real => {
-                let (i, c) = obstacles::component(vr)?;
-                Some((obstacles::NAMES[i][c], true, &mut self.obstacles[i][c]))
+                let (i, c) = obstacle::component(vr)?;
+                Some((obstacle::NAMES[i][c], true, &mut self.obstacles[i][c]))
             }
             _ => None,
         }
@@ -131,7 +114,7 @@ impl Parameters {
         }
         match ty {
             Type::Integer if vr == VR_OBSTACLE_COUNT => Some(self.obstacle_count),
-            Type::Real => obstacles::component(vr).map(|(i, c)| self.obstacles[i][c]),
+            Type::Real => obstacle::component(vr).map(|(i, c)| self.obstacles[i][c]),
             _ => None,
         }
     }
@@ -544,7 +527,10 @@ impl Model for Controller {
         w.put_bytes(STATE_TAG);
         let p = &self.params;
         w.put_f64_slice(&p.fields);
-        obstacles::put(&mut w, p.obstacle_count as i32, &p.obstacles);
+        w.put_i32(p.obstacle_count as i32);
+        for o in &p.obstacles {
+            w.put_f64_slice(o);
+        }
         w.put_bool(self.retune).put_f64_slice(&self.x);
         self.out.write(&mut w);
         w.put_i32(self.logged_status)
@@ -561,8 +547,10 @@ impl Model for Controller {
         r.expect_bytes(STATE_TAG)?;
         let mut p = Parameters::default();
         r.get_f64_into(&mut p.fields)?;
-        let (count, slots) = obstacles::get(&mut r)?;
-        (p.obstacle_count, p.obstacles) = (f64::from(count), slots);
+        p.obstacle_count = f64::from(r.get_i32()?);
+        for o in p.obstacles.iter_mut() {
+            r.get_f64_into(o)?;
+        }
         let retune = r.get_bool()?;
         let mut x = [0.0; 4];
         r.get_f64_into(&mut x)?;
@@ -610,7 +598,7 @@ mod tests {
         a.set_integer(VR_HORIZON, -4, Phase::Instantiated).unwrap();
         a.set_boolean(VR_SWEPT_CLEARANCE, false, Phase::Instantiated)
             .unwrap();
-        a.set_real(obstacles::vr(2, 1), 0.5, Phase::Instantiated)
+        a.set_real(obstacle::vr(2, 1), 0.5, Phase::Instantiated)
             .unwrap();
         let bytes = a.save_state();
         let mut b = Controller::fresh();
@@ -618,7 +606,7 @@ mod tests {
         assert_eq!(b.get_real(VR_EPSILON).unwrap(), 0.02);
         assert_eq!(b.get_integer(VR_HORIZON).unwrap(), -4);
         assert!(!b.get_boolean(VR_SWEPT_CLEARANCE).unwrap());
-        assert_eq!(b.get_real(obstacles::vr(2, 1)).unwrap(), 0.5);
+        assert_eq!(b.get_real(obstacle::vr(2, 1)).unwrap(), 0.5);
         assert_eq!(b.save_state(), bytes);
 
         let mut older = bytes.clone();

@@ -18,9 +18,9 @@ pub const MEASUREMENT_START: [f64; 4] = [
     0.0,
 ];
 
-/// The obstacle scheme shared with the plant: `obstacle_count` <= `MAX_OBSTACLES`, obstacle i
-/// (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
-pub use fmi2_cs::description::obstacles::{MAX_OBSTACLES, VR_OBSTACLE0};
+/// The obstacle scheme shared with the plant ([`arm_model::obstacle`]): `obstacle_count` <=
+/// `MAX_OBSTACLES`, obstacle i (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
+pub use arm_model::obstacle::{MAX_OBSTACLES, VR_OBSTACLE0};
 
 /// GUID of the model description.
 pub const GUID: &str = "{db6dc134-0cca-4df9-8566-1c732d499b87}";
@@ -274,12 +274,21 @@ fn parameters() -> Vec<Variable> {
             })
         })
         .collect();
-    let mut slots = fmi2_cs::description::obstacles::variables(Tunable, |i| {
-        d.obstacles
-            .get(i)
-            .map_or([0.0; 3], |c| [c.center[0], c.center[1], c.r])
-    });
-    let names = fmi2_cs::description::obstacles::NAMES;
+    let mut slots: Vec<Variable> = arm_model::obstacle::variables()
+        .map(|(i, c, name, vr, what)| {
+            let start = d.obstacles.get(i).map_or([0.0; 3], |o| o.slot())[c];
+            Variable::new(
+                name,
+                vr,
+                Causality::Parameter,
+                Tunable,
+                Start::Real(Some(start)),
+                "m",
+                what,
+            )
+        })
+        .collect();
+    let names = arm_model::obstacle::NAMES;
     for (var, range) in slots
         .iter_mut()
         .zip(names.iter().flat_map(|_| arm_model::limits::OBSTACLE))
@@ -398,20 +407,5 @@ pub(crate) fn qp_solver_type() -> Enumeration {
                 "the Riccati interior-point solver alone",
             ),
         ],
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use fmi2_cs::description::obstacles::NAMES;
-
-    // The settings' error messages name obstacles with their own rule: it must be the FMU's.
-    #[test]
-    fn settings_name_obstacles_as_the_fmu_does() {
-        for (i, names) in NAMES.iter().enumerate() {
-            for (name, coordinate) in names.iter().zip(["x", "y", "r"]) {
-                assert_eq!(crate::settings::obstacle_field(i, coordinate), *name);
-            }
-        }
     }
 }

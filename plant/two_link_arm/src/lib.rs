@@ -5,10 +5,9 @@
 
 pub mod variables;
 
-use arm_model::{ArmParams, Circle, Convention, Input, State, limits};
-use fmi2_cs::description::obstacles;
+use arm_model::obstacle;
+use arm_model::{ArmParams, Circle, Convention, Input, State};
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
-use nalgebra::Vector2;
 use variables::*;
 
 pub use variables::GUID;
@@ -57,7 +56,7 @@ pub(crate) struct Parameters {
     max_substep: f64,
     saturation: [f64; 2],
     obstacle_count: i32,
-    obstacles: obstacles::Obstacles,
+    obstacles: obstacle::Slots,
 }
 
 impl Default for Parameters {
@@ -103,30 +102,9 @@ impl Parameters {
             }
             p.range.map_or(Ok(()), |r| check_range(p.name, v, r))?;
         }
-        if !(0..=MAX_OBSTACLES as i32).contains(&self.obstacle_count) {
-            return Err(format!(
-                "obstacle_count must be between 0 and {MAX_OBSTACLES}, was {}",
-                self.obstacle_count
-            ));
-        }
         // every slot, active or not, stays in its declared range
-        for (names, o) in obstacles::NAMES.iter().zip(&self.obstacles) {
-            for ((name, &v), range) in names.iter().zip(o).zip(limits::OBSTACLE) {
-                check_range(name, v, range)?;
-            }
-        }
-        let mut circles = Vec::with_capacity(self.obstacle_count as usize);
-        for i in 0..self.obstacle_count as usize {
-            let names = obstacles::NAMES[i];
-            let [x, y, r] = self.obstacles[i];
-            if r <= 0.0 {
-                return Err(format!("{} must be > 0, was {r}", names[2]));
-            }
-            circles.push(Circle {
-                center: Vector2::new(x, y),
-                r,
-            });
-        }
+        let circles = obstacle::circles_from_slots(self.obstacle_count, &self.obstacles)
+            .map_err(|e| e.to_string())?;
         Ok((circles, arm))
     }
 
@@ -135,8 +113,8 @@ impl Parameters {
         if let Some(p) = Param::find(REALS, vr) {
             return Some((p.name, (p.slot)(self)));
         }
-        let (i, c) = obstacles::component(vr)?;
-        Some((obstacles::NAMES[i][c], &mut self.obstacles[i][c]))
+        let (i, c) = obstacle::component(vr)?;
+        Some((obstacle::NAMES[i][c], &mut self.obstacles[i][c]))
     }
 
     /// The Integer parameter behind `vr` with its FMU name.
@@ -154,7 +132,10 @@ impl Parameters {
         for p in INTEGERS {
             w.put_i32(*(p.get)(self));
         }
-        obstacles::put(w, self.obstacle_count, &self.obstacles);
+        w.put_i32(self.obstacle_count);
+        for o in &self.obstacles {
+            w.put_f64_slice(o);
+        }
     }
 
     fn read(r: &mut StateReader) -> Result<Parameters, FmuError> {
@@ -167,7 +148,10 @@ impl Parameters {
         for row in INTEGERS {
             *(row.slot)(&mut p) = r.get_i32()?;
         }
-        (p.obstacle_count, p.obstacles) = obstacles::get(r)?;
+        p.obstacle_count = r.get_i32()?;
+        for o in p.obstacles.iter_mut() {
+            r.get_f64_into(o)?;
+        }
         Ok(p)
     }
 }
@@ -253,7 +237,7 @@ impl Model for Plant {
             _ => match Param::find(REALS, vr) {
                 Some(p) => *(p.get)(&self.params),
                 None => {
-                    let (i, c) = obstacles::component(vr).ok_or_else(|| unknown("Real", vr))?;
+                    let (i, c) = obstacle::component(vr).ok_or_else(|| unknown("Real", vr))?;
                     self.params.obstacles[i][c]
                 }
             },
@@ -413,7 +397,7 @@ impl Model for Plant {
         w.put_i32(self.arm.convention.index());
         w.put_u64(self.circles.len() as u64);
         for c in &self.circles {
-            w.put_f64_slice(&[c.center[0], c.center[1], c.r]);
+            w.put_f64_slice(&c.slot());
         }
         w.put_f64_slice(self.x.as_slice())
             .put_f64_slice(self.u.as_slice());
@@ -439,10 +423,7 @@ impl Model for Plant {
         for _ in 0..n {
             let mut c = [0.0; 3];
             r.get_f64_into(&mut c)?;
-            circles.push(Circle {
-                center: Vector2::new(c[0], c[1]),
-                r: c[2],
-            });
+            circles.push(Circle::from_slot(&c));
         }
         let mut x = [0.0; 4];
         let mut u = [0.0; 2];

@@ -4,16 +4,16 @@
 //! and the FMU state use the same rows ([`REALS`], [`INTEGERS`]).
 
 use arm_model::Convention;
-use fmi2_cs::description::obstacles;
+use arm_model::obstacle;
 use fmi2_cs::description::{
     Causality, Enumeration, InitialDependencies, ModelInfo, Start, Variability, Variable,
 };
 
 use crate::Parameters;
 
-/// The obstacle scheme shared with the controller: `obstacle_count` <= `MAX_OBSTACLES`, obstacle i
-/// (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
-pub use fmi2_cs::description::obstacles::{MAX_OBSTACLES, VR_OBSTACLE0};
+/// The obstacle scheme shared with the controller ([`arm_model::obstacle`]): `obstacle_count` <=
+/// `MAX_OBSTACLES`, obstacle i (0-based) at `VR_OBSTACLE0 + 3 i + {0, 1, 2}` for x, y, r.
+pub use arm_model::obstacle::{MAX_OBSTACLES, VR_OBSTACLE0};
 
 // Value references. Reals and Integers have separate vr spaces in FMI 2.0.
 pub const VR_U1: u32 = 1;
@@ -231,8 +231,13 @@ pub fn model_info() -> ModelInfo {
             .iter()
             .map(|p| row(Start::Real(Some(*(p.get)(&d))), p)),
     );
-    let mut slots = obstacles::variables(Fixed, |i| [0, 1, 2].map(|c| obstacle_start(i, c)));
-    let ranges = obstacles::NAMES
+    let mut slots: Vec<Variable> = obstacle::variables()
+        .map(|(i, c, name, vr, what)| {
+            let start = Start::Real(Some(obstacle_start(i, c)));
+            Variable::new(name, vr, Parameter, Fixed, start, "m", what)
+        })
+        .collect();
+    let ranges = obstacle::NAMES
         .iter()
         .flat_map(|_| arm_model::limits::OBSTACLE);
     for (var, (min, max)) in slots.iter_mut().zip(ranges) {
@@ -276,7 +281,7 @@ fn declare_initial_dependencies(v: &mut [Variable]) {
     let pose = ["L1", "L2", "convention", "theta1_0", "theta2_0"];
     let mut clearance: Vec<&str> = pose.to_vec();
     clearance.push("obstacle_count");
-    clearance.extend(obstacles::NAMES.iter().flatten());
+    clearance.extend(obstacle::NAMES.iter().flatten());
     let mut energy: Vec<&str> = vec!["L1", "L2", "M1", "M2", "g", "convention"];
     energy.extend(STATE);
     let dependencies: [(&str, &[&str]); 10] = [

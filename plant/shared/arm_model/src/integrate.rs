@@ -2,7 +2,9 @@
 //! plant's accurate interval integrator with a minimum clearance that is dense in time.
 
 use crate::geometry::link_distance_sq;
-use crate::{ArmParams, Circle, ClearanceConstraint, Input, State, clearance_constraints};
+use nalgebra::Vector2;
+
+use crate::{ArmParams, ClearanceConstraint, Input, Obstacle, State, clearance_constraints_at};
 
 /// One classical RK4 step of `f` with `u` held.
 pub fn rk4_step(params: &ArmParams, x: &State, u: &Input, h: f64) -> State {
@@ -42,16 +44,30 @@ const GOLDEN_ITERATIONS: usize = 12;
 /// is not rising at the start of a substep and rising at its end, the minimum inside is located by a
 /// golden-section search on the cubic Hermite interpolant of the angles (exact to O(dt^4)).
 /// `h <= 0` or non-finite returns the start state; `max_substep` that is not > 0 gives one substep.
-pub fn integrate_interval(
+pub fn integrate_interval<O: Obstacle>(
     params: &ArmParams,
     x: &State,
     u: &Input,
     h: f64,
-    circles: &[Circle],
+    circles: &[O],
+    max_substep: f64,
+) -> IntervalResult {
+    integrate_interval_moving(params, x, u, h, circles, &[], max_substep)
+}
+
+/// [`integrate_interval`] with obstacle i moving at `velocities[i]` \[m/s\] from where it is at
+/// the start (none past the end of `velocities`): its clearance is that to the moving obstacle.
+pub fn integrate_interval_moving<O: Obstacle>(
+    params: &ArmParams,
+    x: &State,
+    u: &Input,
+    h: f64,
+    circles: &[O],
+    velocities: &[Vector2<f64>],
     max_substep: f64,
 ) -> IntervalResult {
     let mut cons: Vec<ClearanceConstraint> = Vec::with_capacity(2 * circles.len());
-    clearance_constraints(params, x, circles, &mut cons);
+    clearance_constraints_at(params, x, circles, velocities, 0.0, 0.0, &mut cons);
     let mut min_clearance = cons
         .iter()
         .map(|c| c.clearance)
@@ -64,20 +80,27 @@ pub fn integrate_interval(
     }
     let n = substep_count(h, max_substep);
     let dt = h / n as f64;
+    let velocity = |j: usize| velocities.get(j).copied().unwrap_or_else(Vector2::zeros);
 
-    let mut rates: Vec<f64> = cons.iter().map(|c| rate(c, x)).collect();
+    let mut rates: Vec<f64> = cons
+        .iter()
+        .map(|c| rate(c, x, &velocity(c.obstacle)))
+        .collect();
     let mut xa = *x;
     let mut fa = params.dynamics(&xa, u);
-    for _ in 0..n {
+    for k in 0..n {
         let xb = rk4_with_k1(params, &xa, &fa, u, dt);
         let fb = params.dynamics(&xb, u);
         if !circles.is_empty() {
-            clearance_constraints(params, &xb, circles, &mut cons);
+            let (ta, tb) = (k as f64 * dt, (k + 1) as f64 * dt);
+            clearance_constraints_at(params, &xb, circles, velocities, tb, 0.0, &mut cons);
             for (j, c) in cons.iter().enumerate() {
                 min_clearance = min_clearance.min(c.clearance);
-                let rate_b = rate(c, &xb);
+                let v = velocity(c.obstacle);
+                let rate_b = rate(c, &xb, &v);
                 if rates[j] <= 0.0 && rate_b > 0.0 {
-                    let inner = refine(params, &xa, &xb, dt, c, &circles[c.circle]);
+                    let moving = (ta, v);
+                    let inner = refine(params, &xa, &xb, dt, c, &circles[c.obstacle], moving);
                     min_clearance = min_clearance.min(inner);
                 }
                 rates[j] = rate_b;
@@ -101,22 +124,23 @@ fn substep_count(h: f64, max_substep: f64) -> usize {
     (ratio.ceil() as usize).max(1)
 }
 
-/// Time derivative of `d^2 - r^2` along the motion (only the angles move the links).
-fn rate(c: &ClearanceConstraint, x: &State) -> f64 {
-    c.gradient[0] * x[1] + c.gradient[2] * x[3]
+/// Time derivative of `d - r` along the motion (the angles move the links, `v` the obstacle).
+fn rate(c: &ClearanceConstraint, x: &State, v: &Vector2<f64>) -> f64 {
+    c.gradient[0] * x[1] + c.gradient[2] * x[3] - c.normal.dot(v)
 }
 
 /// Minimum of one link-circle clearance inside a substep, on the Hermite interpolant of the angles:
 /// golden-section search on `d^2`, then one parabolic step on the final bracket (exact when `d^2` is
 /// quadratic in time near its minimum, also where the link sweeps through the centre and `d` has
 /// a kink).
-fn refine(
+fn refine<O: Obstacle>(
     params: &ArmParams,
     xa: &State,
     xb: &State,
     dt: f64,
     c: &ClearanceConstraint,
-    circle: &Circle,
+    circle: &O,
+    (t_start, velocity): (f64, Vector2<f64>),
 ) -> f64 {
     let at = |tau: f64| {
         let t2 = tau * tau;
@@ -127,7 +151,13 @@ fn refine(
         let h11 = t3 - t2;
         let th1 = h00 * xa[0] + h10 * dt * xa[1] + h01 * xb[0] + h11 * dt * xb[1];
         let th2 = h00 * xa[2] + h10 * dt * xa[3] + h01 * xb[2] + h11 * dt * xb[3];
-        link_distance_sq(params, &State::new(th1, 0.0, th2, 0.0), c.link, circle)
+        let q = State::new(th1, 0.0, th2, 0.0);
+        if velocity == Vector2::zeros() {
+            link_distance_sq(params, &q, c.link, circle)
+        } else {
+            let moved = circle.translated(&(velocity * (t_start + tau * dt)));
+            link_distance_sq(params, &q, c.link, &moved)
+        }
     };
     let inv_phi = 0.5 * (5f64.sqrt() - 1.0);
     let (mut lo, mut hi) = (0.0, 1.0);
@@ -161,13 +191,14 @@ fn refine(
         let vertex = (m - 0.5 * num / den).clamp(a, b);
         best = best.min(at(vertex));
     }
-    best.max(0.0).sqrt() - circle.r
+    best.max(0.0).sqrt() - circle.radius()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Convention, clearance};
+    use crate::obstacle::NONE;
+    use crate::{Circle, Convention, clearance};
     use nalgebra::Vector2;
     use std::f64::consts::PI;
 
@@ -184,7 +215,7 @@ mod tests {
             };
             let x0 = p.from_absolute(&free_swing());
             let e0 = p.energy(&x0);
-            let r = integrate_interval(&p, &x0, &Input::zeros(), 20.0, &[], 1e-3);
+            let r = integrate_interval(&p, &x0, &Input::zeros(), 20.0, NONE, 1e-3);
             let drift = (p.energy(&r.x) - e0).abs();
             println!("{conv:?}: energy drift over 20 s {drift:e} J");
             assert!(drift < 1e-6, "{conv:?}: energy drift {drift} J");
@@ -205,7 +236,7 @@ mod tests {
         let mut e = p.energy(&x);
         let e0 = e;
         for _ in 0..50 {
-            x = integrate_interval(&p, &x, &Input::zeros(), 0.1, &[], 1e-3).x;
+            x = integrate_interval(&p, &x, &Input::zeros(), 0.1, NONE, 1e-3).x;
             let e_next = p.energy(&x);
             assert!(e_next < e + 1e-12, "energy rose from {e} to {e_next}");
             e = e_next;
@@ -229,17 +260,17 @@ mod tests {
         let p = ArmParams::default();
         let x0 = free_swing();
         let u = Input::new(1.0, -0.5);
-        let r = integrate_interval(&p, &x0, &u, 0.1, &[], 0.01);
+        let r = integrate_interval(&p, &x0, &u, 0.1, NONE, 0.01);
         let mut x = x0;
         for _ in 0..10 {
             x = rk4_step(&p, &x, &u, 0.01);
         }
         assert!((r.x - x).norm() < 1e-14);
         // a step shorter than max_substep is one RK4 step
-        let r = integrate_interval(&p, &x0, &u, 0.004, &[], 0.01);
+        let r = integrate_interval(&p, &x0, &u, 0.004, NONE, 0.01);
         assert!((r.x - rk4_step(&p, &x0, &u, 0.004)).norm() < 1e-15);
         // h <= 0 keeps the state
-        assert_eq!(integrate_interval(&p, &x0, &u, 0.0, &[], 0.01).x, x0);
+        assert_eq!(integrate_interval(&p, &x0, &u, 0.0, NONE, 0.01).x, x0);
     }
 
     #[test]
@@ -271,7 +302,7 @@ mod tests {
         // the substep samples alone miss it by far
         let sampled = (0..=6)
             .map(|k| {
-                let x = integrate_interval(&p, &x0, &Input::zeros(), 0.1 * k as f64, &[], 0.1).x;
+                let x = integrate_interval(&p, &x0, &Input::zeros(), 0.1 * k as f64, NONE, 0.1).x;
                 clearance(&p, &x, &c)
             })
             .fold(f64::INFINITY, f64::min);
@@ -333,7 +364,7 @@ mod tests {
                         assert!((dense - truth).abs() < 1e-8, "{conv:?}: {dense} vs {truth}");
                         // 10 ms substeps: this also holds the RK4 trajectory error at 10 ms
                         let end_err =
-                            (integrate_interval(&p, &x, &u, 0.1, &[], 1e-2).x - xf).amax();
+                            (integrate_interval(&p, &x, &u, 0.1, NONE, 1e-2).x - xf).amax();
                         worst_coarse = worst_coarse.max((coarse - truth).abs());
                         worst_end = worst_end.max(end_err);
                         assert!(
@@ -347,7 +378,7 @@ mod tests {
                         assert!(truth - dense < 1e-4, "{conv:?}: {dense} vs {truth}");
                     }
                 }
-                x = integrate_interval(&p, &x, &u, 0.1, &[], 1e-3).x;
+                x = integrate_interval(&p, &x, &u, 0.1, NONE, 1e-3).x;
             }
             assert!(
                 kinked > 0 && kinked < 40,
@@ -357,6 +388,27 @@ mod tests {
                 "{conv:?}: worst clearance error {worst:e} m (1 ms), {worst_coarse:e} m (10 ms, \
                  state error {worst_end:e}), {kinked} kinked minima"
             );
+        }
+    }
+
+    #[test]
+    fn a_moving_circle_is_caught_passing_through_a_link_at_rest() {
+        let p = ArmParams {
+            g: 0.0,
+            ..ArmParams::default()
+        };
+        let x = State::zeros();
+        let c = [Circle {
+            center: Vector2::new(0.5, 1.0),
+            r: 0.1,
+        }];
+        let down = [Vector2::new(0.0, -10.0)];
+        for substep in [0.2, 1e-3] {
+            let r = integrate_interval_moving(&p, &x, &Input::zeros(), 0.2, &c, &down, substep);
+            assert!((r.min_clearance + 0.1).abs() < 1e-9, "{}", r.min_clearance);
+            let fixed = integrate_interval(&p, &x, &Input::zeros(), 0.2, &c, substep);
+            assert!((fixed.min_clearance - 0.9).abs() < 1e-12);
+            assert_eq!(r.x, fixed.x);
         }
     }
 }
