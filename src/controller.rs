@@ -389,10 +389,8 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
 }
 
 /// In SQP mode the QPs are solved one decade tighter than the SQP's KKT tolerance (where the
-/// solver lets the caller choose: the Riccati solver; its own defaults are 1e-8 / 1e-9), since the
-/// next iteration corrects what a QP leaves: measured on A N=30 Q15 (`nmpc_loop`), 3 % fewer
-/// interior-point iterations and a worst step of 21 instead of 25 SQP iterations, the same closed
-/// loops. In RTI mode the one QP is the whole solve and keeps the solver's defaults.
+/// solver lets the caller choose), since the next iteration corrects what a QP leaves; in RTI mode
+/// the one QP is the whole solve and keeps the solver's defaults.
 const QP_ACCURACY: f64 = 0.1;
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
@@ -737,14 +735,9 @@ impl Nmpc {
                 .max(0.0);
             report.predicted_clearance = self.ocp.predicted_clearance(&self.traj);
             report.terminal_error = wrapped_error(&self.traj.xs[n], self.target_lift);
-            // A plan the SQP left short of convergence with a slack is a poor warm start:
-            // shifted, such a plan kept the line search stalled step after step, while the arm went
-            // into the obstacle (A, N = 30, paper's Q: an obstacle slack) or stayed parked short of
-            // approach B's terminal region (B, N = 10, paper's Q: 100 SQP iterations on each of
-            // 111 steps with the terminal slack, against 16 steps and converged at 3.1 s when
-            // dropped). The next step plans afresh from the planner's collision-free path instead.
-            // (Not in RTI mode, whose single iterations never converge and improve the plan step
-            // by step.)
+            // A plan the SQP left short of convergence with a slack is a poor warm start (shifted,
+            // it keeps the line search stalled), so the next step plans afresh from the planner's
+            // collision-free path; not in RTI mode, whose single iterations improve the plan step by step.
             let converged = matches!(
                 summary.stop,
                 StopReason::Converged | StopReason::ReducedAccuracy

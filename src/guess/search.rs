@@ -156,8 +156,7 @@ fn search_with(
 
     // A* heuristic: the time metric's cost of the torus-wrapped straight line to the target, a
     // lower bound on any path's (the metric is a norm and grid moves are straight), and consistent
-    // (the triangle inequality); shrunk by 1e-9 against rounding. It cuts the nodes expanded on
-    // the paper's case about fivefold (plan 1.28 -> 0.27 ms, `cold_first_solve` bench).
+    // (the triangle inequality); shrunk by 1e-9 against rounding.
     let heuristic = |l: [i64; 2]| {
         if !astar {
             return 0.0;
