@@ -201,17 +201,24 @@ _FUNCTIONS = {}
 
 
 def interval_function(task, substeps):
-    """``F(x, u, h) -> (x_end, g)``: ``substeps`` RK4 steps of ``h / substeps``; ``g`` stacks, per
-    substep end, the two speeds and every link-circle clearance (cached per arm, obstacles, count)."""
-    key = (task.arm, tuple(map(tuple, task.obstacles)), substeps)
+    """``F(x, u, h, o) -> (x_end, g)``: ``substeps`` RK4 steps of ``h / substeps``; ``g`` stacks, per
+    substep end, the two speeds and every link-circle clearance; ``o`` holds the circles (x, y, r)
+    flat, so that one function serves every obstacle layout of a size (cached per arm and size)."""
+    n = len(task.obstacles)
+    key = (task.arm, n, substeps)
     if key not in _FUNCTIONS:
-        x, u, h = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("h")
+        x, u, h, o = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("h"), ca.SX.sym("o", 3 * n)
+        circles = [(o[3 * i], o[3 * i + 1], o[3 * i + 2]) for i in range(n)]
         xa, g = x, []
         for _ in range(substeps):
             xa = rk4(task.arm, xa, u, h / substeps)
-            g += [xa[1], xa[3], *clearances(task.arm, xa, task.obstacles)]
-        _FUNCTIONS[key] = ca.Function("F", [x, u, h], [xa, ca.vertcat(*g)])
+            g += [xa[1], xa[3], *clearances(task.arm, xa, circles)]
+        _FUNCTIONS[key] = ca.Function("F", [x, u, h, o], [xa, ca.vertcat(*g)])
     return _FUNCTIONS[key]
+
+
+def _flat(obstacles):
+    return np.array([v for o in obstacles for v in o], dtype=float).reshape(-1)
 
 
 def representatives(task):
@@ -285,15 +292,15 @@ _OCPS = {}
 
 def _fixed_ocp(task, M, substeps, margin, terminal):
     """The OCP on ``M`` held intervals, built once per shape; x0 and the goal are parameters."""
-    key = (task.arm, tuple(map(tuple, task.obstacles)), task.limits, M, substeps, margin, terminal)
+    key = (task.arm, len(task.obstacles), task.limits, M, substeps, margin, terminal)
     if key in _OCPS:
         return _OCPS[key]
     lim = task.limits
     opti = ca.Opti()
     X, U = opti.variable(4, M + 1), opti.variable(2, M)
-    x0, goal = opti.parameter(4), opti.parameter(4)
+    x0, goal, obs = opti.parameter(4), opti.parameter(4), opti.parameter(3 * len(task.obstacles))
     F = interval_function(task, substeps).map(M)
-    XN, G = F(X[:, :M], U, lim.dt)
+    XN, G = F(X[:, :M], U, lim.dt, ca.repmat(obs, 1, M))
     opti.subject_to(X[:, 0] == x0)
     opti.subject_to(X[:, 1:] == XN)
     for i in range(2):
@@ -309,7 +316,7 @@ def _fixed_ocp(task, M, substeps, margin, terminal):
             opti.subject_to(opti.bounded(-lim.u_max[i], hold[i], lim.u_max[i]))
     umax = np.asarray(lim.u_max, float)
     opti.minimize(1e-3 * ca.sumsqr(U / umax[:, None]) / M)
-    _OCPS[key] = (opti, X, U, x0, goal)
+    _OCPS[key] = (opti, X, U, x0, goal, obs)
     return _OCPS[key]
 
 
@@ -317,8 +324,10 @@ def solve_fixed(task, M, rep, guess, substeps, margin=NODE_MARGIN, max_iter=1000
     """The feasibility OCP on ``M`` held intervals. ``terminal``: ``"target"`` (at rest within
     TERMINAL_TOL of ``rep``), ``"rest"`` (at rest anywhere, holdable) or ``"none"``. Returns
     ``(ok, X, U, info)``."""
-    opti, X, U, x0, goal = _fixed_ocp(task, M, substeps, margin, terminal)
+    opti, X, U, x0, goal, obs = _fixed_ocp(task, M, substeps, margin, terminal)
     opti.set_value(x0, np.asarray(task.x0, float))
+    if task.obstacles:
+        opti.set_value(obs, _flat(task.obstacles))
     opti.set_value(goal, np.array([rep[0], 0.0, rep[1], 0.0]) if rep else np.zeros(4))
     Xg, Ug = guess
     opti.set_initial(X, Xg)
@@ -338,7 +347,7 @@ def solve_free_time(task, rep, N=30, substeps=4, max_iter=1000):
     opti = ca.Opti()
     X, U, T = opti.variable(4, N + 1), opti.variable(2, N), opti.variable()
     F = interval_function(task, substeps).map(N)
-    XN, G = F(X[:, :N], U, ca.repmat(T / N, 1, N))
+    XN, G = F(X[:, :N], U, ca.repmat(T / N, 1, N), ca.repmat(ca.DM(_flat(task.obstacles)), 1, N))
     opti.subject_to(X[:, 0] == np.asarray(task.x0, float))
     opti.subject_to(X[:, 1:] == XN)
     for i in range(2):
@@ -511,6 +520,8 @@ def export_inputs(result, path):
 # ---------------------------------------------------------------------------------- avoidability
 
 
+#: a plant clearance below this entered an obstacle (the threshold of scripts/campaign.py) [m]
+PENETRATION = -1e-6
 #: horizon of the avoidability OCP [s]: about twice the minimum time of the paper's half-turn swing
 #: (1.6 s), room to brake and reach any clear holdable pose; a longer one could only add avoidable cases
 AVOID_HORIZON = 3.0
@@ -589,27 +600,32 @@ def _campaign_rows(path):
     return rows
 
 
-def classify(path, horizon=AVOID_HORIZON, verbose=False):
+def classify(path, horizon=AVOID_HORIZON, verbose=False, known=()):
     """Label every problem of a campaign result whose plant entered an obstacle (``min_clearance <
-    0``). The arm and limits come from the campaign's base scenario (``campaign.json`` beside the
-    results, else the built-in [common])."""
+    PENETRATION``). The arm and limits come from the campaign's base scenario (``campaign.json`` beside the
+    results, else the built-in [common]). ``known``: entries of an earlier run, reused by id (a
+    campaign still running can be classified part by part)."""
+    known = {e["problem_id"]: e for e in known if e.get("horizon", horizon) == horizon}
     rows = _campaign_rows(path)
     base_dir = Path(path) if Path(path).is_dir() else Path(path).parent
     base = cosim.get_scenario(json.loads((base_dir / "campaign.json").read_text()).get("base")) \
         if (base_dir / "campaign.json").exists() else cosim.get_scenario()
     out = []
     for row in sorted(rows, key=lambda r: r["problem_id"]):
-        if not (row.get("min_clearance") is not None and row["min_clearance"] < 0.0):
+        if row.get("error") or not (row.get("min_clearance") is not None and row["min_clearance"] < PENETRATION):
             continue
         sc = {**base, "x0": json.loads(row["p.x0"]), "target": json.loads(row["p.target"]),
               "obstacles": json.loads(row["p.obstacles"]),
               "arm": {**base["arm"], "convention": int(row.get("p.arm.convention", base["arm"]["convention"]))}}
+        if row["problem_id"] in known:
+            out.append(known[row["problem_id"]])
+            continue
         task = task_from_scenario(sc, f"problem {row['problem_id']}")
         started = time.perf_counter()
         label, details = avoidable(task.x0, task.obstacles, task.arm, task.limits, task.target, horizon)
         entry = {"problem_id": row["problem_id"], "label": label, "min_clearance": row["min_clearance"],
                  "convention": task.arm.convention, "x0": task.x0, "target": task.target,
-                 "obstacles": task.obstacles, "seconds": time.perf_counter() - started,
+                 "obstacles": task.obstacles, "seconds": time.perf_counter() - started, "horizon": horizon,
                  **{k: v for k, v in details.items() if k != "inputs"}}
         out.append(entry)
         if verbose:
@@ -667,13 +683,22 @@ def main(argv=None):
                                      description="Label a campaign's collisions as avoidable or inevitable.")
         ap.add_argument("result", help="campaign output directory (results.parquet or parts/) or a Parquet file")
         ap.add_argument("--horizon", type=float, default=AVOID_HORIZON, help="avoidability horizon [s]")
-        ap.add_argument("--json-out")
+        ap.add_argument("--json-out", help="the labels as JSON (read back first: labelled problems are kept)")
+        ap.add_argument("--follow", action="store_true",
+                        help="a campaign still running: label its parts as they come, until results.parquet exists")
         a = ap.parse_args(argv[1:])
-        out = classify(a.result, a.horizon, verbose=True)
+        known = json.loads(Path(a.json_out).read_text())["entries"] if a.json_out and Path(a.json_out).exists() else ()
+        while True:
+            done = (Path(a.result) / "results.parquet").exists() or not a.follow
+            out = classify(a.result, a.horizon, verbose=True, known=known)
+            known = out["entries"]
+            if a.json_out:
+                Path(a.json_out).write_text(json.dumps(out, indent=1, default=float))
+            if done:
+                break
+            time.sleep(30)
         print(f"{out['problems']} problems, {out['collisions']} entered an obstacle: "
               + ", ".join(f"{v} {k}" for k, v in out["counts"].items()))
-        if a.json_out:
-            Path(a.json_out).write_text(json.dumps(out, indent=1, default=float))
         return 0
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", help="a scenario of scripts/scenarios.toml (or of --scenarios)")

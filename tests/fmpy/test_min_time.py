@@ -106,3 +106,30 @@ def test_avoidability_verdicts():
     assert 0.0 < min(mt.clearances(mt.Arm(), np.array(x0), obstacles, np)) < 0.05
     label, details = mt.avoidable(x0, obstacles)
     assert label == "inevitable", details
+
+
+def test_classify_reads_a_campaign_result(tmp_path):
+    """classify labels only the rows whose plant entered an obstacle, from the campaign's columns."""
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    up = [math.pi / 2, 0.0, math.pi / 2, 0.0]
+    rows = [
+        # the plant stayed clear: not classified
+        {"problem_id": 0, "error": "", "min_clearance": 0.2, "p.arm.convention": 0, "p.x0": json.dumps(up)},
+        # the start itself is inside the circle: inevitable without an OCP
+        {"problem_id": 1, "error": "", "min_clearance": -0.3, "p.arm.convention": 1, "p.x0": json.dumps(up)},
+        # a failed run has no outcome to classify
+        {"problem_id": 2, "error": "boom", "min_clearance": -0.1, "p.arm.convention": 0, "p.x0": json.dumps(up)},
+    ]
+    for r, obstacle in zip(rows, ([0.75, 0.0, 0.4], [0.0, 0.5, 0.2], [0.75, 0.0, 0.4])):
+        r.update({"p.target": json.dumps([-math.pi / 2, 0.0]), "p.obstacles": json.dumps([obstacle])})
+    (tmp_path / "parts").mkdir()
+    pq.write_table(pa.Table.from_pylist(rows), tmp_path / "parts" / "part-000000.parquet")
+    out = mt.classify(tmp_path)
+    assert out["problems"] == 3 and out["collisions"] == 1
+    assert out["counts"] == {"avoidable": 0, "inevitable": 1, "undetermined": 0}
+    (entry,) = out["entries"]
+    assert entry["problem_id"] == 1 and entry["convention"] == 1 and entry["start_clearance"] < 0
