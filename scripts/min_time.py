@@ -560,24 +560,34 @@ def avoidable(x0, obstacles, arm=Arm(), limits=Limits(), target=None, horizon=AV
     goals = _rest_goals(task)
 
     def attempt(M, terminal):
+        """The first accepted solution, else None and whether IPOPT solved any guess at all."""
+        solved = False
         for name, q in goals.items():
             guess = interpolation_guess(task, [q[0], 0.0, q[1], 0.0], M)
-            ok, X, U, info = solve_fixed(task, M, None, guess, substeps, terminal=terminal)
-            good = False
-            if ok:
-                sim = simulate(task, U.T)
-                good = sim["clearance_lower_bound"] >= 0.0 and all(
-                    w <= wm + OMEGA_TOL for w, wm in zip(sim["omega_max"], limits.omega_max))
-            details["tries"].append({"horizon": M * limits.dt, "terminal": terminal, "guess": name,
-                                     "status": info["status"], "accepted": good})
-            if good:
-                return X, U, sim
-        return None
+            s = substeps
+            while True:
+                ok, X, U, info = solve_fixed(task, M, None, guess, s, terminal=terminal)
+                good = False
+                if ok:
+                    sim = simulate(task, U.T)
+                    good = sim["clearance_lower_bound"] >= 0.0 and all(
+                        w <= wm + OMEGA_TOL for w, wm in zip(sim["omega_max"], limits.omega_max))
+                details["tries"].append({"horizon": M * limits.dt, "terminal": terminal, "guess": name,
+                                         "substeps": s, "status": info["status"], "accepted": good})
+                solved |= ok
+                if good:
+                    return (X, U, sim), True
+                if not ok or s >= 20:
+                    break
+                # solved at the nodes, refused between them: finer substeps from this solution
+                s, guess = 2 * s, (X, U)
+        return None, solved
 
     # the short, weaker problem first: infeasible from every guess means a collision within it
-    if attempt(int(round(clear_horizon / limits.dt)), "none") is None:
-        return "inevitable", details
-    found = attempt(int(round(horizon / limits.dt)), "rest")
+    found, solved = attempt(int(round(clear_horizon / limits.dt)), "none")
+    if found is None:
+        return ("undetermined" if solved else "inevitable"), details
+    found, _ = attempt(int(round(horizon / limits.dt)), "rest")
     if found is None:
         return "undetermined", details
     X, U, sim = found
@@ -740,4 +750,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except cosim.ScenarioError as e:
+        print(f"min_time.py: {e}", file=sys.stderr)
+        sys.exit(2)
