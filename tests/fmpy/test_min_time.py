@@ -15,6 +15,7 @@ from fmu_tools import ROOT, Slave
 #: M* of scripts/min_time.py for these tasks (min_time_tasks.toml), and the representative it uses
 EXPECTED = {
     "paper": (16, (3 * math.pi / 2, 3 * math.pi / 2)),
+    "relative_paper": (18, (3 * math.pi / 2, 0.0)),
 }
 
 
@@ -69,15 +70,17 @@ def replay(sc, task, inputs):
     return np.array(xs), np.array(clearance)
 
 
-def test_paper_task_minimum_time_replayed_on_the_plant(tmp_path):
-    """The paper's task: M* = 16 intervals (1.6 s) reach rest at the target on the real plant, the
-    inputs replayed from the exported file; M* - 1 is refused."""
-    sc, task = _task("paper")
-    M, rep = EXPECTED["paper"]
+@pytest.mark.parametrize("name", ["paper", "relative_paper"])
+def test_minimum_time_replayed_on_the_plant(name, tmp_path):
+    """The paper's task (1.6 s) and the same in the relative convention (1.8 s): M* intervals reach
+    rest at the target on the real plant, the inputs replayed from the exported file; M* - 1 is
+    refused."""
+    sc, task = _task(name)
+    M, rep = EXPECTED[name]
     good, X, U, dense, info = mt.solve_at(task, M, rep)
     assert good, f"M = {M}: {info['status']}, dense check {dense}"
     path = tmp_path / "inputs.csv"
-    mt.export_inputs(mt.Result("paper", M=M, time=M * task.limits.dt, U=U), path)
+    mt.export_inputs(mt.Result(name, M=M, time=M * task.limits.dt, U=U), path)
     with open(path) as f:
         rows = [[float(v) for v in r] for r in list(csv.reader(f))[1:]]
     assert [r[0] for r in rows] == pytest.approx([k * task.limits.dt for k in range(M)])
