@@ -8,13 +8,13 @@ target representative ``target + 2 pi k`` per joint is a decision: every nearby 
 
 Method: for a fixed number of intervals ``M``, a feasibility OCP (multiple shooting on the intervals,
 ``substeps`` RK4 steps inside each, CasADi + IPOPT) with the speed and clearance constraints at every
-substep node, the clearance with a margin that covers the motion between nodes. A free-final-time
-OCP (intervals of free, equal length) estimates the time first; the scan then walks ``M`` up to the
+substep node, the clearance with a small margin ``NODE_MARGIN``. A free-final-time OCP (intervals
+of free, equal length) estimates the time first; the scan then walks ``M`` up to the
 first feasible count and down while feasible, each OCP warm-started from its neighbour's solution.
 ``M* - 1`` is checked with several initial guesses: its infeasibility is IPOPT's verdict on each of
 them, a numerical claim, not a proof. Every accepted solution is re-simulated densely (fine RK4, a
-Lipschitz bound between the fine points); a path that dips below zero is solved again with twice the
-substeps.
+Lipschitz bound of the clearance between the fine points, |omega| within ``OMEGA_TOL`` of its limit
+between nodes); a solution that fails it is solved again with twice the substeps.
 
 ``avoidable(...)`` asks the related question of issue 20: can some input sequence within the limits
 keep the whole arm clear from ``x0`` until it is at rest (anywhere clear and holdable)? ``classify``
@@ -185,7 +185,7 @@ def simulate(task, u_seq, steps=DENSE_STEPS):
             "omega_max": wmax.tolist()}
 
 
-def wrapped_error(task, x_end, target_rep=None):
+def wrapped_error(task, x_end):
     """max |x - x_target| with angles wrapped to (-pi, pi]."""
     t = task.target
     e = [x_end[0] - t[0], x_end[1], x_end[2] - t[1], x_end[3]]
