@@ -1,0 +1,80 @@
+//! [`RiccatiQp`] with Clarabel behind it for the QPs it fails on or is slow on.
+
+use super::*;
+
+/// Riccati interior-point iterations beyond which [`RiccatiWithFallback`] repeats a QP with a
+/// second-order cone with Clarabel: the elastic QPs of approach B (terminal and obstacle slacks
+/// at 1e5-1e6 per unit) that the recursion solves only slowly and inexactly. Measured on `nmpc_loop --scenario
+/// B10eps001Q1` (the paper's infeasible start): with fallback on failure only, the loop never
+/// converges (300 infeasible steps); at 50, it converges at 4.9 s with 31 (Clarabel alone: 76,
+/// 9.4 s); at 35 it never converges again, so the loop is sensitive to which solver takes
+/// which QP, not only to their accuracy. (Approach A keeps the fallback on failure only.)
+const FALLBACK_ITERATIONS: u32 = 50;
+
+/// [`RiccatiQp`] first, Clarabel for the QPs it fails on or (with a cone) takes more than
+/// [`FALLBACK_ITERATIONS`] for (the Auto backend): a positive slack makes its rows' barrier
+/// weights span ~1e20, where the recursion can lose the dual residual.
+#[derive(Debug)]
+pub struct RiccatiWithFallback {
+    riccati: RiccatiQp,
+    clarabel: crate::qp::ClarabelQp,
+    /// The last solve was Clarabel's.
+    fell_back: bool,
+    /// Solves that fell back (diagnostics).
+    pub fallbacks: u64,
+}
+
+impl RiccatiWithFallback {
+    /// Both solvers for `qp` (an error if it is not stage-wise under `columns`).
+    pub fn new(qp: &QpData, columns: &[StageColumn]) -> Result<RiccatiWithFallback, NmpcError> {
+        Ok(RiccatiWithFallback {
+            riccati: RiccatiQp::new(qp, columns)?,
+            clarabel: crate::qp::ClarabelQp::new(qp)?,
+            fell_back: false,
+            fallbacks: 0,
+        })
+    }
+}
+
+impl QpSolver for RiccatiWithFallback {
+    /// The Riccati solver's; Clarabel, the fallback for QPs Riccati fails on, keeps its own.
+    fn set_accuracy(&mut self, tol: f64) {
+        self.riccati.set_accuracy(tol);
+    }
+
+    /// The Riccati solver's (Clarabel starts cold).
+    fn warm_start(&mut self, y: &[f64]) {
+        self.riccati.warm_start(y);
+    }
+
+    fn solve(&mut self, qp: &QpData) -> QpOutcome {
+        let first = self.riccati.solve(qp);
+        self.fell_back = first.status == QpStatus::Failed
+            || (self.riccati.has_cones() && first.iterations > FALLBACK_ITERATIONS);
+        if !self.fell_back {
+            return first;
+        }
+        self.fallbacks += 1;
+        let second = self.clarabel.solve(qp);
+        QpOutcome {
+            status: second.status,
+            iterations: first.iterations + second.iterations,
+        }
+    }
+
+    fn primal(&self) -> &[f64] {
+        if self.fell_back {
+            self.clarabel.primal()
+        } else {
+            self.riccati.primal()
+        }
+    }
+
+    fn dual(&self) -> &[f64] {
+        if self.fell_back {
+            self.clarabel.dual()
+        } else {
+            self.riccati.dual()
+        }
+    }
+}

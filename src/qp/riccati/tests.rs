@@ -1,0 +1,761 @@
+use std::cell::RefCell;
+
+use super::cone::{arrow_solve, jordan, mat_vec, soc_min_eig, soc_step};
+use super::*;
+use crate::closed_loop;
+use crate::controller::Nmpc;
+use crate::ocp::Ocp;
+use crate::qp::ClarabelQp;
+use crate::settings::{Approach, Integrator, Settings};
+use arm_model::{Convention, State};
+
+fn close(a: f64, b: f64, tol: f64) {
+    assert!((a - b).abs() <= tol, "{a} vs {b}");
+}
+
+/// A matrix with the nonzeros of `rows` only in its pattern.
+fn sparse(rows: &[&[f64]]) -> Csc {
+    let mut entries = Vec::new();
+    let mut values = Vec::new();
+    for (i, row) in rows.iter().enumerate() {
+        for (j, &v) in row.iter().enumerate() {
+            if v != 0.0 {
+                entries.push((i, j));
+                values.push(v);
+            }
+        }
+    }
+    let (mut m, slot) = Csc::from_pattern(rows.len(), rows[0].len(), &entries);
+    for (k, &v) in values.iter().enumerate() {
+        m.nzval[slot[k]] = v;
+    }
+    m
+}
+
+/// Columns all on one stage, as inputs (no dynamics): any QP with Nonneg rows only is
+/// stage-wise under it.
+fn one_stage(n: usize) -> Vec<StageColumn> {
+    vec![
+        StageColumn {
+            stage: 0,
+            state: false
+        };
+        n
+    ]
+}
+
+#[test]
+fn inequality_qp_solution_and_multiplier() {
+    // min 1/2 (x^2 + y^2) - x - y  s.t.  x + y <= 1: (1/2, 1/2), multiplier 1/2.
+    let qp = QpData {
+        p: Csc::upper_from_dense(&[&[1.0, 0.0], &[0.0, 1.0]]),
+        q: vec![-1.0, -1.0],
+        a: Csc::from_dense(&[&[1.0, 1.0]]),
+        b: vec![1.0],
+        cones: vec![Cone::Nonneg(1)],
+    };
+    let mut s = RiccatiQp::new(&qp, &one_stage(2)).unwrap();
+    assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+    close(s.primal()[0], 0.5, 1e-9);
+    close(s.primal()[1], 0.5, 1e-9);
+    close(s.dual()[0], 0.5, 1e-9);
+}
+
+#[test]
+fn box_projection_duals_on_the_active_side() {
+    // min 1/2 |z - c|^2, -1 <= z <= 1: z = clamp(c), dual |c| - 1 on the active bound.
+    let c = [3.0, -0.25, -2.0];
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    for i in 0..3 {
+        let mut r = vec![0.0; 3];
+        r[i] = 1.0;
+        rows.push(r.clone());
+        r[i] = -1.0;
+        rows.push(r);
+    }
+    let rows_ref: Vec<&[f64]> = rows.iter().map(|r| r.as_slice()).collect();
+    let qp = QpData {
+        p: Csc::upper_from_dense(&[&[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]]),
+        q: c.iter().map(|v| -v).collect(),
+        a: Csc::from_dense(&rows_ref),
+        b: vec![1.0; 6],
+        cones: vec![Cone::Nonneg(6)],
+    };
+    let mut s = RiccatiQp::new(&qp, &one_stage(3)).unwrap();
+    assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+    for (z, want) in s.primal().iter().zip([1.0, -0.25, -1.0]) {
+        close(*z, want, 1e-9);
+    }
+    let want_y = [2.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+    for (y, want) in s.dual().iter().zip(want_y) {
+        close(*y, want, 1e-8);
+    }
+}
+
+/// A two-stage LQ problem with a known solution: x0 = 1 (fixed), x1 = x0 + u0, cost
+/// 1/2 (x0^2 + u0^2 + x1^2), u0 <= -0.2 not binding, then binding at u0 <= -0.8.
+fn two_stage(bound: f64) -> (QpData, Vec<StageColumn>) {
+    // columns: x0, u0, x1
+    let qp = QpData {
+        p: sparse(&[&[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]]),
+        q: vec![0.0; 3],
+        // rows: x0 = 1; x1 - x0 - u0 = 0; u0 <= bound
+        a: sparse(&[&[1.0, 0.0, 0.0], &[-1.0, -1.0, 1.0], &[0.0, 1.0, 0.0]]),
+        b: vec![1.0, 0.0, bound],
+        cones: vec![Cone::Zero(2), Cone::Nonneg(1)],
+    };
+    let cols = vec![
+        StageColumn {
+            stage: 0,
+            state: true,
+        },
+        StageColumn {
+            stage: 0,
+            state: false,
+        },
+        StageColumn {
+            stage: 1,
+            state: true,
+        },
+    ];
+    (qp, cols)
+}
+
+#[test]
+fn two_stage_lq_with_and_without_an_active_bound() {
+    // Unconstrained: min u^2 + (1 + u)^2 -> u = -1/2, x1 = 1/2; the dynamics multiplier is
+    // -x1 (stationarity in x1: x1 + y_dyn = 0), the initial one -(x0 - y_dyn) = -(1 + 1/2).
+    let (mut qp, cols) = two_stage(0.0);
+    let mut s = RiccatiQp::new(&qp, &cols).unwrap();
+    assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+    let z = s.primal().to_vec();
+    close(z[0], 1.0, 1e-9);
+    close(z[1], -0.5, 1e-9);
+    close(z[2], 0.5, 1e-9);
+    let y = s.dual().to_vec();
+    close(y[1], -0.5, 1e-8);
+    close(y[0], -1.5, 1e-8);
+    close(y[2], 0.0, 1e-8);
+    // u0 <= -0.8: u = -0.8, x1 = 0.2, bound multiplier from u + y_dyn * (-1) + y_b = 0:
+    // y_dyn = -0.2, y_b = 0.8 - 0.2 = 0.6.
+    qp.b[2] = -0.8;
+    assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+    let z = s.primal();
+    close(z[1], -0.8, 1e-7);
+    close(z[2], 0.2, 1e-7);
+    close(s.dual()[2], 0.6, 1e-7);
+}
+
+#[test]
+fn structures_that_are_not_stage_wise_are_refused() {
+    let (qp, cols) = two_stage(0.0);
+    // An inequality coupling two stages.
+    let mut coupled = qp.clone();
+    coupled.a = sparse(&[&[1.0, 0.0, 0.0], &[-1.0, -1.0, 1.0], &[0.0, 1.0, 1.0]]);
+    let e = RiccatiQp::new(&coupled, &cols).unwrap_err().to_string();
+    assert!(e.contains("inequality row 2 touches stages 0 and 1"), "{e}");
+    // An equality that is no dynamics row (x0 + x1 = 0 has no unit entry on stage 1 alone
+    // when it also has a coefficient 2).
+    let mut eq = qp.clone();
+    eq.a = sparse(&[&[1.0, 0.0, 0.0], &[-1.0, -1.0, 2.0], &[0.0, 1.0, 0.0]]);
+    let e = RiccatiQp::new(&eq, &cols).unwrap_err().to_string();
+    assert!(e.contains("coefficient of its state is 2"), "{e}");
+    // A Hessian coupling stages.
+    let mut hp = qp.clone();
+    hp.p = sparse(&[&[1.0, 0.0, 0.5], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]]);
+    let e = RiccatiQp::new(&hp, &cols).unwrap_err().to_string();
+    assert!(e.contains("P couples columns 0 and 2"), "{e}");
+    // A second-order cone whose rows touch two stages.
+    let mut soc = qp.clone();
+    soc.a = sparse(&[
+        &[1.0, 0.0, 0.0],
+        &[-1.0, -1.0, 1.0],
+        &[1.0, 0.0, 0.0],
+        &[0.0, 0.0, 1.0],
+    ]);
+    soc.b = vec![0.0; 4];
+    soc.cones = vec![Cone::Zero(2), Cone::Soc(2)];
+    let e = RiccatiQp::new(&soc, &cols).unwrap_err().to_string();
+    assert!(
+        e.contains("second-order cone at row 2 touches stages"),
+        "{e}"
+    );
+    // A state without a defining row.
+    let mut free = qp.clone();
+    free.cones = vec![Cone::Zero(1), Cone::Nonneg(2)];
+    let e = RiccatiQp::new(&free, &cols).unwrap_err().to_string();
+    assert!(e.contains("state column 2"), "{e}");
+    // Approach B's OCP (its terminal cone on the last stage) is accepted.
+    let s = Settings {
+        approach: Approach::B,
+        ..Settings::default()
+    };
+    let mut ocp = Ocp::new(&s);
+    let traj = crate::ocp::Trajectory::zeros(ocp.settings().horizon);
+    ocp.linearize(&traj);
+    ocp.fill_qp(&traj, None);
+    if let Err(e) = RiccatiQp::new(ocp.qp(), &ocp.column_stages()) {
+        panic!("approach B refused: {e}");
+    }
+    // Approach A's is accepted.
+    let mut ocp = Ocp::new(&Settings::default());
+    let traj = crate::ocp::Trajectory::zeros(ocp.settings().horizon);
+    ocp.linearize(&traj);
+    ocp.fill_qp(&traj, None);
+    if let Err(e) = RiccatiQp::new(ocp.qp(), &ocp.column_stages()) {
+        panic!("approach A refused: {e}");
+    }
+}
+
+#[test]
+fn non_finite_data_fails_without_panicking() {
+    let (mut qp, cols) = two_stage(0.0);
+    let mut s = RiccatiQp::new(&qp, &cols).unwrap();
+    qp.q[1] = f64::NAN;
+    assert_eq!(s.solve(&qp).status, QpStatus::Failed);
+    qp.q[1] = 0.0;
+    qp.p.nzval[0] = f64::INFINITY;
+    assert_eq!(s.solve(&qp).status, QpStatus::Failed);
+    qp.p.nzval[0] = 1.0;
+    assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+    // A changed unit coefficient is no longer the structure the solver was built for.
+    qp.a.nzval[qp.a.colptr[2]] = 2.0;
+    assert_eq!(s.solve(&qp).status, QpStatus::Failed);
+}
+
+/// Largest disagreements of Riccati with Clarabel over the QPs of a closed loop.
+#[derive(Debug, Default, Clone)]
+struct Agreement {
+    qps: usize,
+    status_mismatch: usize,
+    /// Status mismatches where the Riccati solver did not fail.
+    status_mismatch_solved: usize,
+    primal: f64,
+    dual: f64,
+    /// QPs with a multiplier off by more than 1e-5 (relative to max(1, |y_i|)).
+    dual_over: usize,
+    /// QPs with a primal off by more than 1e-6 (relative to max(1, |z|_inf)).
+    primal_over: usize,
+    objective: f64,
+    /// QPs whose (Clarabel) solution has an active input bound, speed and obstacle row, and
+    /// a positive slack.
+    active: [usize; 4],
+    riccati_iterations: u64,
+    clarabel_iterations: u64,
+    riccati_failed: usize,
+}
+
+thread_local! {
+    static AGREEMENT: RefCell<Agreement> = RefCell::new(Agreement::default());
+    static LAYOUT: RefCell<Option<crate::ocp::Layout>> = const { RefCell::new(None) };
+}
+
+fn objective(qp: &QpData, z: &[f64]) -> f64 {
+    let p = &qp.p;
+    let mut f = 0.0;
+    for j in 0..qp.n() {
+        f += qp.q[j] * z[j];
+        for k in p.colptr[j]..p.colptr[j + 1] {
+            let i = p.rowval[k];
+            let w = if i == j { 0.5 } else { 1.0 };
+            f += w * p.nzval[k] * z[i] * z[j];
+        }
+    }
+    f
+}
+
+/// Solves with both, compares, hands on Clarabel's solution (the loop follows Clarabel).
+struct Both {
+    c: ClarabelQp,
+    r: RiccatiQp,
+}
+
+impl QpSolver for Both {
+    fn solve(&mut self, qp: &QpData) -> QpOutcome {
+        let oc = self.c.solve(qp);
+        let or = self.r.solve(qp);
+        let l = LAYOUT.with(|l| l.borrow().unwrap());
+        AGREEMENT.with(|a| {
+            let mut a = a.borrow_mut();
+            a.qps += 1;
+            a.clarabel_iterations += u64::from(oc.iterations);
+            a.riccati_iterations += u64::from(or.iterations);
+            if oc.status != or.status {
+                a.status_mismatch += 1;
+                if or.status != QpStatus::Failed {
+                    a.status_mismatch_solved += 1;
+                }
+            }
+            if or.status == QpStatus::Failed {
+                a.riccati_failed += 1;
+            }
+            if oc.status == QpStatus::Failed || or.status == QpStatus::Failed {
+                return;
+            }
+            let (zc, zr) = (self.c.primal(), self.r.primal());
+            let (yc, yr) = (self.c.dual(), self.r.dual());
+            let zs = zc.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            let e = zc
+                .iter()
+                .zip(zr)
+                .fold(0.0f64, |m, (c, r)| m.max((c - r).abs()));
+            a.primal = a.primal.max(e / zs);
+            if e / zs > 1e-6 {
+                a.primal_over += 1;
+            }
+            // Each multiplier relative to its own size (the slack bounds' are ~1e6).
+            let e = yc
+                .iter()
+                .zip(yr)
+                .fold(0.0f64, |m, (c, r)| m.max((c - r).abs() / c.abs().max(1.0)));
+            a.dual = a.dual.max(e);
+            if e > 1e-5 {
+                a.dual_over += 1;
+            }
+            let (fc, fr) = (objective(qp, zc), objective(qp, zr));
+            let eo = (fc - fr).abs() / fc.abs().max(1.0);
+            a.objective = a.objective.max(eo);
+            let act = |r0: usize, r1: usize| yc[r0..r1].iter().any(|v| *v > 1e-6);
+            if act(l.r_in, l.r_sp) {
+                a.active[0] += 1;
+            }
+            if act(l.r_sp, l.r_ob) {
+                a.active[1] += 1;
+            }
+            if act(l.r_ob, l.r_sl) {
+                a.active[2] += 1;
+            }
+            if zc[l.c_sob..l.cols].iter().any(|v| *v > 1e-6) {
+                a.active[3] += 1;
+            }
+        });
+        oc
+    }
+    fn primal(&self) -> &[f64] {
+        self.c.primal()
+    }
+    fn dual(&self) -> &[f64] {
+        self.c.dual()
+    }
+}
+
+fn both(qp: &QpData, columns: &[StageColumn]) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+    Ok(Box::new(Both {
+        // The reference at its most accurate.
+        c: ClarabelQp::with_options(
+            qp,
+            crate::qp::clarabel_qp::ClarabelOptions {
+                iterative_refinement: true,
+                tolerance: 1e-11,
+                ..crate::qp::clarabel_qp::ClarabelOptions::default()
+            },
+        )?,
+        r: RiccatiQp::new(qp, columns)?,
+    }))
+}
+
+fn compare_closed_loop(s: &Settings, x0: State, duration: f64) -> Agreement {
+    AGREEMENT.with(|a| *a.borrow_mut() = Agreement::default());
+    LAYOUT.with(|l| *l.borrow_mut() = Some(Ocp::new(s).lay));
+    let mut nmpc = Nmpc::with_qp_factory(s.clone(), both).unwrap();
+    let config = closed_loop::ClosedLoopConfig::matching(s, duration);
+    closed_loop::run_with(&mut nmpc, x0, &config).unwrap();
+    AGREEMENT.with(|a| a.borrow().clone())
+}
+
+/// The paper's start: both links straight up, at rest.
+fn top() -> State {
+    use std::f64::consts::FRAC_PI_2;
+    State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0)
+}
+
+fn paper_a(horizon: usize, integrator: Integrator, convention: Convention) -> Settings {
+    let mut s = Settings {
+        horizon,
+        integrator,
+        q: [15.0, 0.0, 15.0, 0.0],
+        ..Settings::default()
+    };
+    s.arm.convention = convention;
+    s.solver.time_limit = 1e6;
+    s
+}
+
+fn check(name: &str, a: &Agreement, slack_active: bool) {
+    eprintln!("{name}: {a:?}");
+    assert!(a.qps > 20, "{name}: {a:?}");
+    if slack_active {
+        // With a positive slack the multipliers of its rows are rho = 1e6 and W = lambda / s
+        // spans 1e20 early: the recursion loses the dual residual before the gap closes on
+        // a few QPs (Failed; the Auto backend repeats those with Clarabel), and Clarabel's own
+        // complementarity is only ~1e-5 there, so only the objective is compared.
+        assert!(a.status_mismatch * 100 <= a.qps, "{name}: {a:?}");
+        assert!(a.objective <= 1e-8, "{name}: {a:?}");
+        return;
+    }
+    // The same status on every QP, but for rare failures of the recursion, which the Auto
+    // backend repeats with Clarabel (1 of the 368 QPs of the N = 30 RK4 relative loop, one
+    // of the first QPs of a step, with the shifted multipliers in its Hessian).
+    assert_eq!(a.status_mismatch_solved, 0, "{name}: {a:?}");
+    assert!(a.riccati_failed * 100 <= a.qps, "{name}: {a:?}");
+    // A few QPs are nearly degenerate: the convexified Hessian is flat up to the 1e-6
+    // regularisation along some directions, so an objective within 1e-8 leaves the primal
+    // (and the multipliers) free to ~1e-5. Since the first QP of each step has the
+    // Lagrangian's Hessian at the shifted multipliers there are more of them: the relative
+    // loop below parks near the top (the plan postpones its swing), each step takes 10 SQP
+    // iterations instead of 4, and 24 of its 557 QPs part by more than 1e-6 (at most 5.1e-5).
+    assert!(a.primal <= 1e-4, "{name}: {a:?}");
+    assert!(a.primal_over * 20 <= a.qps, "{name}: {a:?}");
+    // The swept row of interval k at tau = 1 and the node row of k + 1 are nearly dependent
+    // (with Euler they differ by the margin and the 1/2 dt^2 qdd term): where both are active
+    // the split of their multipliers is ill-determined (2.4e-3 relative on 2 of 821 QPs).
+    // The active rows' proximal curvature (1e4 per unit row, `Ocp::augment_active`) makes the
+    // augmented blocks stiffer: 5 of 257 QPs part by more than 1e-5 (at most 3.1e-4) on the
+    // first closed loop below; with the shifted multipliers in the first QPs' Hessians, 46 of
+    // the parked relative loop's 557 (at most 1.6e-3).
+    assert!(a.dual <= 1e-2, "{name}: {a:?}");
+    assert!(a.dual_over * 10 <= a.qps, "{name}: {a:?}");
+    // Primal feasibility is asked to 1e-8 and multipliers reach 1e3 here: the objectives may
+    // part by ~1e-5 absolute (measured 1.2e-8 relative with the swept-clearance rows, N = 20).
+    assert!(a.objective <= 1e-7, "{name}: {a:?}");
+}
+
+/// `set_accuracy` loosens the tolerances within [defaults, reduced_tol]; on the paper's first
+/// QP the looser solve takes no more iterations and lands within its tolerance of the tight one.
+#[test]
+fn set_accuracy_loosens_within_bounds_and_keeps_the_solution() {
+    let s = paper_a(20, Integrator::Euler, Convention::Absolute);
+    let mut ocp = Ocp::new(&s);
+    let top = top();
+    let xt = State::new(
+        1.5 * std::f64::consts::PI,
+        0.0,
+        1.5 * std::f64::consts::PI,
+        0.0,
+    );
+    ocp.set_problem(top, xt);
+    let traj = crate::ocp::Trajectory {
+        xs: vec![top; 21],
+        us: vec![arm_model::Input::new(1.0, -0.5); 20],
+    };
+    assert!(ocp.linearize(&traj));
+    ocp.fill_qp(&traj, None);
+    let columns = ocp.column_stages();
+    let mut tight = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+    let mut loose = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+    loose.set_accuracy(1e-7);
+    assert_eq!(loose.options.tol_gap, 1e-7);
+    assert_eq!(loose.options.tol_feas, 1e-7);
+    let a = tight.solve(ocp.qp());
+    let b = loose.solve(ocp.qp());
+    assert_eq!(a.status, QpStatus::Solved);
+    assert_eq!(b.status, QpStatus::Solved);
+    assert!(
+        b.iterations <= a.iterations,
+        "{} vs {}",
+        b.iterations,
+        a.iterations
+    );
+    let size = tight.primal().iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    let gap = tight
+        .primal()
+        .iter()
+        .zip(loose.primal())
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    assert!(gap <= 1e-4 * size, "{gap} (size {size})");
+    // Clamped: never looser than the reduced accuracy, never tighter than the defaults.
+    loose.set_accuracy(1.0);
+    assert_eq!(loose.options.tol_gap, loose.options.reduced_tol);
+    loose.set_accuracy(1e-15);
+    let d = RiccatiOptions::default();
+    assert_eq!(
+        (
+            loose.options.tol_feas,
+            loose.options.tol_gap,
+            loose.options.tol_comp
+        ),
+        (d.tol_feas, d.tol_gap, d.tol_comp)
+    );
+}
+
+/// A warm start from the previous SQP iteration's multipliers reaches the cold start's solution
+/// of the next QP; the same QP warm-started from its own multipliers takes at most half the
+/// cold start's iterations; a warm start is used once; multipliers that belong to nothing (1e12 everywhere) still end at the solution.
+#[test]
+fn warm_start_from_the_last_multipliers_saves_iterations_and_keeps_the_solution() {
+    let s = paper_a(20, Integrator::Euler, Convention::Absolute);
+    let mut ocp = Ocp::new(&s);
+    let xt = State::new(
+        1.5 * std::f64::consts::PI,
+        0.0,
+        1.5 * std::f64::consts::PI,
+        0.0,
+    );
+    ocp.set_problem(top(), xt);
+    let mut traj = crate::ocp::Trajectory {
+        xs: vec![top(); 21],
+        us: vec![arm_model::Input::new(1.0, -0.5); 20],
+    };
+    assert!(ocp.linearize(&traj));
+    ocp.fill_qp(&traj, None);
+    let columns = ocp.column_stages();
+    let mut solver = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+    let first = solver.solve(ocp.qp());
+    assert_eq!(first.status, QpStatus::Solved);
+    let (d, y) = (solver.primal().to_vec(), solver.dual().to_vec());
+    // Again from its own multipliers (and z = 0, not its solution).
+    solver.warm_start(&y);
+    let again = solver.solve(ocp.qp());
+    assert_eq!(again.status, QpStatus::Solved);
+    assert!(
+        2 * again.iterations <= first.iterations,
+        "{} iterations, {} cold",
+        again.iterations,
+        first.iterations
+    );
+    // The next SQP iterate (full step) and its QP with the exact Hessian at y: the same
+    // solution as a cold start. (Far from the optimum, as here, a warm start can take more
+    // iterations than a cold one; along the closed loops it takes about half:
+    // tests/nmpc_solver.rs.)
+    for k in 0..=20 {
+        for i in 0..4 {
+            traj.xs[k][i] += d[4 * k + i];
+        }
+    }
+    for k in 0..20 {
+        for j in 0..2 {
+            traj.us[k][j] += d[4 * 21 + 2 * k + j];
+        }
+    }
+    assert!(ocp.linearize(&traj));
+    ocp.fill_qp(&traj, Some(&y));
+    let mut cold = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+    let c = cold.solve(ocp.qp());
+    solver.warm_start(&y);
+    let w = solver.solve(ocp.qp());
+    assert_eq!((c.status, w.status), (QpStatus::Solved, QpStatus::Solved));
+    let gap = |a: &[f64], b: &[f64]| {
+        let size = a.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        a.iter()
+            .zip(b)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+            / size
+    };
+    assert!(gap(cold.primal(), solver.primal()) <= 1e-6);
+    // The warm start is used once: the next solve is cold again (the same iterations).
+    assert_eq!(solver.solve(ocp.qp()).iterations, c.iterations);
+    // Nonsense multipliers: still the solution (from the warm start or the cold retry).
+    solver.warm_start(&vec![1e12; y.len()]);
+    assert_eq!(solver.solve(ocp.qp()).status, QpStatus::Solved);
+    assert!(gap(cold.primal(), solver.primal()) <= 1e-6);
+    // A floor of 0 turns warm starts off.
+    let mut off = RiccatiQp::with_options(
+        ocp.qp(),
+        &columns,
+        RiccatiOptions {
+            warm_start_floor: 0.0,
+            ..RiccatiOptions::default()
+        },
+    )
+    .unwrap();
+    off.warm_start(&y);
+    assert_eq!(off.solve(ocp.qp()).iterations, c.iterations);
+}
+
+/// The SQP's QPs along closed loops of approach A (6 s each): Riccati against Clarabel at
+/// tolerance 1e-11 with iterative refinement.
+#[test]
+fn agrees_with_clarabel_on_the_papers_first_ocp() {
+    let top = top();
+    // Faster than omega_max = 5 at the start: the speed slack of node 1 is active.
+    let spinning = State::new(
+        std::f64::consts::FRAC_PI_2,
+        6.5,
+        std::f64::consts::FRAC_PI_2,
+        0.0,
+    );
+    let mut active = [0usize; 4];
+    for (n, integrator, convention, x0) in [
+        (10, Integrator::Euler, Convention::Absolute, top),
+        (20, Integrator::Euler, Convention::Absolute, top),
+        (30, Integrator::Euler, Convention::Absolute, top),
+        (20, Integrator::Rk4, Convention::Absolute, top),
+        (20, Integrator::Euler, Convention::Relative, top),
+        (30, Integrator::Rk4, Convention::Relative, top),
+        (20, Integrator::Euler, Convention::Absolute, spinning),
+    ] {
+        let s = paper_a(n, integrator, convention);
+        let a = compare_closed_loop(&s, x0, 6.0);
+        let name = format!(
+            "N {n} {integrator:?} {convention:?} from {:?}",
+            x0.as_slice()
+        );
+        check(&name, &a, x0 == spinning);
+        for i in 0..4 {
+            active[i] += a.active[i];
+        }
+    }
+    // Input bounds, speeds, obstacles and slacks were all active in some QPs.
+    assert!(active.iter().all(|&k| k > 0), "{active:?}");
+}
+
+/// Approach B's QPs (the terminal region a second-order cone) along closed loops (6 s each,
+/// the loop following Clarabel): Riccati against Clarabel at 1e-11. Clarabel reports reduced
+/// accuracy on most of them at that tolerance, so the statuses are not compared; the
+/// objectives are. B's elastic QPs have slacks at 1e6 per unit: as in approach A, the
+/// recursion loses the dual residual on some of those (Failed; the Auto backend repeats them
+/// with Clarabel).
+#[test]
+fn agrees_with_clarabel_on_approach_b() {
+    // (N, eps, Q, most failed QPs in %, most interior-point iterations relative to
+    // Clarabel's in %): the paper-Q loops spend most QPs in elastic mode, where the
+    // recursion is slow (the Auto backend hands a QP to Clarabel after 50 iterations).
+    for (n, eps, q, most_failed, most_iterations) in [
+        (20, 0.01, 15.0, 1, 150),
+        (10, 0.01, 1.0, 7, 300),
+        (20, 0.1, 1.0, 7, 300),
+    ] {
+        let mut s = Settings {
+            approach: Approach::B,
+            horizon: n,
+            epsilon: eps,
+            q: [q, 0.0, q, 0.0],
+            ..Settings::default()
+        };
+        s.solver.time_limit = 1e6;
+        let a = compare_closed_loop(&s, top(), 6.0);
+        let name = format!("B N {n} eps {eps} Q {q}");
+        eprintln!("{name}: {a:?}");
+        assert!(a.qps > 100, "{name}: {a:?}");
+        // Within the reduced accuracy (1e-6 of 1/2 z'Pz, where a QP ends with an active cone's
+        // iterate on its boundary): measured 5.8e-8, 1.1e-7, 4.0e-6.
+        assert!(a.objective <= 1e-5, "{name}: {a:?}");
+        assert!(
+            a.riccati_failed * 100 <= most_failed * a.qps,
+            "{name}: {a:?}"
+        );
+        assert!(
+            a.riccati_iterations * 100 <= most_iterations * a.clarabel_iterations,
+            "{name}: {a:?}"
+        );
+    }
+}
+
+/// The cone's kernels: the Nesterov-Todd scaling maps s and the multipliers to the same lam,
+/// the arrow solve inverts the Jordan product, and the step to the boundary lands on it.
+#[test]
+fn second_order_cone_kernels() {
+    let s = [2.0, 0.3, -1.1, 0.4, 0.2];
+    let y = [1.5, -0.9, 0.2, 0.1, -0.6];
+    let mut c = SocBlock {
+        lo: 0,
+        dim: 5,
+        stage: 0,
+        ptr: vec![0; 6],
+        ent: Vec::new(),
+        val: Vec::new(),
+        w: vec![0.0; 25],
+        winv: vec![0.0; 25],
+        w2: vec![0.0; 25],
+        lam: vec![0.0; 5],
+        d: vec![0.0; 5],
+        u: vec![0.0; 5],
+        v: vec![0.0; 5],
+    };
+    assert!(c.scale(&s, &y, false));
+    let mut wiy = [0.0; 5];
+    mat_vec(&c.winv, &y, &mut wiy);
+    for i in 0..5 {
+        close(wiy[i], c.lam[i], 1e-12);
+        for j in 0..5 {
+            let wwi: f64 = (0..5).map(|t| c.w[i * 5 + t] * c.winv[t * 5 + j]).sum();
+            close(wwi, f64::from(u8::from(i == j)), 1e-12);
+        }
+    }
+    let (mut x, mut back) = ([0.0; 5], [0.0; 5]);
+    arrow_solve(&c.lam, &y, &mut x);
+    jordan(&c.lam, &x, &mut back);
+    for i in 0..5 {
+        close(back[i], y[i], 1e-12);
+    }
+    let ds = [-3.0, 0.5, 0.5, 0.0, 1.0];
+    let a = soc_step(&s, &ds);
+    let at: Vec<f64> = s.iter().zip(&ds).map(|(u, d)| u + a * d).collect();
+    close(soc_min_eig(&at), 0.0, 1e-12);
+    assert!(soc_min_eig(&s) > 0.0);
+    // A direction into the cone's interior: no boundary.
+    assert_eq!(soc_step(&s, &[1.0, 0.0, 0.0, 0.0, 0.0]), f64::INFINITY);
+    // Outside the cone: refused.
+    assert!(!c.scale(&[1.0, 2.0, 0.0, 0.0, 0.0], &y, false));
+}
+
+#[test]
+fn newton_direction_solves_the_linearised_kkt() {
+    let s = paper_a(3, Integrator::Euler, Convention::Absolute);
+    let mut ocp = Ocp::new(&s);
+    let x0 = State::new(1.5, 0.1, 1.4, -0.2);
+    ocp.set_problem(x0, State::new(4.7, 0.0, 4.7, 0.0));
+    let traj = crate::ocp::Trajectory {
+        xs: vec![x0; 4],
+        us: vec![arm_model::Input::new(0.3, -0.2); 3],
+    };
+    ocp.linearize(&traj);
+    ocp.fill_qp(&traj, None);
+    let qp = ocp.qp().clone();
+    let mut r = RiccatiQp::new(&qp, &ocp.column_stages()).unwrap();
+    // A random-ish interior point.
+    for j in 0..qp.n() {
+        r.z[j] = 0.1 * ((j * 7 % 5) as f64 - 2.0);
+    }
+    for i in 0..qp.m() {
+        r.y[i] = 0.3 + 0.1 * ((i * 3 % 7) as f64);
+        r.s[i] = if r.is_ineq[i] {
+            0.5 + 0.1 * ((i * 5 % 3) as f64)
+        } else {
+            0.0
+        };
+        r.rc[i] = if r.is_ineq[i] {
+            0.2 * (i % 4) as f64
+        } else {
+            0.0
+        };
+    }
+    r.residuals(&qp, true);
+    r.load_blocks(&qp);
+    assert!(r.factor(&qp, None));
+    r.direction();
+    // P dz + A' dy + r_d = 0
+    let n = qp.n();
+    let mut e = r.rd.clone();
+    for j in 0..n {
+        for k in qp.p.colptr[j]..qp.p.colptr[j + 1] {
+            let i = qp.p.rowval[k];
+            e[i] += qp.p.nzval[k] * r.dz[j];
+            if i != j {
+                e[j] += qp.p.nzval[k] * r.dz[i];
+            }
+        }
+    }
+    qp.a.add_transpose_times(&r.dy, &mut e);
+    // Relative to the residual it cancels (the slack columns' holds rho = 1e6).
+    let worst = e
+        .iter()
+        .zip(&r.rd)
+        .fold(0.0f64, |m, (v, d)| m.max(v.abs() / (1.0 + d.abs())));
+    let mut ad = vec![0.0; qp.m()];
+    qp.a.add_times(&r.dz, &mut ad);
+    let mut wp = 0.0f64;
+    let mut wc = 0.0f64;
+    for i in 0..qp.m() {
+        if r.is_ineq[i] {
+            wp = wp.max((ad[i] + r.ds[i] + r.rp[i]).abs());
+            wc = wc.max((r.y[i] * r.ds[i] + r.s[i] * r.dy[i] + r.rc[i]).abs());
+        } else {
+            wp = wp.max((ad[i] + r.rp[i]).abs());
+        }
+    }
+    assert!(
+        worst < 1e-7 && wp < 1e-9 && wc < 1e-9,
+        "dual {worst} primal {wp} comp {wc} {e:?}"
+    );
+}
