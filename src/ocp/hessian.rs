@@ -1,0 +1,412 @@
+//! Hessian strategies of the step's QP: Gauss-Newton, the exact Lagrangian Hessian projected on
+//! the PSD cone per stage, or convexified by a Riccati sweep (with curvature along active rows
+//! and mirrored input blocks), and the original QP's multipliers from the convexified one's.
+
+use super::*;
+
+/// Floor of the Riccati input block's eigenvalues in the convexification, relative to 2 min(r).
+pub(super) const RICCATI_FLOOR: f64 = 1e-2;
+
+/// A QP multiplier above this marks its row active for [`Ocp::augment_active`].
+pub(super) const ACTIVE_DUAL: f64 = 1e-6;
+/// Curvature [`Ocp::augment_active`] adds along an active row, per unit of the row's value
+/// squared (the closed loops of `nmpc_loop` A N=20/30 Q15 were measured with 1e3, 1e4, 1e5: at
+/// most 10/69, 9/25, 17/26 SQP iterations a step).
+pub(super) const ACTIVE_CURVATURE: f64 = 1e4;
+/// The most negative input-block eigenvalue the Riccati convexification mirrors, relative to
+/// 2 max(r); beyond it (far from feasibility, with huge multipliers) Gauss-Newton is safer.
+pub(super) const MIRROR_LIMIT: f64 = 1e2;
+
+/// How [`Ocp::fill_qp`] made the step's Hessian positive definite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Curvature {
+    /// The Gauss-Newton Hessian (cost Hessian only).
+    GaussNewton,
+    /// [`Hessian::Exact`]: each stage block projected on the PSD cone.
+    Projected,
+    /// The exact Lagrangian Hessian, convexified by the Riccati sweep.
+    Exact,
+    /// As `Exact`, plus curvature along the last QP's active rows.
+    ActiveRows,
+    /// As `ActiveRows`, plus mirrored indefinite input blocks.
+    Mirrored,
+}
+
+impl Curvature {
+    /// The QP's P and q carry the Riccati convexification: its multipliers need
+    /// [`Ocp::original_duals`].
+    pub(crate) fn convexified(self) -> bool {
+        matches!(
+            self,
+            Curvature::Exact | Curvature::ActiveRows | Curvature::Mirrored
+        )
+    }
+}
+
+/// Smallest eigenvalue of a symmetric 2 x 2 matrix.
+pub(super) fn min_eigenvalue(m: &Matrix2<f64>) -> f64 {
+    let (a, b, d) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
+    0.5 * (a + d) - (0.25 * (a - d) * (a - d) + b * b).sqrt()
+}
+
+/// Relative step of the central differences of the analytic first derivatives (the obstacle
+/// rows' curvature).
+pub(super) const FD_STEP: f64 = 1e-5;
+
+/// Relative step of the forward differences of the dynamics' analytic Jacobians (the dynamics'
+/// curvature; near sqrt(machine epsilon) times the derivatives' scale: 1e-6, 1e-7 and 1e-8 gave
+/// the same SQP iterations on the A N = 20 / N = 30 Q15 and paper-Q closed loops).
+pub(super) const FD_FORWARD_STEP: f64 = 1e-7;
+
+/// Nearest positive semi-definite matrix (eigenvalues clipped at 0) of the leading m x m block.
+pub(super) fn project_psd(h: &Matrix6<f64>, m: usize) -> Matrix6<f64> {
+    if m == 6 {
+        let mut e = nalgebra::SymmetricEigen::new(*h);
+        if e.eigenvalues.iter().all(|v| *v >= 0.0) {
+            return *h;
+        }
+        for v in e.eigenvalues.iter_mut() {
+            *v = v.max(0.0);
+        }
+        e.recompose()
+    } else {
+        let sub: Matrix4<f64> = h.fixed_view::<4, 4>(0, 0).into_owned();
+        let mut e = nalgebra::SymmetricEigen::new(sub);
+        let mut out = Matrix6::zeros();
+        if e.eigenvalues.iter().all(|v| *v >= 0.0) {
+            out.fixed_view_mut::<4, 4>(0, 0).copy_from(&sub);
+            return out;
+        }
+        for v in e.eigenvalues.iter_mut() {
+            *v = v.max(0.0);
+        }
+        out.fixed_view_mut::<4, 4>(0, 0).copy_from(&e.recompose());
+        out
+    }
+}
+
+impl Ocp {
+    /// Second derivatives of the constraint terms of the Lagrangian `J + y' g(w)` in stage k's
+    /// block (x_k, u_k): `-sum_i y_i d2 F_i` of the dynamics row block k, and `-mu_j d2 c_j` of the
+    /// obstacle rows at node k, by forward (dynamics; from the Jacobians `linearize` left at the
+    /// same `traj`) and central (obstacle rows) differences of the analytic first derivatives.
+    pub(super) fn lagrangian_curvature(
+        &mut self,
+        traj: &Trajectory,
+        y: &[f64],
+        k: usize,
+    ) -> Matrix6<f64> {
+        let l = self.lay;
+        let n = l.n;
+        let s = &self.s;
+        let mut h = Matrix6::<f64>::zeros();
+        let x = traj.xs[k];
+        if k < n {
+            let yk = nalgebra::Vector4::from_column_slice(&y[l.r_dyn + 4 * k..l.r_dyn + 4 * k + 4]);
+            if yk.iter().any(|v| *v != 0.0) {
+                let u = traj.us[k];
+                // y_k' [F_x F_u], the gradient whose differences give the curvature.
+                let lagr = |fx: &Matrix4<f64>, fu: &Matrix4x2<f64>| -> Vector6<f64> {
+                    let gx = fx.transpose() * yk;
+                    let gu = fu.transpose() * yk;
+                    Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1])
+                };
+                let grad = |x: &State, u: &Input| {
+                    let (_, fx, fu) = model::step_jacobian(&s.arm, s.integrator, x, u, s.dt);
+                    lagr(&fx, &fu)
+                };
+                // Forward differences from the Jacobians of `linearize` at the same point (central
+                // ones took twice the evaluations for the same SQP iterates on the closed loops).
+                let g0 = lagr(&self.fx[k], &self.fu[k]);
+                for j in 0..6 {
+                    let (mut xp, mut up) = (x, u);
+                    let step;
+                    if j < 4 {
+                        step = FD_FORWARD_STEP * x[j].abs().max(1.0);
+                        xp[j] += step;
+                    } else {
+                        step = FD_FORWARD_STEP * u[j - 4].abs().max(1.0);
+                        up[j - 4] += step;
+                    }
+                    let col = (grad(&xp, &up) - g0) / step;
+                    // g = x_(k+1) - F: the dynamics enter with a minus sign.
+                    h.set_column(j, &(-col));
+                }
+            }
+        }
+        if l.sc && k >= 1 && l.n_ob > 0 {
+            let base = l.r_ob + (k - 1) * l.n_ob;
+            if y[base..base + l.n_ob].iter().any(|v| *v != 0.0) {
+                for ia in [0usize, 2] {
+                    let step = FD_STEP * x[ia].abs().max(1.0);
+                    let mut xp = x;
+                    let mut xm = x;
+                    xp[ia] += step;
+                    xm[ia] -= step;
+                    obstacle_rows(s, &xp, &mut self.scratch);
+                    for (g, c) in self.grad_scratch.iter_mut().zip(&self.scratch) {
+                        *g = [c.gradient[0], c.gradient[2]];
+                    }
+                    obstacle_rows(s, &xm, &mut self.scratch);
+                    for (j, (gp, c)) in self.grad_scratch.iter().zip(&self.scratch).enumerate() {
+                        // Column ia of d2 c_j (rows theta1, theta2); g = -c - s: enters with -mu.
+                        let mu = y[base + j];
+                        h[(0, ia)] -= mu * (gp[0] - c.gradient[0]) / (2.0 * step);
+                        h[(2, ia)] -= mu * (gp[1] - c.gradient[2]) / (2.0 * step);
+                    }
+                }
+            }
+        }
+        (h + h.transpose()) * 0.5
+    }
+
+    /// A slack was positive at the last QP: the multiplier of its bound row (`rho - y` of its
+    /// constraint's) is below half the slack's penalty.
+    pub(crate) fn slack_was_positive(&self, y: &[f64]) -> bool {
+        let l = &self.lay;
+        (l.c_sob..l.cols).any(|c| {
+            let rho = if l.terminal && c == l.c_t {
+                self.s.solver.terminal_penalty
+            } else {
+                self.s.solver.slack_penalty
+            };
+            y[l.r_sl + (c - l.c_sob)] < 0.5 * rho
+        })
+    }
+
+    /// Curvature along the inequality rows that were active at the last QP (multiplier above
+    /// `ACTIVE_DUAL`, and below half the slack penalty on elastic rows, so that their slack was 0):
+    /// each such stage-local row `a' d <= b` adds the proximal term `gamma / 2 (a' d)^2` to the
+    /// QP's objective (`gamma = ACTIVE_CURVATURE / |a|^2`, into `aug`; the rows into `aug_rows`).
+    /// The term vanishes with the step, so the SQP's fixed points are the OCP's KKT points; on a
+    /// row that stays active (`a' d = b`) it is constant, so the step is the one without it and
+    /// only the row's multiplier moves, by `-gamma b` ([`Ocp::original_duals`] puts it back). The
+    /// reduced Hessian gains curvature along the directions those rows block, and a row that
+    /// leaves the active set is left slowly. (`gamma / 2 (a' d - b)^2`, the form that keeps the
+    /// multipliers, pulls the step onto the row even when the row leaves the active set; with
+    /// gamma = 1e4 that made fixed points that are not KKT points: A N=30 Q15 at t = 1 s stalled at
+    /// stationarity 0.7 for 26 iterations.) Returns whether any row was active.
+    pub(super) fn augment_active(&mut self, y: &[f64]) -> bool {
+        let l = self.lay;
+        let n = l.n;
+        self.aug.iter_mut().for_each(|a| *a = Matrix6::zeros());
+        let mut count = 0;
+        let mut add = |aug: &mut [Matrix6<f64>],
+                       rows: &mut [(usize, usize, f64, Vector6<f64>)],
+                       row: usize,
+                       k: usize,
+                       a: Vector6<f64>| {
+            let a2 = a.norm_squared();
+            if a2 > 0.0 {
+                let g = ACTIVE_CURVATURE / a2;
+                aug[k] += a * a.transpose() * g;
+                rows[count] = (row, k, g, a);
+                count += 1;
+            }
+        };
+        let (aug, rows) = (&mut self.aug, &mut self.aug_rows);
+        let s = &self.s;
+        for k in 0..n {
+            for j in 0..2 {
+                let row = l.r_in + 4 * k + 2 * j;
+                let mut e = Vector6::zeros();
+                e[4 + j] = 1.0;
+                if y[row] > ACTIVE_DUAL {
+                    add(aug, rows, row, k, e);
+                }
+                if y[row + 1] > ACTIVE_DUAL {
+                    add(aug, rows, row + 1, k, -e);
+                }
+            }
+        }
+        if l.sc {
+            let rho_half = 0.5 * s.solver.slack_penalty;
+            let active = |v: f64| v > ACTIVE_DUAL && v < rho_half;
+            for k in 1..=n {
+                for i in 0..2 {
+                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
+                    let mut e = Vector6::zeros();
+                    e[2 * i + 1] = 1.0;
+                    if active(y[row]) {
+                        add(aug, rows, row, k, e);
+                    }
+                    if active(y[row + 1]) {
+                        add(aug, rows, row + 1, k, -e);
+                    }
+                }
+                for j in 0..l.n_ob {
+                    let o = &self.obs[(k - 1) * l.n_ob + j];
+                    let row = l.r_ob + (k - 1) * l.n_ob + j;
+                    if active(y[row]) {
+                        let g = o.gradient;
+                        let a = -Vector6::new(g[0], g[1], g[2], g[3], 0.0, 0.0);
+                        add(aug, rows, row, k, a);
+                    }
+                }
+            }
+            for k in 0..n {
+                for j in 0..l.n_sw {
+                    let o = &self.sw[k * l.n_sw + j];
+                    let row = l.r_sw + k * l.n_sw + j;
+                    if active(y[row]) {
+                        let (gx, gu) = (o.gx, o.gu);
+                        let a = -Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1]);
+                        add(aug, rows, row, k, a);
+                    }
+                }
+            }
+        }
+        self.n_aug = count;
+        count > 0
+    }
+
+    /// The Riccati convexification ([`Hessian::ExactRiccati`]) of the exact stage blocks, by the
+    /// first of these that makes every input block of the backward sweep
+    /// ([`Ocp::riccati_sweep`]) positive definite:
+    /// 1. the exact blocks ([`Curvature::Exact`]);
+    /// 2. plus the curvature along the last QP's active rows ([`Ocp::augment_active`],
+    ///    [`Curvature::ActiveRows`]), which the swing's saturated torques and speed limits need;
+    /// 3. plus, where an input block is still indefinite by less than `MIRROR_LIMIT` times the
+    ///    input weight, that block with its eigenvalues mirrored (`|lambda|`, at least the floor:
+    ///    [`Curvature::Mirrored`]), a change of this stage's model only, as in acados' `MIRROR`
+    ///    regularisation applied to the reduced Hessian;
+    /// 4. else [`Curvature::GaussNewton`] for this QP (the caller then replaces the blocks).
+    ///
+    /// On success `qp.q` gains the convexification's linear terms. The active rows' proximal
+    /// curvature stays out of `blocks`, the model of the predicted reduction: on a row that stays
+    /// active it is constant.
+    pub(super) fn convexify(&mut self, traj: &Trajectory, y: &[f64]) -> Curvature {
+        let n = self.lay.n;
+        let floor = RICCATI_FLOOR * (2.0 * self.s.r[0]).min(2.0 * self.s.r[1]);
+        let mirror_limit = MIRROR_LIMIT * (2.0 * self.s.r[0]).max(2.0 * self.s.r[1]);
+        self.aug.iter_mut().for_each(|a| *a = Matrix6::zeros());
+        let mut curvature = Curvature::Exact;
+        if !self.riccati_sweep(floor, None) {
+            if self.slack_was_positive(y) {
+                // Elastic mode (a constraint needed slack in the last QP): its multipliers sit at
+                // the penalties and the active set moves from one QP to the next, where the
+                // active rows' curvature and the mirrored blocks misled the SQP (B, N = 10, paper
+                // Q: every step Infeasible at the iteration limit, against 20 with Gauss-Newton).
+                return Curvature::GaussNewton;
+            }
+            curvature = Curvature::ActiveRows;
+            if !self.augment_active(y) || !self.riccati_sweep(floor, None) {
+                curvature = Curvature::Mirrored;
+                if !self.riccati_sweep(floor, Some(mirror_limit)) {
+                    return Curvature::GaussNewton;
+                }
+            }
+        }
+        let l = self.lay;
+        for k in 0..n {
+            let mut g = Matrix4x6::<f64>::zeros();
+            g.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.fx[k]);
+            g.fixed_view_mut::<4, 2>(0, 4).copy_from(&self.fu[k]);
+            let c = self.f[k] - traj.xs[k + 1];
+            let gq = g.transpose() * (self.ric[k + 1] * c);
+            for i in 0..4 {
+                self.qp.q[l.cx(k, i)] += gq[i];
+            }
+            for j in 0..2 {
+                self.qp.q[l.cu(k, j)] += gq[4 + j];
+            }
+        }
+        curvature
+    }
+
+    /// The backward sweep on the blocks `blocks + aug`:
+    /// ```text
+    /// P_N = H_N - reg I,   M_k = H_k + G_k' P_(k+1) G_k,   G_k = [F_x F_u]  (k = N-1..0)
+    /// needs M_uu >= floor (else false),
+    /// P_k = M_xx - M_xu M_uu^-1 M_ux - reg I
+    /// stage block k <- M_k - blkdiag(P_k, 0),   q_k <- q_k + G_k' P_(k+1) c_k,   c_k = F_k - x_(k+1)
+    /// ```
+    /// It adds `T(d) = sum_k 1/2 (G_k d_k + c_k)' P_(k+1) (G_k d_k + c_k) - 1/2 d_x(k+1)' P_(k+1)
+    /// d_x(k+1) - 1/2 d_x0' P_0 d_x0` to the QP's objective, which is constant wherever the
+    /// linearised dynamics and `x_0` hold: the same QP, with positive semi-definite stage blocks.
+    /// Its multipliers of those rows move by `P d` ([`Ocp::original_duals`]).
+    /// With `mirror = Some(limit)`, an M_uu whose smallest eigenvalue is in `[-limit, floor)` has
+    /// its eigenvalues replaced by `max(|lambda|, floor)`; the change is added to `blocks` (the
+    /// stage's model changes; on failure the caller replaces the blocks).
+    pub(super) fn riccati_sweep(&mut self, floor: f64, mirror: Option<f64>) -> bool {
+        let n = self.lay.n;
+        let reg = self.s.solver.regularization;
+        let eye = Matrix4::<f64>::identity();
+        let last = self.blocks[n] + self.aug[n];
+        let mut p: Matrix4<f64> = last.fixed_view::<4, 4>(0, 0).into_owned() - eye * reg;
+        self.ric[n] = p;
+        let mut last = Matrix6::zeros();
+        last.fixed_view_mut::<4, 4>(0, 0).copy_from(&(eye * reg));
+        self.cblocks[n] = last;
+        for k in (0..n).rev() {
+            let mut g = Matrix4x6::<f64>::zeros();
+            g.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.fx[k]);
+            g.fixed_view_mut::<4, 2>(0, 4).copy_from(&self.fu[k]);
+            let mut m = self.blocks[k] + self.aug[k] + g.transpose() * p * g;
+            m = (m + m.transpose()) * 0.5;
+            let muu = m.fixed_view::<2, 2>(4, 4).into_owned();
+            let eig_min = min_eigenvalue(&muu);
+            if eig_min.is_nan() {
+                return false;
+            }
+            if eig_min < floor {
+                match mirror {
+                    Some(limit) if -eig_min <= limit => {
+                        let mut e = nalgebra::SymmetricEigen::new(muu);
+                        for v in e.eigenvalues.iter_mut() {
+                            *v = v.abs().max(floor);
+                        }
+                        let mut change = Matrix6::zeros();
+                        change
+                            .fixed_view_mut::<2, 2>(4, 4)
+                            .copy_from(&(e.recompose() - muu));
+                        self.blocks[k] += change;
+                        m += change;
+                    }
+                    _ => return false,
+                }
+            }
+            let muu = m.fixed_view::<2, 2>(4, 4).into_owned();
+            let inv = muu.try_inverse().unwrap_or_else(Matrix2::zeros);
+            let mxu = m.fixed_view::<4, 2>(0, 4).into_owned();
+            let mut pk = m.fixed_view::<4, 4>(0, 0) - mxu * inv * mxu.transpose() - eye * reg;
+            pk = (pk + pk.transpose()) * 0.5;
+            let mut cb = m;
+            let shifted = cb.fixed_view::<4, 4>(0, 0) - pk;
+            cb.fixed_view_mut::<4, 4>(0, 0).copy_from(&shifted);
+            self.cblocks[k] = cb;
+            p = pk;
+            self.ric[k] = pk;
+        }
+        p.iter().all(|v| v.is_finite())
+    }
+
+    /// Turn the multipliers `y` of a convexified QP, whose step was `d`, into those of the
+    /// original QP (no-op otherwise): `y_x0 -= P_0 d_x0`, `y_dyn(k) -= P_(k+1) d_x(k+1)`, and on each
+    /// row of [`Ocp::augment_active`] `y_row += gamma a' d`.
+    pub(crate) fn original_duals(&self, d: &[f64], y: &mut [f64]) {
+        if !self.curvature.convexified() {
+            return;
+        }
+        let l = &self.lay;
+        if matches!(self.curvature, Curvature::ActiveRows | Curvature::Mirrored) {
+            // The proximal terms' gradients `gamma a (a' d)` back onto their rows, where these are
+            // still active (on a row the step left, the original QP's multiplier is 0).
+            for &(row, k, g, a) in &self.aug_rows[..self.n_aug] {
+                if y[row] > ACTIVE_DUAL {
+                    let (cols, m) = l.block_cols(k);
+                    let ad: f64 = (0..m).map(|i| a[i] * d[cols[i]]).sum();
+                    y[row] += g * ad;
+                }
+            }
+        }
+        for k in 0..=l.n {
+            let dx = State::from_column_slice(&d[l.cx(k, 0)..l.cx(k, 0) + 4]);
+            let shift = self.ric[k] * dx;
+            let row = if k == 0 { 0 } else { l.r_dyn + 4 * (k - 1) };
+            for i in 0..4 {
+                y[row + i] -= shift[i];
+            }
+        }
+    }
+}

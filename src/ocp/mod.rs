@@ -1,0 +1,608 @@
+//! The multiple-shooting OCP of DESIGN.md section 4: the layout of variables and rows, the
+//! linearisation at a trajectory, the SQP's QP subproblem (fixed sparsity, values filled in place),
+//! and the exact evaluation of cost, constraint violations, merit function and KKT residuals.
+//!
+//! ```text
+//! decision  w = (x_0..x_N, u_0..u_{N-1}),  e_k = x_k - x_target (equivalent target)
+//! J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k
+//! hard:     x_0 = x_meas,  x_{k+1} = F(x_k, u_k),  |u_k| <= u_max
+//! elastic:  |omega_k| <= omega_max + s,  d - r - margin + s >= 0 (each link, circle), k = 1..N,
+//!           swept (option, default on): min_tau d - r - m(tau) + s >= 0 on the path of interval
+//!           k = 0..N-1 (m = margin, ramped from 0 on interval 0)
+//!           (crate::swept; a function of (x_k, u_k)),
+//!           approach B: |e_N| <= sqrt(eps) + t;  every slack >= 0, penalised by rho_f * slack
+//!           (rho_s = `slack_penalty` on obstacles and speeds >> rho_t = `terminal_penalty`)
+//! ```
+//! The QP is in the step `d` of the trajectory (Gauss-Newton Hessian: the exact cost Hessian, the
+//! constraint curvature dropped, plus `regularization * I`), with the slacks as absolute values:
+//! ```text
+//! min 1/2 d' (2 blkdiag(Q.., R..) + reg I) d + grad J' d + rho_s * sum(s) + rho_t * t
+//! s.t. d_x0 = x_meas - x_0
+//!      d_x(k+1) - A_k d_xk - B_k d_uk = F(x_k, u_k) - x_(k+1)
+//!      -u_max - u_k <= d_uk <= u_max - u_k
+//!      -(omega_max + s) <= omega_k + d_omega_k <= omega_max + s,   -grad c' d_xk - s <= c
+//!      -grad_x g' d_xk - grad_u g' d_uk - s <= g                    (swept rows)
+//!      (sqrt(eps) + t, e_N + d_xN) in SOC_5,   slacks >= 0
+//! ```
+//! Rows: Zero(4 + 4N) [x_0, dynamics], Nonneg [inputs 4N, speeds 4N, obstacles N n_ob, swept
+//! N n_ob, slacks],
+//! SOC(5) for approach B. All 4x4 and 4x2 Jacobian blocks are in the pattern, zeros included.
+
+use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
+use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6, Vector6};
+
+use crate::model;
+use crate::qp::{Cone, Csc, QpData, StageColumn};
+use crate::settings::{Approach, Hessian, Settings};
+use crate::swept::{SweptClearance, swept_clearances};
+
+mod hessian;
+mod merit;
+mod rows;
+#[cfg(test)]
+mod tests;
+
+pub(crate) use hessian::Curvature;
+use hessian::project_psd;
+pub(crate) use merit::{KktResiduals, MeritParts};
+use rows::{PatternSink, ValueSink, obstacle_rows};
+
+/// How far [`Ocp::close_defects`] may move a state, relative to the largest defect it closes.
+const ROLLOUT_MOVE: f64 = 10.0;
+
+/// A state and input trajectory `x_0..x_N`, `u_0..u_{N-1}`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    pub xs: Vec<State>,
+    pub us: Vec<Input>,
+}
+
+impl Trajectory {
+    /// `N + 1` zero states and `N` zero inputs.
+    pub fn zeros(horizon: usize) -> Trajectory {
+        Trajectory {
+            xs: vec![State::zeros(); horizon + 1],
+            us: vec![Input::zeros(); horizon],
+        }
+    }
+
+    pub fn horizon(&self) -> usize {
+        self.us.len()
+    }
+
+    /// Copy `other` into `self` without allocating (same horizon).
+    pub fn copy_from(&mut self, other: &Trajectory) {
+        self.xs.copy_from_slice(&other.xs);
+        self.us.copy_from_slice(&other.us);
+    }
+}
+
+/// Which family of elastic constraints a slack belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConstraintFamily {
+    /// `d - r >= clearance_margin` at a node
+    Obstacle,
+    /// `d - r >= 0` along the predicted path of an interval (node = its first node)
+    SweptObstacle,
+    Speed,
+    Terminal,
+}
+
+/// The largest elastic violation (slack) of a trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlackInfo {
+    pub family: ConstraintFamily,
+    /// Slack value: m for obstacles (of d - r), rad/s for speeds, state norm for the
+    /// terminal cone.
+    pub value: f64,
+    /// Node k (1..N) the slack sits at (N for the terminal cone).
+    pub node: usize,
+}
+
+/// Column and row offsets of the QP.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Layout {
+    pub n: usize,
+    /// constraints per node and family: 2 * circles (link 1 first), 0 without state constraints
+    pub n_ob: usize,
+    /// swept-clearance rows per interval (0..N-1): `n_ob`, or 0 when off
+    pub n_sw: usize,
+    pub sc: bool,
+    pub terminal: bool,
+    pub c_u: usize,
+    pub c_sob: usize,
+    pub c_ssp: usize,
+    pub c_ssw: usize,
+    pub c_t: usize,
+    pub cols: usize,
+    pub r_dyn: usize,
+    pub r_in: usize,
+    pub r_sp: usize,
+    pub r_ob: usize,
+    pub r_sw: usize,
+    pub r_sl: usize,
+    pub r_soc: usize,
+    pub rows: usize,
+}
+
+impl Layout {
+    fn new(s: &Settings) -> Layout {
+        let n = s.horizon;
+        let sc = s.state_constraints;
+        let n_ob = if sc { 2 * s.obstacles.len() } else { 0 };
+        let n_sw = if s.swept_clearance { n_ob } else { 0 };
+        let terminal = s.approach == Approach::B;
+        let c_u = 4 * (n + 1);
+        let c_sob = c_u + 2 * n;
+        let c_ssp = c_sob + n * n_ob;
+        let c_ssw = c_ssp + if sc { 2 * n } else { 0 };
+        let c_t = c_ssw + n * n_sw;
+        let cols = c_t + usize::from(terminal);
+        let r_dyn = 4;
+        let r_in = r_dyn + 4 * n;
+        let r_sp = r_in + 4 * n;
+        let r_ob = r_sp + if sc { 4 * n } else { 0 };
+        let r_sw = r_ob + n * n_ob;
+        let r_sl = r_sw + n * n_sw;
+        let r_soc = r_sl + (cols - c_sob);
+        let rows = r_soc + if terminal { 5 } else { 0 };
+        Layout {
+            n,
+            n_ob,
+            n_sw,
+            sc,
+            terminal,
+            c_u,
+            c_sob,
+            c_ssp,
+            c_ssw,
+            c_t,
+            cols,
+            r_dyn,
+            r_in,
+            r_sp,
+            r_ob,
+            r_sw,
+            r_sl,
+            r_soc,
+            rows,
+        }
+    }
+    fn cx(&self, k: usize, i: usize) -> usize {
+        4 * k + i
+    }
+    fn cu(&self, k: usize, j: usize) -> usize {
+        self.c_u + 2 * k + j
+    }
+    /// obstacle slack of node k (1..N), constraint j
+    fn cso(&self, k: usize, j: usize) -> usize {
+        self.c_sob + (k - 1) * self.n_ob + j
+    }
+    /// speed slack of node k (1..N), joint i
+    fn css(&self, k: usize, i: usize) -> usize {
+        self.c_ssp + 2 * (k - 1) + i
+    }
+    /// swept-clearance slack of interval k (0..N-1), pair j
+    fn csw(&self, k: usize, j: usize) -> usize {
+        self.c_ssw + k * self.n_sw + j
+    }
+    /// Number of trajectory (non-slack) columns.
+    pub fn n_w(&self) -> usize {
+        self.c_sob
+    }
+    /// Columns of stage k's Hessian block: (x_k, u_k) for k < N, x_N alone for k = N.
+    fn block_cols(&self, k: usize) -> ([usize; 6], usize) {
+        let mut c = [0; 6];
+        for i in 0..4 {
+            c[i] = self.cx(k, i);
+        }
+        if k < self.n {
+            c[4] = self.cu(k, 0);
+            c[5] = self.cu(k, 1);
+            (c, 6)
+        } else {
+            (c, 4)
+        }
+    }
+    /// Upper triangles of the stage blocks, then the slack diagonal, in the order
+    /// [`Ocp::fill_qp`] writes them. Block columns increase, so (c[a], c[b]) with a <= b is upper.
+    fn hessian_pattern(&self) -> Vec<(usize, usize)> {
+        let mut e = Vec::new();
+        for k in 0..=self.n {
+            let (c, m) = self.block_cols(k);
+            for a in 0..m {
+                for b in a..m {
+                    e.push((c[a], c[b]));
+                }
+            }
+        }
+        for c in self.c_sob..self.cols {
+            e.push((c, c));
+        }
+        e
+    }
+}
+
+/// The OCP for one settings instance: layout, QP buffers, linearisation caches.
+#[derive(Debug, Clone)]
+pub struct Ocp {
+    pub(crate) s: Settings,
+    pub(crate) lay: Layout,
+    pub(crate) qp: QpData,
+    a_slot: Vec<usize>,
+    p_slot: Vec<usize>,
+    /// `F(x_k, u_k)`, `dF/dx`, `dF/du`, k = 0..N-1
+    f: Vec<State>,
+    fx: Vec<Matrix4<f64>>,
+    fu: Vec<Matrix4x2<f64>>,
+    /// clearance constraints of nodes 1..N, `n_ob` each
+    obs: Vec<ClearanceConstraint>,
+    /// swept-clearance rows of intervals 0..N-1, `n_sw` each
+    sw: Vec<SweptClearance>,
+    sw_scratch: Vec<SweptClearance>,
+    /// The rows of interval k last computed, for the `(x_k, u_k)` in `sw_key[k]`: the merit
+    /// evaluation of the accepted trial and the linearisation at it share them.
+    sw_cache: Vec<SweptClearance>,
+    sw_key: Vec<Option<(State, Input)>>,
+    scratch: Vec<ClearanceConstraint>,
+    grad_scratch: Vec<[f64; 2]>,
+    pub(crate) x_meas: State,
+    pub(crate) x_target: State,
+    sqrt_eps: f64,
+    /// Gradient of J at the linearisation point (trajectory columns; `qp.q` may be shifted).
+    grad: Vec<f64>,
+    /// Stage Hessian blocks of the step's model, before any convexification (k = N: 4 x 4).
+    blocks: Vec<Matrix6<f64>>,
+    /// Riccati matrices P_0..P_N of the convexification (zero unless `ExactRiccati`).
+    ric: Vec<Matrix4<f64>>,
+    /// The convexified stage blocks (what P holds with `ExactRiccati`).
+    cblocks: Vec<Matrix6<f64>>,
+    /// Curvature along the rows active at the last QP ([`Ocp::augment_active`]), per stage, and
+    /// those rows, (row, stage, gamma, a), in the first `n_aug` entries (a fixed length, so that
+    /// a clone keeps the room and stepping never allocates).
+    aug: Vec<Matrix6<f64>>,
+    aug_rows: Vec<(usize, usize, f64, Vector6<f64>)>,
+    n_aug: usize,
+    /// How the last [`Ocp::fill_qp`] made the step's Hessian positive definite.
+    pub(crate) curvature: Curvature,
+}
+
+const EMPTY_CONSTRAINT: ClearanceConstraint = ClearanceConstraint {
+    link: arm_model::Link::Link1,
+    circle: 0,
+    value: 0.0,
+    gradient: State::new(0.0, 0.0, 0.0, 0.0),
+    clearance: 0.0,
+};
+
+impl Ocp {
+    /// Allocates the QP pattern and every buffer a solve needs (nothing is allocated later).
+    /// `settings` must be valid.
+    pub fn new(settings: &Settings) -> Ocp {
+        let lay = Layout::new(settings);
+        let n = lay.n;
+        let mut ocp = Ocp {
+            s: settings.clone(),
+            lay,
+            qp: QpData {
+                p: Csc::from_pattern(0, 0, &[]).0,
+                q: vec![0.0; lay.cols],
+                a: Csc::from_pattern(0, 0, &[]).0,
+                b: vec![0.0; lay.rows],
+                cones: Vec::new(),
+            },
+            a_slot: Vec::new(),
+            p_slot: Vec::new(),
+            f: vec![State::zeros(); n],
+            fx: vec![Matrix4::zeros(); n],
+            fu: vec![Matrix4x2::zeros(); n],
+            obs: vec![EMPTY_CONSTRAINT; n * lay.n_ob],
+            sw: vec![SweptClearance::EMPTY; n * lay.n_sw],
+            sw_scratch: vec![SweptClearance::EMPTY; lay.n_sw],
+            sw_cache: vec![SweptClearance::EMPTY; n * lay.n_sw],
+            sw_key: vec![None; n],
+            scratch: Vec::with_capacity(2 * settings.obstacles.len()),
+            grad_scratch: vec![[0.0; 2]; 2 * settings.obstacles.len()],
+            x_meas: State::zeros(),
+            x_target: State::zeros(),
+            sqrt_eps: settings.epsilon.sqrt(),
+            grad: vec![0.0; lay.cols],
+            blocks: vec![Matrix6::zeros(); n + 1],
+            ric: vec![Matrix4::zeros(); n + 1],
+            cblocks: vec![Matrix6::zeros(); n + 1],
+            aug: vec![Matrix6::zeros(); n + 1],
+            aug_rows: vec![(0, 0, 0.0, Vector6::zeros()); lay.rows],
+            n_aug: 0,
+            curvature: Curvature::GaussNewton,
+        };
+        let (p, p_slot) = Csc::from_pattern(lay.cols, lay.cols, &lay.hessian_pattern());
+        ocp.qp.p = p;
+        ocp.p_slot = p_slot;
+        let mut sink = PatternSink(Vec::new());
+        ocp.visit_a(&mut sink);
+        let (a, slot) = Csc::from_pattern(lay.rows, lay.cols, &sink.0);
+        ocp.qp.a = a;
+        ocp.a_slot = slot;
+        let nonneg = lay.r_soc - lay.r_in;
+        ocp.qp.cones.push(Cone::Zero(lay.r_in));
+        ocp.qp.cones.push(Cone::Nonneg(nonneg));
+        if lay.terminal {
+            ocp.qp.cones.push(Cone::Soc(5));
+        }
+        ocp
+    }
+
+    /// Replace the tunable settings (same structure, already checked and validated).
+    pub(crate) fn set_settings(&mut self, settings: &Settings) {
+        self.s.clone_from(settings);
+        self.sqrt_eps = settings.epsilon.sqrt();
+        // The margin (tunable) shapes the swept rows.
+        self.sw_key.fill(None);
+    }
+
+    pub fn settings(&self) -> &Settings {
+        &self.s
+    }
+
+    pub fn qp(&self) -> &QpData {
+        &self.qp
+    }
+
+    /// The stage of every QP column, for [`crate::qp::RiccatiQp`]: x_k and u_k from the layout,
+    /// each slack column the stage of the trajectory columns of a row it appears in (read from
+    /// A's pattern, so new constraint families need nothing here); a slack in no such row (the
+    /// terminal cone's) belongs to the last stage.
+    pub fn column_stages(&self) -> Vec<StageColumn> {
+        let l = &self.lay;
+        let a = &self.qp.a;
+        let mut out = vec![
+            StageColumn {
+                stage: l.n,
+                state: false
+            };
+            l.cols
+        ];
+        for k in 0..=l.n {
+            for i in 0..4 {
+                out[l.cx(k, i)] = StageColumn {
+                    stage: k,
+                    state: true,
+                };
+            }
+        }
+        for k in 0..l.n {
+            for j in 0..2 {
+                out[l.cu(k, j)].stage = k;
+            }
+        }
+        // Trajectory stage of each row (the first trajectory column seen in it).
+        let mut row_stage: Vec<Option<usize>> = vec![None; l.rows];
+        for c in 0..l.n_w() {
+            for p in a.colptr[c]..a.colptr[c + 1] {
+                row_stage[a.rowval[p]].get_or_insert(out[c].stage);
+            }
+        }
+        for c in l.n_w()..l.cols {
+            if let Some(stage) = (a.colptr[c]..a.colptr[c + 1]).find_map(|p| row_stage[a.rowval[p]])
+            {
+                out[c].stage = stage;
+            }
+        }
+        out
+    }
+
+    /// Set the measurement `x_0` must equal and the (equivalent) target state.
+    pub fn set_problem(&mut self, x_meas: State, x_target: State) {
+        self.x_meas = x_meas;
+        self.x_target = x_target;
+    }
+
+    /// Fill P, q, A, b of the QP at `traj` (after [`Ocp::linearize`] at the same `traj`). `y` are
+    /// the multipliers of the last QP, used by the exact Hessian (`None`: Gauss-Newton).
+    pub fn fill_qp(&mut self, traj: &Trajectory, y: Option<&[f64]>) {
+        let l = self.lay;
+        let n = l.n;
+        let s = &self.s;
+        let reg = s.solver.regularization;
+        let (rho_s, rho_t) = (s.solver.slack_penalty, s.solver.terminal_penalty);
+        for k in 0..=n {
+            let e = traj.xs[k] - self.x_target;
+            for i in 0..4 {
+                self.grad[l.cx(k, i)] = 2.0 * s.q[i] * e[i];
+            }
+        }
+        for k in 0..n {
+            for j in 0..2 {
+                self.grad[l.cu(k, j)] = 2.0 * s.r[j] * traj.us[k][j];
+            }
+        }
+        self.qp.q[..l.n_w()].copy_from_slice(&self.grad[..l.n_w()]);
+        for c in l.c_sob..l.c_t {
+            self.qp.q[c] = rho_s;
+        }
+        if l.terminal {
+            self.qp.q[l.c_t] = rho_t;
+        }
+        let hessian = s.solver.hessian;
+        let (q, r) = (s.q, s.r);
+        for k in 0..=n {
+            let m = if k < n { 6 } else { 4 };
+            let mut h = Matrix6::<f64>::zeros();
+            for i in 0..4 {
+                h[(i, i)] = 2.0 * q[i];
+            }
+            if k < n {
+                h[(4, 4)] = 2.0 * r[0];
+                h[(5, 5)] = 2.0 * r[1];
+            }
+            if let (Hessian::Exact | Hessian::ExactRiccati, Some(y)) = (hessian, y) {
+                let curvature = self.lagrangian_curvature(traj, y, k);
+                if curvature.iter().any(|v| *v != 0.0) {
+                    h += curvature;
+                    if hessian == Hessian::Exact {
+                        h = project_psd(&h, m);
+                    }
+                }
+            }
+            for a in 0..m {
+                h[(a, a)] += reg;
+            }
+            self.blocks[k] = h;
+        }
+        self.curvature = match (hessian, y) {
+            (Hessian::ExactRiccati, Some(y)) => self.convexify(traj, y),
+            (Hessian::Exact, Some(_)) => Curvature::Projected,
+            _ => Curvature::GaussNewton,
+        };
+        if hessian == Hessian::ExactRiccati && !self.curvature.convexified() {
+            // The reduced Hessian is far from positive definite here: Gauss-Newton for this step.
+            for k in 0..=n {
+                let m = if k < n { 6 } else { 4 };
+                let mut h = Matrix6::<f64>::zeros();
+                for i in 0..4 {
+                    h[(i, i)] = 2.0 * q[i];
+                }
+                if k < n {
+                    h[(4, 4)] = 2.0 * r[0];
+                    h[(5, 5)] = 2.0 * r[1];
+                }
+                for a in 0..m {
+                    h[(a, a)] += reg;
+                }
+                self.blocks[k] = h;
+            }
+        }
+        let mut next = 0;
+        for k in 0..=n {
+            let m = if k < n { 6 } else { 4 };
+            let h = if self.curvature.convexified() {
+                self.cblocks[k]
+            } else {
+                self.blocks[k]
+            };
+            for a in 0..m {
+                for b in a..m {
+                    self.qp.p.nzval[self.p_slot[next]] = h[(a, b)];
+                    next += 1;
+                }
+            }
+        }
+        for _ in l.c_sob..l.cols {
+            self.qp.p.nzval[self.p_slot[next]] = 0.0;
+            next += 1;
+        }
+
+        let s = &self.s;
+        let b = &mut self.qp.b;
+        for i in 0..4 {
+            b[i] = self.x_meas[i] - traj.xs[0][i];
+        }
+        for k in 0..n {
+            for i in 0..4 {
+                b[l.r_dyn + 4 * k + i] = self.f[k][i] - traj.xs[k + 1][i];
+            }
+        }
+        for k in 0..n {
+            for j in 0..2 {
+                let row = l.r_in + 4 * k + 2 * j;
+                b[row] = s.u_max[j] - traj.us[k][j];
+                b[row + 1] = s.u_max[j] + traj.us[k][j];
+            }
+        }
+        if l.sc {
+            for k in 1..=n {
+                for i in 0..2 {
+                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
+                    let w = traj.xs[k][2 * i + 1];
+                    b[row] = s.omega_max[i] - w;
+                    b[row + 1] = s.omega_max[i] + w;
+                }
+            }
+            for r in 0..n * l.n_ob {
+                b[l.r_ob + r] = self.obs[r].value;
+            }
+            for r in 0..n * l.n_sw {
+                b[l.r_sw + r] = self.sw[r].value;
+            }
+        }
+        for c in l.c_sob..l.cols {
+            b[l.r_sl + (c - l.c_sob)] = 0.0;
+        }
+        if l.terminal {
+            b[l.r_soc] = self.sqrt_eps;
+            let e = traj.xs[n] - self.x_target;
+            for i in 0..4 {
+                b[l.r_soc + 1 + i] = e[i];
+            }
+        }
+
+        let mut nz = std::mem::take(&mut self.qp.a.nzval);
+        {
+            let mut sink = ValueSink {
+                nzval: &mut nz,
+                slot: &self.a_slot,
+                next: 0,
+            };
+            self.visit_a(&mut sink);
+            debug_assert_eq!(sink.next, self.a_slot.len());
+        }
+        self.qp.a.nzval = nz;
+    }
+
+    /// Replace the states by the model's rollout of the inputs from the measurement when every
+    /// defect (`x_0 - x_meas`, `F(x_k, u_k) - x_(k+1)`, max norm) is at most `max_defect` and
+    /// the rollout moves no state by more than `ROLLOUT_MOVE * max_defect` (else `traj` is left
+    /// as it was): near convergence the step leaves defects of the order of the linearisation
+    /// error, which the rollout closes for free. The move bound keeps it from drifting where
+    /// the dynamics amplify the defects.
+    pub(crate) fn close_defects(&mut self, traj: &mut Trajectory, max_defect: f64) -> bool {
+        let n = self.lay.n;
+        let s = &self.s;
+        let mut worst = (traj.xs[0] - self.x_meas).abs().max();
+        for k in 0..n {
+            let f = model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt);
+            worst = worst.max((f - traj.xs[k + 1]).abs().max());
+        }
+        if worst.is_nan() || worst > max_defect || worst == 0.0 {
+            return false;
+        }
+        let mut x = self.x_meas;
+        let mut moved = (x - traj.xs[0]).abs().max();
+        for k in 0..n {
+            x = model::step(&s.arm, s.integrator, &x, &traj.us[k], s.dt);
+            moved = moved.max((x - traj.xs[k + 1]).abs().max());
+        }
+        if moved.is_nan() || moved > ROLLOUT_MOVE * max_defect {
+            return false;
+        }
+        traj.xs[0] = self.x_meas;
+        for k in 0..n {
+            traj.xs[k + 1] = model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt);
+        }
+        true
+    }
+
+    /// Shift multipliers `y` (one per QP row) one stage forward, with the plan: each per-stage
+    /// family (dynamics, input bounds, speed and obstacle rows, swept rows, the slacks' bound
+    /// rows) takes the next stage's, the last stage keeps its own (repeated); the initial-state
+    /// rows, the terminal slack's bound and the terminal cone keep theirs.
+    pub(crate) fn shift_duals(&self, y: &mut [f64]) {
+        let l = &self.lay;
+        let n = l.n;
+        // Each family is n equal blocks, one per stage, on rows lo..hi (empty when absent).
+        let shift = |y: &mut [f64], lo: usize, hi: usize| {
+            let block = (hi - lo) / n;
+            y.copy_within(lo + block..hi, lo);
+        };
+        shift(y, l.r_dyn, l.r_in);
+        shift(y, l.r_in, l.r_sp);
+        shift(y, l.r_sp, l.r_ob);
+        shift(y, l.r_ob, l.r_sw);
+        shift(y, l.r_sw, l.r_sl);
+        // The slacks' bound rows, in the order of their columns.
+        let slack_row = |c: usize| l.r_sl + (c - l.c_sob);
+        shift(y, slack_row(l.c_sob), slack_row(l.c_ssp));
+        shift(y, slack_row(l.c_ssp), slack_row(l.c_ssw));
+        shift(y, slack_row(l.c_ssw), slack_row(l.c_t));
+    }
+}

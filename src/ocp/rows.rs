@@ -1,0 +1,289 @@
+//! The constraint rows per family: the obstacle (node) rows, the swept-clearance rows, the
+//! speed and input bounds and the terminal cone in the QP's A, their linearisation, and the
+//! second-order correction's right-hand side.
+
+use super::*;
+
+/// Below this centre distance [m] the gradient of `d` is taken as that of `d^2 / (2 d_min)`.
+pub(super) const MIN_DISTANCE: f64 = 1e-9;
+
+/// The obstacle constraints of one node in the optimiser's form `h = d - r - margin >= 0` [m], each
+/// (link, circle) pair with its gradient, into `out` (cleared first; link 1 first, as arm_model).
+///
+/// arm_model gives `d^2 - r^2`, smooth everywhere, but its gradient `2 d grad d` vanishes where a
+/// link crosses a circle's centre: an elastic SQP whose plan cut through an obstacle stalled
+/// there with slack ~ r^2 (measured on approach B, N = 20, eps = 0.01). `d - r` has a unit-size
+/// gradient and is C1 wherever d > 0, in particular on and near the feasible set.
+pub(super) fn obstacle_rows(s: &Settings, x: &State, out: &mut Vec<ClearanceConstraint>) {
+    clearance_constraints(&s.arm, x, &s.obstacles, out);
+    for c in out.iter_mut() {
+        let d = c.clearance + s.obstacles[c.circle].r;
+        c.gradient /= 2.0 * d.max(MIN_DISTANCE);
+        c.value = c.clearance - s.clearance_margin;
+    }
+}
+
+/// The margin ramp (m(0), m(1)) of interval k's swept rows ([`crate::swept`]): on the applied
+/// interval (k = 0) from 0 at the measurement to `clearance_margin` at its end, against the path
+/// model's error (which grows like tau^3); 0 on the predicted ones, whose nodes carry the margin
+/// (a margin there too would duplicate the node rows at tau = 0: dependent rows, multipliers
+/// without a unique split).
+pub(super) fn swept_margin(s: &Settings, k: usize) -> [f64; 2] {
+    if k == 0 {
+        [0.0, s.clearance_margin]
+    } else {
+        [0.0, 0.0]
+    }
+}
+
+/// Receives the entries of A in one fixed order (pattern building, then value filling).
+pub(super) trait Sink {
+    fn put(&mut self, row: usize, col: usize, v: f64);
+}
+
+pub(super) struct PatternSink(pub(super) Vec<(usize, usize)>);
+impl Sink for PatternSink {
+    fn put(&mut self, row: usize, col: usize, _v: f64) {
+        self.0.push((row, col));
+    }
+}
+
+pub(super) struct ValueSink<'a> {
+    pub(super) nzval: &'a mut [f64],
+    pub(super) slot: &'a [usize],
+    pub(super) next: usize,
+}
+impl Sink for ValueSink<'_> {
+    fn put(&mut self, _row: usize, _col: usize, v: f64) {
+        self.nzval[self.slot[self.next]] = v;
+        self.next += 1;
+    }
+}
+
+impl Ocp {
+    pub(super) fn visit_a<S: Sink>(&self, s: &mut S) {
+        let l = &self.lay;
+        let n = l.n;
+        for i in 0..4 {
+            s.put(i, l.cx(0, i), 1.0);
+        }
+        for k in 0..n {
+            let row = l.r_dyn + 4 * k;
+            for i in 0..4 {
+                s.put(row + i, l.cx(k + 1, i), 1.0);
+                for j in 0..4 {
+                    s.put(row + i, l.cx(k, j), -self.fx[k][(i, j)]);
+                }
+                for j in 0..2 {
+                    s.put(row + i, l.cu(k, j), -self.fu[k][(i, j)]);
+                }
+            }
+        }
+        for k in 0..n {
+            for j in 0..2 {
+                let row = l.r_in + 4 * k + 2 * j;
+                s.put(row, l.cu(k, j), 1.0);
+                s.put(row + 1, l.cu(k, j), -1.0);
+            }
+        }
+        if l.sc {
+            for k in 1..=n {
+                for i in 0..2 {
+                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
+                    let cx = l.cx(k, 2 * i + 1);
+                    let cs = l.css(k, i);
+                    s.put(row, cx, 1.0);
+                    s.put(row, cs, -1.0);
+                    s.put(row + 1, cx, -1.0);
+                    s.put(row + 1, cs, -1.0);
+                }
+            }
+            for k in 1..=n {
+                for j in 0..l.n_ob {
+                    let row = l.r_ob + (k - 1) * l.n_ob + j;
+                    let g = &self.obs[(k - 1) * l.n_ob + j].gradient;
+                    s.put(row, l.cx(k, 0), -g[0]);
+                    s.put(row, l.cx(k, 2), -g[2]);
+                    s.put(row, l.cso(k, j), -1.0);
+                }
+            }
+            for k in 0..n {
+                for j in 0..l.n_sw {
+                    let row = l.r_sw + k * l.n_sw + j;
+                    let o = &self.sw[k * l.n_sw + j];
+                    for i in 0..4 {
+                        s.put(row, l.cx(k, i), -o.gx[i]);
+                    }
+                    for i in 0..2 {
+                        s.put(row, l.cu(k, i), -o.gu[i]);
+                    }
+                    s.put(row, l.csw(k, j), -1.0);
+                }
+            }
+        }
+        for c in l.c_sob..l.cols {
+            s.put(l.r_sl + (c - l.c_sob), c, -1.0);
+        }
+        if l.terminal {
+            s.put(l.r_soc, l.c_t, -1.0);
+            for i in 0..4 {
+                s.put(l.r_soc + 1 + i, l.cx(n, i), -1.0);
+            }
+        }
+    }
+
+    /// Evaluate `F` with Jacobians and the clearance constraints with gradients along `traj`.
+    /// Returns false if anything is not finite.
+    pub fn linearize(&mut self, traj: &Trajectory) -> bool {
+        let n = self.lay.n;
+        let mut finite = true;
+        for k in 0..n {
+            let (f, fx, fu) = model::step_jacobian(
+                &self.s.arm,
+                self.s.integrator,
+                &traj.xs[k],
+                &traj.us[k],
+                self.s.dt,
+            );
+            finite &= f
+                .iter()
+                .chain(fx.iter())
+                .chain(fu.iter())
+                .all(|v| v.is_finite());
+            self.f[k] = f;
+            self.fx[k] = fx;
+            self.fu[k] = fu;
+        }
+        if self.lay.sc {
+            let n_ob = self.lay.n_ob;
+            for k in 1..=n {
+                obstacle_rows(&self.s, &traj.xs[k], &mut self.scratch);
+                for (j, c) in self.scratch.iter().enumerate() {
+                    finite &= c.value.is_finite() && c.gradient.iter().all(|v| v.is_finite());
+                    self.obs[(k - 1) * n_ob + j] = *c;
+                }
+            }
+            let n_sw = self.lay.n_sw;
+            if n_sw > 0 {
+                for k in 0..n {
+                    self.swept_scratch(traj, k);
+                    let rows = &mut self.sw[k * n_sw..(k + 1) * n_sw];
+                    rows.copy_from_slice(&self.sw_scratch);
+                    finite &= rows.iter().all(|o| {
+                        o.value.is_finite()
+                            && o.gx.iter().all(|v| v.is_finite())
+                            && o.gu.iter().all(|v| v.is_finite())
+                    });
+                }
+            }
+        }
+        finite
+    }
+
+    /// Replace `b` by the right-hand side of the second-order correction of step `d` (trajectory
+    /// part), whose trial point is `trial = traj + d`: on the nonlinear rows (dynamics, obstacles)
+    /// `b = A_w d - g(trial)`, i.e. the linearisation keeps its slope but takes the constraint value
+    /// at the trial point; linear rows keep their `b`. The old `b` is saved in `saved`; `ad` is
+    /// scratch of length `rows`.
+    pub(crate) fn second_order_rhs(
+        &mut self,
+        trial: &Trajectory,
+        d: &[f64],
+        saved: &mut [f64],
+        ad: &mut [f64],
+    ) {
+        let l = self.lay;
+        let n = l.n;
+        saved.copy_from_slice(&self.qp.b);
+        ad.fill(0.0);
+        let a = &self.qp.a;
+        for j in 0..l.n_w() {
+            for p in a.colptr[j]..a.colptr[j + 1] {
+                ad[a.rowval[p]] += a.nzval[p] * d[j];
+            }
+        }
+        let s = &self.s;
+        for k in 0..n {
+            let f = model::step(&s.arm, s.integrator, &trial.xs[k], &trial.us[k], s.dt);
+            for i in 0..4 {
+                let r = l.r_dyn + 4 * k + i;
+                self.qp.b[r] = ad[r] + f[i] - trial.xs[k + 1][i];
+            }
+        }
+        if l.sc {
+            for k in 1..=n {
+                obstacle_rows(s, &trial.xs[k], &mut self.scratch);
+                for (j, c) in self.scratch.iter().enumerate() {
+                    let r = l.r_ob + (k - 1) * l.n_ob + j;
+                    self.qp.b[r] = ad[r] + c.value;
+                }
+            }
+            if l.n_sw > 0 {
+                for k in 0..n {
+                    self.swept_scratch(trial, k);
+                    for (j, o) in self.sw_scratch.iter().enumerate() {
+                        let r = l.r_sw + k * l.n_sw + j;
+                        self.qp.b[r] = ad[r] + o.value;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Move the swept rows' cache one interval down, as the plan is shifted: interval k of the
+    /// shifted plan is interval k + 1 of the last one (the key still decides what is reused).
+    pub(crate) fn shift_swept_cache(&mut self) {
+        let (n, n_sw) = (self.lay.n, self.lay.n_sw);
+        if n_sw == 0 || n < 2 {
+            self.sw_key.fill(None);
+            return;
+        }
+        self.sw_cache.copy_within(n_sw.., 0);
+        self.sw_key.copy_within(1.., 0);
+        self.sw_key[n - 1] = None;
+    }
+
+    /// The swept-clearance rows of interval `k` of `traj` into `sw_scratch`, from `sw_cache` when
+    /// they were last computed for the same `(x_k, u_k)` (bit for bit; NaN never matches).
+    pub(super) fn swept_scratch(&mut self, traj: &Trajectory, k: usize) {
+        let key = (traj.xs[k], traj.us[k]);
+        let n_sw = self.lay.n_sw;
+        let cached = &mut self.sw_cache[k * n_sw..(k + 1) * n_sw];
+        if self.sw_key[k] == Some(key) {
+            self.sw_scratch.copy_from_slice(cached);
+            return;
+        }
+        swept_clearances(
+            &self.s.arm,
+            &self.s.obstacles,
+            &traj.xs[k],
+            &traj.us[k],
+            self.s.dt,
+            swept_margin(&self.s, k),
+            &mut self.scratch,
+            &mut self.sw_scratch,
+        );
+        cached.copy_from_slice(&self.sw_scratch);
+        self.sw_key[k] = Some(key);
+    }
+
+    /// Minimum predicted clearance `d - r` [m] over nodes 1..N and, with `swept_clearance`, over
+    /// the predicted path between the nodes (+inf without obstacles).
+    pub fn predicted_clearance(&mut self, traj: &Trajectory) -> f64 {
+        let mut m = traj.xs[1..]
+            .iter()
+            .map(|x| arm_model::clearance(&self.s.arm, x, &self.s.obstacles))
+            .fold(f64::INFINITY, f64::min);
+        if self.lay.n_sw > 0 {
+            for k in 0..self.lay.n {
+                self.swept_scratch(traj, k);
+                m = self
+                    .sw_scratch
+                    .iter()
+                    .map(|o| o.clearance)
+                    .fold(m, f64::min);
+            }
+        }
+        m
+    }
+}
