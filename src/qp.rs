@@ -11,7 +11,9 @@
 //! explicit 0.0 entries so that every entry that can ever be nonzero has a slot.
 
 pub mod clarabel_qp;
+pub mod flat;
 pub mod riccati;
+pub mod stage;
 
 pub use clarabel_qp::ClarabelQp;
 pub use riccati::{RiccatiOptions, RiccatiQp, RiccatiWithFallback, StageColumn};

@@ -164,13 +164,13 @@ impl Ocp {
     /// constraint's) is below half the slack's penalty.
     pub(crate) fn slack_was_positive(&self, y: &[f64]) -> bool {
         let l = &self.lay;
-        (l.c_sob..l.cols).any(|c| {
+        (l.c_sl..l.cols).any(|c| {
             let rho = if l.terminal && c == l.c_t {
                 self.s.solver.terminal_penalty
             } else {
                 self.s.solver.slack_penalty
             };
-            y[l.r_sl + (c - l.c_sob)] < 0.5 * rho
+            y[l.r_sl + (c - l.c_sl)] < 0.5 * rho
         })
     }
 
@@ -306,9 +306,11 @@ impl Ocp {
             let gq = g.transpose() * (self.ric[k + 1] * c);
             for i in 0..4 {
                 self.qp.q[l.cx(k, i)] += gq[i];
+                self.sqp.stages[k].grad[i] += gq[i];
             }
             for j in 0..2 {
                 self.qp.q[l.cu(k, j)] += gq[4 + j];
+                self.sqp.stages[k].grad[4 + j] += gq[4 + j];
             }
         }
         curvature

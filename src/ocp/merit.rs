@@ -295,13 +295,13 @@ impl Ocp {
                     let slack = (w.abs() - self.s.omega_max[i]).max(0.0);
                     comp = comp.max((y[row] * (b[row] + slack)).abs());
                     comp = comp.max((y[row + 1] * (b[row + 1] + slack)).abs());
-                    comp = comp.max((y[l.r_sl + (l.css(k, i) - l.c_sob)] * slack).abs());
+                    comp = comp.max((y[l.r_sl + (l.css(k, i) - l.c_sl)] * slack).abs());
                 }
                 for j in 0..l.n_ob {
                     let row = l.r_ob + (k - 1) * l.n_ob + j;
                     let c = b[row];
                     comp = comp.max((y[row] * c.max(0.0)).abs());
-                    comp = comp.max((y[l.r_sl + (l.cso(k, j) - l.c_sob)] * (-c).max(0.0)).abs());
+                    comp = comp.max((y[l.r_sl + (l.cso(k, j) - l.c_sl)] * (-c).max(0.0)).abs());
                 }
             }
             for k in 0..n {
@@ -309,7 +309,7 @@ impl Ocp {
                     let row = l.r_sw + k * l.n_sw + j;
                     let c = b[row];
                     comp = comp.max((y[row] * c.max(0.0)).abs());
-                    comp = comp.max((y[l.r_sl + (l.csw(k, j) - l.c_sob)] * (-c).max(0.0)).abs());
+                    comp = comp.max((y[l.r_sl + (l.csw(k, j) - l.c_sl)] * (-c).max(0.0)).abs());
                 }
             }
         }
@@ -321,7 +321,7 @@ impl Ocp {
                 dot += y[l.r_soc + 1 + i] * e[i];
             }
             comp = comp.max(dot.abs());
-            comp = comp.max((y[l.r_sl + (l.c_t - l.c_sob)] * t).abs());
+            comp = comp.max((y[l.r_sl + (l.c_t - l.c_sl)] * t).abs());
         }
         let mut equality = 0.0f64;
         for r in 0..l.r_in {

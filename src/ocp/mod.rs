@@ -32,6 +32,8 @@ use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
 use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6, Vector6};
 
 use crate::model;
+use crate::qp::flat::FlatQp;
+use crate::qp::stage::StageQp;
 use crate::qp::{Cone, Csc, QpData, StageColumn};
 use crate::settings::{Approach, Hessian, Settings};
 use crate::swept::{SweptClearance, swept_clearances};
@@ -39,6 +41,7 @@ use crate::swept::{SweptClearance, swept_clearances};
 mod hessian;
 mod merit;
 mod rows;
+mod stage_qp;
 #[cfg(test)]
 mod tests;
 
@@ -46,6 +49,7 @@ pub(crate) use hessian::Curvature;
 use hessian::project_psd;
 pub(crate) use merit::{KktResiduals, MeritParts};
 use rows::{PatternSink, ValueSink, obstacle_rows};
+use stage_qp::stage_qp_pattern;
 
 /// How far [`Ocp::close_defects`] may move a state, relative to the largest defect it closes.
 const ROLLOUT_MOVE: f64 = 10.0;
@@ -110,8 +114,10 @@ pub(crate) struct Layout {
     pub sc: bool,
     pub terminal: bool,
     pub c_u: usize,
-    pub c_sob: usize,
+    /// first slack column: the speed slacks, then the obstacles', the swept rows', the terminal
+    pub c_sl: usize,
     pub c_ssp: usize,
+    pub c_sob: usize,
     pub c_ssw: usize,
     pub c_t: usize,
     pub cols: usize,
@@ -133,9 +139,10 @@ impl Layout {
         let n_sw = if s.swept_clearance { n_ob } else { 0 };
         let terminal = s.approach == Approach::B;
         let c_u = 4 * (n + 1);
-        let c_sob = c_u + 2 * n;
-        let c_ssp = c_sob + n * n_ob;
-        let c_ssw = c_ssp + if sc { 2 * n } else { 0 };
+        let c_sl = c_u + 2 * n;
+        let c_ssp = c_sl;
+        let c_sob = c_ssp + if sc { 2 * n } else { 0 };
+        let c_ssw = c_sob + n * n_ob;
         let c_t = c_ssw + n * n_sw;
         let cols = c_t + usize::from(terminal);
         let r_dyn = 4;
@@ -144,7 +151,7 @@ impl Layout {
         let r_ob = r_sp + if sc { 4 * n } else { 0 };
         let r_sw = r_ob + n * n_ob;
         let r_sl = r_sw + n * n_sw;
-        let r_soc = r_sl + (cols - c_sob);
+        let r_soc = r_sl + (cols - c_sl);
         let rows = r_soc + if terminal { 5 } else { 0 };
         Layout {
             n,
@@ -153,8 +160,9 @@ impl Layout {
             sc,
             terminal,
             c_u,
-            c_sob,
+            c_sl,
             c_ssp,
+            c_sob,
             c_ssw,
             c_t,
             cols,
@@ -188,7 +196,7 @@ impl Layout {
     }
     /// Number of trajectory (non-slack) columns.
     pub fn n_w(&self) -> usize {
-        self.c_sob
+        self.c_sl
     }
     /// Columns of stage k's Hessian block: (x_k, u_k) for k < N, x_N alone for k = N.
     fn block_cols(&self, k: usize) -> ([usize; 6], usize) {
@@ -216,7 +224,7 @@ impl Layout {
                 }
             }
         }
-        for c in self.c_sob..self.cols {
+        for c in self.c_sl..self.cols {
             e.push((c, c));
         }
         e
@@ -229,6 +237,9 @@ pub struct Ocp {
     pub(crate) s: Settings,
     pub(crate) lay: Layout,
     pub(crate) qp: QpData,
+    /// The QP stage by stage, and flattened for the solvers.
+    pub(crate) sqp: StageQp,
+    pub(crate) flat: FlatQp,
     a_slot: Vec<usize>,
     p_slot: Vec<usize>,
     /// `F(x_k, u_k)`, `dF/dx`, `dF/du`, k = 0..N-1
@@ -281,9 +292,13 @@ impl Ocp {
     pub fn new(settings: &Settings) -> Ocp {
         let lay = Layout::new(settings);
         let n = lay.n;
+        let sqp = stage_qp_pattern(settings, &lay);
+        let flat = FlatQp::new(&sqp);
         let mut ocp = Ocp {
             s: settings.clone(),
             lay,
+            sqp,
+            flat,
             qp: QpData {
                 p: Csc::from_pattern(0, 0, &[]).0,
                 q: vec![0.0; lay.cols],
@@ -417,12 +432,14 @@ impl Ocp {
             }
         }
         self.qp.q[..l.n_w()].copy_from_slice(&self.grad[..l.n_w()]);
-        for c in l.c_sob..l.c_t {
+        for c in l.c_sl..l.c_t {
             self.qp.q[c] = rho_s;
         }
         if l.terminal {
             self.qp.q[l.c_t] = rho_t;
         }
+        self.fill_stage_rows(traj);
+        let s = &self.s;
         let hessian = s.solver.hessian;
         let (q, r) = (s.q, s.r);
         for k in 0..=n {
@@ -487,7 +504,7 @@ impl Ocp {
                 }
             }
         }
-        for _ in l.c_sob..l.cols {
+        for _ in l.c_sl..l.cols {
             self.qp.p.nzval[self.p_slot[next]] = 0.0;
             next += 1;
         }
@@ -525,8 +542,8 @@ impl Ocp {
                 b[l.r_sw + r] = self.sw[r].value;
             }
         }
-        for c in l.c_sob..l.cols {
-            b[l.r_sl + (c - l.c_sob)] = 0.0;
+        for c in l.c_sl..l.cols {
+            b[l.r_sl + (c - l.c_sl)] = 0.0;
         }
         if l.terminal {
             b[l.r_soc] = self.sqrt_eps;
@@ -536,6 +553,8 @@ impl Ocp {
             }
         }
 
+        self.fill_stage_hessian();
+        self.flat.fill(&self.sqp);
         let mut nz = std::mem::take(&mut self.qp.a.nzval);
         {
             let mut sink = ValueSink {
@@ -600,9 +619,9 @@ impl Ocp {
         shift(y, l.r_ob, l.r_sw);
         shift(y, l.r_sw, l.r_sl);
         // The slacks' bound rows, in the order of their columns.
-        let slack_row = |c: usize| l.r_sl + (c - l.c_sob);
-        shift(y, slack_row(l.c_sob), slack_row(l.c_ssp));
-        shift(y, slack_row(l.c_ssp), slack_row(l.c_ssw));
+        let slack_row = |c: usize| l.r_sl + (c - l.c_sl);
+        shift(y, slack_row(l.c_ssp), slack_row(l.c_sob));
+        shift(y, slack_row(l.c_sob), slack_row(l.c_ssw));
         shift(y, slack_row(l.c_ssw), slack_row(l.c_t));
     }
 }

@@ -121,8 +121,8 @@ impl Ocp {
                 }
             }
         }
-        for c in l.c_sob..l.cols {
-            s.put(l.r_sl + (c - l.c_sob), c, -1.0);
+        for c in l.c_sl..l.cols {
+            s.put(l.r_sl + (c - l.c_sl), c, -1.0);
         }
         if l.terminal {
             s.put(l.r_soc, l.c_t, -1.0);

@@ -7,7 +7,7 @@ fn layout_counts_rows_and_columns() {
         ..Settings::default()
     };
     let l = Layout::new(&s);
-    // x 16, u 6, obstacle slacks 3*2, speed slacks 3*2, swept slacks 3*2
+    // x 16, u 6, speed slacks 3*2, obstacle slacks 3*2, swept slacks 3*2
     assert_eq!(l.cols, 16 + 6 + 6 + 6 + 6);
     // zero 4 + 12, inputs 12, speeds 12, obstacles 6, swept 6, slack rows 18
     assert_eq!(l.rows, 16 + 12 + 12 + 6 + 6 + 18);
@@ -54,9 +54,9 @@ fn shifting_the_multipliers_moves_every_stage_family_one_stage() {
         (l.r_sp, 4),
         (l.r_ob, l.n_ob),
         (l.r_sw, l.n_sw),
-        (slack_rows, l.n_ob),
-        (slack_rows + n * l.n_ob, 2),
-        (slack_rows + n * l.n_ob + 2 * n, l.n_sw),
+        (slack_rows, 2),
+        (slack_rows + 2 * n, l.n_ob),
+        (slack_rows + 2 * n + n * l.n_ob, l.n_sw),
     ];
     let mut covered = vec![false; l.rows];
     for (start, block) in families {
@@ -72,7 +72,7 @@ fn shifting_the_multipliers_moves_every_stage_family_one_stage() {
         }
     }
     let fixed: Vec<usize> = (0..l.rows).filter(|&r| !covered[r]).collect();
-    let terminal_slack = l.r_sl + (l.c_t - l.c_sob);
+    let terminal_slack = l.r_sl + (l.c_t - l.c_sl);
     let expect: Vec<usize> = (0..4)
         .chain([terminal_slack])
         .chain(l.r_soc..l.rows)
@@ -381,4 +381,57 @@ fn pattern_keeps_every_jacobian_entry() {
     // + swept 2*2*(4+2+1) + slacks 13 + soc 5
     assert_eq!(ocp.qp.a.nnz(), 4 + 56 + 8 + 16 + 12 + 28 + 13 + 5);
     assert!(ocp.qp.check_dimensions().is_ok());
+}
+
+/// The stage-wise QP, flattened by its Clarabel adapter, is the QP the OCP builds, bit for bit
+/// (pattern, values, cones), with every family present or absent, Gauss-Newton and the
+/// convexified exact Hessian (whose linear terms the stages carry too).
+#[test]
+fn flattened_stage_qp_is_the_ocps_qp() {
+    use crate::qp::{ClarabelQp, QpSolver, QpStatus};
+    let same = |a: &QpData, b: &QpData| {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert!(a.p.same_pattern(&b.p) && a.a.same_pattern(&b.a));
+        assert_eq!(bits(&a.p.nzval), bits(&b.p.nzval));
+        assert_eq!(bits(&a.a.nzval), bits(&b.a.nzval));
+        assert_eq!(bits(&a.q), bits(&b.q));
+        assert_eq!(bits(&a.b), bits(&b.b));
+        assert_eq!(a.cones, b.cones);
+    };
+    for (approach, sc, swept, hessian) in [
+        (Approach::A, true, true, Hessian::ExactRiccati),
+        (Approach::A, true, false, Hessian::GaussNewton),
+        (Approach::B, true, true, Hessian::Exact),
+        (Approach::B, false, false, Hessian::ExactRiccati),
+    ] {
+        let mut s = Settings {
+            horizon: 6,
+            approach,
+            state_constraints: sc,
+            swept_clearance: swept,
+            q: [15.0, 0.0, 15.0, 0.0],
+            ..Settings::default()
+        };
+        s.solver.hessian = hessian;
+        let mut ocp = Ocp::new(&s);
+        let x0 = State::new(4.3, 5.5, 4.5, -0.3);
+        ocp.set_problem(x0, State::new(4.712, 0.0, 4.712, 0.0));
+        let mut traj = Trajectory::zeros(6);
+        traj.xs[0] = x0;
+        for k in 0..6 {
+            traj.us[k] = Input::new(0.5 - 0.1 * k as f64, 0.2);
+            traj.xs[k + 1] = model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt)
+                + State::new(0.01, -0.02, 0.01, 0.03);
+        }
+        assert!(ocp.linearize(&traj));
+        ocp.fill_qp(&traj, None);
+        assert!(ocp.sqp.check().is_ok());
+        same(ocp.flat.qp(), ocp.qp());
+        assert_eq!(ocp.flat.column_stages(&ocp.sqp), ocp.column_stages());
+        let mut qp = ClarabelQp::new(ocp.qp()).unwrap();
+        assert_eq!(qp.solve(ocp.qp()).status, QpStatus::Solved);
+        let y = qp.dual().to_vec();
+        ocp.fill_qp(&traj, Some(&y));
+        same(ocp.flat.qp(), ocp.qp());
+    }
 }

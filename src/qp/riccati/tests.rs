@@ -325,7 +325,7 @@ impl QpSolver for Both {
             if act(l.r_ob, l.r_sl) {
                 a.active[2] += 1;
             }
-            if zc[l.c_sob..l.cols].iter().any(|v| *v > 1e-6) {
+            if zc[l.c_sl..l.cols].iter().any(|v| *v > 1e-6) {
                 a.active[3] += 1;
             }
         });
