@@ -342,7 +342,7 @@ pub fn solve(
             return summary;
         }
         ws.warm_start(qp);
-        let outcome = qp.solve(&ocp.qp);
+        let outcome = qp.solve(ocp.qp());
         summary.qp_iterations += outcome.iterations;
         if outcome.status == QpStatus::Failed {
             ws.duals_valid = false;
@@ -409,8 +409,8 @@ pub fn solve(
                     corrected = true;
                     ocp.second_order_rhs(&ws.trial, &ws.d, &mut ws.b_saved, &mut ws.ad);
                     ws.warm_start(qp);
-                    let out = qp.solve(&ocp.qp);
-                    ocp.qp.b.copy_from_slice(&ws.b_saved);
+                    let out = qp.solve(ocp.qp());
+                    ocp.flat.qp.b.copy_from_slice(&ws.b_saved);
                     summary.qp_iterations += out.iterations;
                     if out.status != QpStatus::Failed {
                         step_to(&mut ws.trial, traj, qp.primal(), 1.0, n_w, n);

@@ -297,7 +297,6 @@ impl Ocp {
                 }
             }
         }
-        let l = self.lay;
         for k in 0..n {
             let mut g = Matrix4x6::<f64>::zeros();
             g.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.fx[k]);
@@ -305,11 +304,9 @@ impl Ocp {
             let c = self.f[k] - traj.xs[k + 1];
             let gq = g.transpose() * (self.ric[k + 1] * c);
             for i in 0..4 {
-                self.qp.q[l.cx(k, i)] += gq[i];
                 self.sqp.stages[k].grad[i] += gq[i];
             }
             for j in 0..2 {
-                self.qp.q[l.cu(k, j)] += gq[4 + j];
                 self.sqp.stages[k].grad[4 + j] += gq[4 + j];
             }
         }

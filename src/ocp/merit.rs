@@ -270,7 +270,7 @@ impl Ocp {
         let n = l.n;
         tmp.fill(0.0);
         tmp[..l.n_w()].copy_from_slice(&self.grad[..l.n_w()]);
-        self.qp.a.add_transpose_times(y, tmp);
+        self.flat.qp.a.add_transpose_times(y, tmp);
         let stationarity = tmp[..l.n_w()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let grad_inf = self.grad[..l.n_w()]
             .iter()
@@ -282,7 +282,7 @@ impl Ocp {
             .chain(&y[l.r_soc..])
             .fold(0.0f64, |m, v| m.max(v.abs()));
 
-        let b = &self.qp.b;
+        let b = &self.flat.qp.b;
         let mut comp = 0.0f64;
         for r in l.r_in..l.r_sp {
             comp = comp.max((y[r] * b[r]).abs());

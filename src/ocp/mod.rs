@@ -32,9 +32,9 @@ use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
 use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6, Vector6};
 
 use crate::model;
-use crate::qp::flat::FlatQp;
+use crate::qp::flat::{FlatLayout, FlatQp};
 use crate::qp::stage::StageQp;
-use crate::qp::{Cone, Csc, QpData, StageColumn};
+use crate::qp::{QpData, StageColumn};
 use crate::settings::{Approach, Hessian, Settings};
 use crate::swept::{SweptClearance, swept_clearances};
 
@@ -48,8 +48,8 @@ mod tests;
 pub(crate) use hessian::Curvature;
 use hessian::project_psd;
 pub(crate) use merit::{KktResiduals, MeritParts};
-use rows::{PatternSink, ValueSink, obstacle_rows};
-use stage_qp::stage_qp_pattern;
+use rows::obstacle_rows;
+use stage_qp::{OBSTACLE, SPEED, SWEPT, stage_qp_pattern};
 
 /// How far [`Ocp::close_defects`] may move a state, relative to the largest defect it closes.
 const ROLLOUT_MOVE: f64 = 10.0;
@@ -103,7 +103,8 @@ pub struct SlackInfo {
     pub node: usize,
 }
 
-/// Column and row offsets of the QP.
+/// The OCP's row and column counts, and the offsets of its QP's blocks in the flat form, read
+/// from the Clarabel adapter's [`FlatLayout`] (which alone computes them).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Layout {
     pub n: usize,
@@ -132,50 +133,62 @@ pub(crate) struct Layout {
 }
 
 impl Layout {
-    fn new(s: &Settings) -> Layout {
-        let n = s.horizon;
+    /// The counts of `s` (offsets zero).
+    fn counts(s: &Settings) -> Layout {
         let sc = s.state_constraints;
         let n_ob = if sc { 2 * s.obstacles.len() } else { 0 };
-        let n_sw = if s.swept_clearance { n_ob } else { 0 };
-        let terminal = s.approach == Approach::B;
-        let c_u = 4 * (n + 1);
-        let c_sl = c_u + 2 * n;
-        let c_ssp = c_sl;
-        let c_sob = c_ssp + if sc { 2 * n } else { 0 };
-        let c_ssw = c_sob + n * n_ob;
-        let c_t = c_ssw + n * n_sw;
-        let cols = c_t + usize::from(terminal);
-        let r_dyn = 4;
-        let r_in = r_dyn + 4 * n;
-        let r_sp = r_in + 4 * n;
-        let r_ob = r_sp + if sc { 4 * n } else { 0 };
-        let r_sw = r_ob + n * n_ob;
-        let r_sl = r_sw + n * n_sw;
-        let r_soc = r_sl + (cols - c_sl);
-        let rows = r_soc + if terminal { 5 } else { 0 };
         Layout {
-            n,
+            n: s.horizon,
             n_ob,
-            n_sw,
+            n_sw: if s.swept_clearance { n_ob } else { 0 },
             sc,
-            terminal,
-            c_u,
-            c_sl,
-            c_ssp,
-            c_sob,
-            c_ssw,
-            c_t,
-            cols,
-            r_dyn,
-            r_in,
-            r_sp,
-            r_ob,
-            r_sw,
-            r_sl,
-            r_soc,
-            rows,
+            terminal: s.approach == Approach::B,
+            c_u: 0,
+            c_sl: 0,
+            c_ssp: 0,
+            c_sob: 0,
+            c_ssw: 0,
+            c_t: 0,
+            cols: 0,
+            r_dyn: 0,
+            r_in: 0,
+            r_sp: 0,
+            r_ob: 0,
+            r_sw: 0,
+            r_sl: 0,
+            r_soc: 0,
+            rows: 0,
         }
     }
+
+    /// The counts of `s` with the offsets of `f`, the flat layout of its stage-wise QP.
+    fn with_offsets(s: &Settings, f: &FlatLayout) -> Layout {
+        Layout {
+            c_u: f.col_u[0],
+            c_sl: f.n_w,
+            c_ssp: f.col_s[SPEED][0],
+            c_sob: f.col_s[OBSTACLE][0],
+            c_ssw: f.col_s[SWEPT][0],
+            c_t: f.col_t.unwrap_or(f.cols),
+            cols: f.cols,
+            r_dyn: f.row_dyn[0],
+            r_in: f.row_box[0],
+            r_sp: f.row_fam[SPEED][0],
+            r_ob: f.row_fam[OBSTACLE][0],
+            r_sw: f.row_fam[SWEPT][0],
+            r_sl: f.row_sl,
+            r_soc: f.row_soc.unwrap_or(f.rows),
+            rows: f.rows,
+            ..Layout::counts(s)
+        }
+    }
+
+    #[cfg(test)]
+    fn new(s: &Settings) -> Layout {
+        let sqp = stage_qp_pattern(s, &Layout::counts(s));
+        Layout::with_offsets(s, &FlatLayout::new(&sqp))
+    }
+
     fn cx(&self, k: usize, i: usize) -> usize {
         4 * k + i
     }
@@ -212,23 +225,6 @@ impl Layout {
             (c, 4)
         }
     }
-    /// Upper triangles of the stage blocks, then the slack diagonal, in the order
-    /// [`Ocp::fill_qp`] writes them. Block columns increase, so (c[a], c[b]) with a <= b is upper.
-    fn hessian_pattern(&self) -> Vec<(usize, usize)> {
-        let mut e = Vec::new();
-        for k in 0..=self.n {
-            let (c, m) = self.block_cols(k);
-            for a in 0..m {
-                for b in a..m {
-                    e.push((c[a], c[b]));
-                }
-            }
-        }
-        for c in self.c_sl..self.cols {
-            e.push((c, c));
-        }
-        e
-    }
 }
 
 /// The OCP for one settings instance: layout, QP buffers, linearisation caches.
@@ -236,12 +232,9 @@ impl Layout {
 pub struct Ocp {
     pub(crate) s: Settings,
     pub(crate) lay: Layout,
-    pub(crate) qp: QpData,
     /// The QP stage by stage, and flattened for the solvers.
     pub(crate) sqp: StageQp,
     pub(crate) flat: FlatQp,
-    a_slot: Vec<usize>,
-    p_slot: Vec<usize>,
     /// `F(x_k, u_k)`, `dF/dx`, `dF/du`, k = 0..N-1
     f: Vec<State>,
     fx: Vec<Matrix4<f64>>,
@@ -290,24 +283,15 @@ impl Ocp {
     /// Allocates the QP pattern and every buffer a solve needs (nothing is allocated later).
     /// `settings` must be valid.
     pub fn new(settings: &Settings) -> Ocp {
-        let lay = Layout::new(settings);
-        let n = lay.n;
-        let sqp = stage_qp_pattern(settings, &lay);
+        let sqp = stage_qp_pattern(settings, &Layout::counts(settings));
         let flat = FlatQp::new(&sqp);
-        let mut ocp = Ocp {
+        let lay = Layout::with_offsets(settings, &flat.layout);
+        let n = lay.n;
+        Ocp {
             s: settings.clone(),
             lay,
             sqp,
             flat,
-            qp: QpData {
-                p: Csc::from_pattern(0, 0, &[]).0,
-                q: vec![0.0; lay.cols],
-                a: Csc::from_pattern(0, 0, &[]).0,
-                b: vec![0.0; lay.rows],
-                cones: Vec::new(),
-            },
-            a_slot: Vec::new(),
-            p_slot: Vec::new(),
             f: vec![State::zeros(); n],
             fx: vec![Matrix4::zeros(); n],
             fu: vec![Matrix4x2::zeros(); n],
@@ -329,22 +313,7 @@ impl Ocp {
             aug_rows: vec![(0, 0, 0.0, Vector6::zeros()); lay.rows],
             n_aug: 0,
             curvature: Curvature::GaussNewton,
-        };
-        let (p, p_slot) = Csc::from_pattern(lay.cols, lay.cols, &lay.hessian_pattern());
-        ocp.qp.p = p;
-        ocp.p_slot = p_slot;
-        let mut sink = PatternSink(Vec::new());
-        ocp.visit_a(&mut sink);
-        let (a, slot) = Csc::from_pattern(lay.rows, lay.cols, &sink.0);
-        ocp.qp.a = a;
-        ocp.a_slot = slot;
-        let nonneg = lay.r_soc - lay.r_in;
-        ocp.qp.cones.push(Cone::Zero(lay.r_in));
-        ocp.qp.cones.push(Cone::Nonneg(nonneg));
-        if lay.terminal {
-            ocp.qp.cones.push(Cone::Soc(5));
         }
-        ocp
     }
 
     /// Replace the tunable settings (same structure, already checked and validated).
@@ -360,50 +329,12 @@ impl Ocp {
     }
 
     pub fn qp(&self) -> &QpData {
-        &self.qp
+        self.flat.qp()
     }
 
-    /// The stage of every QP column, for [`crate::qp::RiccatiQp`]: x_k and u_k from the layout,
-    /// each slack column the stage of the trajectory columns of a row it appears in (read from
-    /// A's pattern, so new constraint families need nothing here); a slack in no such row (the
-    /// terminal cone's) belongs to the last stage.
+    /// The stage of every QP column, for [`crate::qp::RiccatiQp`].
     pub fn column_stages(&self) -> Vec<StageColumn> {
-        let l = &self.lay;
-        let a = &self.qp.a;
-        let mut out = vec![
-            StageColumn {
-                stage: l.n,
-                state: false
-            };
-            l.cols
-        ];
-        for k in 0..=l.n {
-            for i in 0..4 {
-                out[l.cx(k, i)] = StageColumn {
-                    stage: k,
-                    state: true,
-                };
-            }
-        }
-        for k in 0..l.n {
-            for j in 0..2 {
-                out[l.cu(k, j)].stage = k;
-            }
-        }
-        // Trajectory stage of each row (the first trajectory column seen in it).
-        let mut row_stage: Vec<Option<usize>> = vec![None; l.rows];
-        for c in 0..l.n_w() {
-            for p in a.colptr[c]..a.colptr[c + 1] {
-                row_stage[a.rowval[p]].get_or_insert(out[c].stage);
-            }
-        }
-        for c in l.n_w()..l.cols {
-            if let Some(stage) = (a.colptr[c]..a.colptr[c + 1]).find_map(|p| row_stage[a.rowval[p]])
-            {
-                out[c].stage = stage;
-            }
-        }
-        out
+        self.flat.column_stages(&self.sqp)
     }
 
     /// Set the measurement `x_0` must equal and the (equivalent) target state.
@@ -419,7 +350,6 @@ impl Ocp {
         let n = l.n;
         let s = &self.s;
         let reg = s.solver.regularization;
-        let (rho_s, rho_t) = (s.solver.slack_penalty, s.solver.terminal_penalty);
         for k in 0..=n {
             let e = traj.xs[k] - self.x_target;
             for i in 0..4 {
@@ -430,13 +360,6 @@ impl Ocp {
             for j in 0..2 {
                 self.grad[l.cu(k, j)] = 2.0 * s.r[j] * traj.us[k][j];
             }
-        }
-        self.qp.q[..l.n_w()].copy_from_slice(&self.grad[..l.n_w()]);
-        for c in l.c_sl..l.c_t {
-            self.qp.q[c] = rho_s;
-        }
-        if l.terminal {
-            self.qp.q[l.c_t] = rho_t;
         }
         self.fill_stage_rows(traj);
         let s = &self.s;
@@ -489,83 +412,8 @@ impl Ocp {
                 self.blocks[k] = h;
             }
         }
-        let mut next = 0;
-        for k in 0..=n {
-            let m = if k < n { 6 } else { 4 };
-            let h = if self.curvature.convexified() {
-                self.cblocks[k]
-            } else {
-                self.blocks[k]
-            };
-            for a in 0..m {
-                for b in a..m {
-                    self.qp.p.nzval[self.p_slot[next]] = h[(a, b)];
-                    next += 1;
-                }
-            }
-        }
-        for _ in l.c_sl..l.cols {
-            self.qp.p.nzval[self.p_slot[next]] = 0.0;
-            next += 1;
-        }
-
-        let s = &self.s;
-        let b = &mut self.qp.b;
-        for i in 0..4 {
-            b[i] = self.x_meas[i] - traj.xs[0][i];
-        }
-        for k in 0..n {
-            for i in 0..4 {
-                b[l.r_dyn + 4 * k + i] = self.f[k][i] - traj.xs[k + 1][i];
-            }
-        }
-        for k in 0..n {
-            for j in 0..2 {
-                let row = l.r_in + 4 * k + 2 * j;
-                b[row] = s.u_max[j] - traj.us[k][j];
-                b[row + 1] = s.u_max[j] + traj.us[k][j];
-            }
-        }
-        if l.sc {
-            for k in 1..=n {
-                for i in 0..2 {
-                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
-                    let w = traj.xs[k][2 * i + 1];
-                    b[row] = s.omega_max[i] - w;
-                    b[row + 1] = s.omega_max[i] + w;
-                }
-            }
-            for r in 0..n * l.n_ob {
-                b[l.r_ob + r] = self.obs[r].value;
-            }
-            for r in 0..n * l.n_sw {
-                b[l.r_sw + r] = self.sw[r].value;
-            }
-        }
-        for c in l.c_sl..l.cols {
-            b[l.r_sl + (c - l.c_sl)] = 0.0;
-        }
-        if l.terminal {
-            b[l.r_soc] = self.sqrt_eps;
-            let e = traj.xs[n] - self.x_target;
-            for i in 0..4 {
-                b[l.r_soc + 1 + i] = e[i];
-            }
-        }
-
         self.fill_stage_hessian();
         self.flat.fill(&self.sqp);
-        let mut nz = std::mem::take(&mut self.qp.a.nzval);
-        {
-            let mut sink = ValueSink {
-                nzval: &mut nz,
-                slot: &self.a_slot,
-                next: 0,
-            };
-            self.visit_a(&mut sink);
-            debug_assert_eq!(sink.next, self.a_slot.len());
-        }
-        self.qp.a.nzval = nz;
     }
 
     /// Replace the states by the model's rollout of the inputs from the measurement when every

@@ -36,102 +36,7 @@ pub(super) fn swept_margin(s: &Settings, k: usize) -> [f64; 2] {
     }
 }
 
-/// Receives the entries of A in one fixed order (pattern building, then value filling).
-pub(super) trait Sink {
-    fn put(&mut self, row: usize, col: usize, v: f64);
-}
-
-pub(super) struct PatternSink(pub(super) Vec<(usize, usize)>);
-impl Sink for PatternSink {
-    fn put(&mut self, row: usize, col: usize, _v: f64) {
-        self.0.push((row, col));
-    }
-}
-
-pub(super) struct ValueSink<'a> {
-    pub(super) nzval: &'a mut [f64],
-    pub(super) slot: &'a [usize],
-    pub(super) next: usize,
-}
-impl Sink for ValueSink<'_> {
-    fn put(&mut self, _row: usize, _col: usize, v: f64) {
-        self.nzval[self.slot[self.next]] = v;
-        self.next += 1;
-    }
-}
-
 impl Ocp {
-    pub(super) fn visit_a<S: Sink>(&self, s: &mut S) {
-        let l = &self.lay;
-        let n = l.n;
-        for i in 0..4 {
-            s.put(i, l.cx(0, i), 1.0);
-        }
-        for k in 0..n {
-            let row = l.r_dyn + 4 * k;
-            for i in 0..4 {
-                s.put(row + i, l.cx(k + 1, i), 1.0);
-                for j in 0..4 {
-                    s.put(row + i, l.cx(k, j), -self.fx[k][(i, j)]);
-                }
-                for j in 0..2 {
-                    s.put(row + i, l.cu(k, j), -self.fu[k][(i, j)]);
-                }
-            }
-        }
-        for k in 0..n {
-            for j in 0..2 {
-                let row = l.r_in + 4 * k + 2 * j;
-                s.put(row, l.cu(k, j), 1.0);
-                s.put(row + 1, l.cu(k, j), -1.0);
-            }
-        }
-        if l.sc {
-            for k in 1..=n {
-                for i in 0..2 {
-                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
-                    let cx = l.cx(k, 2 * i + 1);
-                    let cs = l.css(k, i);
-                    s.put(row, cx, 1.0);
-                    s.put(row, cs, -1.0);
-                    s.put(row + 1, cx, -1.0);
-                    s.put(row + 1, cs, -1.0);
-                }
-            }
-            for k in 1..=n {
-                for j in 0..l.n_ob {
-                    let row = l.r_ob + (k - 1) * l.n_ob + j;
-                    let g = &self.obs[(k - 1) * l.n_ob + j].gradient;
-                    s.put(row, l.cx(k, 0), -g[0]);
-                    s.put(row, l.cx(k, 2), -g[2]);
-                    s.put(row, l.cso(k, j), -1.0);
-                }
-            }
-            for k in 0..n {
-                for j in 0..l.n_sw {
-                    let row = l.r_sw + k * l.n_sw + j;
-                    let o = &self.sw[k * l.n_sw + j];
-                    for i in 0..4 {
-                        s.put(row, l.cx(k, i), -o.gx[i]);
-                    }
-                    for i in 0..2 {
-                        s.put(row, l.cu(k, i), -o.gu[i]);
-                    }
-                    s.put(row, l.csw(k, j), -1.0);
-                }
-            }
-        }
-        for c in l.c_sl..l.cols {
-            s.put(l.r_sl + (c - l.c_sl), c, -1.0);
-        }
-        if l.terminal {
-            s.put(l.r_soc, l.c_t, -1.0);
-            for i in 0..4 {
-                s.put(l.r_soc + 1 + i, l.cx(n, i), -1.0);
-            }
-        }
-    }
-
     /// Evaluate `F` with Jacobians and the clearance constraints with gradients along `traj`.
     /// Returns false if anything is not finite.
     pub fn linearize(&mut self, traj: &Trajectory) -> bool {
@@ -194,9 +99,9 @@ impl Ocp {
     ) {
         let l = self.lay;
         let n = l.n;
-        saved.copy_from_slice(&self.qp.b);
+        saved.copy_from_slice(&self.flat.qp.b);
         ad.fill(0.0);
-        let a = &self.qp.a;
+        let a = &self.flat.qp.a;
         for j in 0..l.n_w() {
             for p in a.colptr[j]..a.colptr[j + 1] {
                 ad[a.rowval[p]] += a.nzval[p] * d[j];
@@ -207,7 +112,7 @@ impl Ocp {
             let f = model::step(&s.arm, s.integrator, &trial.xs[k], &trial.us[k], s.dt);
             for i in 0..4 {
                 let r = l.r_dyn + 4 * k + i;
-                self.qp.b[r] = ad[r] + f[i] - trial.xs[k + 1][i];
+                self.flat.qp.b[r] = ad[r] + f[i] - trial.xs[k + 1][i];
             }
         }
         if l.sc {
@@ -215,7 +120,7 @@ impl Ocp {
                 obstacle_rows(s, &trial.xs[k], &mut self.scratch);
                 for (j, c) in self.scratch.iter().enumerate() {
                     let r = l.r_ob + (k - 1) * l.n_ob + j;
-                    self.qp.b[r] = ad[r] + c.value;
+                    self.flat.qp.b[r] = ad[r] + c.value;
                 }
             }
             if l.n_sw > 0 {
@@ -223,7 +128,7 @@ impl Ocp {
                     self.swept_scratch(trial, k);
                     for (j, o) in self.sw_scratch.iter().enumerate() {
                         let r = l.r_sw + k * l.n_sw + j;
-                        self.qp.b[r] = ad[r] + o.value;
+                        self.flat.qp.b[r] = ad[r] + o.value;
                     }
                 }
             }

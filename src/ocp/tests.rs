@@ -137,7 +137,7 @@ fn riccati_convexification_keeps_the_qp() {
                 }
             }
         }
-        ocp.qp.a.add_transpose_times(y, &mut r);
+        ocp.qp().a.add_transpose_times(y, &mut r);
         r[..l.n_w()].iter().fold(0.0f64, |m, v| m.max(v.abs()))
     };
     let worst = stationarity(&y);
@@ -206,26 +206,23 @@ fn active_rows_term_keeps_the_step_and_gives_back_the_multipliers() {
         for i in 0..m {
             let c = cols[i];
             let mut v = 0.0;
-            for p in ocp.qp.a.colptr[c]..ocp.qp.a.colptr[c + 1] {
-                if ocp.qp.a.rowval[p] == row {
-                    v = ocp.qp.a.nzval[p];
+            for p in ocp.qp().a.colptr[c]..ocp.qp().a.colptr[c + 1] {
+                if ocp.qp().a.rowval[p] == row {
+                    v = ocp.qp().a.nzval[p];
                 }
             }
             assert_eq!(v, a[i], "row {row} column {c}");
         }
     }
-    // The augmented QP: P + aug on the stage blocks (in fill_qp's slot order).
-    let mut aug_qp = ocp.qp().clone();
-    let mut next = 0;
-    for k in 0..=l.n {
+    // The augmented QP: P + aug on the stage blocks.
+    let mut aug_stages = ocp.sqp.clone();
+    for (k, st) in aug_stages.stages.iter_mut().enumerate() {
         let m = if k < l.n { 6 } else { 4 };
-        for a in 0..m {
-            for b in a..m {
-                aug_qp.p.nzval[ocp.p_slot[next]] += ocp.aug[k][(a, b)];
-                next += 1;
-            }
-        }
+        st.hess += ocp.aug[k].view((0, 0), (m, m));
     }
+    let mut aug_flat = ocp.flat.clone();
+    aug_flat.fill(&aug_stages);
+    let aug_qp = aug_flat.qp().clone();
     let mut qp = ClarabelQp::new(&aug_qp).unwrap();
     assert_eq!(qp.solve(&aug_qp).status, QpStatus::Solved);
     let d2 = qp.primal().to_vec();
@@ -379,59 +376,6 @@ fn pattern_keeps_every_jacobian_entry() {
     let ocp = Ocp::new(&s);
     // x0 4 + dynamics 2*4*(1+4+2) + inputs 8 + speeds 2*2*4 + obstacles 2*2*3
     // + swept 2*2*(4+2+1) + slacks 13 + soc 5
-    assert_eq!(ocp.qp.a.nnz(), 4 + 56 + 8 + 16 + 12 + 28 + 13 + 5);
-    assert!(ocp.qp.check_dimensions().is_ok());
-}
-
-/// The stage-wise QP, flattened by its Clarabel adapter, is the QP the OCP builds, bit for bit
-/// (pattern, values, cones), with every family present or absent, Gauss-Newton and the
-/// convexified exact Hessian (whose linear terms the stages carry too).
-#[test]
-fn flattened_stage_qp_is_the_ocps_qp() {
-    use crate::qp::{ClarabelQp, QpSolver, QpStatus};
-    let same = |a: &QpData, b: &QpData| {
-        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert!(a.p.same_pattern(&b.p) && a.a.same_pattern(&b.a));
-        assert_eq!(bits(&a.p.nzval), bits(&b.p.nzval));
-        assert_eq!(bits(&a.a.nzval), bits(&b.a.nzval));
-        assert_eq!(bits(&a.q), bits(&b.q));
-        assert_eq!(bits(&a.b), bits(&b.b));
-        assert_eq!(a.cones, b.cones);
-    };
-    for (approach, sc, swept, hessian) in [
-        (Approach::A, true, true, Hessian::ExactRiccati),
-        (Approach::A, true, false, Hessian::GaussNewton),
-        (Approach::B, true, true, Hessian::Exact),
-        (Approach::B, false, false, Hessian::ExactRiccati),
-    ] {
-        let mut s = Settings {
-            horizon: 6,
-            approach,
-            state_constraints: sc,
-            swept_clearance: swept,
-            q: [15.0, 0.0, 15.0, 0.0],
-            ..Settings::default()
-        };
-        s.solver.hessian = hessian;
-        let mut ocp = Ocp::new(&s);
-        let x0 = State::new(4.3, 5.5, 4.5, -0.3);
-        ocp.set_problem(x0, State::new(4.712, 0.0, 4.712, 0.0));
-        let mut traj = Trajectory::zeros(6);
-        traj.xs[0] = x0;
-        for k in 0..6 {
-            traj.us[k] = Input::new(0.5 - 0.1 * k as f64, 0.2);
-            traj.xs[k + 1] = model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt)
-                + State::new(0.01, -0.02, 0.01, 0.03);
-        }
-        assert!(ocp.linearize(&traj));
-        ocp.fill_qp(&traj, None);
-        assert!(ocp.sqp.check().is_ok());
-        same(ocp.flat.qp(), ocp.qp());
-        assert_eq!(ocp.flat.column_stages(&ocp.sqp), ocp.column_stages());
-        let mut qp = ClarabelQp::new(ocp.qp()).unwrap();
-        assert_eq!(qp.solve(ocp.qp()).status, QpStatus::Solved);
-        let y = qp.dual().to_vec();
-        ocp.fill_qp(&traj, Some(&y));
-        same(ocp.flat.qp(), ocp.qp());
-    }
+    assert_eq!(ocp.qp().a.nnz(), 4 + 56 + 8 + 16 + 12 + 28 + 13 + 5);
+    assert!(ocp.qp().check_dimensions().is_ok());
 }

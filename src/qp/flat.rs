@@ -152,7 +152,7 @@ impl Sink for ValueSink<'_> {
 #[derive(Debug, Clone)]
 pub struct FlatQp {
     pub layout: FlatLayout,
-    qp: QpData,
+    pub(crate) qp: QpData,
     p_slot: Vec<usize>,
     a_slot: Vec<usize>,
 }
@@ -384,5 +384,115 @@ fn visit_a<S: Sink>(l: &FlatLayout, sqp: &StageQp, s: &mut S) {
         for i in 0..t.offset.len() {
             s.put(r + 1 + i, l.col_x[n - 1] + i, -1.0);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{DMatrix, DVector};
+
+    use super::*;
+    use crate::qp::stage::{Family, QpStage, StageRows, TerminalCone};
+
+    fn dense(m: &Csc) -> Vec<Vec<f64>> {
+        let mut d = vec![vec![0.0; m.ncols]; m.nrows];
+        for j in 0..m.ncols {
+            for p in m.colptr[j]..m.colptr[j + 1] {
+                d[m.rowval[p]][j] = m.nzval[p];
+            }
+        }
+        d
+    }
+
+    /// Two stages (one state, one input), a hard upper row, a soft lower row and the terminal
+    /// cone, flattened by hand: columns (x0, x1, u0, s, t).
+    #[test]
+    fn a_small_stage_qp_flattens_to_the_conic_form() {
+        let mut hard = StageRows::new(&[Sides::Upper], &[&[0, 1]]);
+        hard.val.copy_from_slice(&[1.0, 2.0]);
+        hard.hi[0] = 3.0;
+        let mut soft = StageRows::new(&[Sides::Lower], &[&[0]]);
+        soft.val[0] = 1.0;
+        soft.lo[0] = -1.0;
+        let mut s0 = QpStage::zeros(1, 1, 1, vec![hard, StageRows::empty()]);
+        s0.a[(0, 0)] = 0.9;
+        s0.b[(0, 0)] = 0.1;
+        s0.c[0] = 0.05;
+        s0.hess = DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 1.0]);
+        s0.grad = DVector::from_row_slice(&[0.1, -0.2]);
+        s0.lbu[0] = -1.0;
+        s0.ubu[0] = 2.0;
+        let mut s1 = QpStage::zeros(1, 0, 0, vec![StageRows::empty(), soft]);
+        s1.hess[(0, 0)] = 3.0;
+        s1.grad[0] = 0.4;
+        let sqp = StageQp {
+            stages: vec![s0, s1],
+            x0: DVector::from_row_slice(&[0.3]),
+            families: vec![
+                Family {
+                    soft: false,
+                    penalty: 0.0,
+                },
+                Family {
+                    soft: true,
+                    penalty: 5.0,
+                },
+            ],
+            terminal: Some(TerminalCone {
+                radius: 0.2,
+                offset: DVector::from_row_slice(&[0.5]),
+                penalty: 7.0,
+            }),
+        };
+        assert!(sqp.check().is_ok());
+        let flat = FlatQp::new(&sqp);
+        let qp = flat.qp();
+        assert!(qp.check_dimensions().is_ok());
+        assert_eq!(qp.cones, vec![Cone::Zero(2), Cone::Nonneg(6), Cone::Soc(2)]);
+        assert_eq!(qp.q, vec![0.1, 0.4, -0.2, 5.0, 7.0]);
+        assert_eq!(
+            qp.b,
+            vec![0.3, 0.05, 2.0, 1.0, 3.0, 1.0, 0.0, 0.0, 0.2, 0.5]
+        );
+        // Upper triangle, the slacks' zero diagonal kept in the pattern.
+        assert_eq!(qp.p.nnz(), 6);
+        assert_eq!(
+            dense(&qp.p),
+            vec![
+                vec![2.0, 0.0, 0.5, 0.0, 0.0],
+                vec![0.0, 3.0, 0.0, 0.0, 0.0],
+                vec![0.0, 0.0, 1.0, 0.0, 0.0],
+                vec![0.0; 5],
+                vec![0.0; 5],
+            ]
+        );
+        assert_eq!(
+            dense(&qp.a),
+            vec![
+                vec![1.0, 0.0, 0.0, 0.0, 0.0],
+                vec![-0.9, 1.0, -0.1, 0.0, 0.0],
+                vec![0.0, 0.0, 1.0, 0.0, 0.0],
+                vec![0.0, 0.0, -1.0, 0.0, 0.0],
+                vec![1.0, 0.0, 2.0, 0.0, 0.0],
+                vec![0.0, -1.0, 0.0, -1.0, 0.0],
+                vec![0.0, 0.0, 0.0, -1.0, 0.0],
+                vec![0.0, 0.0, 0.0, 0.0, -1.0],
+                vec![0.0, 0.0, 0.0, 0.0, -1.0],
+                vec![0.0, -1.0, 0.0, 0.0, 0.0],
+            ]
+        );
+        let stages: Vec<(usize, bool)> = flat
+            .column_stages(&sqp)
+            .iter()
+            .map(|c| (c.stage, c.state))
+            .collect();
+        assert_eq!(
+            stages,
+            vec![(0, true), (1, true), (0, false), (1, false), (1, false)]
+        );
+        // A row pattern outside its stage is refused.
+        let mut bad = sqp.clone();
+        bad.stages[1].rows[1].col[0] = 1;
+        assert!(bad.check().is_err());
     }
 }
