@@ -308,9 +308,9 @@ pub fn solve(
         summary.stop = StopReason::NonFinite;
         return summary;
     }
-    // The previous step's multipliers, shifted, or Gauss-Newton after a cold start. At A, N = 20,
-    // Q15, t = 0.9 s the Gauss-Newton first QP led to a local optimum of cost 3308.0 next to the
-    // warm start, the Lagrangian's Hessian to IPOPT's, 3276.4 (closed loop 6660 against 6465).
+    // The previous step's multipliers, shifted, or Gauss-Newton after a cold start: the
+    // Lagrangian's Hessian keeps the first QP near the previous plan's optimum, where Gauss-Newton
+    // can lead to a worse local optimum.
     ocp.fill_qp(
         traj,
         (limits.warm_hessian && ws.duals_valid).then_some(ws.y.as_slice()),
@@ -382,9 +382,8 @@ pub fn solve(
             if summary.iterations == 0 {
                 ws.filter.reset(theta0);
             }
-            // The filter is not used in elastic mode: there its steps kept approach B (N = 10,
-            // paper Q) out of its terminal region (300 of 300 steps Infeasible, against 76 with
-            // the merit test alone).
+            // The filter is not used in elastic mode, where its steps can keep the plan out of
+            // the terminal region that the merit test alone reaches.
             let accepted = loop {
                 step_to(&mut ws.trial, traj, &ws.d, alpha, n_w, n);
                 let p = ocp.merit_parts(&ws.trial);
@@ -441,13 +440,11 @@ pub fn solve(
         traj.copy_from(&ws.trial);
         summary.iterations += 1;
         // Near convergence the step leaves defects of the order of the linearisation error, just
-        // above the feasibility tolerance: the model's rollout closes them without another QP
-        // (A N=30 Q15: 1 instead of 2 iterations on most steps of the loop's second half). It is
+        // above the feasibility tolerance: the model's rollout closes them without another QP. It is
         // kept only if the rolled-out plan is converged: where the multipliers are large (approach
         // B's first OCP) the states' move costs more stationarity than the QP step gained. Not in
-        // elastic mode (a slack positive at the last QP): there the rolled-out plans that passed
-        // led the next steps astray (B N=10 paper Q in the FMU: 179 instead of 34 steps with
-        // slack, median 81 instead of 1.3 ms).
+        // elastic mode (a slack positive at the last QP): there a rolled-out plan that passes can
+        // lead the next steps astray.
         if !elastic && ocp.close_defects(traj, CLOSE_DEFECTS) {
             if ocp.linearize(traj) {
                 ocp.fill_qp(traj, Some(&ws.y));

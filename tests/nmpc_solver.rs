@@ -438,8 +438,7 @@ fn terminal_region_inside_the_obstacle_gives_way_to_the_obstacle() {
 }
 
 /// Status precedence: a plan with an active slack is `Infeasible` even when the SQP stopped at its
-/// iteration limit (it was `Inexact`, so the FMU said "solved inexactly" for 295 steps of a plan
-/// 2.25 away from the terminal region).
+/// iteration limit, so that the FMU never calls a plan far from the terminal region solved.
 #[test]
 fn an_active_slack_at_the_iteration_limit_is_infeasible() {
     let mut s = Settings {

@@ -10,8 +10,7 @@ pub(super) const RICCATI_FLOOR: f64 = 1e-2;
 /// A QP multiplier above this marks its row active for [`Ocp::augment_active`].
 pub(super) const ACTIVE_DUAL: f64 = 1e-6;
 /// Curvature [`Ocp::augment_active`] adds along an active row, per unit of the row's value
-/// squared (the closed loops of `nmpc_loop` A N=20/30 Q15 were measured with 1e3, 1e4, 1e5: at
-/// most 10/69, 9/25, 17/26 SQP iterations a step).
+/// squared: stiff enough to hold the active set, soft enough not to slow the SQP's steps.
 pub(super) const ACTIVE_CURVATURE: f64 = 1e4;
 /// The most negative input-block eigenvalue the Riccati convexification mirrors, relative to
 /// 2 max(r); beyond it (far from feasibility, with huge multipliers) Gauss-Newton is safer.
@@ -54,8 +53,7 @@ pub(super) fn min_eigenvalue(m: &Matrix2<f64>) -> f64 {
 pub(super) const FD_STEP: f64 = 1e-5;
 
 /// Relative step of the forward differences of the dynamics' analytic Jacobians (the dynamics'
-/// curvature; near sqrt(machine epsilon) times the derivatives' scale: 1e-6, 1e-7 and 1e-8 gave
-/// the same SQP iterations on the A N = 20 / N = 30 Q15 and paper-Q closed loops).
+/// curvature): near sqrt(machine epsilon) times the derivatives' scale.
 pub(super) const FD_FORWARD_STEP: f64 = 1e-7;
 
 /// Nearest positive semi-definite matrix (eigenvalues clipped at 0) of the leading m x m block.
@@ -285,8 +283,7 @@ impl Ocp {
             if self.slack_was_positive(y) {
                 // Elastic mode (a constraint needed slack in the last QP): its multipliers sit at
                 // the penalties and the active set moves from one QP to the next, where the
-                // active rows' curvature and the mirrored blocks misled the SQP (B, N = 10, paper
-                // Q: every step Infeasible at the iteration limit, against 20 with Gauss-Newton).
+                // active rows' curvature and the mirrored blocks mislead the SQP.
                 return Curvature::GaussNewton;
             }
             curvature = Curvature::ActiveRows;

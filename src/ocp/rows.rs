@@ -10,10 +10,9 @@ pub(super) const MIN_DISTANCE: f64 = 1e-9;
 /// The obstacle constraints of one node in the optimiser's form `h = d - r - margin >= 0` [m], each
 /// (link, circle) pair with its gradient, into `out` (cleared first; link 1 first, as arm_model).
 ///
-/// arm_model gives `d^2 - r^2`, smooth everywhere, but its gradient `2 d grad d` vanishes where a
-/// link crosses a circle's centre: an elastic SQP whose plan cut through an obstacle stalled
-/// there with slack ~ r^2 (measured on approach B, N = 20, eps = 0.01). `d - r` has a unit-size
-/// gradient and is C1 wherever d > 0, in particular on and near the feasible set.
+/// arm_model gives `d^2 - r^2`, whose gradient `2 d grad d` vanishes where a link crosses a
+/// circle's centre (an elastic SQP stalls there); `d - r` has a unit-size gradient and is C1
+/// wherever d > 0, in particular on and near the feasible set.
 pub(super) fn obstacle_rows(s: &Settings, x: &State, out: &mut Vec<ClearanceConstraint>) {
     clearance_constraints(&s.arm, x, &s.obstacles, out);
     for c in out.iter_mut() {

@@ -3,12 +3,9 @@
 use super::*;
 
 /// Riccati interior-point iterations beyond which [`RiccatiWithFallback`] repeats a QP with a
-/// second-order cone with Clarabel: the elastic QPs of approach B (terminal and obstacle slacks
-/// at 1e5-1e6 per unit) that the recursion solves only slowly and inexactly. Measured on `nmpc_loop --scenario
-/// B10eps001Q1` (the paper's infeasible start): with fallback on failure only, the loop never
-/// converges (300 infeasible steps); at 50, it converges at 4.9 s with 31 (Clarabel alone: 76,
-/// 9.4 s); at 35 it never converges again, so the loop is sensitive to which solver takes
-/// which QP, not only to their accuracy. (Approach A keeps the fallback on failure only.)
+/// second-order cone with Clarabel: the elastic QPs of approach B (slacks at 1e5-1e6 per unit)
+/// are the ones the recursion solves only slowly and inexactly (approach A falls back on
+/// failure only).
 const FALLBACK_ITERATIONS: u32 = 50;
 
 /// [`RiccatiQp`] first, Clarabel for the QPs it fails on or (with a cone) takes more than

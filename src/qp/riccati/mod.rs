@@ -21,10 +21,10 @@
 //! The start is Mehrotra's (the Newton system with W = I and a scaled objective, shifted into the
 //! orthant), or, when the caller passes the multipliers of the previous QP of the same pattern
 //! ([`QpSolver::warm_start`]: the SQP's last iteration), z = 0 with those multipliers and the
-//! slacks `b` floored at 1e-8 (about half the iterations along the closed loops; a warm run that
-//! fails is repeated from Mehrotra's start); late iterations refine each direction once; the end
-//! game relaxes the fraction to the boundary; and an iterate within 100 times the gap tolerance is kept, so that a nearly
-//! degenerate QP whose factorisation breaks down before the full tolerance still returns it.
+//! slacks `b` floored at 1e-8 (a warm run that fails is repeated from Mehrotra's start); late
+//! iterations refine each direction once; the end game relaxes the fraction to the boundary; and
+//! an iterate within 100 times the gap tolerance is kept, so that a nearly degenerate QP whose
+//! factorisation breaks down before the full tolerance still returns it.
 //! Everything is allocated by [`RiccatiQp::new`], which validates the structure and returns an
 //! error for anything that is not stage-wise (the caller then uses Clarabel). The step's
 //! equality residuals are part of the Newton system (infeasible start), the multipliers of the
@@ -83,8 +83,8 @@ pub struct RiccatiOptions {
     /// previous SQP iteration's solution is not a point of this QP), the Zero rows' multipliers
     /// as given. 0 turns warm starts off.
     pub warm_start_floor: f64,
-    /// Exponent e of the start problem's objective scale c = max(1, |q|_inf, |P|_inf)^-e (0.75:
-    /// 1-3 fewer iterations than 1 or 0.5 on the OCP's QPs).
+    /// Exponent e of the start problem's objective scale c = max(1, |q|_inf, |P|_inf)^-e, which
+    /// balances the start between the cost's and the constraints' scales.
     pub start_exponent: f64,
 }
 
@@ -260,8 +260,8 @@ pub struct RiccatiQp {
     degree: usize,
 }
 
-/// Default of [`RiccatiOptions::warm_start_floor`]: see its measurement in the README (A N = 20 /
-/// N = 30 Q15 closed loops, interior-point iterations against the floor).
+/// Default of [`RiccatiOptions::warm_start_floor`]: small enough to keep the previous QP's active
+/// set, large enough to stay clear of the barrier's breakdown.
 const WARM_START_FLOOR: f64 = 1e-8;
 
 /// Largest barrier weight lambda / s condensed into a stage Hessian (an s that underflowed to 0
