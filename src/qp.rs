@@ -1,4 +1,5 @@
-//! Convex QP subproblems in conic form, the solver trait the SQP talks to, and a fixed-pattern
+//! Convex QP subproblems: the stage-wise QP the OCP fills ([`stage`]), its flat conic form
+//! ([`flat`] flattens one into the other), the solver trait the SQP talks to, and a fixed-pattern
 //! sparse matrix type. The Clarabel backend lives in [`clarabel_qp`], the stage-wise Riccati
 //! interior-point backend in [`riccati`].
 //!

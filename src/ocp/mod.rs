@@ -1,5 +1,5 @@
-//! The multiple-shooting OCP of DESIGN.md section 4: the layout of variables and rows, the
-//! linearisation at a trajectory, the SQP's QP subproblem (fixed sparsity, values filled in place),
+//! The multiple-shooting OCP of DESIGN.md section 4: the linearisation at a trajectory, the
+//! SQP's QP subproblem (fixed sparsity, values filled in place),
 //! and the exact evaluation of cost, constraint violations, merit function and KKT residuals.
 //!
 //! ```text
@@ -24,9 +24,12 @@
 //!      -grad_x g' d_xk - grad_u g' d_uk - s <= g                    (swept rows)
 //!      (sqrt(eps) + t, e_N + d_xN) in SOC_5,   slacks >= 0
 //! ```
-//! Rows: Zero(4 + 4N) [x_0, dynamics], Nonneg [inputs 4N, speeds 4N, obstacles N n_ob, swept
-//! N n_ob, slacks],
-//! SOC(5) for approach B. All 4x4 and 4x2 Jacobian blocks are in the pattern, zeros included.
+//! The OCP fills this QP stage by stage as a [`StageQp`] (families: speeds, obstacles, swept
+//! rows; the terminal cone), which [`FlatQp`] flattens for the solvers: Zero(4 + 4N) [x_0,
+//! dynamics], Nonneg [inputs 4N, speeds 4N, obstacles N n_ob, swept N n_ob, slacks], SOC(5) for
+//! approach B (`crate::qp::flat` owns that order). The module's parts: `rows` (the
+//! constraint families' values and Jacobians), `stage_qp` (the stage-wise QP), `hessian`
+//! (Hessian strategies), `merit` (merit function and KKT residuals).
 
 use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
 use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6, Vector6};
@@ -49,7 +52,8 @@ pub(crate) use hessian::Curvature;
 use hessian::project_psd;
 pub(crate) use merit::{KktResiduals, MeritParts};
 use rows::obstacle_rows;
-use stage_qp::{OBSTACLE, SPEED, SWEPT, stage_qp_pattern};
+use stage_qp::stage_qp_pattern;
+pub use stage_qp::{OBSTACLE, SPEED, SWEPT};
 
 /// How far [`Ocp::close_defects`] may move a state, relative to the largest defect it closes.
 const ROLLOUT_MOVE: f64 = 10.0;
@@ -330,6 +334,11 @@ impl Ocp {
 
     pub fn qp(&self) -> &QpData {
         self.flat.qp()
+    }
+
+    /// Where the stage-wise QP's blocks sit in [`Ocp::qp`].
+    pub fn flat_layout(&self) -> &FlatLayout {
+        &self.flat.layout
     }
 
     /// The stage of every QP column, for [`crate::qp::RiccatiQp`].

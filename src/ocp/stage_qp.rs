@@ -7,10 +7,10 @@ use nalgebra::DVector;
 use super::*;
 use crate::qp::stage::{Family, QpStage, Sides, StageQp, StageRows, TerminalCone};
 
-/// The row families of the OCP, in the QP's order.
-pub(super) const SPEED: usize = 0;
-pub(super) const OBSTACLE: usize = 1;
-pub(super) const SWEPT: usize = 2;
+/// The row families of the OCP, in the QP's order (indices into [`StageQp::families`]).
+pub const SPEED: usize = 0;
+pub const OBSTACLE: usize = 1;
+pub const SWEPT: usize = 2;
 
 /// The stage-wise QP of `lay`: states (theta1, omega1, theta2, omega2) and inputs on every
 /// stage but the last; speeds and obstacles on the nodes 1..N, swept rows on the intervals
