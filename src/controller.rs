@@ -36,7 +36,8 @@ use crate::error::NmpcError;
 use crate::guess::{self, ConfigGrid, GuessProblem};
 use crate::model;
 use crate::ocp::{Ocp, SlackInfo, Trajectory};
-use crate::qp::{ClarabelQp, QpData, QpSolver, RiccatiQp, RiccatiWithFallback, StageColumn};
+use crate::qp::stage::StageQp;
+use crate::qp::{ClarabelQp, QpSolver, RiccatiQp, RiccatiWithFallback};
 use crate::settings::{Approach, Hessian, Mode, QpBackend, Settings};
 use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
 
@@ -167,36 +168,26 @@ impl StepReport {
     }
 }
 
-/// Builds the QP solver for a QP pattern and the stage of each of its columns (called at
-/// construction and when tunable settings change; the solver is then re-solved with new values of
-/// the same pattern).
-pub type QpFactory = fn(&QpData, &[StageColumn]) -> Result<Box<dyn QpSolver + Send>, NmpcError>;
+/// Builds the QP solver for a stage-wise QP (called at construction and when tunable settings
+/// change; the solver is then re-solved with new values of the same pattern, in its flat form).
+pub type QpFactory = fn(&StageQp) -> Result<Box<dyn QpSolver + Send>, NmpcError>;
 
 /// [`QpFactory`] of [`QpBackend::Clarabel`].
-pub fn clarabel_factory(
-    qp: &QpData,
-    _columns: &[StageColumn],
-) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
-    Ok(Box::new(ClarabelQp::new(qp)?))
+pub fn clarabel_factory(sqp: &StageQp) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+    Ok(Box::new(ClarabelQp::for_stage_qp(sqp)?))
 }
 
-/// [`QpFactory`] of [`QpBackend::Riccati`]: an error if the QP is not stage-wise.
-pub fn riccati_factory(
-    qp: &QpData,
-    columns: &[StageColumn],
-) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
-    Ok(Box::new(RiccatiQp::new(qp, columns)?))
+/// [`QpFactory`] of [`QpBackend::Riccati`]: an error if the QP is inconsistent.
+pub fn riccati_factory(sqp: &StageQp) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+    Ok(Box::new(RiccatiQp::new(sqp)?))
 }
 
-/// [`QpFactory`] of [`QpBackend::Auto`]: Riccati where the structure allows (with Clarabel for
-/// the QPs it fails on or, with B's cone, needs more than 50 iterations for), else Clarabel.
-pub fn auto_factory(
-    qp: &QpData,
-    columns: &[StageColumn],
-) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
-    match RiccatiWithFallback::new(qp, columns) {
+/// [`QpFactory`] of [`QpBackend::Auto`]: Riccati (with Clarabel for the QPs it fails on or,
+/// with B's cone, needs more than 50 iterations for), else Clarabel.
+pub fn auto_factory(sqp: &StageQp) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+    match RiccatiWithFallback::new(sqp) {
         Ok(s) => Ok(Box::new(s)),
-        Err(_) => clarabel_factory(qp, columns),
+        Err(_) => clarabel_factory(sqp),
     }
 }
 
@@ -372,7 +363,7 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
     ocp.set_problem(xt, xt);
     ocp.linearize(&traj);
     ocp.fill_qp(&traj, None);
-    let mut qp = factory(ocp.qp(), &ocp.column_stages())?;
+    let mut qp = factory(ocp.stage_qp())?;
     if s.mode == Mode::Sqp {
         qp.set_accuracy(QP_ACCURACY * s.solver.kkt_tol);
     }

@@ -17,7 +17,7 @@ pub mod riccati;
 pub mod stage;
 
 pub use clarabel_qp::ClarabelQp;
-pub use riccati::{RiccatiOptions, RiccatiQp, RiccatiWithFallback, StageColumn};
+pub use riccati::{RiccatiOptions, RiccatiQp, RiccatiWithFallback};
 
 /// Compressed sparse column matrix with a fixed pattern.
 #[derive(Debug, Clone, PartialEq)]

@@ -7,7 +7,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use arm_nmpc::closed_loop::PLANT_SUBSTEP;
 use arm_nmpc::controller::{BRAKING_GAIN, PREDICTION_SUBSTEP, QpFactory};
-use arm_nmpc::qp::{ClarabelQp, QpData, QpOutcome, QpSolver, QpStatus, StageColumn};
+use arm_nmpc::qp::stage::StageQp;
+use arm_nmpc::qp::{ClarabelQp, QpData, QpOutcome, QpSolver, QpStatus};
 use arm_nmpc::{Fallback, Input, Mode, Nmpc, NmpcError, Settings, SolveStatus, State, StepReport};
 
 fn paper_x0() -> State {
@@ -260,8 +261,8 @@ impl QpSolver for Flaky {
     }
 }
 
-fn flaky(qp: &QpData, _columns: &[StageColumn]) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
-    Ok(Box::new(Flaky(ClarabelQp::new(qp)?)))
+fn flaky(sqp: &StageQp) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+    Ok(Box::new(Flaky(ClarabelQp::for_stage_qp(sqp)?)))
 }
 
 #[test]

@@ -10,7 +10,9 @@ use arm_nmpc::closed_loop::{self, CONVERGENCE_TOL};
 use arm_nmpc::ocp::{OBSTACLE, Ocp, SPEED};
 use arm_nmpc::qp::clarabel_qp::ClarabelOptions;
 use arm_nmpc::qp::flat::FlatLayout;
-use arm_nmpc::qp::{ClarabelQp, QpData, QpOutcome, QpSolver, QpStatus, RiccatiQp, StageColumn};
+use arm_nmpc::qp::flat::FlatQp;
+use arm_nmpc::qp::stage::StageQp;
+use arm_nmpc::qp::{ClarabelQp, QpData, QpOutcome, QpSolver, QpStatus, RiccatiQp};
 use arm_nmpc::{
     Approach, Integrator, Mode, Nmpc, NmpcError, QpBackend, Settings, SolveStatus, State,
 };
@@ -216,18 +218,18 @@ impl QpSolver for Both {
     }
 }
 
-fn both(qp: &QpData, columns: &[StageColumn]) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+fn both(sqp: &StageQp) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
     Ok(Box::new(Both {
         // The reference at its most accurate.
         c: ClarabelQp::with_options(
-            qp,
+            FlatQp::new(sqp).qp(),
             ClarabelOptions {
                 iterative_refinement: true,
                 tolerance: 1e-11,
                 ..ClarabelOptions::default()
             },
         )?,
-        r: RiccatiQp::new(qp, columns)?,
+        r: RiccatiQp::new(sqp)?,
     }))
 }
 

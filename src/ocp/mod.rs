@@ -35,9 +35,9 @@ use arm_model::{ClearanceConstraint, Input, State, clearance_constraints};
 use nalgebra::{Matrix2, Matrix4, Matrix4x2, Matrix4x6, Matrix6, Vector6};
 
 use crate::model;
+use crate::qp::QpData;
 use crate::qp::flat::{FlatLayout, FlatQp};
 use crate::qp::stage::StageQp;
-use crate::qp::{QpData, StageColumn};
 use crate::settings::{Approach, Hessian, Settings};
 use crate::swept::{SweptClearance, swept_clearances};
 
@@ -341,9 +341,9 @@ impl Ocp {
         &self.flat.layout
     }
 
-    /// The stage of every QP column, for [`crate::qp::RiccatiQp`].
-    pub fn column_stages(&self) -> Vec<StageColumn> {
-        self.flat.column_stages(&self.sqp)
+    /// The stage-wise QP [`Ocp::fill_qp`] writes, from which the QP solvers are built.
+    pub fn stage_qp(&self) -> &StageQp {
+        &self.sqp
     }
 
     /// Set the measurement `x_0` must equal and the (equivalent) target state.

@@ -18,6 +18,8 @@ use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 
+use super::flat::FlatQp;
+use super::stage::StageQp;
 use super::{Cone, Csc, QpData, QpOutcome, QpSolver, QpStatus};
 use crate::error::NmpcError;
 
@@ -110,6 +112,13 @@ impl ClarabelQp {
     /// equilibration is computed from `qp`'s values).
     pub fn new(qp: &QpData) -> Result<ClarabelQp, NmpcError> {
         ClarabelQp::with_options(qp, ClarabelOptions::for_qp(qp))
+    }
+
+    /// The solver of the flat form of `sqp` ([`FlatQp`], the layout of every solve).
+    pub fn for_stage_qp(sqp: &StageQp) -> Result<ClarabelQp, NmpcError> {
+        sqp.check()
+            .map_err(|e| NmpcError::Setup(format!("stage-wise QP: {e}")))?;
+        ClarabelQp::new(FlatQp::new(sqp).qp())
     }
 
     pub fn with_options(qp: &QpData, options: ClarabelOptions) -> Result<ClarabelQp, NmpcError> {

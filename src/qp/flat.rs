@@ -13,7 +13,7 @@
 //! diagonal; A holds every entry of A_k and B_k, zeros included.
 
 use super::stage::{Sides, StageQp};
-use super::{Cone, Csc, QpData, StageColumn};
+use super::{Cone, Csc, QpData};
 
 /// Where each block of a [`StageQp`] sits in the flat QP.
 #[derive(Debug, Clone, PartialEq)]
@@ -202,39 +202,6 @@ impl FlatQp {
 
     pub fn qp(&self) -> &QpData {
         &self.qp
-    }
-
-    /// The stage of every column, for [`super::RiccatiQp`]: x_k and u_k on stage k, a slack on
-    /// its row's stage, the terminal slack on the last stage.
-    pub fn column_stages(&self, sqp: &StageQp) -> Vec<StageColumn> {
-        let l = &self.layout;
-        let last = sqp.n_stages() - 1;
-        let mut out = vec![
-            StageColumn {
-                stage: last,
-                state: false
-            };
-            l.cols
-        ];
-        for (k, st) in sqp.stages.iter().enumerate() {
-            for i in 0..st.nx {
-                out[l.col_x[k] + i] = StageColumn {
-                    stage: k,
-                    state: true,
-                };
-            }
-            for j in 0..st.nu {
-                out[l.col_u[k] + j].stage = k;
-            }
-            for (f, fam) in sqp.families.iter().enumerate() {
-                if fam.soft {
-                    for i in 0..st.rows[f].rows() {
-                        out[l.col_s[f][k] + i].stage = k;
-                    }
-                }
-            }
-        }
-        out
     }
 
     /// Write the values of `sqp` (same pattern as at [`FlatQp::new`]) into the flat QP.
@@ -480,15 +447,6 @@ mod tests {
                 vec![0.0, 0.0, 0.0, 0.0, -1.0],
                 vec![0.0, -1.0, 0.0, 0.0, 0.0],
             ]
-        );
-        let stages: Vec<(usize, bool)> = flat
-            .column_stages(&sqp)
-            .iter()
-            .map(|c| (c.stage, c.state))
-            .collect();
-        assert_eq!(
-            stages,
-            vec![(0, true), (1, true), (0, false), (1, false), (1, false)]
         );
         // A row pattern outside its stage is refused.
         let mut bad = sqp.clone();

@@ -98,7 +98,7 @@ fn qp_solve(c: &mut Criterion) {
         ocp.fill_qp(&plan, None);
         let qp = ocp.qp().clone();
         let mut clarabel = ClarabelQp::new(&qp).expect("clarabel");
-        let mut riccati = RiccatiQp::new(&qp, &ocp.column_stages()).expect("stage-wise");
+        let mut riccati = RiccatiQp::new(ocp.stage_qp()).expect("stage-wise");
         group.bench_with_input(BenchmarkId::new("clarabel", n), &n, |b, _| {
             b.iter(|| black_box(clarabel.solve(&qp)))
         });

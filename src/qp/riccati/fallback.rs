@@ -22,11 +22,11 @@ pub struct RiccatiWithFallback {
 }
 
 impl RiccatiWithFallback {
-    /// Both solvers for `qp` (an error if it is not stage-wise under `columns`).
-    pub fn new(qp: &QpData, columns: &[StageColumn]) -> Result<RiccatiWithFallback, NmpcError> {
+    /// Both solvers for `sqp` (Clarabel on its flat form).
+    pub fn new(sqp: &StageQp) -> Result<RiccatiWithFallback, NmpcError> {
         Ok(RiccatiWithFallback {
-            riccati: RiccatiQp::new(qp, columns)?,
-            clarabel: crate::qp::ClarabelQp::new(qp)?,
+            riccati: RiccatiQp::new(sqp)?,
+            clarabel: crate::qp::ClarabelQp::for_stage_qp(sqp)?,
             fell_back: false,
             fallbacks: 0,
         })

@@ -1,22 +1,23 @@
-//! A structure-exploiting primal-dual interior-point backend of [`QpSolver`] for stage-wise QPs
-//! with Zero and Nonneg cones (the OCP's QPs of approach A): Mehrotra predictor-corrector, each
-//! Newton system solved by a Riccati recursion over the stages, so a solve costs O(N).
+//! A structure-exploiting primal-dual interior-point backend of [`QpSolver`] for the stage-wise
+//! QP ([`StageQp`]): Mehrotra predictor-corrector, each Newton system solved by a Riccati
+//! recursion over the stages, so a solve costs O(N). It iterates on the QP's flat form
+//! ([`FlatQp`], the layout of the SQP's steps and multipliers), whose blocks it knows stage by
+//! stage from the [`StageQp`] it is built from.
 //!
 //! ```text
-//! stage k:  z_k = (x_k, v_k, s_k)   states, inputs (those in the dynamics first), private slacks
-//! Zero rows:    x_0 = b (one unit entry per state of stage 0),
-//!               x_(k+1),i + (entries on stage k) = b   (one unit entry on a state of stage k + 1)
-//! Nonneg rows:  entries on the columns of one stage only
+//! stage k:  z_k = (x_k, v_k, s_k)   states, inputs (u_k first, then the terminal slack),
+//!                                   the soft rows' slacks
+//! Zero rows:    x_0 = x0,  x_(k+1) - A_k x_k - B_k u_k = c_k
+//! Nonneg rows:  input boxes, the families' rows, the slacks' bounds (each on one stage)
 //! P:            block diagonal by stage
 //! Newton step:  H_k = P_k + G_k' W G_k (inequality rows condensed, W = lambda / s), private
 //!               slacks eliminated from H_k (D = P_ss + sum W c^2, cancellation-free form), then
 //!               M_k = H_k + [A B]' P_(k+1) [A B],  L L' = M_vv,  Y = L^-1 M_vx,  P_k = M_xx - Y'Y
 //! ```
-//! A private slack is an input outside the dynamics, in Nonneg rows only, with no Hessian entry
-//! but its diagonal, never two in one row (the OCP's obstacle and speed slacks): eliminating it
-//! before the recursion keeps the input block at the true inputs and, with a positive slack whose
-//! rows' W spans 1e20, avoids the cancellation in `M_xx - Y'Y` that would otherwise lose the dual
-//! residual.
+//! A soft row's slack is private to its rows (Nonneg rows only, no Hessian entry but its
+//! diagonal, one per row): eliminating it before the recursion keeps the input block at the true
+//! inputs and, with a positive slack whose rows' W spans 1e20, avoids the cancellation in
+//! `M_xx - Y'Y` that would otherwise lose the dual residual.
 //!
 //! The start is Mehrotra's (the Newton system with W = I and a scaled objective, shifted into the
 //! orthant), or, when the caller passes the multipliers of the previous QP of the same pattern
@@ -25,13 +26,15 @@
 //! iterations refine each direction once; the end game relaxes the fraction to the boundary; and
 //! an iterate within 100 times the gap tolerance is kept, so that a nearly degenerate QP whose
 //! factorisation breaks down before the full tolerance still returns it.
-//! Everything is allocated by [`RiccatiQp::new`], which validates the structure and returns an
-//! error for anything that is not stage-wise (the caller then uses Clarabel). The step's
+//! Everything is allocated by [`RiccatiQp::new`], which returns an error for a [`StageQp`] that
+//! fails [`StageQp::check`] (the caller then uses Clarabel). The step's
 //! equality residuals are part of the Newton system (infeasible start), the multipliers of the
 //! Zero rows come out of the recursion as minus the cost-to-go gradients.
 
 use nalgebra::{DMatrix, DVector};
 
+use super::flat::FlatQp;
+use super::stage::StageQp;
 use super::{Cone, Csc, QpData, QpOutcome, QpSolver, QpStatus};
 use crate::error::NmpcError;
 
@@ -45,15 +48,6 @@ mod tests;
 
 use cone::SocBlock;
 pub use fallback::RiccatiWithFallback;
-
-/// Where a QP column sits in the stage-wise structure.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct StageColumn {
-    /// Stage 0..=N.
-    pub stage: usize,
-    /// A state of the stage (x_k); otherwise an input or slack (v_k).
-    pub state: bool,
-}
 
 /// Options of the interior-point method.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,175 +1,79 @@
-//! The stage-wise structure of a QP read from its sparsity pattern and [`StageColumn`]s, and
-//! the allocation of every buffer a solve needs.
+//! The solver's stages read from a [`StageQp`] and the places its flat form
+//! ([`FlatQp`]) gives each block, and the allocation of every buffer a solve needs.
 
 use super::*;
 
 impl RiccatiQp {
-    /// Validate that `qp` is stage-wise under `columns` (one entry per column) and allocate
-    /// everything; an error says what is not stage-wise.
-    pub fn new(qp: &QpData, columns: &[StageColumn]) -> Result<RiccatiQp, NmpcError> {
-        RiccatiQp::with_options(qp, columns, RiccatiOptions::default())
+    /// Read the stages of `sqp` (which must pass [`StageQp::check`]) and allocate everything
+    /// for its flat form ([`FlatQp`], the layout every solve reads and writes).
+    pub fn new(sqp: &StageQp) -> Result<RiccatiQp, NmpcError> {
+        RiccatiQp::with_options(sqp, RiccatiOptions::default())
     }
 
-    pub fn with_options(
-        qp: &QpData,
-        columns: &[StageColumn],
-        options: RiccatiOptions,
-    ) -> Result<RiccatiQp, NmpcError> {
-        qp.check_dimensions().map_err(setup)?;
+    pub fn with_options(sqp: &StageQp, options: RiccatiOptions) -> Result<RiccatiQp, NmpcError> {
+        sqp.check().map_err(setup)?;
+        let flat = FlatQp::new(sqp);
+        let (qp, l) = (flat.qp(), &flat.layout);
         let n = qp.n();
         let m = qp.m();
-        if columns.len() != n {
-            return Err(setup(format!(
-                "stage map has {} columns, the QP {n}",
-                columns.len()
-            )));
-        }
-        let n_stages = columns.iter().map(|c| c.stage + 1).max().unwrap_or(0);
-        if n_stages == 0 {
-            return Err(setup("no columns".into()));
-        }
-        let mut is_ineq = vec![false; m];
-        let mut is_soc = vec![false; m];
-        let mut soc_rows: Vec<(usize, usize)> = Vec::new();
-        let mut row = 0;
-        for c in &qp.cones {
-            match *c {
-                Cone::Nonneg(k) => is_ineq[row..row + k].fill(true),
-                Cone::Soc(k) => {
-                    is_soc[row..row + k].fill(true);
-                    soc_rows.push((row, k));
-                }
-                Cone::Zero(_) => {}
+        let n_stages = sqp.n_stages();
+        let last = n_stages - 1;
+        // The stage of every column: x_k and u_k on stage k, a soft row's slack on its row's
+        // stage (a private slack: it appears in that row's Nonneg rows and its own bound only),
+        // the terminal slack on the last stage.
+        let mut col_stage = vec![last; n];
+        let mut is_state = vec![false; n];
+        let mut private = vec![false; n];
+        for (k, st) in sqp.stages.iter().enumerate() {
+            for j in l.col_x[k]..l.col_x[k] + st.nx {
+                col_stage[j] = k;
+                is_state[j] = true;
             }
-            row += c.rows();
+            col_stage[l.col_u[k]..l.col_u[k] + st.nu].fill(k);
+            for (f, fam) in sqp.families.iter().enumerate() {
+                if fam.soft {
+                    let c = l.col_s[f][k];
+                    col_stage[c..c + st.rows[f].rows()].fill(k);
+                    private[c..c + st.rows[f].rows()].fill(true);
+                }
+            }
         }
-        // Row-wise entries: (col, nzval index).
+        // Rows: the Zero rows (initial state, then each stage's dynamics), the Nonneg rows with
+        // their stage, the terminal cone.
+        let soc_lo = l.row_soc.unwrap_or(m);
+        let mut is_ineq = vec![false; m];
+        is_ineq[l.n_eq..soc_lo].fill(true);
+        let mut dyn_block: Vec<Option<usize>> = vec![None; m];
+        let mut ineq_stage = vec![0usize; m];
+        for (k, st) in sqp.stages.iter().enumerate() {
+            dyn_block[l.row_dyn[k]..l.row_dyn[k] + st.nx1()].fill(Some(k));
+            ineq_stage[l.row_box[k]..l.row_box[k] + 2 * st.nu].fill(k);
+            for f in 0..sqp.families.len() {
+                let r = &st.rows[f];
+                let rows: usize = r
+                    .sides
+                    .iter()
+                    .map(|s| usize::from(s.lower()) + usize::from(s.upper()))
+                    .sum();
+                ineq_stage[l.row_fam[f][k]..l.row_fam[f][k] + rows].fill(k);
+            }
+        }
+        for c in l.n_w..l.cols {
+            ineq_stage[l.row_sl + (c - l.n_w)] = col_stage[c];
+        }
+        let soc_rows: Vec<(usize, usize)> = sqp
+            .terminal
+            .as_ref()
+            .map(|t| (soc_lo, 1 + t.offset.len()))
+            .into_iter()
+            .collect();
+        // Row-wise entries of the flat A: (col, nzval index).
         let a = &qp.a;
+        let pm = &qp.p;
         let mut rows: Vec<Vec<(usize, usize)>> = vec![Vec::new(); m];
         for j in 0..n {
             for p in a.colptr[j]..a.colptr[j + 1] {
                 rows[a.rowval[p]].push((j, p));
-            }
-        }
-        // Zero rows: initial-state rows and dynamics rows.
-        // cover[col] = (row, nzval index) of the unit entry that defines state `col`.
-        let mut cover: Vec<Option<(usize, usize)>> = vec![None; n];
-        let mut dyn_block: Vec<Option<usize>> = vec![None; m];
-        let mut x0_rows_unordered = Vec::new();
-        for r in 0..m {
-            if is_ineq[r] || is_soc[r] {
-                continue;
-            }
-            let e = &rows[r];
-            let hi = e.iter().map(|&(j, _)| columns[j].stage).max();
-            let Some(hi) = hi else {
-                return Err(setup(format!("equality row {r} has no entries")));
-            };
-            let top: Vec<&(usize, usize)> =
-                e.iter().filter(|&&(j, _)| columns[j].stage == hi).collect();
-            let lower_ok = e
-                .iter()
-                .all(|&(j, _)| columns[j].stage == hi || (hi > 0 && columns[j].stage == hi - 1));
-            let unit = if top.len() == 1 && columns[top[0].0].state && lower_ok {
-                Some(*top[0])
-            } else {
-                None
-            };
-            let Some((col, p)) = unit else {
-                return Err(setup(format!(
-                    "equality row {r} is neither an initial-state row nor a dynamics row"
-                )));
-            };
-            if hi == 0 && e.len() != 1 {
-                return Err(setup(format!(
-                    "equality row {r} on stage 0 has {} entries, expected one",
-                    e.len()
-                )));
-            }
-            if a.nzval[p] != 1.0 {
-                return Err(setup(format!(
-                    "equality row {r}: coefficient of its state is {}, expected 1",
-                    a.nzval[p]
-                )));
-            }
-            if cover[col].is_some() {
-                return Err(setup(format!("state column {col} is defined by two rows")));
-            }
-            cover[col] = Some((r, p));
-            if hi == 0 {
-                x0_rows_unordered.push(r);
-            } else {
-                dyn_block[r] = Some(hi - 1);
-            }
-        }
-        for j in 0..n {
-            if columns[j].state && cover[j].is_none() {
-                return Err(setup(format!(
-                    "state column {j} (stage {}) has no initial-state or dynamics row",
-                    columns[j].stage
-                )));
-            }
-        }
-        // P block diagonal by stage.
-        let pm = &qp.p;
-        for j in 0..n {
-            for p in pm.colptr[j]..pm.colptr[j + 1] {
-                let i = pm.rowval[p];
-                if columns[i].stage != columns[j].stage {
-                    return Err(setup(format!(
-                        "P couples columns {i} and {j} of stages {} and {}",
-                        columns[i].stage, columns[j].stage
-                    )));
-                }
-            }
-        }
-        // Nonneg rows on one stage.
-        let mut ineq_stage = vec![0usize; m];
-        for r in 0..m {
-            if !is_ineq[r] {
-                continue;
-            }
-            let mut st = None;
-            for &(j, _) in &rows[r] {
-                match st {
-                    None => st = Some(columns[j].stage),
-                    Some(s) if s != columns[j].stage => {
-                        return Err(setup(format!(
-                            "inequality row {r} touches stages {s} and {}",
-                            columns[j].stage
-                        )));
-                    }
-                    _ => {}
-                }
-            }
-            ineq_stage[r] = st.unwrap_or(0);
-        }
-
-        // Private slacks: inputs outside the dynamics, in Nonneg rows only, with no Hessian entry
-        // but their diagonal, and never two in one row.
-        let mut private = vec![false; n];
-        for j in 0..n {
-            if columns[j].state {
-                continue;
-            }
-            let in_eq = (a.colptr[j]..a.colptr[j + 1]).any(|p| !is_ineq[a.rowval[p]]);
-            let p_off = (pm.colptr[j]..pm.colptr[j + 1]).any(|p| pm.rowval[p] != j);
-            private[j] = !in_eq && !p_off && a.colptr[j + 1] > a.colptr[j];
-        }
-        for j in 0..n {
-            for p in pm.colptr[j]..pm.colptr[j + 1] {
-                let i = pm.rowval[p];
-                if i != j {
-                    private[i] = false;
-                }
-            }
-        }
-        for r in 0..m {
-            let count = rows[r].iter().filter(|&&(j, _)| private[j]).count();
-            if count > 1 {
-                for &(j, _) in &rows[r] {
-                    private[j] = false;
-                }
             }
         }
 
@@ -178,31 +82,18 @@ impl RiccatiQp {
         let mut stages = Vec::with_capacity(n_stages);
         let mut unit_entries = Vec::new();
         for k in 0..n_stages {
-            // States: in the order of the rows defining them.
-            let mut states: Vec<(usize, usize)> = (0..n)
-                .filter(|&j| columns[j].stage == k && columns[j].state)
-                .map(|j| (cover[j].unwrap().0, j))
-                .collect();
-            states.sort();
-            // Inputs: those in the dynamics rows of this stage first.
-            let mut dynamic = vec![false; n];
-            for r in 0..m {
-                if dyn_block[r] == Some(k) {
-                    for &(j, _) in &rows[r] {
-                        if columns[j].stage == k && !columns[j].state {
-                            dynamic[j] = true;
-                        }
-                    }
-                }
-            }
+            // States in order; the inputs in the dynamics (u_k, k < N) first, then the other
+            // inputs (the terminal slack), then the private slacks.
+            let st = &sqp.stages[k];
+            let dynamic = |j: usize| k < last && (l.col_u[k]..l.col_u[k] + st.nu).contains(&j);
             let inputs: Vec<usize> = (0..n)
-                .filter(|&j| columns[j].stage == k && !columns[j].state)
+                .filter(|&j| col_stage[j] == k && !is_state[j])
                 .collect();
-            let mut cols: Vec<usize> = states.iter().map(|&(_, j)| j).collect();
+            let mut cols: Vec<usize> = (l.col_x[k]..l.col_x[k] + st.nx).collect();
             let nx = cols.len();
-            cols.extend(inputs.iter().filter(|&&j| dynamic[j]));
+            cols.extend(inputs.iter().filter(|&&j| dynamic(j)));
             let nd = cols.len() - nx;
-            cols.extend(inputs.iter().filter(|&&j| !dynamic[j] && !private[j]));
+            cols.extend(inputs.iter().filter(|&&j| !dynamic(j) && !private[j]));
             let nv = cols.len() - nx;
             cols.extend(inputs.iter().filter(|&&j| private[j]));
             for (i, &j) in cols.iter().enumerate() {
@@ -259,7 +150,7 @@ impl RiccatiQp {
             });
         }
         let mut x0_rows = vec![0usize; stages[0].nx];
-        for &r in &x0_rows_unordered {
+        for r in 0..sqp.x0.len() {
             let (j, _) = rows[r][0];
             x0_rows[local[j]] = r;
             unit_entries.push(rows[r][0].1);
@@ -271,7 +162,7 @@ impl RiccatiQp {
                 for r in 0..m {
                     if dyn_block[r] == Some(k) {
                         for &(j, p) in &rows[r] {
-                            if columns[j].stage == k + 1 {
+                            if col_stage[j] == k + 1 {
                                 dyn_rows[local[j]] = r;
                                 unit_entries.push(p);
                             }
@@ -281,7 +172,7 @@ impl RiccatiQp {
                 let mut entries = Vec::new();
                 for (i, &r) in dyn_rows.iter().enumerate() {
                     for &(j, p) in &rows[r] {
-                        if columns[j].stage == k {
+                        if col_stage[j] == k {
                             entries.push((p, i, local[j]));
                         }
                     }
@@ -295,14 +186,12 @@ impl RiccatiQp {
                 st.pg = DMatrix::zeros(nx1, nxd);
                 st.c = DVector::zeros(nx1);
                 st.w = DVector::zeros(nx1);
-            } else if (0..m).any(|r| dyn_block[r] == Some(k)) {
-                return Err(setup(format!("dynamics rows out of the last stage {k}")));
             }
         }
         for j in 0..n {
             for p in pm.colptr[j]..pm.colptr[j + 1] {
                 let i = pm.rowval[p];
-                let st = &mut stages[columns[j].stage];
+                let st = &mut stages[col_stage[j]];
                 if private[j] {
                     st.priv_p[local[j] - st.nx - st.nv] = Some(p);
                 } else {
@@ -409,45 +298,21 @@ impl RiccatiQp {
                 }
             }
         }
-        // Second-order cones: every entry of a cone on one stage's columns.
+        // The terminal cone: on the last stage's states and the terminal slack.
         let mut socs = Vec::with_capacity(soc_rows.len());
         for &(lo, dim) in &soc_rows {
-            let mut stage = None;
             let mut ptr = vec![0usize];
             let mut ent = Vec::new();
             for r in lo..lo + dim {
                 for &(j, p) in &rows[r] {
-                    let k = columns[j].stage;
-                    match stage {
-                        None => stage = Some(k),
-                        Some(s) if s != k => {
-                            return Err(setup(format!(
-                                "second-order cone at row {lo} touches stages {s} and {k}"
-                            )));
-                        }
-                        _ => {}
-                    }
                     ent.push((j, local[j], p));
                 }
                 ptr.push(ent.len());
             }
-            let Some(stage) = stage else {
-                return Err(setup(format!(
-                    "second-order cone at row {lo} has no entries"
-                )));
-            };
-            let nv_ok = ent
-                .iter()
-                .all(|&(_, lj, _)| lj < stages[stage].nx + stages[stage].nv);
-            if !nv_ok {
-                return Err(setup(format!(
-                    "second-order cone at row {lo} touches an eliminated slack"
-                )));
-            }
             socs.push(SocBlock {
                 lo,
                 dim,
-                stage,
+                stage: last,
                 ptr,
                 val: vec![0.0; ent.len()],
                 ent,

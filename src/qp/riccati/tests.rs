@@ -1,6 +1,7 @@
 use super::cone::{arrow_solve, jordan, mat_vec, soc_min_eig, soc_step};
 use super::*;
 use crate::ocp::Ocp;
+use crate::qp::stage::{Family, QpStage, Sides, StageRows};
 use crate::settings::{Approach, Integrator, Settings};
 use arm_model::{Convention, State};
 
@@ -8,76 +9,58 @@ fn close(a: f64, b: f64, tol: f64) {
     assert!((a - b).abs() <= tol, "{a} vs {b}");
 }
 
-/// A matrix with the nonzeros of `rows` only in its pattern.
-fn sparse(rows: &[&[f64]]) -> Csc {
-    let mut entries = Vec::new();
-    let mut values = Vec::new();
-    for (i, row) in rows.iter().enumerate() {
-        for (j, &v) in row.iter().enumerate() {
-            if v != 0.0 {
-                entries.push((i, j));
-                values.push(v);
-            }
-        }
+/// One stage of inputs only (no states, no dynamics): cost `1/2 u' H u + g' u`, input boxes
+/// `lbu <= u <= ubu`, and `rows` as one hard family.
+fn inputs_only(h: &[f64], g: &[f64], lbu: f64, ubu: f64, rows: StageRows) -> StageQp {
+    let nu = g.len();
+    let mut st = QpStage::zeros(0, nu, 0, vec![rows]);
+    st.hess = DMatrix::from_row_slice(nu, nu, h);
+    st.grad = DVector::from_row_slice(g);
+    st.lbu.fill(lbu);
+    st.ubu.fill(ubu);
+    StageQp {
+        stages: vec![st],
+        x0: DVector::zeros(0),
+        families: vec![Family {
+            soft: false,
+            penalty: 0.0,
+        }],
+        terminal: None,
     }
-    let (mut m, slot) = Csc::from_pattern(rows.len(), rows[0].len(), &entries);
-    for (k, &v) in values.iter().enumerate() {
-        m.nzval[slot[k]] = v;
-    }
-    m
 }
 
-/// Columns all on one stage, as inputs (no dynamics): any QP with Nonneg rows only is
-/// stage-wise under it.
-fn one_stage(n: usize) -> Vec<StageColumn> {
-    vec![
-        StageColumn {
-            stage: 0,
-            state: false
-        };
-        n
-    ]
+/// Solve the flat form of `sqp` with a Riccati solver built from it.
+fn solved(sqp: &StageQp) -> (RiccatiQp, QpOutcome) {
+    let flat = FlatQp::new(sqp);
+    let mut s = RiccatiQp::new(sqp).unwrap();
+    let out = s.solve(flat.qp());
+    (s, out)
 }
 
 #[test]
 fn inequality_qp_solution_and_multiplier() {
-    // min 1/2 (x^2 + y^2) - x - y  s.t.  x + y <= 1: (1/2, 1/2), multiplier 1/2.
-    let qp = QpData {
-        p: Csc::upper_from_dense(&[&[1.0, 0.0], &[0.0, 1.0]]),
-        q: vec![-1.0, -1.0],
-        a: Csc::from_dense(&[&[1.0, 1.0]]),
-        b: vec![1.0],
-        cones: vec![Cone::Nonneg(1)],
-    };
-    let mut s = RiccatiQp::new(&qp, &one_stage(2)).unwrap();
-    assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+    // min 1/2 (x^2 + y^2) - x - y  s.t.  x + y <= 1: (1/2, 1/2), multiplier 1/2 (flat rows: the
+    // four input-box rows, then the row).
+    let mut row = StageRows::new(&[Sides::Upper], &[&[0, 1]]);
+    row.val.copy_from_slice(&[1.0, 1.0]);
+    row.hi[0] = 1.0;
+    let sqp = inputs_only(&[1.0, 0.0, 0.0, 1.0], &[-1.0, -1.0], -10.0, 10.0, row);
+    let (s, out) = solved(&sqp);
+    assert_eq!(out.status, QpStatus::Solved);
     close(s.primal()[0], 0.5, 1e-9);
     close(s.primal()[1], 0.5, 1e-9);
-    close(s.dual()[0], 0.5, 1e-9);
+    close(s.dual()[4], 0.5, 1e-9);
 }
 
 #[test]
 fn box_projection_duals_on_the_active_side() {
-    // min 1/2 |z - c|^2, -1 <= z <= 1: z = clamp(c), dual |c| - 1 on the active bound.
+    // min 1/2 |u - c|^2, -1 <= u <= 1: u = clamp(c), dual |c| - 1 on the active bound.
     let c = [3.0, -0.25, -2.0];
-    let mut rows: Vec<Vec<f64>> = Vec::new();
-    for i in 0..3 {
-        let mut r = vec![0.0; 3];
-        r[i] = 1.0;
-        rows.push(r.clone());
-        r[i] = -1.0;
-        rows.push(r);
-    }
-    let rows_ref: Vec<&[f64]> = rows.iter().map(|r| r.as_slice()).collect();
-    let qp = QpData {
-        p: Csc::upper_from_dense(&[&[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]]),
-        q: c.iter().map(|v| -v).collect(),
-        a: Csc::from_dense(&rows_ref),
-        b: vec![1.0; 6],
-        cones: vec![Cone::Nonneg(6)],
-    };
-    let mut s = RiccatiQp::new(&qp, &one_stage(3)).unwrap();
-    assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+    let eye = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    let g: Vec<f64> = c.iter().map(|v| -v).collect();
+    let sqp = inputs_only(&eye, &g, -1.0, 1.0, StageRows::empty());
+    let (s, out) = solved(&sqp);
+    assert_eq!(out.status, QpStatus::Solved);
     for (z, want) in s.primal().iter().zip([1.0, -0.25, -1.0]) {
         close(*z, want, 1e-9);
     }
@@ -88,133 +71,102 @@ fn box_projection_duals_on_the_active_side() {
 }
 
 /// A two-stage LQ problem with a known solution: x0 = 1 (fixed), x1 = x0 + u0, cost
-/// 1/2 (x0^2 + u0^2 + x1^2), u0 <= -0.2 not binding, then binding at u0 <= -0.8.
-fn two_stage(bound: f64) -> (QpData, Vec<StageColumn>) {
-    // columns: x0, u0, x1
-    let qp = QpData {
-        p: sparse(&[&[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]]),
-        q: vec![0.0; 3],
-        // rows: x0 = 1; x1 - x0 - u0 = 0; u0 <= bound
-        a: sparse(&[&[1.0, 0.0, 0.0], &[-1.0, -1.0, 1.0], &[0.0, 1.0, 0.0]]),
-        b: vec![1.0, 0.0, bound],
-        cones: vec![Cone::Zero(2), Cone::Nonneg(1)],
-    };
-    let cols = vec![
-        StageColumn {
-            stage: 0,
-            state: true,
-        },
-        StageColumn {
-            stage: 0,
-            state: false,
-        },
-        StageColumn {
-            stage: 1,
-            state: true,
-        },
-    ];
-    (qp, cols)
+/// 1/2 (x0^2 + u0^2 + x1^2), `u0 <= bound` as a hard row, |u0| <= 10 not binding. Flat
+/// columns (x0, x1, u0), rows (x0 = 1, dynamics, two box rows, the bound).
+fn two_stage(bound: f64) -> StageQp {
+    let mut row = StageRows::new(&[Sides::Upper], &[&[1]]);
+    row.val[0] = 1.0;
+    row.hi[0] = bound;
+    let mut s0 = QpStage::zeros(1, 1, 1, vec![row]);
+    s0.a[(0, 0)] = 1.0;
+    s0.b[(0, 0)] = 1.0;
+    s0.hess = DMatrix::identity(2, 2);
+    s0.lbu[0] = -10.0;
+    s0.ubu[0] = 10.0;
+    let mut s1 = QpStage::zeros(1, 0, 0, vec![StageRows::empty()]);
+    s1.hess[(0, 0)] = 1.0;
+    StageQp {
+        stages: vec![s0, s1],
+        x0: DVector::from_element(1, 1.0),
+        families: vec![Family {
+            soft: false,
+            penalty: 0.0,
+        }],
+        terminal: None,
+    }
 }
 
 #[test]
 fn two_stage_lq_with_and_without_an_active_bound() {
     // Unconstrained: min u^2 + (1 + u)^2 -> u = -1/2, x1 = 1/2; the dynamics multiplier is
     // -x1 (stationarity in x1: x1 + y_dyn = 0), the initial one -(x0 - y_dyn) = -(1 + 1/2).
-    let (mut qp, cols) = two_stage(0.0);
-    let mut s = RiccatiQp::new(&qp, &cols).unwrap();
-    assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+    let mut sqp = two_stage(0.0);
+    let mut flat = FlatQp::new(&sqp);
+    let mut s = RiccatiQp::new(&sqp).unwrap();
+    assert_eq!(s.solve(flat.qp()).status, QpStatus::Solved);
     let z = s.primal().to_vec();
     close(z[0], 1.0, 1e-9);
-    close(z[1], -0.5, 1e-9);
-    close(z[2], 0.5, 1e-9);
+    close(z[2], -0.5, 1e-9);
+    close(z[1], 0.5, 1e-9);
     let y = s.dual().to_vec();
     close(y[1], -0.5, 1e-8);
     close(y[0], -1.5, 1e-8);
-    close(y[2], 0.0, 1e-8);
+    close(y[4], 0.0, 1e-8);
     // u0 <= -0.8: u = -0.8, x1 = 0.2, bound multiplier from u + y_dyn * (-1) + y_b = 0:
     // y_dyn = -0.2, y_b = 0.8 - 0.2 = 0.6.
-    qp.b[2] = -0.8;
-    assert_eq!(s.solve(&qp).status, QpStatus::Solved);
+    sqp.stages[0].rows[0].hi[0] = -0.8;
+    flat.fill(&sqp);
+    assert_eq!(s.solve(flat.qp()).status, QpStatus::Solved);
     let z = s.primal();
-    close(z[1], -0.8, 1e-7);
-    close(z[2], 0.2, 1e-7);
-    close(s.dual()[2], 0.6, 1e-7);
+    close(z[2], -0.8, 1e-7);
+    close(z[1], 0.2, 1e-7);
+    close(s.dual()[4], 0.6, 1e-7);
 }
 
 #[test]
-fn structures_that_are_not_stage_wise_are_refused() {
-    let (qp, cols) = two_stage(0.0);
-    // An inequality coupling two stages.
-    let mut coupled = qp.clone();
-    coupled.a = sparse(&[&[1.0, 0.0, 0.0], &[-1.0, -1.0, 1.0], &[0.0, 1.0, 1.0]]);
-    let e = RiccatiQp::new(&coupled, &cols).unwrap_err().to_string();
-    assert!(e.contains("inequality row 2 touches stages 0 and 1"), "{e}");
-    // An equality that is no dynamics row (x0 + x1 = 0 has no unit entry on stage 1 alone
-    // when it also has a coefficient 2).
-    let mut eq = qp.clone();
-    eq.a = sparse(&[&[1.0, 0.0, 0.0], &[-1.0, -1.0, 2.0], &[0.0, 1.0, 0.0]]);
-    let e = RiccatiQp::new(&eq, &cols).unwrap_err().to_string();
-    assert!(e.contains("coefficient of its state is 2"), "{e}");
-    // A Hessian coupling stages.
-    let mut hp = qp.clone();
-    hp.p = sparse(&[&[1.0, 0.0, 0.5], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]]);
-    let e = RiccatiQp::new(&hp, &cols).unwrap_err().to_string();
-    assert!(e.contains("P couples columns 0 and 2"), "{e}");
-    // A second-order cone whose rows touch two stages.
-    let mut soc = qp.clone();
-    soc.a = sparse(&[
-        &[1.0, 0.0, 0.0],
-        &[-1.0, -1.0, 1.0],
-        &[1.0, 0.0, 0.0],
-        &[0.0, 0.0, 1.0],
-    ]);
-    soc.b = vec![0.0; 4];
-    soc.cones = vec![Cone::Zero(2), Cone::Soc(2)];
-    let e = RiccatiQp::new(&soc, &cols).unwrap_err().to_string();
-    assert!(
-        e.contains("second-order cone at row 2 touches stages"),
-        "{e}"
-    );
-    // A state without a defining row.
-    let mut free = qp.clone();
-    free.cones = vec![Cone::Zero(1), Cone::Nonneg(2)];
-    let e = RiccatiQp::new(&free, &cols).unwrap_err().to_string();
-    assert!(e.contains("state column 2"), "{e}");
-    // Approach B's OCP (its terminal cone on the last stage) is accepted.
-    let s = Settings {
-        approach: Approach::B,
-        ..Settings::default()
-    };
-    let mut ocp = Ocp::new(&s);
-    let traj = crate::ocp::Trajectory::zeros(ocp.settings().horizon);
-    ocp.linearize(&traj);
-    ocp.fill_qp(&traj, None);
-    if let Err(e) = RiccatiQp::new(ocp.qp(), &ocp.column_stages()) {
-        panic!("approach B refused: {e}");
-    }
-    // Approach A's is accepted.
-    let mut ocp = Ocp::new(&Settings::default());
-    let traj = crate::ocp::Trajectory::zeros(ocp.settings().horizon);
-    ocp.linearize(&traj);
-    ocp.fill_qp(&traj, None);
-    if let Err(e) = RiccatiQp::new(ocp.qp(), &ocp.column_stages()) {
-        panic!("approach A refused: {e}");
+fn inconsistent_stage_qps_are_refused_and_the_ocps_accepted() {
+    let sqp = two_stage(0.0);
+    // A row on a column outside its stage.
+    let mut bad = sqp.clone();
+    bad.stages[0].rows[0].col[0] = 2;
+    let e = RiccatiQp::new(&bad).unwrap_err().to_string();
+    assert!(e.contains("stage 0: inconsistent rows"), "{e}");
+    // Dynamics that do not map to the next stage.
+    let mut bad = sqp.clone();
+    bad.stages[0].a = DMatrix::zeros(2, 1);
+    let e = RiccatiQp::new(&bad).unwrap_err().to_string();
+    assert!(e.contains("stage 0: dynamics"), "{e}");
+    // Approach B's OCP (its terminal cone on the last stage) and approach A's.
+    for approach in [Approach::B, Approach::A] {
+        let s = Settings {
+            approach,
+            ..Settings::default()
+        };
+        let mut ocp = Ocp::new(&s);
+        let traj = crate::ocp::Trajectory::zeros(ocp.settings().horizon);
+        ocp.linearize(&traj);
+        ocp.fill_qp(&traj, None);
+        if let Err(e) = RiccatiQp::new(ocp.stage_qp()) {
+            panic!("approach {approach:?} refused: {e}");
+        }
     }
 }
 
 #[test]
 fn non_finite_data_fails_without_panicking() {
-    let (mut qp, cols) = two_stage(0.0);
-    let mut s = RiccatiQp::new(&qp, &cols).unwrap();
-    qp.q[1] = f64::NAN;
+    let sqp = two_stage(0.0);
+    let mut qp = FlatQp::new(&sqp).qp().clone();
+    let mut s = RiccatiQp::new(&sqp).unwrap();
+    qp.q[2] = f64::NAN;
     assert_eq!(s.solve(&qp).status, QpStatus::Failed);
-    qp.q[1] = 0.0;
+    qp.q[2] = 0.0;
     qp.p.nzval[0] = f64::INFINITY;
     assert_eq!(s.solve(&qp).status, QpStatus::Failed);
     qp.p.nzval[0] = 1.0;
     assert_eq!(s.solve(&qp).status, QpStatus::Solved);
-    // A changed unit coefficient is no longer the structure the solver was built for.
-    qp.a.nzval[qp.a.colptr[2]] = 2.0;
+    // A changed unit coefficient (x1's in its dynamics row) is no longer the structure the
+    // solver was built for.
+    qp.a.nzval[qp.a.colptr[1]] = 2.0;
     assert_eq!(s.solve(&qp).status, QpStatus::Failed);
 }
 
@@ -256,9 +208,8 @@ fn set_accuracy_loosens_within_bounds_and_keeps_the_solution() {
     };
     assert!(ocp.linearize(&traj));
     ocp.fill_qp(&traj, None);
-    let columns = ocp.column_stages();
-    let mut tight = RiccatiQp::new(ocp.qp(), &columns).unwrap();
-    let mut loose = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+    let mut tight = RiccatiQp::new(ocp.stage_qp()).unwrap();
+    let mut loose = RiccatiQp::new(ocp.stage_qp()).unwrap();
     loose.set_accuracy(1e-7);
     assert_eq!(loose.options.tol_gap, 1e-7);
     assert_eq!(loose.options.tol_feas, 1e-7);
@@ -314,8 +265,7 @@ fn warm_start_from_the_last_multipliers_saves_iterations_and_keeps_the_solution(
     };
     assert!(ocp.linearize(&traj));
     ocp.fill_qp(&traj, None);
-    let columns = ocp.column_stages();
-    let mut solver = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+    let mut solver = RiccatiQp::new(ocp.stage_qp()).unwrap();
     let first = solver.solve(ocp.qp());
     assert_eq!(first.status, QpStatus::Solved);
     let (d, y) = (solver.primal().to_vec(), solver.dual().to_vec());
@@ -345,7 +295,7 @@ fn warm_start_from_the_last_multipliers_saves_iterations_and_keeps_the_solution(
     }
     assert!(ocp.linearize(&traj));
     ocp.fill_qp(&traj, Some(&y));
-    let mut cold = RiccatiQp::new(ocp.qp(), &columns).unwrap();
+    let mut cold = RiccatiQp::new(ocp.stage_qp()).unwrap();
     let c = cold.solve(ocp.qp());
     solver.warm_start(&y);
     let w = solver.solve(ocp.qp());
@@ -366,8 +316,7 @@ fn warm_start_from_the_last_multipliers_saves_iterations_and_keeps_the_solution(
     assert!(gap(cold.primal(), solver.primal()) <= 1e-6);
     // A floor of 0 turns warm starts off.
     let mut off = RiccatiQp::with_options(
-        ocp.qp(),
-        &columns,
+        ocp.stage_qp(),
         RiccatiOptions {
             warm_start_floor: 0.0,
             ..RiccatiOptions::default()
@@ -439,7 +388,7 @@ fn newton_direction_solves_the_linearised_kkt() {
     ocp.linearize(&traj);
     ocp.fill_qp(&traj, None);
     let qp = ocp.qp().clone();
-    let mut r = RiccatiQp::new(&qp, &ocp.column_stages()).unwrap();
+    let mut r = RiccatiQp::new(ocp.stage_qp()).unwrap();
     // A random-ish interior point.
     for j in 0..qp.n() {
         r.z[j] = 0.1 * ((j * 7 % 5) as f64 - 2.0);
