@@ -90,7 +90,7 @@ pub struct SqpWorkspace {
 
 impl SqpWorkspace {
     pub fn new(ocp: &Ocp) -> SqpWorkspace {
-        let n = ocp.lay.n;
+        let n = ocp.lay.horizon;
         SqpWorkspace {
             trial: Trajectory::zeros(n),
             d: vec![0.0; ocp.lay.cols],
@@ -286,9 +286,9 @@ pub fn solve(
     let opts = ocp.s.solver;
     let tol = opts.kkt_tol;
     let feas = opts.feasibility_tol;
-    let n_eq = ocp.lay.r_in;
+    let n_eq = ocp.flat.layout.n_eq;
     let n_w = ocp.lay.n_w();
-    let n = ocp.lay.n;
+    let n = ocp.lay.horizon;
     let mut summary = SqpSummary {
         stop: StopReason::IterationLimit,
         iterations: 0,

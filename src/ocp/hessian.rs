@@ -95,12 +95,13 @@ impl Ocp {
         k: usize,
     ) -> Matrix6<f64> {
         let l = self.lay;
-        let n = l.n;
+        let n = l.horizon;
         let s = &self.s;
         let mut h = Matrix6::<f64>::zeros();
         let x = traj.xs[k];
         if k < n {
-            let yk = nalgebra::Vector4::from_column_slice(&y[l.r_dyn + 4 * k..l.r_dyn + 4 * k + 4]);
+            let r = self.flat.layout.dyn_row(k, 0);
+            let yk = nalgebra::Vector4::from_column_slice(&y[r..r + 4]);
             if yk.iter().any(|v| *v != 0.0) {
                 let u = traj.us[k];
                 // y_k' [F_x F_u], the gradient whose differences give the curvature.
@@ -133,7 +134,7 @@ impl Ocp {
             }
         }
         if l.sc && k >= 1 && l.n_ob > 0 {
-            let base = l.r_ob + (k - 1) * l.n_ob;
+            let base = self.flat.layout.fam_row(OBSTACLE, k, 0);
             if y[base..base + l.n_ob].iter().any(|v| *v != 0.0) {
                 for ia in [0usize, 2] {
                     let step = FD_STEP * x[ia].abs().max(1.0);
@@ -161,14 +162,15 @@ impl Ocp {
     /// A slack was positive at the last QP: the multiplier of its bound row (`rho - y` of its
     /// constraint's) is below half the slack's penalty.
     pub(crate) fn slack_was_positive(&self, y: &[f64]) -> bool {
-        let l = &self.lay;
-        (l.c_sl..l.cols).any(|c| {
-            let rho = if l.terminal && c == l.c_t {
+        let fl = &self.flat.layout;
+        let terminal = fl.terminal_slack_bound_row();
+        fl.all_slack_bound_rows().any(|r| {
+            let rho = if Some(r) == terminal {
                 self.s.solver.terminal_penalty
             } else {
                 self.s.solver.slack_penalty
             };
-            y[l.r_sl + (c - l.c_sl)] < 0.5 * rho
+            y[r] < 0.5 * rho
         })
     }
 
@@ -186,7 +188,7 @@ impl Ocp {
     /// stationarity 0.7 for 26 iterations.) Returns whether any row was active.
     pub(super) fn augment_active(&mut self, y: &[f64]) -> bool {
         let l = self.lay;
-        let n = l.n;
+        let n = l.horizon;
         self.aug.iter_mut().for_each(|a| *a = Matrix6::zeros());
         let mut count = 0;
         let mut add = |aug: &mut [Matrix6<f64>],
@@ -204,16 +206,17 @@ impl Ocp {
         };
         let (aug, rows) = (&mut self.aug, &mut self.aug_rows);
         let s = &self.s;
+        let fl = &self.flat.layout;
         for k in 0..n {
             for j in 0..2 {
-                let row = l.r_in + 4 * k + 2 * j;
+                let (hi, lo) = fl.box_rows(k, j);
                 let mut e = Vector6::zeros();
                 e[4 + j] = 1.0;
-                if y[row] > ACTIVE_DUAL {
-                    add(aug, rows, row, k, e);
+                if y[hi] > ACTIVE_DUAL {
+                    add(aug, rows, hi, k, e);
                 }
-                if y[row + 1] > ACTIVE_DUAL {
-                    add(aug, rows, row + 1, k, -e);
+                if y[lo] > ACTIVE_DUAL {
+                    add(aug, rows, lo, k, -e);
                 }
             }
         }
@@ -222,19 +225,19 @@ impl Ocp {
             let active = |v: f64| v > ACTIVE_DUAL && v < rho_half;
             for k in 1..=n {
                 for i in 0..2 {
-                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
+                    let (hi, lo) = fl.fam_rows_both(SPEED, k, i);
                     let mut e = Vector6::zeros();
                     e[2 * i + 1] = 1.0;
-                    if active(y[row]) {
-                        add(aug, rows, row, k, e);
+                    if active(y[hi]) {
+                        add(aug, rows, hi, k, e);
                     }
-                    if active(y[row + 1]) {
-                        add(aug, rows, row + 1, k, -e);
+                    if active(y[lo]) {
+                        add(aug, rows, lo, k, -e);
                     }
                 }
                 for j in 0..l.n_ob {
                     let o = &self.obs[(k - 1) * l.n_ob + j];
-                    let row = l.r_ob + (k - 1) * l.n_ob + j;
+                    let row = fl.fam_row(OBSTACLE, k, j);
                     if active(y[row]) {
                         let g = o.gradient;
                         let a = -Vector6::new(g[0], g[1], g[2], g[3], 0.0, 0.0);
@@ -245,7 +248,7 @@ impl Ocp {
             for k in 0..n {
                 for j in 0..l.n_sw {
                     let o = &self.sw[k * l.n_sw + j];
-                    let row = l.r_sw + k * l.n_sw + j;
+                    let row = fl.fam_row(SWEPT, k, j);
                     if active(y[row]) {
                         let (gx, gu) = (o.gx, o.gu);
                         let a = -Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1]);
@@ -274,7 +277,7 @@ impl Ocp {
     /// curvature stays out of `blocks`, the model of the predicted reduction: on a row that stays
     /// active it is constant.
     pub(super) fn convexify(&mut self, traj: &Trajectory, y: &[f64]) -> Curvature {
-        let n = self.lay.n;
+        let n = self.lay.horizon;
         let floor = RICCATI_FLOOR * (2.0 * self.s.r[0]).min(2.0 * self.s.r[1]);
         let mirror_limit = MIRROR_LIMIT * (2.0 * self.s.r[0]).max(2.0 * self.s.r[1]);
         self.aug.iter_mut().for_each(|a| *a = Matrix6::zeros());
@@ -325,7 +328,7 @@ impl Ocp {
     /// its eigenvalues replaced by `max(|lambda|, floor)`; the change is added to `blocks` (the
     /// stage's model changes; on failure the caller replaces the blocks).
     pub(super) fn riccati_sweep(&mut self, floor: f64, mirror: Option<f64>) -> bool {
-        let n = self.lay.n;
+        let n = self.lay.horizon;
         let reg = self.s.solver.regularization;
         let eye = Matrix4::<f64>::identity();
         let last = self.blocks[n] + self.aug[n];
@@ -396,10 +399,14 @@ impl Ocp {
                 }
             }
         }
-        for k in 0..=l.n {
+        for k in 0..=l.horizon {
             let dx = State::from_column_slice(&d[l.cx(k, 0)..l.cx(k, 0) + 4]);
             let shift = self.ric[k] * dx;
-            let row = if k == 0 { 0 } else { l.r_dyn + 4 * (k - 1) };
+            let row = if k == 0 {
+                0
+            } else {
+                self.flat.layout.dyn_row(k - 1, 0)
+            };
             for i in 0..4 {
                 y[row + i] -= shift[i];
             }

@@ -55,7 +55,7 @@ impl Ocp {
     /// with the dynamics defects left out: the last input's and the terminal state's cost and
     /// the penalised violations at node N, on interval N-1 and of the terminal cone.
     pub(crate) fn tail_score(&mut self, traj: &Trajectory) -> f64 {
-        let n = self.lay.n;
+        let n = self.lay.horizon;
         let s = &self.s;
         let e = traj.xs[n] - self.x_target;
         let u = traj.us[n - 1];
@@ -68,7 +68,7 @@ impl Ocp {
 
     /// Merit parts at `traj`, evaluating the model (no Jacobians) and the clearances afresh.
     pub(crate) fn merit_parts(&mut self, traj: &Trajectory) -> MeritParts {
-        let n = self.lay.n;
+        let n = self.lay.horizon;
         let cost = self.cost(traj);
         let mut eq_l1 = (traj.xs[0] - self.x_meas).abs().sum();
         for k in 0..n {
@@ -150,7 +150,7 @@ impl Ocp {
         first: usize,
         mut visit: impl FnMut(ConstraintFamily, usize, f64),
     ) {
-        let n = self.lay.n;
+        let n = self.lay.horizon;
         if self.lay.sc {
             for k in first + 1..=n {
                 let x = &traj.xs[k];
@@ -181,7 +181,7 @@ impl Ocp {
     /// Largest hard-constraint violation: |x_0 - x_meas|, dynamics defects, input bounds.
     pub fn hard_violation(&self, traj: &Trajectory) -> f64 {
         let mut v = (traj.xs[0] - self.x_meas).amax();
-        for k in 0..self.lay.n {
+        for k in 0..self.lay.horizon {
             let f = model::step(
                 &self.s.arm,
                 self.s.integrator,
@@ -204,7 +204,7 @@ impl Ocp {
     /// Uses the linearisation and QP data at the current trajectory.
     pub(crate) fn predicted_reduction(&self, traj: &Trajectory, d: &[f64], penalty: f64) -> f64 {
         let l = &self.lay;
-        let n = l.n;
+        let n = l.horizon;
         // The model of the original QP (the convexified one differs by a constant on the
         // linearised dynamics, but d satisfies them only to the QP's tolerance).
         let mut model_cost = 0.0;
@@ -267,7 +267,7 @@ impl Ocp {
     /// multipliers `y` of the last QP. `tmp` is scratch of length `cols`.
     pub(crate) fn kkt(&mut self, traj: &Trajectory, y: &[f64], tmp: &mut [f64]) -> KktResiduals {
         let l = self.lay;
-        let n = l.n;
+        let n = l.horizon;
         tmp.fill(0.0);
         tmp[..l.n_w()].copy_from_slice(&self.grad[..l.n_w()]);
         self.flat.qp.a.add_transpose_times(y, tmp);
@@ -277,54 +277,58 @@ impl Ocp {
             .fold(0.0f64, |m, v| m.max(v.abs()));
         // The multipliers of the slack bounds are rho minus the constraint's multiplier: they are
         // rho wherever a constraint is inactive and would swamp the scale, so they are left out.
-        let y_inf = y[..l.r_sl]
+        let fl = &self.flat.layout;
+        let bounds = fl.all_slack_bound_rows();
+        let y_inf = y[..bounds.start]
             .iter()
-            .chain(&y[l.r_soc..])
+            .chain(&y[bounds.end..])
             .fold(0.0f64, |m, v| m.max(v.abs()));
 
         let b = &self.flat.qp.b;
         let mut comp = 0.0f64;
-        for r in l.r_in..l.r_sp {
+        for r in fl.all_box_rows() {
             comp = comp.max((y[r] * b[r]).abs());
         }
         if l.sc {
             for k in 1..=n {
                 for i in 0..2 {
-                    let row = l.r_sp + 4 * (k - 1) + 2 * i;
+                    let (hi, lo) = fl.fam_rows_both(SPEED, k, i);
                     let w = traj.xs[k][2 * i + 1];
                     let slack = (w.abs() - self.s.omega_max[i]).max(0.0);
-                    comp = comp.max((y[row] * (b[row] + slack)).abs());
-                    comp = comp.max((y[row + 1] * (b[row + 1] + slack)).abs());
-                    comp = comp.max((y[l.r_sl + (l.css(k, i) - l.c_sl)] * slack).abs());
+                    comp = comp.max((y[hi] * (b[hi] + slack)).abs());
+                    comp = comp.max((y[lo] * (b[lo] + slack)).abs());
+                    comp = comp.max((y[fl.slack_bound_row(SPEED, k, i)] * slack).abs());
                 }
                 for j in 0..l.n_ob {
-                    let row = l.r_ob + (k - 1) * l.n_ob + j;
+                    let row = fl.fam_row(OBSTACLE, k, j);
                     let c = b[row];
                     comp = comp.max((y[row] * c.max(0.0)).abs());
-                    comp = comp.max((y[l.r_sl + (l.cso(k, j) - l.c_sl)] * (-c).max(0.0)).abs());
+                    let bound = fl.slack_bound_row(OBSTACLE, k, j);
+                    comp = comp.max((y[bound] * (-c).max(0.0)).abs());
                 }
             }
             for k in 0..n {
                 for j in 0..l.n_sw {
-                    let row = l.r_sw + k * l.n_sw + j;
+                    let row = fl.fam_row(SWEPT, k, j);
                     let c = b[row];
                     comp = comp.max((y[row] * c.max(0.0)).abs());
-                    comp = comp.max((y[l.r_sl + (l.csw(k, j) - l.c_sl)] * (-c).max(0.0)).abs());
+                    let bound = fl.slack_bound_row(SWEPT, k, j);
+                    comp = comp.max((y[bound] * (-c).max(0.0)).abs());
                 }
             }
         }
-        if l.terminal {
+        if let (Some(soc), Some(bound)) = (fl.row_soc, fl.terminal_slack_bound_row()) {
             let e = traj.xs[n] - self.x_target;
             let t = (e.norm() - self.sqrt_eps).max(0.0);
-            let mut dot = y[l.r_soc] * (self.sqrt_eps + t);
+            let mut dot = y[soc] * (self.sqrt_eps + t);
             for i in 0..4 {
-                dot += y[l.r_soc + 1 + i] * e[i];
+                dot += y[soc + 1 + i] * e[i];
             }
             comp = comp.max(dot.abs());
-            comp = comp.max((y[l.r_sl + (l.c_t - l.c_sl)] * t).abs());
+            comp = comp.max((y[bound] * t).abs());
         }
         let mut equality = 0.0f64;
-        for r in 0..l.r_in {
+        for r in 0..fl.n_eq {
             equality = equality.max(b[r].abs());
         }
         KktResiduals {

@@ -107,11 +107,13 @@ pub struct SlackInfo {
     pub node: usize,
 }
 
-/// The OCP's row and column counts, and the offsets of its QP's blocks in the flat form, read
-/// from the Clarabel adapter's [`FlatLayout`] (which alone computes them).
+/// The OCP's row and column counts, and the trajectory's columns in the flat form, read from the
+/// Clarabel adapter's [`FlatLayout`] (which alone computes them and gives every other block's
+/// rows and columns, per stage and family).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Layout {
-    pub n: usize,
+    /// Intervals N of the horizon (the stage-wise QP has N + 1 stages).
+    pub horizon: usize,
     /// constraints per node and family: 2 * circles (link 1 first), 0 without state constraints
     pub n_ob: usize,
     /// swept-clearance rows per interval (0..N-1): `n_ob`, or 0 when off
@@ -121,18 +123,7 @@ pub(crate) struct Layout {
     pub c_u: usize,
     /// first slack column: the speed slacks, then the obstacles', the swept rows', the terminal
     pub c_sl: usize,
-    pub c_ssp: usize,
-    pub c_sob: usize,
-    pub c_ssw: usize,
-    pub c_t: usize,
     pub cols: usize,
-    pub r_dyn: usize,
-    pub r_in: usize,
-    pub r_sp: usize,
-    pub r_ob: usize,
-    pub r_sw: usize,
-    pub r_sl: usize,
-    pub r_soc: usize,
     pub rows: usize,
 }
 
@@ -142,25 +133,14 @@ impl Layout {
         let sc = s.state_constraints;
         let n_ob = if sc { 2 * s.obstacles.len() } else { 0 };
         Layout {
-            n: s.horizon,
+            horizon: s.horizon,
             n_ob,
             n_sw: if s.swept_clearance { n_ob } else { 0 },
             sc,
             terminal: s.approach == Approach::B,
             c_u: 0,
             c_sl: 0,
-            c_ssp: 0,
-            c_sob: 0,
-            c_ssw: 0,
-            c_t: 0,
             cols: 0,
-            r_dyn: 0,
-            r_in: 0,
-            r_sp: 0,
-            r_ob: 0,
-            r_sw: 0,
-            r_sl: 0,
-            r_soc: 0,
             rows: 0,
         }
     }
@@ -170,18 +150,7 @@ impl Layout {
         Layout {
             c_u: f.col_u[0],
             c_sl: f.n_w,
-            c_ssp: f.col_s[SPEED][0],
-            c_sob: f.col_s[OBSTACLE][0],
-            c_ssw: f.col_s[SWEPT][0],
-            c_t: f.col_t.unwrap_or(f.cols),
             cols: f.cols,
-            r_dyn: f.row_dyn[0],
-            r_in: f.row_box[0],
-            r_sp: f.row_fam[SPEED][0],
-            r_ob: f.row_fam[OBSTACLE][0],
-            r_sw: f.row_fam[SWEPT][0],
-            r_sl: f.row_sl,
-            r_soc: f.row_soc.unwrap_or(f.rows),
             rows: f.rows,
             ..Layout::counts(s)
         }
@@ -199,18 +168,6 @@ impl Layout {
     fn cu(&self, k: usize, j: usize) -> usize {
         self.c_u + 2 * k + j
     }
-    /// obstacle slack of node k (1..N), constraint j
-    fn cso(&self, k: usize, j: usize) -> usize {
-        self.c_sob + (k - 1) * self.n_ob + j
-    }
-    /// speed slack of node k (1..N), joint i
-    fn css(&self, k: usize, i: usize) -> usize {
-        self.c_ssp + 2 * (k - 1) + i
-    }
-    /// swept-clearance slack of interval k (0..N-1), pair j
-    fn csw(&self, k: usize, j: usize) -> usize {
-        self.c_ssw + k * self.n_sw + j
-    }
     /// Number of trajectory (non-slack) columns.
     pub fn n_w(&self) -> usize {
         self.c_sl
@@ -221,7 +178,7 @@ impl Layout {
         for i in 0..4 {
             c[i] = self.cx(k, i);
         }
-        if k < self.n {
+        if k < self.horizon {
             c[4] = self.cu(k, 0);
             c[5] = self.cu(k, 1);
             (c, 6)
@@ -290,7 +247,7 @@ impl Ocp {
         let sqp = stage_qp_pattern(settings, &Layout::counts(settings));
         let flat = FlatQp::new(&sqp);
         let lay = Layout::with_offsets(settings, &flat.layout);
-        let n = lay.n;
+        let n = lay.horizon;
         Ocp {
             s: settings.clone(),
             lay,
@@ -356,7 +313,7 @@ impl Ocp {
     /// the multipliers of the last QP, used by the exact Hessian (`None`: Gauss-Newton).
     pub fn fill_qp(&mut self, traj: &Trajectory, y: Option<&[f64]>) {
         let l = self.lay;
-        let n = l.n;
+        let n = l.horizon;
         let s = &self.s;
         let reg = s.solver.regularization;
         for k in 0..=n {
@@ -432,7 +389,7 @@ impl Ocp {
     /// error, which the rollout closes for free. The move bound keeps it from drifting where
     /// the dynamics amplify the defects.
     pub(crate) fn close_defects(&mut self, traj: &mut Trajectory, max_defect: f64) -> bool {
-        let n = self.lay.n;
+        let n = self.lay.horizon;
         let s = &self.s;
         let mut worst = (traj.xs[0] - self.x_meas).abs().max();
         for k in 0..n {
@@ -463,22 +420,20 @@ impl Ocp {
     /// rows) takes the next stage's, the last stage keeps its own (repeated); the initial-state
     /// rows, the terminal slack's bound and the terminal cone keep theirs.
     pub(crate) fn shift_duals(&self, y: &mut [f64]) {
-        let l = &self.lay;
-        let n = l.n;
-        // Each family is n equal blocks, one per stage, on rows lo..hi (empty when absent).
-        let shift = |y: &mut [f64], lo: usize, hi: usize| {
-            let block = (hi - lo) / n;
-            y.copy_within(lo + block..hi, lo);
+        let fl = &self.flat.layout;
+        let n = self.lay.horizon;
+        // Each family is n equal blocks, one per stage that has rows (empty when absent).
+        let shift = |y: &mut [f64], rows: std::ops::Range<usize>| {
+            let block = rows.len() / n;
+            y.copy_within(rows.start + block..rows.end, rows.start);
         };
-        shift(y, l.r_dyn, l.r_in);
-        shift(y, l.r_in, l.r_sp);
-        shift(y, l.r_sp, l.r_ob);
-        shift(y, l.r_ob, l.r_sw);
-        shift(y, l.r_sw, l.r_sl);
-        // The slacks' bound rows, in the order of their columns.
-        let slack_row = |c: usize| l.r_sl + (c - l.c_sl);
-        shift(y, slack_row(l.c_ssp), slack_row(l.c_sob));
-        shift(y, slack_row(l.c_sob), slack_row(l.c_ssw));
-        shift(y, slack_row(l.c_ssw), slack_row(l.c_t));
+        shift(y, fl.dyn_rows());
+        shift(y, fl.all_box_rows());
+        for f in [SPEED, OBSTACLE, SWEPT] {
+            shift(y, fl.family_rows(f));
+        }
+        for f in [SPEED, OBSTACLE, SWEPT] {
+            shift(y, fl.slack_bound_rows(f));
+        }
     }
 }

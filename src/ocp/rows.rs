@@ -39,7 +39,7 @@ impl Ocp {
     /// Evaluate `F` with Jacobians and the clearance constraints with gradients along `traj`.
     /// Returns false if anything is not finite.
     pub fn linearize(&mut self, traj: &Trajectory) -> bool {
-        let n = self.lay.n;
+        let n = self.lay.horizon;
         let mut finite = true;
         for k in 0..n {
             let (f, fx, fu) = model::step_jacobian(
@@ -97,7 +97,7 @@ impl Ocp {
         ad: &mut [f64],
     ) {
         let l = self.lay;
-        let n = l.n;
+        let n = l.horizon;
         saved.copy_from_slice(&self.flat.qp.b);
         ad.fill(0.0);
         let a = &self.flat.qp.a;
@@ -110,7 +110,7 @@ impl Ocp {
         for k in 0..n {
             let f = model::step(&s.arm, s.integrator, &trial.xs[k], &trial.us[k], s.dt);
             for i in 0..4 {
-                let r = l.r_dyn + 4 * k + i;
+                let r = self.flat.layout.dyn_row(k, i);
                 self.flat.qp.b[r] = ad[r] + f[i] - trial.xs[k + 1][i];
             }
         }
@@ -118,7 +118,7 @@ impl Ocp {
             for k in 1..=n {
                 obstacle_rows(s, &trial.xs[k], &mut self.scratch);
                 for (j, c) in self.scratch.iter().enumerate() {
-                    let r = l.r_ob + (k - 1) * l.n_ob + j;
+                    let r = self.flat.layout.fam_row(OBSTACLE, k, j);
                     self.flat.qp.b[r] = ad[r] + c.value;
                 }
             }
@@ -126,7 +126,7 @@ impl Ocp {
                 for k in 0..n {
                     self.swept_scratch(trial, k);
                     for (j, o) in self.sw_scratch.iter().enumerate() {
-                        let r = l.r_sw + k * l.n_sw + j;
+                        let r = self.flat.layout.fam_row(SWEPT, k, j);
                         self.flat.qp.b[r] = ad[r] + o.value;
                     }
                 }
@@ -137,7 +137,7 @@ impl Ocp {
     /// Move the swept rows' cache one interval down, as the plan is shifted: interval k of the
     /// shifted plan is interval k + 1 of the last one (the key still decides what is reused).
     pub(crate) fn shift_swept_cache(&mut self) {
-        let (n, n_sw) = (self.lay.n, self.lay.n_sw);
+        let (n, n_sw) = (self.lay.horizon, self.lay.n_sw);
         if n_sw == 0 || n < 2 {
             self.sw_key.fill(None);
             return;
@@ -179,7 +179,7 @@ impl Ocp {
             .map(|x| arm_model::clearance(&self.s.arm, x, &self.s.obstacles))
             .fold(f64::INFINITY, f64::min);
         if self.lay.n_sw > 0 {
-            for k in 0..self.lay.n {
+            for k in 0..self.lay.horizon {
                 self.swept_scratch(traj, k);
                 m = self
                     .sw_scratch

@@ -16,7 +16,7 @@ pub const SWEPT: usize = 2;
 /// stage but the last; speeds and obstacles on the nodes 1..N, swept rows on the intervals
 /// 0..N-1; values zero but the speed rows' unit entries.
 pub(super) fn stage_qp_pattern(s: &Settings, lay: &Layout) -> StageQp {
-    let n = lay.n;
+    let n = lay.horizon;
     let mut stages = Vec::with_capacity(n + 1);
     for k in 0..=n {
         let (nu, nx1) = if k < n { (2, 4) } else { (0, 0) };
@@ -61,7 +61,7 @@ impl Ocp {
     /// (after [`Ocp::linearize`] at `traj`); the Hessian blocks are [`Ocp::fill_qp`]'s.
     pub(super) fn fill_stage_rows(&mut self, traj: &Trajectory) {
         let l = self.lay;
-        let n = l.n;
+        let n = l.horizon;
         let s = &self.s;
         let q = &mut self.sqp;
         q.families[SPEED].penalty = s.solver.slack_penalty;
@@ -123,7 +123,7 @@ impl Ocp {
 
     /// Stage k's Hessian block (what P holds) into the stage-wise QP.
     pub(super) fn fill_stage_hessian(&mut self) {
-        let n = self.lay.n;
+        let n = self.lay.horizon;
         for k in 0..=n {
             let m = if k < n { 6 } else { 4 };
             let h = if self.curvature.convexified() {

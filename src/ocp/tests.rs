@@ -43,17 +43,18 @@ fn shifting_the_multipliers_moves_every_stage_family_one_stage() {
     s.validate().unwrap();
     let ocp = Ocp::new(&s);
     let l = ocp.lay;
+    let f = ocp.flat_layout().clone();
     let old: Vec<f64> = (0..l.rows).map(|i| i as f64).collect();
     let mut y = old.clone();
     ocp.shift_duals(&mut y);
-    let slack_rows = l.r_sl;
+    let slack_rows = f.row_sl;
     // (first row, rows per stage) of each family, stages 0..n.
     let families = [
-        (l.r_dyn, 4),
-        (l.r_in, 4),
-        (l.r_sp, 4),
-        (l.r_ob, l.n_ob),
-        (l.r_sw, l.n_sw),
+        (f.row_dyn[0], 4),
+        (f.row_box[0], 4),
+        (f.row_fam[SPEED][0], 4),
+        (f.row_fam[OBSTACLE][0], l.n_ob),
+        (f.row_fam[SWEPT][0], l.n_sw),
         (slack_rows, 2),
         (slack_rows + 2 * n, l.n_ob),
         (slack_rows + 2 * n + n * l.n_ob, l.n_sw),
@@ -72,10 +73,10 @@ fn shifting_the_multipliers_moves_every_stage_family_one_stage() {
         }
     }
     let fixed: Vec<usize> = (0..l.rows).filter(|&r| !covered[r]).collect();
-    let terminal_slack = l.r_sl + (l.c_t - l.c_sl);
+    let terminal_slack = f.row_sl + (f.col_t.unwrap() - f.n_w);
     let expect: Vec<usize> = (0..4)
         .chain([terminal_slack])
-        .chain(l.r_soc..l.rows)
+        .chain(f.row_soc.unwrap()..l.rows)
         .collect();
     assert_eq!(fixed, expect);
     for r in fixed {
@@ -129,7 +130,7 @@ fn riccati_convexification_keeps_the_qp() {
     let l = ocp.lay;
     let stationarity = |y: &[f64]| {
         let mut r = ocp.grad.clone();
-        for k in 0..=l.n {
+        for k in 0..=l.horizon {
             let (cols, m) = l.block_cols(k);
             for a in 0..m {
                 for b in 0..m {
@@ -184,13 +185,13 @@ fn active_rows_term_keeps_the_step_and_gives_back_the_multipliers() {
     let (d, y) = solve(&mut ocp, &traj);
     let l = ocp.lay;
     // The next iterate, with the saturated inputs 1e-4 inside their bounds.
-    for k in 0..l.n {
+    for k in 0..l.horizon {
         for j in 0..2 {
             let u = traj.us[k][j] + d[l.cu(k, j)];
             traj.us[k][j] = u.clamp(-s.u_max[j] + 1e-4, s.u_max[j] - 1e-4);
         }
     }
-    for k in 0..=l.n {
+    for k in 0..=l.horizon {
         for i in 0..4 {
             traj.xs[k][i] += d[l.cx(k, i)];
         }
@@ -198,7 +199,10 @@ fn active_rows_term_keeps_the_step_and_gives_back_the_multipliers() {
     let (d1, y1) = solve(&mut ocp, &traj);
     assert!(ocp.augment_active(&y), "some rows are active");
     let rows = ocp.aug_rows[..ocp.n_aug].to_vec();
-    let saturated = rows.iter().filter(|r| r.0 < l.r_sp).count();
+    let saturated = rows
+        .iter()
+        .filter(|r| r.0 < ocp.flat_layout().row_fam[SPEED][0])
+        .count();
     assert!(saturated > 0);
     // Each row's a is its row of A on the stage's columns.
     for &(row, k, _, a) in &rows {
@@ -217,7 +221,7 @@ fn active_rows_term_keeps_the_step_and_gives_back_the_multipliers() {
     // The augmented QP: P + aug on the stage blocks.
     let mut aug_stages = ocp.sqp.clone();
     for (k, st) in aug_stages.stages.iter_mut().enumerate() {
-        let m = if k < l.n { 6 } else { 4 };
+        let m = if k < l.horizon { 6 } else { 4 };
         st.hess += ocp.aug[k].view((0, 0), (m, m));
     }
     let mut aug_flat = ocp.flat.clone();

@@ -12,6 +12,8 @@
 //! P holds each stage's upper triangle, zeros included, and an explicit zero on each slack's
 //! diagonal; A holds every entry of A_k and B_k, zeros included.
 
+use std::ops::Range;
+
 use super::stage::{Sides, StageQp};
 use super::{Cone, Csc, QpData};
 
@@ -120,6 +122,70 @@ impl FlatLayout {
             n_w,
             n_eq,
         }
+    }
+}
+
+impl FlatLayout {
+    /// The flat row of state i of x_(k+1) in stage k's dynamics (k < N).
+    pub fn dyn_row(&self, k: usize, i: usize) -> usize {
+        self.row_dyn[k] + i
+    }
+
+    /// The flat rows of the dynamics of every stage.
+    pub fn dyn_rows(&self) -> Range<usize> {
+        self.row_dyn[0]..self.n_eq
+    }
+
+    /// The flat rows of the upper and the lower bound of input j on stage k.
+    pub fn box_rows(&self, k: usize, j: usize) -> (usize, usize) {
+        let r = self.row_box[k] + 2 * j;
+        (r, r + 1)
+    }
+
+    /// The flat rows of the input boxes of every stage.
+    pub fn all_box_rows(&self) -> Range<usize> {
+        self.n_eq..self.row_fam.first().map_or(self.row_sl, |f| f[0])
+    }
+
+    /// The flat row of row i of family f on stage k, for a family of one-sided rows.
+    pub fn fam_row(&self, f: usize, k: usize, i: usize) -> usize {
+        self.row_fam[f][k] + i
+    }
+
+    /// The flat rows of the upper and the lower side of two-sided row i of family f on stage k.
+    pub fn fam_rows_both(&self, f: usize, k: usize, i: usize) -> (usize, usize) {
+        let r = self.row_fam[f][k] + 2 * i;
+        (r, r + 1)
+    }
+
+    /// The flat rows of family f over every stage.
+    pub fn family_rows(&self, f: usize) -> Range<usize> {
+        let end = self.row_fam.get(f + 1).map_or(self.row_sl, |g| g[0]);
+        self.row_fam[f][0]..end
+    }
+
+    /// The bound row (`-s <= 0`) of the slack of row i of family f on stage k.
+    pub fn slack_bound_row(&self, f: usize, k: usize, i: usize) -> usize {
+        self.row_sl + (self.col_s[f][k] + i - self.n_w)
+    }
+
+    /// The bound rows of the slacks of family f over every stage.
+    pub fn slack_bound_rows(&self, f: usize) -> Range<usize> {
+        let end = self
+            .col_s
+            .get(f + 1)
+            .map_or(self.col_t.unwrap_or(self.cols), |g| g[0]);
+        self.row_sl + (self.col_s[f][0] - self.n_w)..self.row_sl + (end - self.n_w)
+    }
+
+    /// The bound row of the terminal cone's slack.
+    pub fn terminal_slack_bound_row(&self) -> Option<usize> {
+        self.col_t.map(|c| self.row_sl + (c - self.n_w))
+    }
+
+    /// The bound rows of every slack, in the order of their columns.
+    pub fn all_slack_bound_rows(&self) -> Range<usize> {
+        self.row_sl..self.row_sl + (self.cols - self.n_w)
     }
 }
 
@@ -448,6 +514,19 @@ mod tests {
                 vec![0.0, -1.0, 0.0, 0.0, 0.0],
             ]
         );
+        // The layout's accessors name the same rows.
+        let l = &flat.layout;
+        assert_eq!((l.dyn_rows(), l.dyn_row(0, 0)), (1..2, 1));
+        assert_eq!((l.all_box_rows(), l.box_rows(0, 0)), (2..4, (2, 3)));
+        assert_eq!((l.family_rows(0), l.fam_row(0, 0, 0)), (4..5, 4));
+        assert_eq!((l.family_rows(1), l.fam_row(1, 1, 0)), (5..6, 5));
+        assert_eq!(
+            (l.slack_bound_rows(1), l.slack_bound_row(1, 1, 0)),
+            (6..7, 6)
+        );
+        assert_eq!(l.slack_bound_rows(0), 6..6);
+        assert_eq!(l.terminal_slack_bound_row(), Some(7));
+        assert_eq!(l.all_slack_bound_rows(), 6..8);
         // A row pattern outside its stage is refused.
         let mut bad = sqp.clone();
         bad.stages[1].rows[1].col[0] = 1;
