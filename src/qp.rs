@@ -1,4 +1,5 @@
-//! Convex QP subproblems in conic form, the solver trait the SQP talks to, and a fixed-pattern
+//! Convex QP subproblems: the stage-wise QP the OCP fills ([`stage`]), its flat conic form
+//! ([`flat`] flattens one into the other), the solver trait the SQP talks to, and a fixed-pattern
 //! sparse matrix type. The Clarabel backend lives in [`clarabel_qp`], the stage-wise Riccati
 //! interior-point backend in [`riccati`].
 //!
@@ -11,10 +12,12 @@
 //! explicit 0.0 entries so that every entry that can ever be nonzero has a slot.
 
 pub mod clarabel_qp;
+pub mod flat;
 pub mod riccati;
+pub mod stage;
 
 pub use clarabel_qp::ClarabelQp;
-pub use riccati::{RiccatiOptions, RiccatiQp, RiccatiWithFallback, StageColumn};
+pub use riccati::{RiccatiOptions, RiccatiQp, RiccatiWithFallback};
 
 /// Compressed sparse column matrix with a fixed pattern.
 #[derive(Debug, Clone, PartialEq)]
