@@ -742,7 +742,6 @@ impl Settings {
     }
 }
 
-
 impl Settings {
     /// Check every field; the error names the FMU variable ("horizon must be >= 1, was 0").
     pub fn validate(&self) -> Result<(), NmpcError> {
@@ -974,7 +973,11 @@ mod tests {
         let index = |name| FIELDS.iter().position(|f| f.name == name).unwrap();
         let cases = [
             ("horizon", -3.0, "horizon must be >= 1, was -3"),
-            ("approach", 3.0, "approach must be 0 (A), 1 (B) or 2 (minimum_time), was 3"),
+            (
+                "approach",
+                3.0,
+                "approach must be 0 (A), 1 (B) or 2 (minimum_time), was 3",
+            ),
             (
                 "qp_solver",
                 0.5,
