@@ -250,7 +250,7 @@ fn every_bad_parameter_is_refused_naming_the_variable() {
     let nan = f64::NAN;
     let cases: Vec<(&str, Value)> = vec![
         ("horizon", Value::Integer(-2)),
-        ("approach", Value::Integer(2)),
+        ("approach", Value::Integer(3)),
         ("integrator", Value::Integer(7)),
         ("convention", Value::Integer(3)),
         ("mode", Value::Integer(2)),
