@@ -27,7 +27,7 @@ def _task(name):
 @pytest.mark.parametrize("case, convention", [("free_absolute", 0), ("forced_absolute", 0), ("free_relative", 1)])
 def test_model_matches_golden_data(case, convention):
     """One 0.01 s step of the script's equations from every golden state lands on the next one."""
-    with open(ROOT / "tests" / "golden" / f"{case}.csv") as f:
+    with open(ROOT / "plant" / "shared" / "arm_model" / "tests" / "golden" / f"{case}.csv") as f:
         rows = [[float(v) for v in r] for r in list(csv.reader(f))[1:]]
     arm = mt.Arm(convention=convention)
     worst = 0.0
