@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="arm_nmpc" guid="{db6dc134-0cca-4df9-8566-1c732d499b87}"
-  description="Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over a Riccati interior-point QP solver (Clarabel as its fallback and reference)"
+  description="Nonlinear MPC of a two-link arm (the paper's approaches A and B, and minimum time), SQP over a Riccati interior-point QP solver (Clarabel as its fallback and reference)"
   author="The arm_nmpc developers" version="0.1.0" copyright="Copyright (c) The arm_nmpc developers" license="MIT OR Apache-2.0"
   generationTool="arm_nmpc" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="arm_nmpc" canHandleVariableCommunicationStepSize="false" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>

@@ -1,4 +1,4 @@
-//! arm_nmpc: nonlinear model-predictive control of a two-link arm (paper approaches A and B), solved by
+//! arm_nmpc: nonlinear model-predictive control of a two-link arm (the paper's approaches A and B, and minimum time), solved by
 //! SQP over a Riccati interior-point QP solver (Clarabel for conic QPs), and its FMI 2.0
 //! Co-Simulation binding.
 //!

@@ -231,7 +231,7 @@ pub fn model_info() -> ModelInfo {
     ModelInfo {
         model_identifier: "arm_nmpc",
         guid: GUID,
-        description: "Nonlinear MPC of a two-link arm (paper approaches A and B), SQP over a Riccati interior-point QP solver (Clarabel as its fallback and reference)",
+        description: "Nonlinear MPC of a two-link arm (the paper's approaches A and B, and minimum time), SQP over a Riccati interior-point QP solver (Clarabel as its fallback and reference)",
         version: env!("CARGO_PKG_VERSION"),
         license: env!("CARGO_PKG_LICENSE"),
         log_categories: LOG_CATEGORIES,
