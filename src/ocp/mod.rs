@@ -234,6 +234,19 @@ pub struct Ocp {
 
 const EMPTY_CONSTRAINT: ClearanceConstraint = ClearanceConstraint::EMPTY;
 
+/// The cost's Hessian block of one stage, diag(2 Q, 2 R) (the terminal stage has no input).
+fn cost_block(q: [f64; 4], r: [f64; 2], with_input: bool) -> Matrix6<f64> {
+    let mut h = Matrix6::<f64>::zeros();
+    for i in 0..4 {
+        h[(i, i)] = 2.0 * q[i];
+    }
+    if with_input {
+        h[(4, 4)] = 2.0 * r[0];
+        h[(5, 5)] = 2.0 * r[1];
+    }
+    h
+}
+
 impl Ocp {
     /// Allocates the QP pattern and every buffer a solve needs (nothing is allocated later).
     /// `settings` must be valid.
@@ -327,14 +340,7 @@ impl Ocp {
         let (q, r) = (s.q, s.r);
         for k in 0..=n {
             let m = if k < n { 6 } else { 4 };
-            let mut h = Matrix6::<f64>::zeros();
-            for i in 0..4 {
-                h[(i, i)] = 2.0 * q[i];
-            }
-            if k < n {
-                h[(4, 4)] = 2.0 * r[0];
-                h[(5, 5)] = 2.0 * r[1];
-            }
+            let mut h = cost_block(q, r, k < n);
             if let (Hessian::Exact | Hessian::ExactRiccati, Some(y)) = (hessian, y) {
                 let curvature = self.lagrangian_curvature(traj, y, k);
                 if curvature.iter().any(|v| *v != 0.0) {
@@ -358,14 +364,7 @@ impl Ocp {
             // The reduced Hessian is far from positive definite here: Gauss-Newton for this step.
             for k in 0..=n {
                 let m = if k < n { 6 } else { 4 };
-                let mut h = Matrix6::<f64>::zeros();
-                for i in 0..4 {
-                    h[(i, i)] = 2.0 * q[i];
-                }
-                if k < n {
-                    h[(4, 4)] = 2.0 * r[0];
-                    h[(5, 5)] = 2.0 * r[1];
-                }
+                let mut h = cost_block(q, r, k < n);
                 for a in 0..m {
                     h[(a, a)] += reg;
                 }
