@@ -226,7 +226,7 @@ def _set_problem(setup, solver, x, x_ref):
     solver.set(N, "p", x_ref)
 
 
-def _set_guess(setup, solver, xs, us):
+def set_guess(setup, solver, xs, us):
     N = setup["N"]
     for k in range(N):
         solver.set(k, "x", xs[k])
@@ -234,7 +234,7 @@ def _set_guess(setup, solver, xs, us):
     solver.set(N, "x", xs[N])
 
 
-def _get_plan(setup, solver):
+def get_plan(setup, solver):
     N = setup["N"]
     xs = np.array([solver.get(k, "x") for k in range(N + 1)])
     us = np.array([solver.get(k, "u") for k in range(N)])
@@ -303,14 +303,14 @@ def closed_loop(setup, built, x0, stop_time, record_plans=False):
     x = np.asarray(x0, dtype=float).copy()
     xs, us = pc.interpolation_guess(setup, x)
     solver.reset()
-    _set_guess(setup, solver, xs, us)
+    set_guess(setup, solver, xs, us)
     w = pc.pack(setup, xs, us)
     steps = []
     cold = True
     for k in range(int(round(stop_time / dt))):
         x_ref = pc.equivalent_target(setup["target"], w[6 * N : 6 * N + 4])
         status, its, solve_time = solve(built, setup, x, x_ref, cold)
-        plan_x, plan_u = _get_plan(setup, solver)
+        plan_x, plan_u = get_plan(setup, solver)
         finite = bool(np.all(np.isfinite(plan_x)) and np.all(np.isfinite(plan_u)))
         u0 = np.clip(plan_u[0], -setup["u_max"], setup["u_max"]) if finite else pc.braking_input(setup, x)
         x_next, clear = pc.plant_step(x, u0, dt, setup["params"], setup["convention"], setup["obstacles"])
@@ -342,7 +342,7 @@ def closed_loop(setup, built, x0, stop_time, record_plans=False):
             w = pc.pack(setup, *pc.interpolation_guess(setup, x_next))
             cold = True
         sx, su = pc.unpack(setup, w)
-        _set_guess(setup, solver, sx, su)
+        set_guess(setup, solver, sx, su)
         x = x_next
     return {"steps": steps, "x_final": x.tolist(), "t_final": len(steps) * dt}
 
@@ -353,7 +353,7 @@ def first_solve(setup, built):
     x0 = pc.default_x0(setup["convention"])
     xs, us = pc.interpolation_guess(setup, x0)
     solver.reset()
-    _set_guess(setup, solver, xs, us)
+    set_guess(setup, solver, xs, us)
     x_ref = pc.equivalent_target(setup["target"], xs[-1])
     status, _, _ = solve(built, setup, x0, x_ref, cold=True)
-    return status, *_get_plan(setup, solver)
+    return status, *get_plan(setup, solver)
