@@ -291,7 +291,7 @@ W = 19
 
 def report(name, results, runners):
     """Text tables of one scenario: every runner's numbers, then each one's ratio to its baseline
-    (ours; acados RTI to ours in RTI mode when that was run)."""
+    (ours; acados RTI to ours in RTI mode when that was run, else to ours)."""
     cols = [r for r in runners if r.name in results]
     lines = [f"== {name}: {SCENARIOS[name]} ({results[cols[0].name]['steps']} steps)"]
     lines.append(f"{'':30}" + "".join(f"{r.label:>{W}}" for r in cols))
@@ -302,15 +302,16 @@ def report(name, results, runners):
         f"{'status counts 0/1/2/3':30}"
         + "".join(f"{'/'.join(str(results[r.name]['status_counts'][c]) for c in range(4)):>{W}}" for r in cols)
     )
-    ratios = [r for r in cols if r.baseline in results and r.name != r.baseline]
+    base = {r.name: r.baseline if r.baseline in results else "ours" for r in cols}
+    ratios = [r for r in cols if base[r.name] in results and r.name != r.baseline]
     if ratios:
-        lines.append(f"{'ratio to baseline':30}" + "".join(f"{r.label + '/' + r.baseline:>{W + 8}}" for r in ratios))
+        lines.append(f"{'ratio to baseline':30}" + "".join(f"{r.label + '/' + base[r.name]:>{W + 8}}" for r in ratios))
         for label, key, _, with_ratio in ROWS:
             if not with_ratio:
                 continue
             cells = []
             for r in ratios:
-                a, b = results[r.name][key], results[r.baseline][key]
+                a, b = results[r.name][key], results[base[r.name]][key]
                 cells.append(f"{a / b:.3g}" if a is not None and b else "-")
             lines.append(f"{label:30}" + "".join(f"{c:>{W + 8}}" for c in cells))
     for r in cols:

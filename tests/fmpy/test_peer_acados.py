@@ -2,6 +2,7 @@
 or bench_peer.py compares different problems. The acados solvers are generated and compiled for real
 (make + gcc) into a temporary directory, with the wheel that scripts/venv.sh installs."""
 
+import json
 from pathlib import Path
 
 import casadi
@@ -94,3 +95,20 @@ def test_cost_scaling_is_one_so_the_objective_is_j(a20):
     ocp = pa.build_ocp(setup, "sqp_gn")
     assert ocp.solver_options.tf == setup["N"]
     assert np.allclose(np.diag(ocp.cost.W), 2.0 * np.r_[setup["q"], setup["r"]])
+
+
+def test_bench_peer_runs_every_peer_and_reports_its_failures(tmp_path, capsys):
+    """bench_peer.py end to end on a short loop: each peer's column, the ratio rows against ours
+    (here IPOPT's own steps as ours' JSON), and the acados settings it ran with."""
+    setup = bench_peer.build_scenario("A20Q15")
+    run = pc.closed_loop(setup, pc.default_x0(setup["convention"]), 0.5)
+    ours = tmp_path / "ours.json"
+    ours.write_text(json.dumps({"scenario": "A20Q15", "steps": run["steps"]}))
+    args = ["--scenario", "A20Q15", "--stop-time", "0.5", "--ours-json", str(ours)]
+    assert bench_peer.main(args + ["--acados-build-dir", str(tmp_path / "acados")]) == 0
+    text = capsys.readouterr().out
+    for label in ("IPOPT", *pa.LABELS.values()):
+        assert label in text
+        assert f"{label}/ours" in text
+    assert "HPIPM mode BALANCE" in text and "nlp_solver_max_iter 100" in text
+    assert "failed steps (status != 0)" in text and "cold first step [ms]" in text
