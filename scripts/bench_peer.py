@@ -410,6 +410,12 @@ def main(argv=None):
         "--peer", action="append", choices=PEERS, help=f"repeatable; default all: {', '.join(PEERS)}"
     )
     ap.add_argument("--rounds", type=int, default=1, help="cycles of all runners per scenario (alternating)")
+    ap.add_argument(
+        "--hpipm-mode",
+        choices=("BALANCE", "SPEED", "SPEED_ABS", "ROBUST"),
+        default=pa.OPTIONS["hpipm_mode"],
+        help="HPIPM's mode in acados",
+    )
     ap.add_argument("--acados-build-dir", default=str(pa.DEFAULT_BUILD_DIR), help="acados' generated code")
     ap.add_argument("--integrator", choices=("euler", "rk4"), default="euler")
     ap.add_argument(
@@ -427,6 +433,7 @@ def main(argv=None):
         ap.error("--rounds must be >= 1")
     if args.no_warm_duals and any(p.startswith("acados") for p in args.peer):
         print("note: --no-warm-duals changes IPOPT only")
+    pa.OPTIONS["hpipm_mode"] = args.hpipm_mode
     runners = make_runners(args)
     dump = {}
     print(f"load average before the run: {os.getloadavg()[0]:.2f} (2-core machine; timings are wall time)")
