@@ -140,7 +140,6 @@ def ours_steps(args, name, cmd_template=None):
     return None
 
 
-
 # --------------------------------------------------------------------------- runners
 
 
@@ -174,16 +173,17 @@ class OursRunner(Runner):
 
 
 class IpoptRunner(Runner):
-    name, label = "ipopt", "IPOPT"
+    """peer_casadi's closed loop (the setup says whether the duals are warm-started)."""
 
-    def __init__(self, warm_start_duals=True):
-        self.warm_start_duals = warm_start_duals
+    name, label = "ipopt", "IPOPT"
 
     def run(self, setup, state, stop_time):
         return pc.closed_loop(setup, pc.default_x0(setup["convention"]), stop_time)
 
 
 class AcadosRunner(Runner):
+    """peer_acados' closed loop of one variant, its solver generated and compiled in ``prepare``."""
+
     def __init__(self, variant, build_dir):
         self.variant, self.build_dir = variant, build_dir
         self.name = f"acados_{variant}"
@@ -334,7 +334,7 @@ def failed_steps(label, steps, limit=10):
     return lines
 
 
-def settings_text(runners):
+def settings_text(runners, warm_duals=True):
     """What each solver ran with (printed before the tables)."""
     names = {r.name for r in runners}
     lines = []
@@ -342,7 +342,8 @@ def settings_text(runners):
         o = pc.IPOPT_OPTIONS
         lines.append(
             f"IPOPT: CasADi {ca.__version__}, exact Hessian, MUMPS, tol {o['ipopt.tol']:g}, max_iter "
-            f"{o['ipopt.max_iter']}, warm start of primal and duals (peer_casadi.IPOPT_WARM_START_OPTIONS)"
+            f"{o['ipopt.max_iter']}, "
+            + ("warm start of primal and duals (peer_casadi.IPOPT_WARM_START_OPTIONS)" if warm_duals else "primal shift only")
         )
     acados = [r for r in runners if isinstance(r, AcadosRunner)]
     if acados:
@@ -368,7 +369,7 @@ def make_runners(args):
         runners.append(OursRunner("ours", "ours", args, args.ours_cmd))
     for peer in args.peer:
         if peer == "ipopt":
-            runners.append(IpoptRunner(not args.no_warm_duals))
+            runners.append(IpoptRunner())
         else:
             runners.append(AcadosRunner(peer.removeprefix("acados_"), args.acados_build_dir))
     if args.ours_rti_cmd:
@@ -413,7 +414,7 @@ def main(argv=None):
     ap.add_argument(
         "--hpipm-mode",
         choices=("BALANCE", "SPEED", "SPEED_ABS", "ROBUST"),
-        default=pa.OPTIONS["hpipm_mode"],
+        default="BALANCE",
         help="HPIPM's mode in acados",
     )
     ap.add_argument("--acados-build-dir", default=str(pa.DEFAULT_BUILD_DIR), help="acados' generated code")
@@ -437,7 +438,7 @@ def main(argv=None):
     runners = make_runners(args)
     dump = {}
     print(f"load average before the run: {os.getloadavg()[0]:.2f} (2-core machine; timings are wall time)")
-    print(settings_text(runners))
+    print(settings_text(runners, not args.no_warm_duals))
     print(
         f"run order per round: {', '.join(r.label for r in runners)}; {args.rounds} round(s), each timing "
         "the median over the rounds"
