@@ -10,7 +10,7 @@
 use arm_model::{ArmParams, Circle, Input, Obstacle, State, integrate_interval_moving};
 use nalgebra::Vector2;
 
-use crate::controller::{Nmpc, StepReport, wrapped_error};
+use crate::controller::{Nmpc, StepProfile, StepReport, wrapped_error};
 use crate::error::NmpcError;
 use crate::settings::Settings;
 
@@ -59,6 +59,8 @@ pub struct StepRecord {
     pub u: Input,
     /// The controller's report of this step.
     pub report: StepReport,
+    /// Where its time went.
+    pub profile: StepProfile,
     /// Minimum plant clearance over `[t, t + dt]`, dense in time [m].
     pub plant_min_clearance: f64,
 }
@@ -178,6 +180,7 @@ pub fn run_with(
             x,
             u: applied,
             report,
+            profile: *nmpc.last_profile(),
             plant_min_clearance: interval.min_clearance,
         });
         in_flight = if config.jacobi { report.u } else { applied };

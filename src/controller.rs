@@ -41,7 +41,7 @@ use crate::ocp::{Ocp, SlackInfo, Trajectory};
 use crate::qp::stage::StageQp;
 use crate::qp::{ClarabelQp, QpSolver, RiccatiQp, RiccatiWithFallback};
 use crate::settings::{Approach, Mode, QpBackend, Settings};
-use crate::sqp::{self, SqpLimits, SqpWorkspace, StopReason};
+use crate::sqp::{self, SqpLimits, SqpProfile, SqpWorkspace, StopReason};
 
 /// Damping of the braking fallback [N m s/rad].
 pub const BRAKING_GAIN: f64 = 2.0;
@@ -162,6 +162,15 @@ pub struct StepReport {
     pub horizon: usize,
 }
 
+/// Where the last step's time went (diagnostics, [`Nmpc::last_profile`]; wall times [s]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepProfile {
+    /// The initial-guess planner (cold steps only).
+    pub planner: f64,
+    /// The SQP run, by phase.
+    pub sqp: SqpProfile,
+}
+
 impl StepReport {
     /// FMU `status`: the solve's code, except [`STATUS_MEASUREMENT_REJECTED`] when the measurement
     /// was rejected and the solve did not fail (a fallback outranks it: that input is applied).
@@ -235,6 +244,8 @@ pub struct Nmpc {
     seeded: bool,
     /// The minimum-time search (approach `MinTime` only), which plans instead of this OCP.
     min_time: Option<Box<MinTime>>,
+    /// The last step's profile.
+    profile: StepProfile,
 }
 
 impl std::fmt::Debug for Nmpc {
@@ -450,6 +461,7 @@ impl Nmpc {
             rejections: 0,
             seeded: false,
             min_time,
+            profile: StepProfile::default(),
             settings,
         })
     }
@@ -488,6 +500,11 @@ impl Nmpc {
     /// Whether a plan is kept for the next warm start.
     pub fn has_plan(&self) -> bool {
         self.plan_valid
+    }
+
+    /// Where the last step's time went (zero for a minimum-time step).
+    pub fn last_profile(&self) -> &StepProfile {
+        &self.profile
     }
 
     /// Steps taken since construction or `reset`.
@@ -630,6 +647,7 @@ impl Nmpc {
             *x
         };
 
+        self.profile = StepProfile::default();
         if let Some(m) = self.min_time.as_mut() {
             let mut report = m.step(&x_start);
             report.planned_from = x_start;
@@ -648,7 +666,9 @@ impl Nmpc {
         if cold {
             // The last QP's multipliers belong to the dropped plan.
             self.ws.forget_duals();
+            let planner = Instant::now();
             self.cold_guess(&x_start);
+            self.profile.planner = planner.elapsed().as_secs_f64();
         } else if seeded {
             self.traj.xs[0] = x_start;
         } else {
@@ -680,6 +700,7 @@ impl Nmpc {
             &mut self.traj,
             &limits,
         );
+        self.profile.sqp = summary.profile;
 
         let threshold = self.settings.solver.slack_threshold;
         let u_max = self.settings.u_max;

@@ -25,8 +25,8 @@ pub mod sqp;
 pub mod swept;
 
 pub use arm_model::{Input, State};
-pub use controller::{Fallback, Nmpc, SolveStatus, StepReport};
+pub use controller::{Fallback, Nmpc, SolveStatus, StepProfile, StepReport};
 pub use error::NmpcError;
 pub use ocp::{ConstraintFamily, SlackInfo, Trajectory};
 pub use settings::{Approach, Hessian, Integrator, Mode, QpBackend, Settings, SolverOptions};
-pub use sqp::StopReason;
+pub use sqp::{SqpProfile, StopReason};

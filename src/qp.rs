@@ -251,6 +251,11 @@ pub trait QpSolver {
     /// Start the next solve (that one only) from the multipliers `y` (length m) of a QP of the
     /// same pattern, e.g. the previous SQP iteration's. A solver may ignore it (the default).
     fn warm_start(&mut self, _y: &[f64]) {}
+    /// Solves re-done by a fallback solver since construction, and their wall time [s]
+    /// (diagnostics; a solver without a fallback has none).
+    fn fallback_stats(&self) -> (u64, f64) {
+        (0, 0.0)
+    }
 }
 
 #[cfg(test)]

@@ -67,6 +67,35 @@ pub struct SqpSummary {
     pub complementarity: f64,
     pub equality: f64,
     pub scale: f64,
+    /// Where the run's time went and which paths it took.
+    pub profile: SqpProfile,
+}
+
+/// Where one SQP run spent its wall time [s] and which paths it took (diagnostics: they never
+/// change what the run computes).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SqpProfile {
+    /// Linearisations and QP fills (the swept rows' evaluations included).
+    pub linearize: f64,
+    /// QP solves (the second-order corrections' included).
+    pub qp: f64,
+    /// Of `qp`: the fallback solver's re-solves ([`QpSolver::fallback_stats`]).
+    pub qp_fallback: f64,
+    /// Merit evaluations, predicted reductions and trial steps of the line search (the swept
+    /// rows' evaluations at trial points included).
+    pub line_search: f64,
+    /// KKT residuals and the defect-closing rollouts.
+    pub kkt: f64,
+    /// Swept-clearance row evaluations (cache misses) and their time, wherever they ran.
+    pub swept_evaluations: u32,
+    pub swept: f64,
+    /// QPs solved, of which second-order corrections, and of which re-solved by the fallback.
+    pub qp_solves: u32,
+    pub soc_solves: u32,
+    pub fallbacks: u32,
+    /// Halvings of the step length, and iterations in elastic mode (a slack positive at the QP).
+    pub backtracks: u32,
+    pub elastic_iterations: u32,
 }
 
 /// Buffers of one SQP run, allocated once.
@@ -283,6 +312,27 @@ pub fn solve(
     traj: &mut Trajectory,
     limits: &SqpLimits,
 ) -> SqpSummary {
+    let (fallbacks0, fallback_time0) = qp.fallback_stats();
+    let (swept_evals0, swept_time0) = ocp.swept_stats();
+    let mut summary = run(ocp, qp, ws, traj, limits);
+    let (fallbacks, fallback_time) = qp.fallback_stats();
+    let (swept_evals, swept_time) = ocp.swept_stats();
+    let p = &mut summary.profile;
+    p.fallbacks = (fallbacks - fallbacks0) as u32;
+    p.qp_fallback = fallback_time - fallback_time0;
+    p.swept_evaluations = (swept_evals - swept_evals0) as u32;
+    p.swept = swept_time - swept_time0;
+    summary
+}
+
+/// [`solve`] without the counters kept outside the run.
+fn run(
+    ocp: &mut Ocp,
+    qp: &mut dyn QpSolver,
+    ws: &mut SqpWorkspace,
+    traj: &mut Trajectory,
+    limits: &SqpLimits,
+) -> SqpSummary {
     let opts = ocp.s.solver;
     let tol = opts.kkt_tol;
     let feas = opts.feasibility_tol;
@@ -297,6 +347,14 @@ pub fn solve(
         complementarity: f64::NAN,
         equality: f64::NAN,
         scale: f64::NAN,
+        profile: SqpProfile::default(),
+    };
+    let mut clock = Instant::now();
+    // Charge the time since the last lap to one of the profile's fields.
+    let mut lap = |field: &mut f64| {
+        let now = Instant::now();
+        *field += (now - clock).as_secs_f64();
+        clock = now;
     };
     let record = |s: &mut SqpSummary, k: &KktResiduals| {
         s.stationarity = k.stationarity;
@@ -315,6 +373,7 @@ pub fn solve(
         traj,
         (limits.warm_hessian && ws.duals_valid).then_some(ws.y.as_slice()),
     );
+    lap(&mut summary.profile.linearize);
     let mut nu = 0.0f64;
     let mut here_cache: Option<MeritParts> = None;
     let mut last_qp_reduced = false;
@@ -322,6 +381,7 @@ pub fn solve(
     loop {
         if summary.iterations > 0 {
             let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
+            lap(&mut summary.profile.kkt);
             record(&mut summary, &k);
             if converged(&k, tol, feas) {
                 summary.stop = converged_stop(last_qp_reduced);
@@ -343,6 +403,8 @@ pub fn solve(
         }
         ws.warm_start(qp);
         let outcome = qp.solve(ocp.qp());
+        lap(&mut summary.profile.qp);
+        summary.profile.qp_solves += 1;
         summary.qp_iterations += outcome.iterations;
         if outcome.status == QpStatus::Failed {
             ws.duals_valid = false;
@@ -363,6 +425,7 @@ pub fn solve(
         nu = nu.max(1.2 * y_eq);
         // Elastic mode: a slack positive at this QP.
         let elastic = ocp.slack_was_positive(&ws.y);
+        summary.profile.elastic_iterations += u32::from(elastic);
 
         let mut alpha = 1.0;
         if limits.full_step {
@@ -408,7 +471,11 @@ pub fn solve(
                     corrected = true;
                     ocp.second_order_rhs(&ws.trial, &ws.d, &mut ws.b_saved, &mut ws.ad);
                     ws.warm_start(qp);
+                    lap(&mut summary.profile.line_search);
                     let out = qp.solve(ocp.qp());
+                    lap(&mut summary.profile.qp);
+                    summary.profile.qp_solves += 1;
+                    summary.profile.soc_solves += 1;
                     ocp.flat.qp.b.copy_from_slice(&ws.b_saved);
                     summary.qp_iterations += out.iterations;
                     if out.status != QpStatus::Failed {
@@ -420,6 +487,7 @@ pub fn solve(
                     }
                 }
                 alpha *= 0.5;
+                summary.profile.backtracks += 1;
                 if alpha < MIN_STEP {
                     // No acceptable step: judge the current point with the new multipliers.
                     let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
@@ -438,6 +506,7 @@ pub fn solve(
             here_cache = Some(accepted);
         }
         traj.copy_from(&ws.trial);
+        lap(&mut summary.profile.line_search);
         summary.iterations += 1;
         // Near convergence the step leaves defects of the order of the linearisation error, just
         // above the feasibility tolerance: the model's rollout closes them without another QP. It is
@@ -445,10 +514,14 @@ pub fn solve(
         // B's first OCP) the states' move costs more stationarity than the QP step gained. Not in
         // elastic mode (a slack positive at the last QP): there a rolled-out plan that passes can
         // lead the next steps astray.
-        if !elastic && ocp.close_defects(traj, CLOSE_DEFECTS) {
+        let closed = !elastic && ocp.close_defects(traj, CLOSE_DEFECTS);
+        lap(&mut summary.profile.kkt);
+        if closed {
             if ocp.linearize(traj) {
                 ocp.fill_qp(traj, Some(&ws.y));
+                lap(&mut summary.profile.linearize);
                 let k = ocp.kkt(traj, &ws.y, &mut ws.tmp);
+                lap(&mut summary.profile.kkt);
                 if converged(&k, tol, feas) {
                     record(&mut summary, &k);
                     summary.stop = converged_stop(last_qp_reduced);
@@ -462,6 +535,7 @@ pub fn solve(
             return summary;
         }
         ocp.fill_qp(traj, Some(&ws.y));
+        lap(&mut summary.profile.linearize);
     }
 }
 

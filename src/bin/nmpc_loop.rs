@@ -14,7 +14,7 @@
 use std::process::ExitCode;
 
 use arm_nmpc::closed_loop;
-use arm_nmpc::{Approach, Integrator, Mode, QpBackend, Settings, State};
+use arm_nmpc::{Approach, Integrator, Mode, QpBackend, Settings, State, StepProfile};
 
 /// The scenarios of `scripts/bench_peer.py`: (name, approach, horizon, epsilon, q1 = q3).
 const SCENARIOS: &[(&str, Approach, usize, f64, f64)] = &[
@@ -32,6 +32,34 @@ fn json_number(v: f64) -> String {
     } else {
         "null".to_string()
     }
+}
+
+/// A step's profile as a JSON object (times in seconds).
+fn profile_json(p: &StepProfile) -> String {
+    let q = &p.sqp;
+    let times = [
+        ("planner", p.planner),
+        ("linearize", q.linearize),
+        ("qp", q.qp),
+        ("qp_fallback", q.qp_fallback),
+        ("line_search", q.line_search),
+        ("kkt", q.kkt),
+        ("swept", q.swept),
+    ];
+    let counts = [
+        ("qp_solves", q.qp_solves),
+        ("soc_solves", q.soc_solves),
+        ("fallbacks", q.fallbacks),
+        ("backtracks", q.backtracks),
+        ("elastic_iterations", q.elastic_iterations),
+        ("swept_evaluations", q.swept_evaluations),
+    ];
+    let fields: Vec<String> = times
+        .iter()
+        .map(|(k, v)| format!("\"{k}\": {}", json_number(*v)))
+        .chain(counts.iter().map(|(k, v)| format!("\"{k}\": {v}")))
+        .collect();
+    format!("{{{}}}", fields.join(", "))
 }
 
 fn parse(args: &[String]) -> Result<(String, Settings, f64), String> {
@@ -143,6 +171,8 @@ fn main() -> ExitCode {
             r.report.qp_iterations,
             json_number(r.report.cost)
         ));
+        out.truncate(out.len() - 1);
+        out.push_str(&format!(", \"profile\": {}}}", profile_json(&r.profile)));
     }
     out.push_str("]}");
     println!("{out}");

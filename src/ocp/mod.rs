@@ -209,6 +209,9 @@ pub struct Ocp {
     /// evaluation of the accepted trial and the linearisation at it share them.
     sw_cache: Vec<SweptClearance>,
     sw_key: Vec<Option<(State, Input)>>,
+    /// Swept-row evaluations (cache misses) and their wall time [s] (diagnostics).
+    sw_evaluations: u64,
+    sw_seconds: f64,
     scratch: Vec<ClearanceConstraint>,
     grad_scratch: Vec<[f64; 2]>,
     pub(crate) x_meas: State,
@@ -268,6 +271,8 @@ impl Ocp {
             sw_scratch: vec![SweptClearance::EMPTY; lay.n_sw],
             sw_cache: vec![SweptClearance::EMPTY; n * lay.n_sw],
             sw_key: vec![None; n],
+            sw_evaluations: 0,
+            sw_seconds: 0.0,
             scratch: Vec::with_capacity(2 * settings.obstacles.len()),
             grad_scratch: vec![[0.0; 2]; 2 * settings.obstacles.len()],
             x_meas: State::zeros(),
@@ -294,6 +299,11 @@ impl Ocp {
 
     pub fn settings(&self) -> &Settings {
         &self.s
+    }
+
+    /// Swept-row evaluations (cache misses) since construction and their wall time [s].
+    pub fn swept_stats(&self) -> (u64, f64) {
+        (self.sw_evaluations, self.sw_seconds)
     }
 
     pub fn qp(&self) -> &QpData {

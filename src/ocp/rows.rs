@@ -147,6 +147,7 @@ impl Ocp {
             self.sw_scratch.copy_from_slice(cached);
             return;
         }
+        let start = std::time::Instant::now();
         swept_clearances(
             &self.s.arm,
             (
@@ -163,6 +164,8 @@ impl Ocp {
         );
         cached.copy_from_slice(&self.sw_scratch);
         self.sw_key[k] = Some(key);
+        self.sw_evaluations += 1;
+        self.sw_seconds += start.elapsed().as_secs_f64();
     }
 
     /// Minimum predicted clearance `d - r` [m] over nodes 1..N and, with `swept_clearance`, over

@@ -17,8 +17,9 @@ pub struct RiccatiWithFallback {
     clarabel: crate::qp::ClarabelQp,
     /// The last solve was Clarabel's.
     fell_back: bool,
-    /// Solves that fell back (diagnostics).
+    /// Solves that fell back and their wall time [s] (diagnostics).
     pub fallbacks: u64,
+    pub fallback_seconds: f64,
 }
 
 impl RiccatiWithFallback {
@@ -29,6 +30,7 @@ impl RiccatiWithFallback {
             clarabel: crate::qp::ClarabelQp::for_stage_qp(sqp)?,
             fell_back: false,
             fallbacks: 0,
+            fallback_seconds: 0.0,
         })
     }
 }
@@ -52,11 +54,17 @@ impl QpSolver for RiccatiWithFallback {
             return first;
         }
         self.fallbacks += 1;
+        let start = std::time::Instant::now();
         let second = self.clarabel.solve(qp);
+        self.fallback_seconds += start.elapsed().as_secs_f64();
         QpOutcome {
             status: second.status,
             iterations: first.iterations + second.iterations,
         }
+    }
+
+    fn fallback_stats(&self) -> (u64, f64) {
+        (self.fallbacks, self.fallback_seconds)
     }
 
     fn primal(&self) -> &[f64] {
