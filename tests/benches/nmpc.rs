@@ -3,7 +3,9 @@
 //! backend (Clarabel, Riccati), one QP solve of each backend at the swing, the cold first solve
 //! (planner + SQP) for N = 20, a whole 20 s closed loop (A, N = 20, Q = diag(15, 0, 15, 0)), and
 //! every step of approach 2's (minimum time, bound 25) swing on the default task: the worst of
-//! them is its real-time figure.
+//! them is its real-time figure; and on the peer's OCPs (`scripts/bench_peer.py`'s scenarios) and
+//! on A, N = 20, Q15 with the FMU's swept rows, the cold first step and the warm steps with the
+//! most interior-point iterations, each from the closed loop's own snapshot before it.
 //!
 //! Each warm measurement restores the same controller snapshot and steps once, so every sample
 //! solves the same OCP from the same warm start.
@@ -180,12 +182,84 @@ fn min_time_steps(c: &mut Criterion) {
     group.finish();
 }
 
+/// The peer's scenarios (exact node constraint, no swept rows, as `nmpc_loop` solves them) and
+/// A, N = 20, Q15 with the FMU's defaults otherwise (swept rows, clearance margin): name,
+/// settings, seconds of closed loop searched for the hardest steps.
+fn worst_step_scenarios() -> Vec<(&'static str, Settings, f64)> {
+    let peer = |approach, horizon, epsilon| Settings {
+        approach,
+        horizon,
+        epsilon,
+        q: Q15,
+        clearance_margin: 0.0,
+        swept_clearance: false,
+        ..Settings::default()
+    };
+    vec![
+        ("a20q15", peer(Approach::A, 20, 0.1), 30.0),
+        ("a30q15", peer(Approach::A, 30, 0.1), 30.0),
+        ("b20eps001", peer(Approach::B, 20, 0.01), 30.0),
+        (
+            "a20q15_swept",
+            Settings {
+                q: Q15,
+                ..Settings::default()
+            },
+            5.0,
+        ),
+    ]
+}
+
+/// Warm steps benchmarked per scenario besides the cold first one.
+const WORST_STEPS: usize = 3;
+
+/// The cold first step and the [`WORST_STEPS`] warm steps with the most interior-point
+/// iterations (a load-independent proxy of their cost) of each [`worst_step_scenarios`] loop,
+/// each restored from the snapshot taken before it in the loop.
+fn worst_steps(c: &mut Criterion) {
+    let mut group = c.benchmark_group("worst_step");
+    group.sample_size(10);
+    group.warm_up_time(std::time::Duration::from_millis(200));
+    group.measurement_time(std::time::Duration::from_secs(1));
+    for (name, s, duration) in worst_step_scenarios() {
+        let mut nmpc = Nmpc::new(s.clone()).expect("valid settings");
+        let one_step = ClosedLoopConfig::matching(&s, s.dt);
+        let mut steps = Vec::new();
+        let mut x = paper_x0();
+        for k in 0..(duration / s.dt).round() as usize {
+            let snap = nmpc.snapshot();
+            let run = closed_loop::run_with(&mut nmpc, x, &one_step).expect("closed loop");
+            let r = run.records[0].report;
+            steps.push((k, r.qp_iterations, r.iterations, snap, x));
+            x = run.final_state;
+        }
+        let mut warm: Vec<usize> = (1..steps.len()).collect();
+        warm.sort_by_key(|&i| std::cmp::Reverse(steps[i].1));
+        for i in std::iter::once(0).chain(warm.into_iter().take(WORST_STEPS)) {
+            let (k, ip, sqp, snap, x) = &steps[i];
+            nmpc.restore(snap).expect("own snapshot");
+            let again = nmpc.step(x, &Input::zeros()).expect("finite");
+            // The restored step must solve the same OCP from the same warm start.
+            assert_eq!((again.qp_iterations, again.iterations), (*ip, *sqp));
+            let id = format!("{name}_k{k}_sqp{sqp}_ip{ip}");
+            group.bench_function(id, |b| {
+                b.iter(|| {
+                    nmpc.restore(snap).expect("own snapshot");
+                    black_box(nmpc.step(x, &Input::zeros()).expect("finite"))
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
     qp_solve,
     warm_steps,
     cold_first_solve,
     closed_loop_20s,
-    min_time_steps
+    min_time_steps,
+    worst_steps
 );
 criterion_main!(benches);
