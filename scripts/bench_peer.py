@@ -84,7 +84,7 @@ def run_peer(name, stop_time, warm_start_duals=True, integrator="euler"):
     """Closed loop of the peer on a scenario: (setup, run dict, summary dict)."""
     setup = build_scenario(name, warm_start_duals, integrator)
     run = pc.closed_loop(setup, pc.default_x0(setup["convention"]), stop_time)
-    return setup, run, pc.summarize(run["steps"], setup, run["x_final"])
+    return setup, run, add_step_extremes(pc.summarize(run["steps"], setup, run["x_final"]), run["steps"])
 
 
 def load_ours(text, name, source):
@@ -121,6 +121,15 @@ def ours_steps(args, name):
     return None
 
 
+def add_step_extremes(summary, steps):
+    """Add the cold first step's time and the worst warm step's (time, t) to a summary."""
+    summary["solve_time_cold"] = float(steps[0]["solve_time"])
+    warm = max(steps[1:], key=lambda s: s["solve_time"], default=None)
+    summary["solve_time_worst_warm"] = None if warm is None else float(warm["solve_time"])
+    summary["worst_warm_t"] = None if warm is None else float(warm["t"])
+    return summary
+
+
 def _num(v, scale):
     return "-" if v is None else f"{v * scale:.4g}"
 
@@ -136,6 +145,8 @@ def report(name, peer, ours=None):
         ("solve time median [ms]", "solve_time_median", 1e3, True),
         ("solve time p95 [ms]", "solve_time_p95", 1e3, True),
         ("solve time max [ms]", "solve_time_max", 1e3, True),
+        ("cold first step [ms]", "solve_time_cold", 1e3, True),
+        ("worst warm step [ms]", "solve_time_worst_warm", 1e3, True),
         ("solve time total [s]", "solve_time_total", 1.0, True),
         ("swing t<5s median [ms]", "solve_time_median_swing", 1e3, True),
         ("swing t<5s p95 [ms]", "solve_time_p95_swing", 1e3, True),
@@ -162,6 +173,11 @@ def report(name, peer, ours=None):
     if ours:
         line += f"{_fmt_conv(ours):>22}"
     lines.append(line)
+    if ours and ours["solve_time_worst_warm"] is not None:
+        lines.append(
+            f"{'ours worst warm / peer median':30}{ours['solve_time_worst_warm'] / peer['solve_time_median']:>22.3g}"
+            f"   (t = {ours['worst_warm_t']:.1f} s; goal <= 1; ours cold {ours['solve_time_cold'] * 1e3:.3g} ms, goal <= 5)"
+        )
     line = f"{'status counts 0/1/2/3':30}{'/'.join(str(peer['status_counts'][c]) for c in range(4)):>22}"
     if ours:
         line += f"{'/'.join(str(ours['status_counts'][c]) for c in range(4)):>22}"
@@ -197,7 +213,7 @@ def main(argv=None):
             kept = [s for s in steps if s["t"] < args.stop_time - 1e-9]
             if len(kept) != len(run["steps"]):
                 print(f"   note: ours has {len(kept)} steps before {args.stop_time} s, peer {len(run['steps'])}")
-            ours = pc.summarize(kept, setup)
+            ours = add_step_extremes(pc.summarize(kept, setup), kept)
         print(report(name, peer, ours), flush=True)
         bad = [s for s in run["steps"] if s["status"] != pc.STATUS_SOLVED]
         for s in bad[:10]:

@@ -6,6 +6,11 @@
 //! cargo run --release --bin nmpc_loop -- --scenario A20Q15 [--stop-time 30] [--integrator euler|rk4] [--mode sqp|rti] [--clearance-margin M] [--swept-clearance 0|1] [--horizon N] [--qp-solver auto|clarabel|riccati]
 //! ```
 //!
+//! Each step also carries `"profile"` ([`arm_nmpc::StepProfile`]): wall time [s] of the planner and
+//! of the SQP's phases (`linearize`, `qp` with its `qp_fallback` part, `line_search`, `kkt`; `swept`
+//! is the swept rows' evaluations inside them) and the counts `qp_solves`, `soc_solves`,
+//! `fallbacks`, `backtracks`, `elastic_iterations`, `swept_evaluations`.
+//!
 //! The clearance margin defaults to 0 and the swept clearance to off: the exact node constraint that
 //! the CasADi peer solves, so that both sides solve the same OCP (the FMU's defaults are
 //! `Settings::default()`'s).

@@ -157,6 +157,17 @@ def test_load_ours_names_the_missing_field():
         bench_peer.load_ours(json.dumps({"scenario": "A30Q15", "steps": steps}), "A20Q15", "test")
 
 
+def test_step_extremes_separate_the_cold_first_step_from_the_worst_warm_one():
+    steps = _synthetic_steps([0.0, 0.0, 0.0, 0.0])
+    for s, t in zip(steps, [9e-3, 1e-3, 4e-3, 2e-3]):
+        s["solve_time"] = t
+    summary = bench_peer.add_step_extremes({}, steps)
+    assert summary["solve_time_cold"] == 9e-3
+    assert summary["solve_time_worst_warm"] == 4e-3
+    assert summary["worst_warm_t"] == pytest.approx(steps[2]["t"])
+    assert bench_peer.add_step_extremes({}, steps[:1])["solve_time_worst_warm"] is None
+
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
