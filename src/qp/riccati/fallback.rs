@@ -25,8 +25,14 @@ pub struct RiccatiWithFallback {
 impl RiccatiWithFallback {
     /// Both solvers for `sqp` (Clarabel on its flat form).
     pub fn new(sqp: &StageQp) -> Result<RiccatiWithFallback, NmpcError> {
+        let mut riccati = RiccatiQp::new(sqp)?;
+        if riccati.has_cones() {
+            // A cone QP that needs more iterations is re-solved by Clarabel whatever the Riccati
+            // solver's result: stop it as soon as it is known to need more.
+            riccati.iteration_budget = Some(FALLBACK_ITERATIONS + 1);
+        }
         Ok(RiccatiWithFallback {
-            riccati: RiccatiQp::new(sqp)?,
+            riccati,
             clarabel: crate::qp::ClarabelQp::for_stage_qp(sqp)?,
             fell_back: false,
             fallbacks: 0,

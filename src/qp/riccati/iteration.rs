@@ -311,8 +311,12 @@ impl RiccatiQp {
         self.s.iter().chain(&self.y).all(|v| v.is_finite())
     }
 
-    pub(super) fn run(&mut self, qp: &QpData, warm: bool) -> QpOutcome {
-        let opts = self.options;
+    /// One run of at most `max_iter` iterations, from the warm start or from Mehrotra's.
+    pub(super) fn run(&mut self, qp: &QpData, warm: bool, max_iter: u32) -> QpOutcome {
+        let opts = RiccatiOptions {
+            max_iter,
+            ..self.options
+        };
         let n_ineq = self.degree;
         let outcome = |status, iterations| QpOutcome { status, iterations };
         let started = if warm {
@@ -566,18 +570,20 @@ impl QpSolver for RiccatiQp {
             };
         }
         self.load_blocks(qp);
+        let budget = self.iteration_budget.unwrap_or(u32::MAX);
+        let max_iter = self.options.max_iter;
         if warm {
-            let first = self.run(qp, true);
-            if first.status != QpStatus::Failed {
+            let first = self.run(qp, true, max_iter.min(budget));
+            if first.status != QpStatus::Failed || first.iterations >= budget {
                 return first;
             }
-            let second = self.run(qp, false);
+            let second = self.run(qp, false, max_iter.min(budget - first.iterations));
             return QpOutcome {
                 status: second.status,
                 iterations: first.iterations + second.iterations,
             };
         }
-        self.run(qp, false)
+        self.run(qp, false, max_iter.min(budget))
     }
 
     fn warm_start(&mut self, y: &[f64]) {

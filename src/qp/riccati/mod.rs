@@ -246,6 +246,9 @@ pub struct RiccatiQp {
     d_m: Vec<f64>,
     d_s: Vec<f64>,
     zeros: Vec<f64>,
+    /// Iterations of one solve (its warm run and Mehrotra's repeat together) after which it stops,
+    /// for a caller that re-solves every QP needing more (None: only `max_iter` per run).
+    iteration_budget: Option<u32>,
     /// Multipliers for the next solve's warm start, and whether it is requested.
     warm_y: Vec<f64>,
     warm: bool,

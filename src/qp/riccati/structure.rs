@@ -398,6 +398,7 @@ impl RiccatiQp {
             d_m: vec![0.0; m],
             d_s: vec![0.0; m],
             zeros: vec![0.0; m],
+            iteration_budget: None,
             warm_y: vec![0.0; m],
             warm: false,
             socs,
