@@ -96,6 +96,9 @@ pub struct SqpProfile {
     /// Halvings of the step length, and iterations in elastic mode (a slack positive at the QP).
     pub backtracks: u32,
     pub elastic_iterations: u32,
+    /// Rollouts that closed the defects, each with a linearisation of its own (the plan then
+    /// converged, or it was linearised again without them).
+    pub defect_closings: u32,
 }
 
 /// Buffers of one SQP run, allocated once.
@@ -517,6 +520,7 @@ fn run(
         let closed = !elastic && ocp.close_defects(traj, CLOSE_DEFECTS);
         lap(&mut summary.profile.kkt);
         if closed {
+            summary.profile.defect_closings += 1;
             if ocp.linearize(traj) {
                 ocp.fill_qp(traj, Some(&ws.y));
                 lap(&mut summary.profile.linearize);

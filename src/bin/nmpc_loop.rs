@@ -9,7 +9,7 @@
 //! Each step also carries `"profile"` ([`arm_nmpc::StepProfile`]): wall time [s] of the planner and
 //! of the SQP's phases (`linearize`, `qp` with its `qp_fallback` part, `line_search`, `kkt`; `swept`
 //! is the swept rows' evaluations inside them) and the counts `qp_solves`, `soc_solves`,
-//! `fallbacks`, `backtracks`, `elastic_iterations`, `swept_evaluations`.
+//! `fallbacks`, `backtracks`, `elastic_iterations`, `defect_closings`, `swept_evaluations`.
 //!
 //! The clearance margin defaults to 0 and the swept clearance to off: the exact node constraint that
 //! the CasADi peer solves, so that both sides solve the same OCP (the FMU's defaults are
@@ -57,6 +57,7 @@ fn profile_json(p: &StepProfile) -> String {
         ("fallbacks", q.fallbacks),
         ("backtracks", q.backtracks),
         ("elastic_iterations", q.elastic_iterations),
+        ("defect_closings", q.defect_closings),
         ("swept_evaluations", q.swept_evaluations),
     ];
     let fields: Vec<String> = times
