@@ -240,7 +240,9 @@ def summarize(steps, setup, x_final=None):
     """peer_casadi.summarize plus the cold first step and the worst warm step."""
     out = pc.summarize(steps, setup, x_final)
     out["solve_time_first"] = float(steps[0]["solve_time"])
-    out["solve_time_max_warm"] = max((float(s["solve_time"]) for s in steps[1:]), default=None)
+    warm = max(steps[1:], key=lambda s: s["solve_time"], default=None)
+    out["solve_time_max_warm"] = None if warm is None else float(warm["solve_time"])
+    out["worst_warm_t"] = None if warm is None else float(warm["t"])
     return out
 
 
@@ -314,6 +316,13 @@ def report(name, results, runners):
                 a, b = results[r.name][key], results[base[r.name]][key]
                 cells.append(f"{a / b:.3g}" if a is not None and b else "-")
             lines.append(f"{label:30}" + "".join(f"{c:>{W + 8}}" for c in cells))
+    ours, ipopt = results.get("ours"), results.get("ipopt")
+    if ours and ipopt and ours["solve_time_max_warm"] is not None:
+        lines.append(
+            f"{'ours worst warm / IPOPT median':30}{ours['solve_time_max_warm'] / ipopt['solve_time_median']:>{W}.3g}"
+            f"   (t = {ours['worst_warm_t']:.1f} s; goal <= 1; ours cold {ours['solve_time_first'] * 1e3:.3g} ms, "
+            "goal <= 5)"
+        )
     for r in cols:
         if results[r.name].get("outcome_differs"):
             lines.append(f"   note: {r.label}'s closed loop differed between rounds (first round shown)")
