@@ -6,7 +6,7 @@
 //!
 //! The search, spread over the steps so that each step's work stays bounded:
 //! - Without a plan (first step, after a failure, after leaving the regulator's region): the bound
-//!   `horizon`, from the initial-guess planner.
+//!   `horizon`, from the initial-guess planner, with at most [`COLD_ITERATIONS`] SQP iterations.
 //! - With a plan of N_prev stages: first one bisection candidate between `lo` (every shorter
 //!   horizon was found infeasible; one stage less each step, as time passes) and the shifted
 //!   horizon N_prev - 1, warm-started by the shifted plan compressed in time, with at most
@@ -48,7 +48,11 @@ pub const WARM_PROBES: usize = 3;
 pub const SEARCH_ITERATIONS: usize = 10;
 /// SQP iterations of all candidates of a step with a plan together (and at most
 /// `max_iterations`): the bound on a step's work that keeps it within the sampling time.
-pub const STEP_ITERATIONS: usize = 30;
+pub const STEP_ITERATIONS: usize = 20;
+/// SQP iterations of the bound's solve on a step without a plan (and at most `max_iterations`):
+/// the first step too stays within the sampling time, its plan (feasible or not) continued by
+/// the steps that follow.
+pub const COLD_ITERATIONS: usize = 20;
 /// The regulator takes over within this many times the region's radius `sqrt(epsilon)`: the
 /// plant lands a little off the plan's terminal state, and the region's edge would otherwise be
 /// chased by one-stage plans.
@@ -417,7 +421,7 @@ impl MinTime {
         let n_max = self.settings.horizon;
         self.lo = 1;
         let mut totals = (0, 0);
-        let limit = self.settings.solver.max_iterations;
+        let limit = self.settings.solver.max_iterations.min(COLD_ITERATIONS);
         let outcome = self
             .probe_counted(x, n_max, false, limit, &mut totals)
             .filter(|r| r.status != SolveStatus::Failed)

@@ -2,10 +2,12 @@
 //! plant: the horizon decision shrinks, every applied plan is feasible and clear, the regulator
 //! holds the target once inside, and a search that finds nothing is reported as such.
 
-use std::f64::consts::FRAC_PI_2;
+use std::f64::consts::{FRAC_PI_2, PI};
 
+use arm_model::Circle;
 use arm_nmpc::closed_loop::{self, CONVERGENCE_TOL};
 use arm_nmpc::controller::wrapped_error;
+use arm_nmpc::min_time::{COLD_ITERATIONS, STEP_ITERATIONS};
 use arm_nmpc::{Approach, Input, Integrator, Nmpc, Settings, SolveStatus, State};
 
 /// The default task's minimum-time settings (scenario MT_N25 of `scripts/scenarios.toml`).
@@ -29,7 +31,11 @@ fn default_task_horizon_shrinks_plans_are_clear_and_the_arm_arrives_by_the_bound
     let s = min_time_settings(25);
     let run = closed_loop::run(&s, top(), 5.0).unwrap();
     let first = &run.records[0].report;
-    assert_eq!(first.status, SolveStatus::Solved, "{first:?}");
+    // The first step's work is capped too: a feasible plan, possibly inexact.
+    assert!(
+        matches!(first.status, SolveStatus::Solved | SolveStatus::Inexact),
+        "{first:?}"
+    );
     assert_eq!(first.horizon, 25, "the first plan uses the bound");
     let arrival = run
         .converged_since(CONVERGENCE_TOL)
@@ -159,4 +165,140 @@ fn approach_two_is_the_minimum_time_item() {
     assert!(nmpc.min_time().is_some());
     s.approach = Approach::B;
     assert!(Nmpc::new(s).unwrap().min_time().is_none());
+}
+
+/// The tasks of `scripts/min_time_tasks.toml`: (name, x0, target, obstacles, relative convention,
+/// the physical limit of scripts/min_time.py [s], the arrival this controller reaches [s]).
+type Task = (&'static str, State, [f64; 2], Vec<Circle>, bool, f64, f64);
+
+fn suite() -> Vec<Task> {
+    let c = |x: f64, y: f64, r: f64| Circle::new(nalgebra::Vector2::new(x, y), r).unwrap();
+    let paper = vec![c(0.75, 0.0, 0.4)];
+    let down = [-FRAC_PI_2, -FRAC_PI_2];
+    vec![
+        ("paper", top(), down, paper.clone(), false, 1.6, 1.7),
+        (
+            "above_right",
+            top(),
+            [1.2, 0.3],
+            paper.clone(),
+            false,
+            1.7,
+            1.8,
+        ),
+        (
+            "below_right",
+            top(),
+            [-1.2, -0.3],
+            paper.clone(),
+            false,
+            1.8,
+            2.1,
+        ),
+        (
+            "left_horizontal",
+            top(),
+            [2.0, PI],
+            paper.clone(),
+            false,
+            1.5,
+            2.5,
+        ),
+        (
+            "near_torque_limit",
+            top(),
+            [-1.0708, -0.3],
+            paper.clone(),
+            false,
+            1.8,
+            2.1,
+        ),
+        (
+            "two_obstacles",
+            top(),
+            down,
+            vec![c(0.75, 0.0, 0.4), c(-1.0, 1.0, 0.3)],
+            false,
+            1.9,
+            2.4,
+        ),
+        (
+            "three_obstacles",
+            top(),
+            down,
+            vec![c(0.75, 0.0, 0.4), c(-1.0, 1.0, 0.3), c(-1.3, -0.8, 0.3)],
+            false,
+            2.1,
+            2.4,
+        ),
+        (
+            "from_hanging",
+            State::new(-FRAC_PI_2, 0.0, -FRAC_PI_2, 0.0),
+            [2.0, 0.6],
+            paper.clone(),
+            false,
+            1.5,
+            2.2,
+        ),
+        (
+            "relative_paper",
+            State::new(FRAC_PI_2, 0.0, 0.0, 0.0),
+            [-FRAC_PI_2, 0.0],
+            paper,
+            true,
+            1.8,
+            1.9,
+        ),
+    ]
+}
+
+#[test]
+fn every_suite_task_arrives_clear_within_the_limits_with_bounded_work_per_step() {
+    for (name, x0, target, obstacles, relative, limit, arrives_by) in suite() {
+        let mut s = min_time_settings(25);
+        s.target = target;
+        s.obstacles = obstacles;
+        if relative {
+            s.arm.convention = arm_model::Convention::Relative;
+        }
+        let run = closed_loop::run(&s, x0, 5.0).unwrap();
+        let arrival = run
+            .converged_since(CONVERGENCE_TOL)
+            .unwrap_or_else(|| panic!("{name}: never arrives"));
+        assert!(
+            arrival <= arrives_by + 1e-9 && arrival >= limit - 1e-9,
+            "{name}: arrived at {arrival} s (limit {limit} s)"
+        );
+        for (k, r) in run.records.iter().enumerate() {
+            let rep = &r.report;
+            // The real-time bound: iteration counts, never a clock.
+            let cap = if k == 0 {
+                COLD_ITERATIONS
+            } else {
+                STEP_ITERATIONS
+            };
+            assert!(
+                rep.iterations <= cap,
+                "{name}, t = {}: {} iterations",
+                r.t,
+                rep.iterations
+            );
+            // A step whose capped SQP ends with a speed slack of a few mrad/s at node 1 (the plant
+            // reaches the limit a little faster than the RK4 prediction) reports status 2; any
+            // other slack is a plan that does not reach the region or is not clear.
+            let speed_slack = rep.status == SolveStatus::Infeasible
+                && rep.slack.is_some_and(|k| {
+                    k.family == arm_nmpc::ConstraintFamily::Speed && k.value <= 0.01
+                });
+            assert!(
+                matches!(rep.status, SolveStatus::Solved | SolveStatus::Inexact) || speed_slack,
+                "{name}, t = {}: {rep:?}",
+                r.t
+            );
+            assert!(r.plant_min_clearance >= 0.0, "{name}, t = {}", r.t);
+            for i in 0..2 {
+                assert!(rep.u[i].abs() <= s.u_max[i] + 1e-12, "{name}, t = {}", r.t);
+            }
+        }
+    }
 }
