@@ -151,6 +151,7 @@ struct Outputs {
     u: [f64; 2],
     status: i32,
     iterations: i32,
+    horizon_used: i32,
     cost: f64,
     solve_time: f64,
     predicted_clearance: f64,
@@ -164,6 +165,7 @@ impl Outputs {
         u: [0.0; 2],
         status: 0,
         iterations: 0,
+        horizon_used: 0,
         cost: 0.0,
         solve_time: 0.0,
         predicted_clearance: 0.0,
@@ -180,6 +182,7 @@ impl Outputs {
             u: [r.u[0], r.u[1]],
             status: r.status_code(),
             iterations: r.iterations as i32,
+            horizon_used: r.horizon as i32,
             cost: finite(r.cost),
             solve_time: r.solve_time,
             predicted_clearance: finite(r.predicted_clearance),
@@ -192,7 +195,8 @@ impl Outputs {
     fn write(&self, w: &mut StateWriter) {
         w.put_f64_slice(&self.u)
             .put_i32(self.status)
-            .put_i32(self.iterations);
+            .put_i32(self.iterations)
+            .put_i32(self.horizon_used);
         w.put_f64_slice(&[
             self.cost,
             self.solve_time,
@@ -208,6 +212,7 @@ impl Outputs {
         r.get_f64_into(&mut o.u)?;
         o.status = r.get_i32()?;
         o.iterations = r.get_i32()?;
+        o.horizon_used = r.get_i32()?;
         let mut v = [0.0; 6];
         r.get_f64_into(&mut v)?;
         [
@@ -426,6 +431,7 @@ impl Model for Controller {
         match vr {
             VR_STATUS => Ok(self.out.status),
             VR_ITERATIONS => Ok(self.out.iterations),
+            VR_HORIZON_USED => Ok(self.out.horizon_used),
             // set from an i32, so the cast is exact
             _ => Ok(self.parameter(Type::Integer, vr)? as i32),
         }
@@ -461,7 +467,7 @@ impl Model for Controller {
     }
 
     fn set_integer(&mut self, vr: ValueRef, value: i32, phase: Phase) -> Result<(), FmuError> {
-        if vr == VR_STATUS || vr == VR_ITERATIONS {
+        if vr == VR_STATUS || vr == VR_ITERATIONS || vr == VR_HORIZON_USED {
             return Err(output_error(vr));
         }
         self.set_parameter(Type::Integer, vr, f64::from(value), phase)

@@ -83,6 +83,7 @@ pub const VR_CLEARANCE_MARGIN: u32 = 120;
 // Integer value references
 pub const VR_STATUS: u32 = 10;
 pub const VR_ITERATIONS: u32 = 11;
+pub const VR_HORIZON_USED: u32 = 12;
 pub const VR_APPROACH: u32 = 1;
 pub const VR_HORIZON: u32 = 2;
 pub const VR_INTEGRATOR: u32 = 3;
@@ -189,6 +190,15 @@ pub fn model_info() -> ModelInfo {
             Start::Integer(None),
             "",
             "SQP iterations of this step's solve",
+        ),
+        Variable::new(
+            "horizon_used",
+            VR_HORIZON_USED,
+            Output,
+            Discrete,
+            Start::Integer(None),
+            "",
+            "horizon of the OCP whose plan is applied: horizon, or the one approach 2 (minimum time) decided; 0 while approach 2's regulator holds the target or when no plan was found",
         ),
         out(
             "cost",

@@ -36,3 +36,26 @@ def test_a_bound_too_short_for_the_swing_is_reported_infeasible():
     first = [m for t, status, _, m in res.log if t == 0.0 and status == "WARNING"]
     assert first and "status 2" in first[0], res.log[:3]
     assert np.all(np.abs(d["u1"]) <= 10 + 1e-9) and np.all(np.abs(d["u2"]) <= 10 + 1e-9)
+
+
+def test_the_decided_horizon_is_an_output_that_shrinks_along_the_motion():
+    sc = SCENARIOS["MT_N25"]
+    d = cosim.simulate(sc, stop_time=3.0).data
+    n = d["horizon_used"]
+    assert n[0] == sc["controller"]["horizon"], n[:3]
+    moving = np.flatnonzero(n > 0)
+    # one decision per step from the bound down to the regulator (0), never back up
+    assert moving.size >= 10 and np.all(moving == np.arange(moving.size)), n
+    assert np.all(np.diff(n[moving]) <= 0) and n[moving[-1]] <= 3, n
+    assert np.sum(np.diff(n[moving]) < 0) >= moving.size - 3, n
+    assert np.all(n[moving.size:] == 0) and np.all(d["iterations"][moving.size:] == 0), n
+    # the plan's horizon in time ends near the arrival the closed loop reaches
+    arrival = cosim.checks(cosim.simulate(sc), sc)["convergence_time"]
+    assert abs(moving.size * sc["controller"]["dt"] - arrival) <= 0.2 + 1e-9, (moving.size, arrival)
+
+
+def test_approaches_a_and_b_report_their_fixed_horizon():
+    for name in ("A_N20_Q15", "B_N15_eps0.1"):
+        sc = SCENARIOS[name]
+        d = cosim.simulate(sc, stop_time=0.5).data
+        assert np.all(d["horizon_used"] == sc["controller"]["horizon"]), (name, d["horizon_used"])
