@@ -59,3 +59,14 @@ def test_approaches_a_and_b_report_their_fixed_horizon():
         sc = SCENARIOS[name]
         d = cosim.simulate(sc, stop_time=0.5).data
         assert np.all(d["horizon_used"] == sc["controller"]["horizon"]), (name, d["horizon_used"])
+
+
+def test_the_real_time_table_reports_the_run_and_the_capped_work():
+    import min_time_steps
+
+    row = min_time_steps.measure("MT_N25")
+    assert row["arrival"] <= 1.25 * MIN_TIME + 1e-9 and row["ratio"] == row["arrival"] / MIN_TIME
+    # the per-step work is bounded by iteration counts (min_time.rs: COLD_ITERATIONS, STEP_ITERATIONS)
+    assert 0 < row["max_iterations"] <= 20
+    assert row["horizons"].startswith("25..") and row["clearance"] >= 0.0
+    assert 0.0 < row["median_ms"] <= row["worst_ms"]
