@@ -459,6 +459,12 @@ impl Nmpc {
         self.min_time.as_deref()
     }
 
+    /// The margin of the predicted intervals' swept rows, a fraction of `clearance_margin`
+    /// ([`Ocp::set_predicted_swept_margin`]; 0 unless set).
+    pub(crate) fn set_predicted_swept_margin(&mut self, fraction: f64) {
+        self.ocp.set_predicted_swept_margin(fraction);
+    }
+
     /// Change the SQP iteration limit (not a structural setting; the OCP and QP are unchanged).
     pub(crate) fn set_iteration_limit(&mut self, max_iterations: usize) {
         self.settings.solver.max_iterations = max_iterations.max(1);

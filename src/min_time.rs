@@ -63,6 +63,10 @@ pub const REGULATOR_ENTRY_FACTOR: f64 = 1.5;
 pub const REGULATOR_Q_FLOOR: f64 = 1000.0;
 /// The regulator hands back to the search beyond this many times the region's radius.
 pub const REGULATOR_EXIT_FACTOR: f64 = 2.0;
+/// Margin of the candidates' swept rows between the predicted nodes, a fraction of
+/// `clearance_margin`: a shortest plan rides those rows, and without a margin there any error of
+/// the one-step prediction (a Jacobi master's delay) puts the plant inside a circle.
+pub const PREDICTED_SWEPT_MARGIN: f64 = 0.5;
 /// Riccati iterations of the regulator's gain (converged long before on the arm's models).
 const RICCATI_ITERATIONS: usize = 2000;
 
@@ -165,8 +169,12 @@ impl MinTime {
     pub fn new(settings: &Settings, grid: &ConfigGrid) -> Result<MinTime, NmpcError> {
         let n_max = settings.horizon;
         let solvers = (1..=n_max)
-            .map(|n| Nmpc::with_grid(candidate_settings(settings, n), grid.clone()))
-            .collect::<Result<Vec<_>, _>>()?;
+            .map(|n| {
+                let mut c = Nmpc::with_grid(candidate_settings(settings, n), grid.clone())?;
+                c.set_predicted_swept_margin(PREDICTED_SWEPT_MARGIN);
+                Ok(c)
+            })
+            .collect::<Result<Vec<_>, NmpcError>>()?;
         let (gain, cost_to_go, u_ss) = regulator(settings)?;
         Ok(MinTime {
             settings: settings.clone(),

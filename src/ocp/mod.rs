@@ -209,6 +209,8 @@ pub struct Ocp {
     /// evaluation of the accepted trial and the linearisation at it share them.
     sw_cache: Vec<SweptClearance>,
     sw_key: Vec<Option<(State, Input)>>,
+    /// Margin of the predicted intervals' swept rows, a fraction of `clearance_margin`.
+    predicted_swept_margin: f64,
     scratch: Vec<ClearanceConstraint>,
     grad_scratch: Vec<[f64; 2]>,
     pub(crate) x_meas: State,
@@ -268,6 +270,7 @@ impl Ocp {
             sw_scratch: vec![SweptClearance::EMPTY; lay.n_sw],
             sw_cache: vec![SweptClearance::EMPTY; n * lay.n_sw],
             sw_key: vec![None; n],
+            predicted_swept_margin: 0.0,
             scratch: Vec::with_capacity(2 * settings.obstacles.len()),
             grad_scratch: vec![[0.0; 2]; 2 * settings.obstacles.len()],
             x_meas: State::zeros(),

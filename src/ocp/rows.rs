@@ -16,12 +16,14 @@ pub(super) fn obstacle_rows(s: &Settings, k: usize, x: &State, out: &mut Vec<Cle
 /// interval (k = 0) from 0 at the measurement to `clearance_margin` at its end, against the path
 /// model's error (which grows like tau^3); 0 on the predicted ones, whose nodes carry the margin
 /// (a margin there too would duplicate the node rows at tau = 0: dependent rows, multipliers
-/// without a unique split).
-pub(super) fn swept_margin(s: &Settings, k: usize) -> [f64; 2] {
+/// without a unique split), or `predicted` times `clearance_margin`: below the nodes' margin, so
+/// that at a node only one of the two rows can be active.
+pub(super) fn swept_margin(s: &Settings, k: usize, predicted: f64) -> [f64; 2] {
     if k == 0 {
         [0.0, s.clearance_margin]
     } else {
-        [0.0, 0.0]
+        let m = predicted * s.clearance_margin;
+        [m, m]
     }
 }
 
@@ -126,6 +128,13 @@ impl Ocp {
 
     /// Move the swept rows' cache one interval down, as the plan is shifted: interval k of the
     /// shifted plan is interval k + 1 of the last one (the key still decides what is reused).
+    /// The swept rows of the predicted intervals ask `d - r >= fraction * clearance_margin`
+    /// (`0 <= fraction < 1`; 0 by default).
+    pub(crate) fn set_predicted_swept_margin(&mut self, fraction: f64) {
+        self.predicted_swept_margin = fraction.clamp(0.0, 0.99);
+        self.sw_key.fill(None);
+    }
+
     pub(crate) fn shift_swept_cache(&mut self) {
         let (n, n_sw) = (self.lay.horizon, self.lay.n_sw);
         if n_sw == 0 || n < 2 || !self.s.obstacle_velocities.is_empty() {
@@ -157,7 +166,7 @@ impl Ocp {
             &traj.xs[k],
             &traj.us[k],
             self.s.dt,
-            swept_margin(&self.s, k),
+            swept_margin(&self.s, k, self.predicted_swept_margin),
             &mut self.scratch,
             &mut self.sw_scratch,
         );

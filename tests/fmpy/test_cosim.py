@@ -141,10 +141,6 @@ def test_jacobi_applies_the_init_time_command_first_and_each_solve_one_step_late
 #: strict xfail until the NMPC's local-solution sensitivity is fixed (issue 3).
 DIVERGING_LOCAL_SOLUTION = {"A_N30_Q15"}
 
-#: Known: approach 2 through a Jacobi master (delay compensation) on the three-obstacle task lets the
-#: plant touch the third circle (clearance -1.9 mm): kept as a strict xfail until it is fixed (issue 16).
-JACOBI_MIN_TIME_CONTACT = {"MT_three_obstacles"}
-
 
 @pytest.mark.parametrize(
     "name",
@@ -154,11 +150,6 @@ JACOBI_MIN_TIME_CONTACT = {"MT_three_obstacles"}
             marks=pytest.mark.xfail(strict=True, reason="A N=30: another local SQP solution at t = 1.3 s"),
         )
         if n in DIVERGING_LOCAL_SOLUTION
-        else pytest.param(
-            n,
-            marks=pytest.mark.xfail(strict=True, reason="approach 2, Jacobi: the plant touches a circle"),
-        )
-        if n in JACOBI_MIN_TIME_CONTACT
         else n
         for n in CONVERGING
     ],
