@@ -53,7 +53,7 @@ pub const CONTROLLER_REAL: [&str; 8] = [
     "kkt_residual",
     "max_slack",
 ];
-pub const CONTROLLER_INT: [&str; 2] = ["status", "iterations"];
+pub const CONTROLLER_INT: [&str; 3] = ["status", "iterations", "horizon_used"];
 /// Controller log categories the harness switches on and keeps.
 pub const LOG_CATEGORIES: [&str; 3] = ["logNmpcStatus", "logStatusWarning", "logStatusError"];
 
@@ -122,6 +122,7 @@ pub struct Row {
     pub controller: [f64; 8],
     pub status: i32,
     pub iterations: i32,
+    pub horizon_used: i32,
 }
 
 impl Row {
@@ -139,6 +140,7 @@ impl Row {
         match name {
             "status" => Some(f64::from(self.status)),
             "iterations" => Some(f64::from(self.iterations)),
+            "horizon_used" => Some(f64::from(self.horizon_used)),
             _ => None,
         }
     }
@@ -154,6 +156,7 @@ pub struct ControllerOutputs {
     pub real: [f64; 8],
     pub status: i32,
     pub iterations: i32,
+    pub horizon_used: i32,
 }
 
 const NO_SOLVE: ControllerOutputs = ControllerOutputs {
@@ -169,6 +172,7 @@ const NO_SOLVE: ControllerOutputs = ControllerOutputs {
     ],
     status: -1,
     iterations: 0,
+    horizon_used: 0,
 };
 
 /// A closed-loop run.
@@ -259,13 +263,14 @@ impl Loop {
 
     fn controller_outputs(&mut self) -> Result<ControllerOutputs, FmiError> {
         let mut real = [0.0; 8];
-        let mut int = [0; 2];
+        let mut int = [0; 3];
         self.ctrl.get_real(&self.ctrl_real_vrs, &mut real)?;
         self.ctrl.get_integer(&self.ctrl_int_vrs, &mut int)?;
         Ok(ControllerOutputs {
             real,
             status: int[0],
             iterations: int[1],
+            horizon_used: int[2],
         })
     }
 
@@ -407,6 +412,7 @@ pub fn simulate(
                 controller: c.real,
                 status: c.status,
                 iterations: c.iterations,
+                horizon_used: c.horizon_used,
             })
         };
         match ordering {
@@ -836,7 +842,7 @@ pub fn csv(run: &Run) -> String {
             out.push(',');
             out.push_str(&format_g17(*v));
         }
-        let _ = writeln!(out, ",{},{}", r.status, r.iterations);
+        let _ = writeln!(out, ",{},{},{}", r.status, r.iterations, r.horizon_used);
     }
     out
 }
