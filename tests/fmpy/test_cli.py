@@ -165,7 +165,7 @@ BAD_FILE = "[scenario.a]\ncontoller = { horizon = 25 }\n"
     (["--stop-time", "-1"], "is not a positive multiple of dt"),
     (["--stop-time", "soon"], "argument --stop-time: invalid float value: 'soon'"),
     (["--scenario", "A_N20_Q16"], "no scenario 'A_N20_Q16' (did you mean A_N20_Q15"),
-    (["--set", "arm_nmpc.horizn=25"], "arm_nmpc has no variable 'horizn' (did you mean horizon?)"),
+    (["--set", "arm_nmpc.horizn=25"], "arm_nmpc has no variable 'horizn' (did you mean horizon, horizon_used?)"),
     (["--set", "two_link_arm.m2=1.2"], "two_link_arm has no variable 'm2' (did you mean M2"),
     (["--set", "robot.M2=1.2"], "unknown model 'robot' in 'robot.M2'"),
     (["--set", "horizont=25"], "no FMU has a variable 'horizont' (did you mean arm_nmpc.horizon"),
