@@ -6,7 +6,7 @@
 //!
 //! The search, spread over the steps so that each step's work stays bounded:
 //! - Without a plan (first step, after a failure, after leaving the regulator's region): the bound
-//!   `horizon`, from the initial-guess planner.
+//!   `horizon`, from the initial-guess planner, with at most [`COLD_ITERATIONS`] SQP iterations.
 //! - With a plan of N_prev stages: first one bisection candidate between `lo` (every shorter
 //!   horizon was found infeasible; one stage less each step, as time passes) and the shifted
 //!   horizon N_prev - 1, warm-started by the shifted plan compressed in time, with at most
@@ -48,7 +48,11 @@ pub const WARM_PROBES: usize = 3;
 pub const SEARCH_ITERATIONS: usize = 10;
 /// SQP iterations of all candidates of a step with a plan together (and at most
 /// `max_iterations`): the bound on a step's work that keeps it within the sampling time.
-pub const STEP_ITERATIONS: usize = 30;
+pub const STEP_ITERATIONS: usize = 20;
+/// SQP iterations of the bound's solve on a step without a plan (and at most `max_iterations`):
+/// the first step too stays within the sampling time, its plan (feasible or not) continued by
+/// the steps that follow.
+pub const COLD_ITERATIONS: usize = 20;
 /// The regulator takes over within this many times the region's radius `sqrt(epsilon)`: the
 /// plant lands a little off the plan's terminal state, and the region's edge would otherwise be
 /// chased by one-stage plans.
@@ -59,6 +63,10 @@ pub const REGULATOR_ENTRY_FACTOR: f64 = 1.5;
 pub const REGULATOR_Q_FLOOR: f64 = 1000.0;
 /// The regulator hands back to the search beyond this many times the region's radius.
 pub const REGULATOR_EXIT_FACTOR: f64 = 2.0;
+/// Margin of the candidates' swept rows between the predicted nodes, a fraction of
+/// `clearance_margin`: a shortest plan rides those rows, and without a margin there any error of
+/// the one-step prediction (a Jacobi master's delay) puts the plant inside a circle.
+pub const PREDICTED_SWEPT_MARGIN: f64 = 0.5;
 /// Riccati iterations of the regulator's gain (converged long before on the arm's models).
 const RICCATI_ITERATIONS: usize = 2000;
 
@@ -161,8 +169,12 @@ impl MinTime {
     pub fn new(settings: &Settings, grid: &ConfigGrid) -> Result<MinTime, NmpcError> {
         let n_max = settings.horizon;
         let solvers = (1..=n_max)
-            .map(|n| Nmpc::with_grid(candidate_settings(settings, n), grid.clone()))
-            .collect::<Result<Vec<_>, _>>()?;
+            .map(|n| {
+                let mut c = Nmpc::with_grid(candidate_settings(settings, n), grid.clone())?;
+                c.set_predicted_swept_margin(PREDICTED_SWEPT_MARGIN);
+                Ok(c)
+            })
+            .collect::<Result<Vec<_>, NmpcError>>()?;
         let (gain, cost_to_go, u_ss) = regulator(settings)?;
         Ok(MinTime {
             settings: settings.clone(),
@@ -417,7 +429,7 @@ impl MinTime {
         let n_max = self.settings.horizon;
         self.lo = 1;
         let mut totals = (0, 0);
-        let limit = self.settings.solver.max_iterations;
+        let limit = self.settings.solver.max_iterations.min(COLD_ITERATIONS);
         let outcome = self
             .probe_counted(x, n_max, false, limit, &mut totals)
             .filter(|r| r.status != SolveStatus::Failed)

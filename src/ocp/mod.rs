@@ -212,6 +212,8 @@ pub struct Ocp {
     /// Swept-row evaluations (cache misses) and their wall time [s] (diagnostics).
     sw_evaluations: u64,
     sw_seconds: f64,
+    /// Margin of the predicted intervals' swept rows, a fraction of `clearance_margin`.
+    predicted_swept_margin: f64,
     scratch: Vec<ClearanceConstraint>,
     grad_scratch: Vec<[f64; 2]>,
     pub(crate) x_meas: State,
@@ -273,6 +275,7 @@ impl Ocp {
             sw_key: vec![None; n],
             sw_evaluations: 0,
             sw_seconds: 0.0,
+            predicted_swept_margin: 0.0,
             scratch: Vec::with_capacity(2 * settings.obstacles.len()),
             grad_scratch: vec![[0.0; 2]; 2 * settings.obstacles.len()],
             x_meas: State::zeros(),
