@@ -109,77 +109,173 @@
     <ScalarVariable name="u2_saturation" valueReference="116" causality="parameter" variability="fixed" description="actuator saturation: the plant clips |u2| to this">
       <Real unit="N.m" min="0.0" max="1000000.0" start="1000000.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle_x" valueReference="200" causality="parameter" variability="fixed" description="obstacle 1 centre x">
+    <ScalarVariable name="obstacle_x" valueReference="200" causality="input" variability="continuous" description="obstacle 1 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.75"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle_y" valueReference="201" causality="parameter" variability="fixed" description="obstacle 1 centre y">
+    <ScalarVariable name="obstacle_y" valueReference="201" causality="input" variability="continuous" description="obstacle 1 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle_r" valueReference="202" causality="parameter" variability="fixed" description="obstacle 1 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle_r" valueReference="202" causality="input" variability="continuous" description="obstacle 1 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="0.0" max="1000.0" start="0.4"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle2_x" valueReference="203" causality="parameter" variability="fixed" description="obstacle 2 centre x">
+    <ScalarVariable name="obstacle2_x" valueReference="203" causality="input" variability="continuous" description="obstacle 2 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle2_y" valueReference="204" causality="parameter" variability="fixed" description="obstacle 2 centre y">
+    <ScalarVariable name="obstacle2_y" valueReference="204" causality="input" variability="continuous" description="obstacle 2 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle2_r" valueReference="205" causality="parameter" variability="fixed" description="obstacle 2 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle2_r" valueReference="205" causality="input" variability="continuous" description="obstacle 2 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle3_x" valueReference="206" causality="parameter" variability="fixed" description="obstacle 3 centre x">
+    <ScalarVariable name="obstacle3_x" valueReference="206" causality="input" variability="continuous" description="obstacle 3 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle3_y" valueReference="207" causality="parameter" variability="fixed" description="obstacle 3 centre y">
+    <ScalarVariable name="obstacle3_y" valueReference="207" causality="input" variability="continuous" description="obstacle 3 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle3_r" valueReference="208" causality="parameter" variability="fixed" description="obstacle 3 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle3_r" valueReference="208" causality="input" variability="continuous" description="obstacle 3 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle4_x" valueReference="209" causality="parameter" variability="fixed" description="obstacle 4 centre x">
+    <ScalarVariable name="obstacle4_x" valueReference="209" causality="input" variability="continuous" description="obstacle 4 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle4_y" valueReference="210" causality="parameter" variability="fixed" description="obstacle 4 centre y">
+    <ScalarVariable name="obstacle4_y" valueReference="210" causality="input" variability="continuous" description="obstacle 4 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle4_r" valueReference="211" causality="parameter" variability="fixed" description="obstacle 4 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle4_r" valueReference="211" causality="input" variability="continuous" description="obstacle 4 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle5_x" valueReference="212" causality="parameter" variability="fixed" description="obstacle 5 centre x">
+    <ScalarVariable name="obstacle5_x" valueReference="212" causality="input" variability="continuous" description="obstacle 5 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle5_y" valueReference="213" causality="parameter" variability="fixed" description="obstacle 5 centre y">
+    <ScalarVariable name="obstacle5_y" valueReference="213" causality="input" variability="continuous" description="obstacle 5 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle5_r" valueReference="214" causality="parameter" variability="fixed" description="obstacle 5 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle5_r" valueReference="214" causality="input" variability="continuous" description="obstacle 5 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle6_x" valueReference="215" causality="parameter" variability="fixed" description="obstacle 6 centre x">
+    <ScalarVariable name="obstacle6_x" valueReference="215" causality="input" variability="continuous" description="obstacle 6 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle6_y" valueReference="216" causality="parameter" variability="fixed" description="obstacle 6 centre y">
+    <ScalarVariable name="obstacle6_y" valueReference="216" causality="input" variability="continuous" description="obstacle 6 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle6_r" valueReference="217" causality="parameter" variability="fixed" description="obstacle 6 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle6_r" valueReference="217" causality="input" variability="continuous" description="obstacle 6 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle7_x" valueReference="218" causality="parameter" variability="fixed" description="obstacle 7 centre x">
+    <ScalarVariable name="obstacle7_x" valueReference="218" causality="input" variability="continuous" description="obstacle 7 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle7_y" valueReference="219" causality="parameter" variability="fixed" description="obstacle 7 centre y">
+    <ScalarVariable name="obstacle7_y" valueReference="219" causality="input" variability="continuous" description="obstacle 7 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle7_r" valueReference="220" causality="parameter" variability="fixed" description="obstacle 7 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle7_r" valueReference="220" causality="input" variability="continuous" description="obstacle 7 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle8_x" valueReference="221" causality="parameter" variability="fixed" description="obstacle 8 centre x">
+    <ScalarVariable name="obstacle8_x" valueReference="221" causality="input" variability="continuous" description="obstacle 8 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle8_y" valueReference="222" causality="parameter" variability="fixed" description="obstacle 8 centre y">
+    <ScalarVariable name="obstacle8_y" valueReference="222" causality="input" variability="continuous" description="obstacle 8 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle8_r" valueReference="223" causality="parameter" variability="fixed" description="obstacle 8 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle8_r" valueReference="223" causality="input" variability="continuous" description="obstacle 8 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time))">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle_vx" valueReference="230" causality="input" variability="continuous" description="obstacle 1 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle_vy" valueReference="231" causality="input" variability="continuous" description="obstacle 1 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle2_vx" valueReference="232" causality="input" variability="continuous" description="obstacle 2 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle2_vy" valueReference="233" causality="input" variability="continuous" description="obstacle 2 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle3_vx" valueReference="234" causality="input" variability="continuous" description="obstacle 3 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle3_vy" valueReference="235" causality="input" variability="continuous" description="obstacle 3 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle4_vx" valueReference="236" causality="input" variability="continuous" description="obstacle 4 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle4_vy" valueReference="237" causality="input" variability="continuous" description="obstacle 4 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle5_vx" valueReference="238" causality="input" variability="continuous" description="obstacle 5 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle5_vy" valueReference="239" causality="input" variability="continuous" description="obstacle 5 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle6_vx" valueReference="240" causality="input" variability="continuous" description="obstacle 6 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle6_vy" valueReference="241" causality="input" variability="continuous" description="obstacle 6 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle7_vx" valueReference="242" causality="input" variability="continuous" description="obstacle 7 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle7_vy" valueReference="243" causality="input" variability="continuous" description="obstacle 7 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle8_vx" valueReference="244" causality="input" variability="continuous" description="obstacle 8 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle8_vy" valueReference="245" causality="input" variability="continuous" description="obstacle 8 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle_x_now" valueReference="250" causality="output" variability="continuous" initial="calculated" description="obstacle 1 centre x at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle_y_now" valueReference="251" causality="output" variability="continuous" initial="calculated" description="obstacle 1 centre y at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle2_x_now" valueReference="252" causality="output" variability="continuous" initial="calculated" description="obstacle 2 centre x at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle2_y_now" valueReference="253" causality="output" variability="continuous" initial="calculated" description="obstacle 2 centre y at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle3_x_now" valueReference="254" causality="output" variability="continuous" initial="calculated" description="obstacle 3 centre x at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle3_y_now" valueReference="255" causality="output" variability="continuous" initial="calculated" description="obstacle 3 centre y at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle4_x_now" valueReference="256" causality="output" variability="continuous" initial="calculated" description="obstacle 4 centre x at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle4_y_now" valueReference="257" causality="output" variability="continuous" initial="calculated" description="obstacle 4 centre y at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle5_x_now" valueReference="258" causality="output" variability="continuous" initial="calculated" description="obstacle 5 centre x at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle5_y_now" valueReference="259" causality="output" variability="continuous" initial="calculated" description="obstacle 5 centre y at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle6_x_now" valueReference="260" causality="output" variability="continuous" initial="calculated" description="obstacle 6 centre x at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle6_y_now" valueReference="261" causality="output" variability="continuous" initial="calculated" description="obstacle 6 centre y at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle7_x_now" valueReference="262" causality="output" variability="continuous" initial="calculated" description="obstacle 7 centre x at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle7_y_now" valueReference="263" causality="output" variability="continuous" initial="calculated" description="obstacle 7 centre y at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle8_x_now" valueReference="264" causality="output" variability="continuous" initial="calculated" description="obstacle 8 centre x at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle8_y_now" valueReference="265" causality="output" variability="continuous" initial="calculated" description="obstacle 8 centre y at the current communication point, where its velocity has moved it">
+      <Real unit="m"/>
     </ScalarVariable>
     <ScalarVariable name="convention" valueReference="1" causality="parameter" variability="fixed" description="angle convention of theta2 and u">
       <Enumeration declaredType="Convention" start="0"/>
@@ -200,6 +296,22 @@
       <Unknown index="10" dependencies=""/>
       <Unknown index="11" dependencies=""/>
       <Unknown index="12" dependencies=""/>
+      <Unknown index="67" dependencies=""/>
+      <Unknown index="68" dependencies=""/>
+      <Unknown index="69" dependencies=""/>
+      <Unknown index="70" dependencies=""/>
+      <Unknown index="71" dependencies=""/>
+      <Unknown index="72" dependencies=""/>
+      <Unknown index="73" dependencies=""/>
+      <Unknown index="74" dependencies=""/>
+      <Unknown index="75" dependencies=""/>
+      <Unknown index="76" dependencies=""/>
+      <Unknown index="77" dependencies=""/>
+      <Unknown index="78" dependencies=""/>
+      <Unknown index="79" dependencies=""/>
+      <Unknown index="80" dependencies=""/>
+      <Unknown index="81" dependencies=""/>
+      <Unknown index="82" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="3" dependencies="20"/>
@@ -208,10 +320,26 @@
       <Unknown index="6" dependencies="23"/>
       <Unknown index="7" dependencies="13 20"/>
       <Unknown index="8" dependencies="13 20"/>
-      <Unknown index="9" dependencies="13 14 20 22 51"/>
-      <Unknown index="10" dependencies="13 14 20 22 51"/>
-      <Unknown index="11" dependencies="13 14 20 22 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52"/>
-      <Unknown index="12" dependencies="13 14 15 16 17 20 21 22 23 51"/>
+      <Unknown index="9" dependencies="13 14 20 22 83"/>
+      <Unknown index="10" dependencies="13 14 20 22 83"/>
+      <Unknown index="11" dependencies="13 14 20 22 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 83 84"/>
+      <Unknown index="12" dependencies="13 14 15 16 17 20 21 22 23 83"/>
+      <Unknown index="67" dependencies="27"/>
+      <Unknown index="68" dependencies="28"/>
+      <Unknown index="69" dependencies="30"/>
+      <Unknown index="70" dependencies="31"/>
+      <Unknown index="71" dependencies="33"/>
+      <Unknown index="72" dependencies="34"/>
+      <Unknown index="73" dependencies="36"/>
+      <Unknown index="74" dependencies="37"/>
+      <Unknown index="75" dependencies="39"/>
+      <Unknown index="76" dependencies="40"/>
+      <Unknown index="77" dependencies="42"/>
+      <Unknown index="78" dependencies="43"/>
+      <Unknown index="79" dependencies="45"/>
+      <Unknown index="80" dependencies="46"/>
+      <Unknown index="81" dependencies="48"/>
+      <Unknown index="82" dependencies="49"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

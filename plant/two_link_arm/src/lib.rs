@@ -8,13 +8,14 @@ pub mod variables;
 use arm_model::obstacle;
 use arm_model::{ArmParams, Circle, Convention, Input, State};
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
+use nalgebra::Vector2;
 use variables::*;
 
 pub use variables::GUID;
 
 /// Leading bytes of a saved plant state; a new layout gets a new tag, so that an older state is
 /// refused by name.
-const STATE_TAG: &[u8] = b"two_link_arm/3";
+const STATE_TAG: &[u8] = b"two_link_arm/4";
 
 // Accepted ranges (min, max) of the parameters, declared as min/max in the model description from
 // these same constants: beyond them products such as L^2 M omega^2 overflow, or a step would take
@@ -56,17 +57,14 @@ pub(crate) struct Parameters {
     max_substep: f64,
     saturation: [f64; 2],
     obstacle_count: i32,
-    obstacles: obstacle::Slots,
+    /// the obstacle inputs and where each obstacle moves from
+    obstacles: obstacle::Tracks,
 }
 
 impl Default for Parameters {
     fn default() -> Self {
-        let mut obstacles = [[0.0; 3]; MAX_OBSTACLES];
-        for (i, o) in obstacles.iter_mut().enumerate() {
-            for (c, v) in o.iter_mut().enumerate() {
-                *v = obstacle_start(i, c);
-            }
-        }
+        let slots = std::array::from_fn(|i| std::array::from_fn(|c| obstacle_start(i, c)));
+        let obstacles = obstacle::tracks_at_rest(&slots);
         Parameters {
             arm: ArmParams::default(),
             convention: Convention::Absolute.index(),
@@ -86,7 +84,7 @@ impl Default for Parameters {
 
 impl Parameters {
     /// Check every parameter; the error names the FMU variable and its value.
-    fn validate(&self) -> Result<(Vec<Circle>, ArmParams), String> {
+    fn validate(&self) -> Result<ArmParams, String> {
         let mut arm = self.arm;
         arm.convention = Convention::from_index(self.convention).ok_or_else(|| {
             format!(
@@ -102,19 +100,18 @@ impl Parameters {
             }
             p.range.map_or(Ok(()), |r| check_range(p.name, v, r))?;
         }
-        // every slot, active or not, stays in its declared range
-        let circles = obstacle::circles_from_slots(self.obstacle_count, &self.obstacles)
-            .map_err(|e| e.to_string())?;
-        Ok((circles, arm))
+        Ok(arm)
     }
 
-    /// The Real parameter behind `vr` (a row of [`REALS`] or an obstacle slot) with its FMU name.
+    /// The active obstacles at time `t` with their velocities (every slot, active or not, in its
+    /// declared range).
+    fn circles_at(&self, t: f64) -> Result<(Vec<Circle>, Vec<Vector2<f64>>), String> {
+        obstacle::circles_at(self.obstacle_count, &self.obstacles, t).map_err(|e| e.to_string())
+    }
+
+    /// The Real parameter behind `vr` (a row of [`REALS`]) with its FMU name.
     fn real(&mut self, vr: ValueRef) -> Option<(&'static str, &mut f64)> {
-        if let Some(p) = Param::find(REALS, vr) {
-            return Some((p.name, (p.slot)(self)));
-        }
-        let (i, c) = obstacle::component(vr)?;
-        Some((obstacle::NAMES[i][c], &mut self.obstacles[i][c]))
+        Param::find(REALS, vr).map(|p| (p.name, (p.slot)(self)))
     }
 
     /// The Integer parameter behind `vr` with its FMU name.
@@ -133,9 +130,9 @@ impl Parameters {
             w.put_i32(*(p.get)(self));
         }
         w.put_i32(self.obstacle_count);
-        for o in &self.obstacles {
-            w.put_f64_slice(o);
-        }
+        let mut tracks = Vec::with_capacity(MAX_OBSTACLES * obstacle::TRACK_VALUES);
+        obstacle::encode_tracks(&self.obstacles, &mut tracks);
+        w.put_f64_slice(&tracks);
     }
 
     fn read(r: &mut StateReader) -> Result<Parameters, FmuError> {
@@ -149,9 +146,9 @@ impl Parameters {
             *(row.slot)(&mut p) = r.get_i32()?;
         }
         p.obstacle_count = r.get_i32()?;
-        for o in p.obstacles.iter_mut() {
-            r.get_f64_into(o)?;
-        }
+        let mut tracks = [0.0; MAX_OBSTACLES * obstacle::TRACK_VALUES];
+        r.get_f64_into(&mut tracks)?;
+        p.obstacles = obstacle::decode_tracks(&tracks);
         Ok(p)
     }
 }
@@ -163,6 +160,8 @@ pub struct Plant {
     /// the validated model, built at `fmi2ExitInitializationMode`
     arm: ArmParams,
     circles: Vec<Circle>,
+    /// the velocities of `circles` (empty when none moves)
+    velocities: Vec<Vector2<f64>>,
     x: State,
     u: Input,
     clearance: f64,
@@ -176,6 +175,7 @@ impl Plant {
         Plant {
             arm: params.arm,
             circles: Vec::new(),
+            velocities: Vec::new(),
             params,
             x,
             u: Input::zeros(),
@@ -193,6 +193,20 @@ impl Plant {
 
 fn unknown(kind: &str, vr: ValueRef) -> FmuError {
     FmuError::Error(format!("unknown {kind} value reference {vr}"))
+}
+
+impl Plant {
+    /// Set an obstacle input (position, radius or velocity) at the current communication point.
+    fn set_obstacle(&mut self, vr: ValueRef, value: f64, phase: Phase) -> Result<(), FmuError> {
+        // after initialisation an active obstacle needs r > 0 at once (before it, at its end)
+        let active = phase == Phase::StepComplete
+            && obstacle::component(vr)
+                .is_some_and(|(i, _)| (i as i32) < self.params.obstacle_count);
+        match obstacle::set_input(&mut self.params.obstacles, vr, value, self.time, active) {
+            Some(Err(e)) => Err(FmuError::Error(e.to_string())),
+            _ => Ok(()),
+        }
+    }
 }
 
 fn parameter_phase_check(name: &str, phase: Phase) -> Result<(), FmuError> {
@@ -236,10 +250,11 @@ impl Model for Plant {
             VR_ENERGY => self.arm.energy(x),
             _ => match Param::find(REALS, vr) {
                 Some(p) => *(p.get)(&self.params),
-                None => {
-                    let (i, c) = obstacle::component(vr).ok_or_else(|| unknown("Real", vr))?;
-                    self.params.obstacles[i][c]
-                }
+                None => match position_component(vr) {
+                    Some((i, c)) => self.params.obstacles[i].center_at(self.time)[c],
+                    None => obstacle::input_value(&self.params.obstacles, vr)
+                        .ok_or_else(|| unknown("Real", vr))?,
+                },
             },
         })
     }
@@ -277,6 +292,10 @@ impl Model for Plant {
             | VR_TIP_Y | VR_CLEARANCE | VR_ENERGY => Err(FmuError::Error(format!(
                 "value reference {vr} is an output and cannot be set"
             ))),
+            _ if position_component(vr).is_some() => Err(FmuError::Error(format!(
+                "value reference {vr} is an output and cannot be set"
+            ))),
+            _ if obstacle::is_input(vr) => self.set_obstacle(vr, value, phase),
             _ => {
                 let (name, slot) = self.params.real(vr).ok_or_else(|| unknown("Real", vr))?;
                 parameter_phase_check(name, phase)?;
@@ -327,9 +346,14 @@ impl Model for Plant {
     }
 
     fn exit_initialization(&mut self, log: &mut dyn Log) -> Result<(), FmuError> {
-        let (circles, arm) = self.params.validate().map_err(FmuError::Error)?;
+        let arm = self.params.validate().map_err(FmuError::Error)?;
+        for t in self.params.obstacles.iter_mut() {
+            t.start(self.time);
+        }
+        let (circles, velocities) = self.params.circles_at(self.time).map_err(FmuError::Error)?;
         self.arm = arm;
         self.circles = circles;
+        self.velocities = velocities;
         self.x = State::from(self.params.x0);
         self.clearance = arm_model::clearance(&self.arm, &self.x, &self.circles);
         log.log(
@@ -366,12 +390,14 @@ impl Model for Plant {
             )));
         }
         let u = self.applied_input();
-        let r = arm_model::integrate_interval(
+        let (circles, velocities) = self.params.circles_at(t).map_err(FmuError::Error)?;
+        let r = arm_model::integrate_interval_moving(
             &self.arm,
             &self.x,
             &u,
             h,
-            &self.circles,
+            &circles,
+            &velocities,
             self.params.max_substep,
         );
         let outputs_finite = r.x.iter().all(|v| v.is_finite())
@@ -384,6 +410,8 @@ impl Model for Plant {
         }
         self.x = r.x;
         self.clearance = r.min_clearance;
+        self.circles = circles;
+        self.velocities = velocities;
         self.time = t + h;
         Ok(())
     }
@@ -398,6 +426,10 @@ impl Model for Plant {
         w.put_u64(self.circles.len() as u64);
         for c in &self.circles {
             w.put_f64_slice(&c.slot());
+        }
+        w.put_u64(self.velocities.len() as u64);
+        for v in &self.velocities {
+            w.put_f64_slice(v.as_slice());
         }
         w.put_f64_slice(self.x.as_slice())
             .put_f64_slice(self.u.as_slice());
@@ -425,6 +457,18 @@ impl Model for Plant {
             r.get_f64_into(&mut c)?;
             circles.push(Circle::from_slot(&c));
         }
+        let m = r.get_u64()?;
+        if m > n {
+            return Err(FmuError::Error(format!(
+                "FMU state corrupt: {m} velocities for {n} obstacles"
+            )));
+        }
+        let mut velocities = Vec::with_capacity(m as usize);
+        for _ in 0..m {
+            let mut v = [0.0; 2];
+            r.get_f64_into(&mut v)?;
+            velocities.push(Vector2::from(v));
+        }
         let mut x = [0.0; 4];
         let mut u = [0.0; 2];
         r.get_f64_into(&mut x)?;
@@ -436,6 +480,7 @@ impl Model for Plant {
             params: p,
             arm,
             circles,
+            velocities,
             x: State::from(x),
             u: Input::from(u),
             clearance,

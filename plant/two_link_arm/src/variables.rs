@@ -42,6 +42,8 @@ pub const VR_OMEGA2_0: u32 = 113;
 pub const VR_MAX_SUBSTEP: u32 = 114;
 pub const VR_U1_SATURATION: u32 = 115;
 pub const VR_U2_SATURATION: u32 = 116;
+/// `obstacle_x_now` (output): obstacle i's current centre (x, y) at `+ 2 i + c`.
+pub const VR_OBSTACLE_NOW0: u32 = 250;
 // Integers
 pub const VR_CONVENTION: u32 = 1;
 pub const VR_OBSTACLE_COUNT: u32 = 2;
@@ -67,6 +69,13 @@ pub fn obstacle_start(i: usize, component: usize) -> f64 {
     } else {
         0.0
     }
+}
+
+/// (obstacle index, component) of a current-position output.
+pub fn position_component(vr: u32) -> Option<(usize, usize)> {
+    let offset = vr.checked_sub(VR_OBSTACLE_NOW0)? as usize;
+    let i = offset / 2;
+    (i < MAX_OBSTACLES).then_some((i, offset % 2))
 }
 
 /// One parameter of the plant: everything its get, set, check, FMU state and description know.
@@ -234,7 +243,11 @@ pub fn model_info() -> ModelInfo {
     let mut slots: Vec<Variable> = obstacle::variables()
         .map(|(i, c, name, vr, what)| {
             let start = Start::Real(Some(obstacle_start(i, c)));
-            Variable::new(name, vr, Parameter, Fixed, start, "m", what)
+            let what = format!(
+                "{what}, at the last change (input: {})",
+                obstacle::INPUT_SEMANTICS
+            );
+            Variable::new(name, vr, Input, Continuous, start, "m", what)
         })
         .collect();
     let ranges = obstacle::NAMES
@@ -244,6 +257,38 @@ pub fn model_info() -> ModelInfo {
         (var.min, var.max) = (Some(min), Some(max));
     }
     v.extend(slots);
+    let mut velocities: Vec<Variable> = obstacle::velocity_variables()
+        .map(|(_, _, name, vr, what)| {
+            Variable::new(
+                name,
+                vr,
+                Input,
+                Continuous,
+                Start::Real(Some(0.0)),
+                "m/s",
+                what,
+            )
+        })
+        .collect();
+    for var in velocities.iter_mut() {
+        (var.min, var.max) = (Some(obstacle::VELOCITY.0), Some(obstacle::VELOCITY.1));
+    }
+    v.extend(velocities);
+    let out = &out;
+    v.extend((0..MAX_OBSTACLES).flat_map(|i| {
+        (0..2).map(move |c| {
+            let coordinate = ["x", "y"][c];
+            out(
+                &obstacle::name(i, &format!("{coordinate}_now")),
+                VR_OBSTACLE_NOW0 + (2 * i + c) as u32,
+                "m",
+                &format!(
+                    "obstacle {} centre {coordinate} at the current communication point, where its velocity has moved it",
+                    i + 1
+                ),
+            )
+        })
+    }));
     v.extend(
         INTEGERS
             .iter()
@@ -296,7 +341,17 @@ fn declare_initial_dependencies(v: &mut [Variable]) {
         ("clearance", &clearance),
         ("energy", &energy),
     ];
-    for (name, on) in dependencies {
+    // at initialisation an obstacle is where it was set
+    let now: Vec<(String, [&str; 1])> = (0..MAX_OBSTACLES)
+        .flat_map(|i| {
+            (0..2).map(move |c| {
+                let name = obstacle::name(i, &format!("{}_now", ["x", "y"][c]));
+                (name, [obstacle::NAMES[i][c]])
+            })
+        })
+        .collect();
+    let now_rows = now.iter().map(|(n, on)| (n.as_str(), &on[..]));
+    for (name, on) in dependencies.into_iter().chain(now_rows) {
         let var = v
             .iter_mut()
             .find(|v| v.name == name)

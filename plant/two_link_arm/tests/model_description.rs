@@ -37,7 +37,7 @@ fn every_start_value_is_what_a_fresh_instance_reports() {
         }
         checked += 1;
     }
-    assert_eq!(checked, 12 + 14 + 3 * 8 + 2);
+    assert_eq!(checked, 12 + 14 + 3 * 8 + 2 * 8 + 2 * 8 + 2);
 }
 
 #[test]

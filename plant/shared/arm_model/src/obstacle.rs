@@ -181,6 +181,215 @@ pub fn validate_velocity(index: usize, v: &Vector2<f64>) -> Result<(), ObstacleE
     Ok(())
 }
 
+/// Value reference of `obstacle_vx` in both FMUs; obstacle i's (vx, vy) follow at `+ 2 i + c`.
+pub const VR_VELOCITY0: u32 = 230;
+
+/// Value reference of velocity component c (0 = vx, 1 = vy) of obstacle i.
+pub fn velocity_vr(i: usize, c: usize) -> u32 {
+    VR_VELOCITY0 + (2 * i + c) as u32
+}
+
+/// (obstacle index, component) of a velocity value reference.
+pub fn velocity_component(vr: u32) -> Option<(usize, usize)> {
+    let offset = vr.checked_sub(VR_VELOCITY0)? as usize;
+    let i = offset / 2;
+    (i < MAX_OBSTACLES).then_some((i, offset % 2))
+}
+
+/// Every velocity variable (unit m/s) as (obstacle i, component c, name, value reference,
+/// description), in value-reference order: what both FMUs declare.
+pub fn velocity_variables() -> impl Iterator<Item = (usize, usize, &'static str, u32, String)> {
+    (0..MAX_OBSTACLES).flat_map(|i| {
+        (0..2).map(move |c| {
+            let what = format!(
+                "obstacle {} velocity {}: the centre moves at it from where it was at the last \
+                 change of an obstacle input",
+                i + 1,
+                ["x", "y"][c]
+            );
+            (i, c, VELOCITY_NAMES[i][c], velocity_vr(i, c), what)
+        })
+    })
+}
+
+/// How both FMUs read their obstacle inputs, for the variables' descriptions.
+pub const INPUT_SEMANTICS: &str = "a set that changes an obstacle's position, radius or velocity \
+    re-anchors it at the current communication point; between changes its centre moves at its \
+    velocity from that anchor (values set before initialisation are the positions at the start time)";
+
+/// One obstacle as the FMU inputs describe it: the values last set, and the anchor its centre
+/// moves from at the set velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Track {
+    /// (x, y, r) as last set \[m\]
+    pub slot: Slot,
+    /// (vx, vy) as last set \[m/s\]
+    pub velocity: [f64; 2],
+    /// the centre at `anchor_time` \[m\]
+    pub anchor: [f64; 2],
+    /// \[s\]
+    pub anchor_time: f64,
+}
+
+/// Every obstacle's track, active or not.
+pub type Tracks = [Track; MAX_OBSTACLES];
+
+/// Values per track in [`encode_tracks`]'s form.
+pub const TRACK_VALUES: usize = 8;
+
+impl Track {
+    /// At rest at `slot`, anchored at time 0.
+    pub fn at_rest(slot: Slot) -> Track {
+        Track {
+            slot,
+            velocity: [0.0; 2],
+            anchor: [slot[0], slot[1]],
+            anchor_time: 0.0,
+        }
+    }
+
+    /// The centre at time `t` \[m\].
+    pub fn center_at(&self, t: f64) -> Vector2<f64> {
+        let dt = t - self.anchor_time;
+        Vector2::new(
+            self.anchor[0] + self.velocity[0] * dt,
+            self.anchor[1] + self.velocity[1] * dt,
+        )
+    }
+
+    /// The circle at time `t`.
+    pub fn circle_at(&self, t: f64) -> Circle {
+        Circle {
+            center: self.center_at(t),
+            r: self.slot[2],
+        }
+    }
+
+    /// Start from the values set so far: anchored at the set position at `t0`.
+    pub fn start(&mut self, t0: f64) {
+        self.anchor = [self.slot[0], self.slot[1]];
+        self.anchor_time = t0;
+    }
+
+    /// Is it moving?
+    pub fn moving(&self) -> bool {
+        self.velocity != [0.0; 2]
+    }
+}
+
+/// The tracks of the given slots, at rest.
+pub fn tracks_at_rest(slots: &Slots) -> Tracks {
+    std::array::from_fn(|i| Track::at_rest(slots[i]))
+}
+
+/// Is `vr` an obstacle input (a position, radius or velocity component)?
+pub fn is_input(vr: u32) -> bool {
+    component(vr).is_some() || velocity_component(vr).is_some()
+}
+
+/// The value last set of the obstacle input `vr` (None: not an obstacle input).
+pub fn input_value(tracks: &Tracks, vr: u32) -> Option<f64> {
+    if let Some((i, c)) = component(vr) {
+        return Some(tracks[i].slot[c]);
+    }
+    velocity_component(vr).map(|(i, c)| tracks[i].velocity[c])
+}
+
+/// Set the obstacle input `vr` at time `now` (None: not an obstacle input); `active`: its obstacle
+/// is in use, so its radius must be > 0. A value outside its range is refused by name and changes
+/// nothing; a changed value re-anchors its obstacle where it
+/// is at `now` (the position component set to `value`), a repeated one changes nothing, so a
+/// master that sets the start values again every step keeps the motion.
+pub fn set_input(
+    tracks: &mut Tracks,
+    vr: u32,
+    value: f64,
+    now: f64,
+    active: bool,
+) -> Option<Result<(), ObstacleError>> {
+    let (i, kind, c) = match (component(vr), velocity_component(vr)) {
+        (Some((i, c)), _) => (i, 0, c),
+        (None, Some((i, c))) => (i, 1, c),
+        _ => return None,
+    };
+    let check = if kind == 0 {
+        let mut slot = tracks[i].slot;
+        slot[c] = value;
+        validate_slot(i, &slot, active)
+    } else {
+        let mut v = tracks[i].velocity;
+        v[c] = value;
+        validate_velocity(i, &Vector2::new(v[0], v[1]))
+    };
+    if let Err(e) = check {
+        return Some(Err(e));
+    }
+    let t = &mut tracks[i];
+    let here = t.center_at(now);
+    let input = if kind == 0 {
+        &mut t.slot[c]
+    } else {
+        &mut t.velocity[c]
+    };
+    let changed = *input != value;
+    // stored even when equal, so that -0 reads back as set
+    *input = value;
+    if changed {
+        t.anchor = [here[0], here[1]];
+        t.anchor_time = now;
+        if kind == 0 && c < 2 {
+            t.anchor[c] = value;
+        }
+    }
+    Some(Ok(()))
+}
+
+/// The first `count` obstacles at time `t` with their velocities (an empty list when none moves,
+/// so that obstacles at rest take the path of fixed ones), every slot checked by
+/// [`validate_slot`] at its set values (a moved centre may leave that range).
+pub fn circles_at(
+    count: i32,
+    tracks: &Tracks,
+    t: f64,
+) -> Result<(Vec<Circle>, Vec<Vector2<f64>>), ObstacleError> {
+    let slots: Slots = std::array::from_fn(|i| tracks[i].slot);
+    circles_from_slots(count, &slots)?;
+    let active = &tracks[..count as usize];
+    let circles: Vec<Circle> = active.iter().map(|k| k.circle_at(t)).collect();
+    let velocities = if active.iter().any(Track::moving) {
+        active
+            .iter()
+            .map(|k| Vector2::new(k.velocity[0], k.velocity[1]))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    Ok((circles, velocities))
+}
+
+/// Append every track's [`TRACK_VALUES`] values (the FMU-state form).
+pub fn encode_tracks(tracks: &Tracks, out: &mut Vec<f64>) {
+    for t in tracks {
+        out.extend_from_slice(&t.slot);
+        out.extend_from_slice(&t.velocity);
+        out.extend_from_slice(&t.anchor);
+        out.push(t.anchor_time);
+    }
+}
+
+/// The tracks of [`encode_tracks`]'s form (`v` holds `MAX_OBSTACLES * TRACK_VALUES` values).
+pub fn decode_tracks(v: &[f64; MAX_OBSTACLES * TRACK_VALUES]) -> Tracks {
+    std::array::from_fn(|i| {
+        let w = &v[i * TRACK_VALUES..(i + 1) * TRACK_VALUES];
+        Track {
+            slot: [w[0], w[1], w[2]],
+            velocity: [w[3], w[4]],
+            anchor: [w[5], w[6]],
+            anchor_time: w[7],
+        }
+    })
+}
+
 /// What each component of a slot is, for the variables' descriptions.
 pub const COMPONENTS: [&str; 3] = ["centre x", "centre y", "radius (> 0 when active)"];
 
@@ -360,6 +569,79 @@ mod tests {
         let many = vec![Circle::from_slot(&slots[0]); MAX_OBSTACLES + 1];
         assert!(validate_all(&many).is_err());
         assert!(validate_all(&many[..MAX_OBSTACLES]).is_ok());
+    }
+
+    #[test]
+    fn a_changed_input_re_anchors_its_obstacle_and_a_repeated_one_keeps_the_motion() {
+        let mut slots = [[0.0; 3]; MAX_OBSTACLES];
+        slots[0] = [0.75, 0.0, 0.4];
+        let mut tracks = tracks_at_rest(&slots);
+        assert!(
+            set_input(&mut tracks, velocity_vr(0, 1), 0.5, 0.0, true)
+                .unwrap()
+                .is_ok()
+        );
+        tracks[0].start(1.0);
+        assert_eq!(tracks[0].center_at(3.0), Vector2::new(0.75, 1.0));
+        // the start value again: no new anchor
+        assert!(
+            set_input(&mut tracks, vr(0, 0), 0.75, 3.0, true)
+                .unwrap()
+                .is_ok()
+        );
+        assert_eq!(tracks[0].center_at(5.0), Vector2::new(0.75, 2.0));
+        // a new x: anchored at (new x, current y) now
+        assert!(
+            set_input(&mut tracks, vr(0, 0), 1.0, 5.0, true)
+                .unwrap()
+                .is_ok()
+        );
+        assert_eq!(tracks[0].anchor, [1.0, 2.0]);
+        assert_eq!(tracks[0].center_at(6.0), Vector2::new(1.0, 2.5));
+        // a new velocity: continues from where it is
+        assert!(
+            set_input(&mut tracks, velocity_vr(0, 0), -1.0, 6.0, true)
+                .unwrap()
+                .is_ok()
+        );
+        assert_eq!(tracks[0].center_at(7.0), Vector2::new(0.0, 3.0));
+        let before = tracks;
+        let e = set_input(&mut tracks, velocity_vr(0, 0), f64::NAN, 7.0, true).unwrap();
+        assert_eq!(
+            e.unwrap_err().to_string(),
+            "obstacle_vx must be finite, was NaN"
+        );
+        let e = set_input(&mut tracks, vr(1, 1), 2e3, 7.0, true).unwrap();
+        assert_eq!(
+            e.unwrap_err().to_string(),
+            "obstacle2_y must be in [-1000, 1000], was 2000"
+        );
+        assert_eq!(tracks, before);
+        assert!(set_input(&mut tracks, 999, 0.0, 0.0, true).is_none());
+        let (circles, v) = circles_at(1, &tracks, 7.0).unwrap();
+        assert_eq!(
+            (circles[0].center, v[0]),
+            (Vector2::new(0.0, 3.0), Vector2::new(-1.0, 0.5))
+        );
+        let e = set_input(&mut tracks, vr(0, 2), 0.0, 7.0, true).unwrap();
+        assert_eq!(
+            e.unwrap_err().to_string(),
+            "obstacle_r must be finite and > 0, was 0"
+        );
+        assert!(
+            set_input(&mut tracks, vr(1, 2), 0.0, 7.0, false)
+                .unwrap()
+                .is_ok()
+        );
+        let mut flat = Vec::new();
+        encode_tracks(&tracks, &mut flat);
+        assert_eq!(decode_tracks(&flat.try_into().unwrap()), tracks);
+        let at_rest = tracks_at_rest(&slots);
+        assert!(circles_at(1, &at_rest, 3.0).unwrap().1.is_empty());
+        let names: Vec<_> = velocity_variables().map(|v| (v.2, v.3)).collect();
+        assert_eq!(names[3], ("obstacle2_vy", 233));
+        assert_eq!(velocity_component(velocity_vr(7, 1)), Some((7, 1)));
+        assert_eq!(velocity_component(velocity_vr(8, 0)), None);
     }
 
     /// A second shape, to show that one is a type behind [`Obstacle`] and nothing else: a capsule

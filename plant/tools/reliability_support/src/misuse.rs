@@ -1388,8 +1388,11 @@ impl<'t> Run<'t> {
                     if var.causality == Causality::Output || nan || fixed_late {
                         must_fail = true;
                     }
+                    // an input outside its declared [min, max] may be refused (FMI 2.0, 2.2.7)
+                    let declared =
+                        |x: f64| var.min.is_none_or(|m| x >= m) && var.max.is_none_or(|m| x <= m);
                     let finite_input = var.causality == Causality::Input
-                        && matches!(v, Value::Real(x) if x.is_finite());
+                        && matches!(v, Value::Real(x) if x.is_finite() && declared(*x));
                     if !finite_input {
                         must_succeed = false;
                     }
