@@ -139,10 +139,10 @@
     <ScalarVariable name="dt" valueReference="111" causality="parameter" variability="fixed" description="sampling time of the OCP; fmi2DoStep must use this step">
       <Real unit="s" min="0.001" max="10.0" start="0.1"/>
     </ScalarVariable>
-    <ScalarVariable name="target_theta1" valueReference="112" causality="parameter" variability="tunable" description="target theta1 (any representative: the controller picks the equivalent one)">
+    <ScalarVariable name="target_theta1" valueReference="112" causality="input" variability="continuous" description="target theta1 (any representative: the controller picks the equivalent one)">
       <Real unit="rad" min="-10000.0" max="10000.0" start="-1.5707963267948966"/>
     </ScalarVariable>
-    <ScalarVariable name="target_theta2" valueReference="113" causality="parameter" variability="tunable" description="target theta2 (any representative)">
+    <ScalarVariable name="target_theta2" valueReference="113" causality="input" variability="continuous" description="target theta2 (any representative)">
       <Real unit="rad" min="-10000.0" max="10000.0" start="-1.5707963267948966"/>
     </ScalarVariable>
     <ScalarVariable name="L1" valueReference="114" causality="parameter" variability="fixed" description="model: length of link 1">
@@ -166,77 +166,125 @@
     <ScalarVariable name="clearance_margin" valueReference="120" causality="parameter" variability="tunable" description="safety margin of the obstacle constraint: d - r &gt;= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)">
       <Real unit="m" min="0.0" max="1000.0" start="0.01"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle_x" valueReference="200" causality="parameter" variability="tunable" description="obstacle 1 centre x">
+    <ScalarVariable name="obstacle_x" valueReference="200" causality="input" variability="continuous" description="obstacle 1 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.75"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle_y" valueReference="201" causality="parameter" variability="tunable" description="obstacle 1 centre y">
+    <ScalarVariable name="obstacle_y" valueReference="201" causality="input" variability="continuous" description="obstacle 1 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle_r" valueReference="202" causality="parameter" variability="tunable" description="obstacle 1 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle_r" valueReference="202" causality="input" variability="continuous" description="obstacle 1 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="0.0" max="1000.0" start="0.4"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle2_x" valueReference="203" causality="parameter" variability="tunable" description="obstacle 2 centre x">
+    <ScalarVariable name="obstacle2_x" valueReference="203" causality="input" variability="continuous" description="obstacle 2 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle2_y" valueReference="204" causality="parameter" variability="tunable" description="obstacle 2 centre y">
+    <ScalarVariable name="obstacle2_y" valueReference="204" causality="input" variability="continuous" description="obstacle 2 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle2_r" valueReference="205" causality="parameter" variability="tunable" description="obstacle 2 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle2_r" valueReference="205" causality="input" variability="continuous" description="obstacle 2 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle3_x" valueReference="206" causality="parameter" variability="tunable" description="obstacle 3 centre x">
+    <ScalarVariable name="obstacle3_x" valueReference="206" causality="input" variability="continuous" description="obstacle 3 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle3_y" valueReference="207" causality="parameter" variability="tunable" description="obstacle 3 centre y">
+    <ScalarVariable name="obstacle3_y" valueReference="207" causality="input" variability="continuous" description="obstacle 3 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle3_r" valueReference="208" causality="parameter" variability="tunable" description="obstacle 3 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle3_r" valueReference="208" causality="input" variability="continuous" description="obstacle 3 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle4_x" valueReference="209" causality="parameter" variability="tunable" description="obstacle 4 centre x">
+    <ScalarVariable name="obstacle4_x" valueReference="209" causality="input" variability="continuous" description="obstacle 4 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle4_y" valueReference="210" causality="parameter" variability="tunable" description="obstacle 4 centre y">
+    <ScalarVariable name="obstacle4_y" valueReference="210" causality="input" variability="continuous" description="obstacle 4 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle4_r" valueReference="211" causality="parameter" variability="tunable" description="obstacle 4 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle4_r" valueReference="211" causality="input" variability="continuous" description="obstacle 4 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle5_x" valueReference="212" causality="parameter" variability="tunable" description="obstacle 5 centre x">
+    <ScalarVariable name="obstacle5_x" valueReference="212" causality="input" variability="continuous" description="obstacle 5 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle5_y" valueReference="213" causality="parameter" variability="tunable" description="obstacle 5 centre y">
+    <ScalarVariable name="obstacle5_y" valueReference="213" causality="input" variability="continuous" description="obstacle 5 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle5_r" valueReference="214" causality="parameter" variability="tunable" description="obstacle 5 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle5_r" valueReference="214" causality="input" variability="continuous" description="obstacle 5 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle6_x" valueReference="215" causality="parameter" variability="tunable" description="obstacle 6 centre x">
+    <ScalarVariable name="obstacle6_x" valueReference="215" causality="input" variability="continuous" description="obstacle 6 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle6_y" valueReference="216" causality="parameter" variability="tunable" description="obstacle 6 centre y">
+    <ScalarVariable name="obstacle6_y" valueReference="216" causality="input" variability="continuous" description="obstacle 6 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle6_r" valueReference="217" causality="parameter" variability="tunable" description="obstacle 6 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle6_r" valueReference="217" causality="input" variability="continuous" description="obstacle 6 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle7_x" valueReference="218" causality="parameter" variability="tunable" description="obstacle 7 centre x">
+    <ScalarVariable name="obstacle7_x" valueReference="218" causality="input" variability="continuous" description="obstacle 7 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle7_y" valueReference="219" causality="parameter" variability="tunable" description="obstacle 7 centre y">
+    <ScalarVariable name="obstacle7_y" valueReference="219" causality="input" variability="continuous" description="obstacle 7 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle7_r" valueReference="220" causality="parameter" variability="tunable" description="obstacle 7 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle7_r" valueReference="220" causality="input" variability="continuous" description="obstacle 7 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle8_x" valueReference="221" causality="parameter" variability="tunable" description="obstacle 8 centre x">
+    <ScalarVariable name="obstacle8_x" valueReference="221" causality="input" variability="continuous" description="obstacle 8 centre x, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle8_y" valueReference="222" causality="parameter" variability="tunable" description="obstacle 8 centre y">
+    <ScalarVariable name="obstacle8_y" valueReference="222" causality="input" variability="continuous" description="obstacle 8 centre y, at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="obstacle8_r" valueReference="223" causality="parameter" variability="tunable" description="obstacle 8 radius (&gt; 0 when active)">
+    <ScalarVariable name="obstacle8_r" valueReference="223" causality="input" variability="continuous" description="obstacle 8 radius (&gt; 0 when active), at the last change (input: a set that changes an obstacle's position, radius or velocity re-anchors it at the current communication point; between changes its centre moves at its velocity from that anchor (values set before initialisation are the positions at the start time); the plan predicts each obstacle at constant velocity)">
       <Real unit="m" min="0.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle_vx" valueReference="230" causality="input" variability="continuous" description="obstacle 1 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle_vy" valueReference="231" causality="input" variability="continuous" description="obstacle 1 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle2_vx" valueReference="232" causality="input" variability="continuous" description="obstacle 2 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle2_vy" valueReference="233" causality="input" variability="continuous" description="obstacle 2 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle3_vx" valueReference="234" causality="input" variability="continuous" description="obstacle 3 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle3_vy" valueReference="235" causality="input" variability="continuous" description="obstacle 3 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle4_vx" valueReference="236" causality="input" variability="continuous" description="obstacle 4 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle4_vy" valueReference="237" causality="input" variability="continuous" description="obstacle 4 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle5_vx" valueReference="238" causality="input" variability="continuous" description="obstacle 5 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle5_vy" valueReference="239" causality="input" variability="continuous" description="obstacle 5 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle6_vx" valueReference="240" causality="input" variability="continuous" description="obstacle 6 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle6_vy" valueReference="241" causality="input" variability="continuous" description="obstacle 6 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle7_vx" valueReference="242" causality="input" variability="continuous" description="obstacle 7 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle7_vy" valueReference="243" causality="input" variability="continuous" description="obstacle 7 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle8_vx" valueReference="244" causality="input" variability="continuous" description="obstacle 8 velocity x: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="obstacle8_vy" valueReference="245" causality="input" variability="continuous" description="obstacle 8 velocity y: the centre moves at it from where it was at the last change of an obstacle input">
+      <Real unit="m/s" min="-1000.0" max="1000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="approach" valueReference="1" causality="parameter" variability="fixed" description="formulation: A long horizon, B terminal region |e_N|^2 &lt;= epsilon, minimum_time the shortest feasible horizon up to horizon">
       <Enumeration declaredType="Approach" start="0"/>
@@ -289,16 +337,16 @@
       <Unknown index="14" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="5" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="6" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="7" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="8" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="9" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="10" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="11" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="12" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="13" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="14" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
+      <Unknown index="5" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79 80 81 82 83 84 85 86 87"/>
+      <Unknown index="6" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79 80 81 82 83 84 85 86 87"/>
+      <Unknown index="7" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79 80 81 82 83 84 85 86 87"/>
+      <Unknown index="8" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79 80 81 82 83 84 85 86 87"/>
+      <Unknown index="9" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79 80 81 82 83 84 85 86 87"/>
+      <Unknown index="10" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79 80 81 82 83 84 85 86 87"/>
+      <Unknown index="11" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79 80 81 82 83 84 85 86 87"/>
+      <Unknown index="12" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79 80 81 82 83 84 85 86 87"/>
+      <Unknown index="13" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79 80 81 82 83 84 85 86 87"/>
+      <Unknown index="14" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79 80 81 82 83 84 85 86 87"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

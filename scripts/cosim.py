@@ -98,8 +98,10 @@ ALIASES = {**{m: m for m in MODELS}, **{i: m for m, i in MODELS.items()}}
 FILE_KEYS = ("default", "common", "scenario")
 SCENARIO_KEYS = (
     "title", "figure", "paper_claim", "note", "stop_time", "x0", "target", "obstacles", "arm",
-    "controller", "expect", "set",
+    "controller", "expect", "set", "motion", "targets",
 )
+#: keys of one ``motion`` entry
+MOTION_KEYS = ("obstacle", "velocity", "waypoints")
 EXPECTATIONS = (
     "converged", "max_convergence_time", "max_final_error", "infeasible_at_start", "clearance_nonnegative",
     "u_within_limits", "omega_within_limits",
@@ -172,6 +174,14 @@ def _check_shape(sc, where):
     if not (isinstance(obstacles, list)
             and all(isinstance(o, list) and len(o) == 3 and all(map(_is_number, o)) for o in obstacles)):
         raise ScenarioError(f"{where}: obstacles must be a list of [x, y, r], was {obstacles!r}")
+    _check_motion(sc, where)
+    targets = sc.get("targets", [])
+    if not (isinstance(targets, list)
+            and all(isinstance(e, list) and len(e) == 3 and all(map(_is_number, e)) for e in targets)):
+        raise ScenarioError(f"{where}: targets must be a list of [t, theta1, theta2], was {targets!r}")
+    times = [e[0] for e in targets]
+    if times != sorted(set(times)) or any(t < 0 for t in times):
+        raise ScenarioError(f"{where}: targets' times must be >= 0 and increasing, were {times}")
     for key in ("arm", "controller", "expect", "set"):
         if not isinstance(sc.get(key, {}), dict):
             raise ScenarioError(f"{where}: {key} must be a table, was {sc[key]!r}")
@@ -188,6 +198,95 @@ def _check_shape(sc, where):
             raise ScenarioError(f"{where}: set.{model} must be a table of parameter values")
         sets.setdefault(ALIASES[model], {}).update(values)
     sc["set"] = sets
+
+
+def _check_motion(sc, where):
+    """``motion``: a list of ``{obstacle = i (1-based), velocity = [vx, vy], waypoints = [[t, x, y], ...]}``,
+    one entry per moving obstacle."""
+    motion = sc.get("motion", [])
+    if not isinstance(motion, list) or not all(isinstance(m, dict) for m in motion):
+        raise ScenarioError(f"{where}: motion must be a list of tables, was {motion!r}")
+    seen = set()
+    for m in motion:
+        _known(m, MOTION_KEYS, f"{where}: motion")
+        i = m.get("obstacle")
+        if not (isinstance(i, int) and not isinstance(i, bool) and 1 <= i <= len(sc["obstacles"])) or i in seen:
+            raise ScenarioError(f"{where}: motion: obstacle must name one of obstacles 1..{len(sc['obstacles'])} "
+                                f"once, was {i!r}")
+        seen.add(i)
+        v = m.get("velocity", [0.0, 0.0])
+        if not (isinstance(v, list) and len(v) == 2 and all(map(_is_number, v))):
+            raise ScenarioError(f"{where}: motion of obstacle {i}: velocity needs 2 numbers, was {v!r}")
+        wps = m.get("waypoints", [])
+        if not (isinstance(wps, list)
+                and all(isinstance(w, list) and len(w) == 3 and all(map(_is_number, w)) for w in wps)):
+            raise ScenarioError(f"{where}: motion of obstacle {i}: waypoints must be a list of [t, x, y], "
+                                f"was {wps!r}")
+        times = [w[0] for w in wps]
+        if times != sorted(set(times)) or any(t <= 0 for t in times):
+            raise ScenarioError(f"{where}: motion of obstacle {i}: waypoint times must be > 0 and increasing, "
+                                f"were {times}")
+
+
+def segments(scenario, i):
+    """Obstacle ``i``'s (0-based) motion as segments ``(t, x, y, vx, vy)``: from time t it is at (x, y)
+    and moves at (vx, vy) until the next segment. Without waypoints one segment from 0 at its
+    velocity; with them a straight line from the start to each waypoint in turn, then the entry's
+    ``velocity`` (default: at rest) after the last."""
+    x, y, _ = scenario["obstacles"][i]
+    m = next((m for m in scenario.get("motion", []) if m["obstacle"] == i + 1), {})
+    v = [float(c) for c in m.get("velocity", [0.0, 0.0])]
+    points = [(0.0, x, y)] + [tuple(map(float, w)) for w in m.get("waypoints", [])]
+    out = []
+    for (t0, x0, y0), (t1, x1, y1) in zip(points, points[1:]):
+        out.append((t0, x0, y0, (x1 - x0) / (t1 - t0), (y1 - y0) / (t1 - t0)))
+    t_last, x_last, y_last = points[-1]
+    out.append((t_last, x_last, y_last, v[0], v[1]))
+    return out
+
+
+def obstacle_at(scenario, i, t):
+    """Where obstacle ``i`` (0-based) is at time ``t``: (x, y)."""
+    t0, x, y, vx, vy = [s for s in segments(scenario, i) if s[0] <= t][-1]
+    return x + vx * (t - t0), y + vy * (t - t0)
+
+
+def final_target(scenario):
+    """The target convergence is measured to: the last of ``targets``, else ``target``."""
+    targets = scenario.get("targets") or []
+    return list(targets[-1][1:]) if targets else list(scenario["target"])
+
+
+def initial_target(scenario):
+    """The target at the start: ``targets``' entry at t = 0 if it has one, else ``target``."""
+    targets = scenario.get("targets") or []
+    return list(targets[0][1:]) if targets and targets[0][0] == 0 else list(scenario["target"])
+
+
+def events(scenario, dt):
+    """``{step k: {model_id: {variable: value}}}``: what the harness sets on the FMUs' inputs at the
+    communication point k dt, before stepping them: each obstacle's position and velocity at the start
+    of each motion segment (both FMUs), each target change (the controller). A time must be a multiple
+    of dt."""
+    out = {}
+
+    def at(t, what):
+        k = round(t / dt)
+        if abs(k * dt - t) > 1e-9 * max(1.0, t):
+            raise ScenarioError(f"scenario {scenario['name']!r}: {what} at t = {t} s is not a multiple of dt = {dt}")
+        return out.setdefault(k, {})
+
+    for i in range(len(scenario["obstacles"])):
+        for t, x, y, vx, vy in segments(scenario, i)[1:]:
+            values = {obstacle.name(i, "x"): x, obstacle.name(i, "y"): y,
+                      obstacle.name(i, "vx"): vx, obstacle.name(i, "vy"): vy}
+            for model in MODELS:
+                at(t, f"obstacle {i + 1}'s waypoint").setdefault(model, {}).update(values)
+    for t, th1, th2 in scenario.get("targets") or []:
+        if t > 0:
+            at(t, "a target change").setdefault("arm_nmpc", {}).update(
+                {"target_theta1": float(th1), "target_theta2": float(th2)})
+    return out
 
 
 def load_scenarios(path=SCENARIOS):
@@ -246,8 +345,14 @@ def _resolve(scenario):
 
 
 def obstacle_parameters(scenario):
-    """obstacle_count and obstacle_x/y/r, obstacle2_x/y/r, ... (the same names in both FMUs)."""
-    return obstacle.parameters(scenario["obstacles"])
+    """obstacle_count and obstacle_x/y/r, obstacle2_x/y/r, ... (the same names in both FMUs), and the
+    start velocity obstacle_vx/vy, ... of each obstacle that ``motion`` moves."""
+    params = obstacle.parameters(scenario["obstacles"])
+    for m in scenario.get("motion", []):
+        i = m["obstacle"] - 1
+        _, _, _, vx, vy = segments(scenario, i)[0]
+        params.update({obstacle.name(i, "vx"): vx, obstacle.name(i, "vy"): vy})
+    return params
 
 
 def controller_parameters(scenario, delay_compensation=False):
@@ -255,7 +360,7 @@ def controller_parameters(scenario, delay_compensation=False):
     params = dict(scenario["controller"])
     params.update(scenario["arm"])
     params.update(obstacle_parameters(scenario))
-    params["target_theta1"], params["target_theta2"] = scenario["target"]
+    params["target_theta1"], params["target_theta2"] = initial_target(scenario)
     params["delay_compensation"] = bool(delay_compensation)
     return params
 
@@ -659,6 +764,13 @@ def simulate(
         ctrl_real = [ctrl.vars[n].valueReference for n in CONTROLLER_REAL]
         ctrl_int = [ctrl.vars[n].valueReference for n in CONTROLLER_INT]
         plant_u = [plant.vars[n].valueReference for n in ("u1", "u2")]
+        schedule = events(sc, dt)
+        instance = {"arm_nmpc": ctrl, "two_link_arm": plant}
+
+        def apply_events(k):
+            for model, values in schedule.get(k, {}).items():
+                inst = instance[model]
+                inst.fmu.setReal([inst.vars[n].valueReference for n in values], [float(v) for v in values.values()])
 
         def outputs():
             values = dict(zip(CONTROLLER_REAL, ctrl.fmu.getReal(ctrl_real)))
@@ -677,6 +789,7 @@ def simulate(
         if ordering == "gauss-seidel":
             for k in range(steps + 1):
                 t = k * dt
+                apply_events(k)
                 y = plant.fmu.getReal(plant_out)
                 measurement(t, y[:4])
                 ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
@@ -701,6 +814,7 @@ def simulate(
                 row(t, y, c)
                 if k == steps:
                     break
+                apply_events(k)
                 ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
                 plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
                 collect(t)
@@ -737,8 +851,8 @@ def wrap(angle):
 
 
 def errors(data, scenario):
-    """e = x - x_target per row, angles wrapped to (-pi, pi] relative to the target; shape (rows, 4)."""
-    tg1, tg2 = scenario["target"]
+    """e = x - x_target per row, angles wrapped to (-pi, pi] relative to the (final) target; shape (rows, 4)."""
+    tg1, tg2 = final_target(scenario)
     return np.column_stack(
         [wrap(data["theta1"] - tg1), data["omega1"], wrap(data["theta2"] - tg2), data["omega2"]]
     )

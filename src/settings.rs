@@ -703,12 +703,16 @@ impl Settings {
     }
 
     /// Append the settings codec's form: [`Settings::fields`], the obstacle count, (x, y, r) per
-    /// obstacle.
+    /// obstacle, the velocity count, (vx, vy) per velocity.
     pub fn encode(&self, out: &mut Vec<f64>) {
         out.extend_from_slice(&self.fields());
         out.push(self.obstacles.len() as f64);
         for c in &self.obstacles {
             out.extend_from_slice(&[c.center[0], c.center[1], c.r]);
+        }
+        out.push(self.obstacle_velocities.len() as f64);
+        for v in &self.obstacle_velocities {
+            out.extend_from_slice(v.as_slice());
         }
     }
 
@@ -738,7 +742,18 @@ impl Settings {
                 r: c[2],
             })
             .collect();
-        Ok((s, FIELD_COUNT + 1 + 3 * n))
+        let at = FIELD_COUNT + 1 + 3 * n;
+        let m = v.get(at).copied().and_then(count).ok_or_else(short)?;
+        let velocities = v
+            .get(at + 1..)
+            .filter(|rest| m <= rest.len() / 2)
+            .ok_or_else(short)?;
+        s.obstacle_velocities = velocities
+            .chunks_exact(2)
+            .take(m)
+            .map(|w| Vector2::new(w[0], w[1]))
+            .collect();
+        Ok((s, at + 1 + 2 * m))
     }
 }
 

@@ -30,6 +30,12 @@ fn bounded(var: &Variable, v: Value) -> Value {
         // skipped in StepComplete, and validation only sees the active obstacles); +inf is as
         // invalid and is not subject to the oracle's NaN rule.
         Value::Real(x) if var.vr >= VR_OBSTACLE0 && x.is_nan() => Value::Real(f64::INFINITY),
+        // A radius 0 is in the declared range and refused for an active obstacle
+        // (`tests/fmu_signals.rs`): the smallest positive one keeps the oracle's rule "a finite
+        // input in range is accepted".
+        Value::Real(0.0) if arm_model::obstacle::component(var.vr).is_some_and(|(_, c)| c == 2) => {
+            Value::Real(f64::MIN_POSITIVE)
+        }
         Value::Real(x) if var.vr == VR_TIME_LIMIT && x.is_finite() && x > MAX_TIME_LIMIT => {
             Value::Real(MAX_TIME_LIMIT)
         }

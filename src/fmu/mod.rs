@@ -31,7 +31,7 @@ use variables::*;
 
 /// Leading bytes of a saved controller state; a new layout gets a new tag, so that an older state is
 /// refused by name.
-const STATE_TAG: &[u8] = b"arm_nmpc/6";
+const STATE_TAG: &[u8] = b"arm_nmpc/7";
 
 /// Relative tolerance on `communicationStepSize == dt`.
 const STEP_TOLERANCE: f64 = 1e-9;
@@ -50,20 +50,21 @@ struct Parameters {
     /// Every row of [`FIELDS`], the FMU's parameters and the Rust API's options alike.
     fields: [f64; FIELD_COUNT],
     obstacle_count: f64,
-    obstacles: obstacle::Slots,
+    /// the obstacle inputs and where each obstacle moves from
+    obstacles: obstacle::Tracks,
 }
 
 impl Default for Parameters {
     fn default() -> Self {
         let settings = Settings::default();
-        let mut obstacles = [[0.0; 3]; MAX_OBSTACLES];
-        for (o, c) in obstacles.iter_mut().zip(&settings.obstacles) {
+        let mut slots = [[0.0; 3]; MAX_OBSTACLES];
+        for (o, c) in slots.iter_mut().zip(&settings.obstacles) {
             *o = c.slot();
         }
         Parameters {
             fields: settings.fields(),
             obstacle_count: settings.obstacles.len() as f64,
-            obstacles,
+            obstacles: obstacle::tracks_at_rest(&slots),
         }
     }
 }
@@ -77,8 +78,9 @@ fn setting_error(field: &str, requirement: impl Into<String>, value: f64) -> Nmp
 }
 
 impl Parameters {
-    /// The validated settings these parameters describe.
-    fn settings(&self) -> Result<Settings, NmpcError> {
+    /// The validated settings these parameters describe, with each obstacle where it is at time
+    /// `t` and its velocity (the plan's node k sees it at `t + k dt`).
+    fn settings(&self, t: f64) -> Result<Settings, NmpcError> {
         let mut s = Settings::default().with_fields(&self.fields)?;
         let count = self.obstacle_count;
         if count.fract() != 0.0 || !(0.0..=MAX_OBSTACLES as f64).contains(&count) {
@@ -86,8 +88,34 @@ impl Parameters {
             return Err(setting_error("obstacle_count", requirement, count));
         }
         // inactive slots too stay in their declared range, so that the description holds for them
-        s.obstacles = obstacle::circles_from_slots(count as i32, &self.obstacles)?;
+        let (mut circles, velocities) = obstacle::circles_at(count as i32, &self.obstacles, t)?;
+        // an obstacle that has moved beyond the declared coordinates stays at their edge, as far
+        // from any arm the declared lengths allow
+        for c in circles.iter_mut() {
+            for (v, (min, max)) in c.center.iter_mut().zip(arm_model::limits::OBSTACLE) {
+                *v = v.clamp(min, max);
+            }
+        }
+        s.obstacles = circles;
+        s.obstacle_velocities = velocities;
         s.validated()
+    }
+
+    /// [`Parameters::settings`] for a plan made at communication point `t`: its node 0 stands for
+    /// `t`, or for `t + dt` with delay compensation (the plan starts from the predicted state).
+    fn plan_settings(&self, t: f64) -> Result<Settings, NmpcError> {
+        let s = self.settings(t)?;
+        if s.delay_compensation && self.moving() {
+            self.settings(t + s.dt)
+        } else {
+            Ok(s)
+        }
+    }
+
+    /// Does an active obstacle move?
+    fn moving(&self) -> bool {
+        let n = (self.obstacle_count as usize).min(MAX_OBSTACLES);
+        self.obstacles[..n].iter().any(obstacle::Track::moving)
     }
 
     /// The parameter of type `ty` behind `vr`: its FMU name, whether it is tunable, and its slot.
@@ -98,10 +126,6 @@ impl Parameters {
         match ty {
             Type::Integer if vr == VR_OBSTACLE_COUNT => {
                 Some(("obstacle_count", false, &mut self.obstacle_count))
-            }
-            Type::Real => {
-                let (i, c) = obstacle::component(vr)?;
-                Some((obstacle::NAMES[i][c], true, &mut self.obstacles[i][c]))
             }
             _ => None,
         }
@@ -114,7 +138,7 @@ impl Parameters {
         }
         match ty {
             Type::Integer if vr == VR_OBSTACLE_COUNT => Some(self.obstacle_count),
-            Type::Real => obstacle::component(vr).map(|(i, c)| self.obstacles[i][c]),
+            Type::Real => obstacle::input_value(&self.obstacles, vr),
             _ => None,
         }
     }
@@ -238,6 +262,8 @@ pub struct Controller {
     /// The measurement was set before the end of initialisation (the first step is checked
     /// against it).
     measured_at_init: bool,
+    /// The current communication point [s]: the start time, then the end of the last step.
+    time: f64,
 }
 
 fn describe(t: f64, r: &StepReport) -> String {
@@ -322,7 +348,27 @@ impl Controller {
         }
         *slot = value;
         if phase == Phase::StepComplete {
-            candidate.settings()?;
+            candidate.settings(self.time)?;
+            self.retune = true;
+        }
+        self.params = candidate;
+        Ok(())
+    }
+
+    /// Set an obstacle input (position, radius or velocity) at the current communication point;
+    /// checked now, used from the next step.
+    fn set_obstacle(&mut self, vr: ValueRef, value: f64, phase: Phase) -> Result<(), FmuError> {
+        let mut candidate = self.params.clone();
+        let stepping = phase == Phase::StepComplete;
+        let active = stepping
+            && obstacle::component(vr).is_some_and(|(i, _)| (i as f64) < candidate.obstacle_count);
+        if let Some(Err(e)) =
+            obstacle::set_input(&mut candidate.obstacles, vr, value, self.time, active)
+        {
+            return Err(FmuError::Error(e.to_string()));
+        }
+        if stepping && candidate != self.params {
+            candidate.settings(self.time)?;
             self.retune = true;
         }
         self.params = candidate;
@@ -338,20 +384,20 @@ impl Controller {
             out: Outputs::NONE,
             logged_status: 0,
             measured_at_init: false,
+            time: 0.0,
         }
     }
 
     /// Solve from the current measurement and publish the outputs; log per the categories.
     fn solve(&mut self, t: f64, log: &mut dyn Log) -> Result<(), FmuError> {
-        let nmpc = self
-            .nmpc
-            .as_mut()
-            .ok_or_else(|| FmuError::Error("not initialised".into()))?;
-        if self.retune {
-            let settings = self.params.settings()?;
+        let not_initialised = || FmuError::Error("not initialised".into());
+        if self.retune || self.params.moving() {
+            let settings = self.params.plan_settings(t)?;
+            let nmpc = self.nmpc.as_mut().ok_or_else(not_initialised)?;
             nmpc.update_settings(settings)?;
             self.retune = false;
         }
+        let nmpc = self.nmpc.as_mut().ok_or_else(not_initialised)?;
         let x = State::from(self.x);
         let u_in_flight = Input::from(self.out.u);
         let report = nmpc.step(&x, &u_in_flight)?;
@@ -456,6 +502,7 @@ impl Model for Controller {
                 Ok(())
             }
             VR_U1..=VR_MAX_SLACK => Err(output_error(vr)),
+            _ if obstacle::is_input(vr) => self.set_obstacle(vr, value, phase),
             _ => self.set_parameter(Type::Real, vr, value, phase),
         }
     }
@@ -475,12 +522,30 @@ impl Model for Controller {
         Err(unknown(Type::String, vr))
     }
 
+    fn setup_experiment(
+        &mut self,
+        start_time: f64,
+        _stop_time: Option<f64>,
+        _tolerance: Option<f64>,
+    ) -> Result<(), FmuError> {
+        if !start_time.is_finite() {
+            return Err(FmuError::Error(format!(
+                "startTime must be finite, was {start_time}"
+            )));
+        }
+        self.time = start_time;
+        Ok(())
+    }
+
     fn enter_initialization(&mut self, _log: &mut dyn Log) -> Result<(), FmuError> {
         Ok(())
     }
 
     fn exit_initialization(&mut self, log: &mut dyn Log) -> Result<(), FmuError> {
-        let settings = self.params.settings()?;
+        for t in self.params.obstacles.iter_mut() {
+            t.start(self.time);
+        }
+        let settings = self.params.plan_settings(self.time)?;
         log.log(
             LogStatus::Ok,
             LOG_EVENTS,
@@ -496,7 +561,7 @@ impl Model for Controller {
             .as_ref()
             .map(Nmpc::snapshot_bytes)
             .unwrap_or_default();
-        self.solve(0.0, log)?;
+        self.solve(self.time, log)?;
         if let Some(n) = self.nmpc.as_mut() {
             n.restore_bytes(&before)?;
             if self.measured_at_init {
@@ -519,7 +584,11 @@ impl Model for Controller {
                 "currentCommunicationPoint must be finite, was {t}"
             )));
         }
-        self.solve(t, log)
+        obstacle::retime(&mut self.params.obstacles, self.time, t);
+        self.time = t;
+        self.solve(t, log)?;
+        self.time = t + h;
+        Ok(())
     }
 
     fn save_state(&self) -> Vec<u8> {
@@ -528,9 +597,9 @@ impl Model for Controller {
         let p = &self.params;
         w.put_f64_slice(&p.fields);
         w.put_i32(p.obstacle_count as i32);
-        for o in &p.obstacles {
-            w.put_f64_slice(o);
-        }
+        let mut tracks = Vec::with_capacity(MAX_OBSTACLES * obstacle::TRACK_VALUES);
+        obstacle::encode_tracks(&p.obstacles, &mut tracks);
+        w.put_f64_slice(&tracks).put_f64(self.time);
         w.put_bool(self.retune).put_f64_slice(&self.x);
         self.out.write(&mut w);
         w.put_i32(self.logged_status)
@@ -548,9 +617,10 @@ impl Model for Controller {
         let mut p = Parameters::default();
         r.get_f64_into(&mut p.fields)?;
         p.obstacle_count = f64::from(r.get_i32()?);
-        for o in p.obstacles.iter_mut() {
-            r.get_f64_into(o)?;
-        }
+        let mut tracks = [0.0; MAX_OBSTACLES * obstacle::TRACK_VALUES];
+        r.get_f64_into(&mut tracks)?;
+        p.obstacles = obstacle::decode_tracks(&tracks);
+        let time = r.get_f64()?;
         let retune = r.get_bool()?;
         let mut x = [0.0; 4];
         r.get_f64_into(&mut x)?;
@@ -559,7 +629,7 @@ impl Model for Controller {
         let measured_at_init = r.get_bool()?;
         let nmpc = if r.get_bool()? {
             let block = r.get_block()?;
-            let settings = p.settings()?;
+            let settings = p.settings(time)?;
             // reuse the solver when the structure is unchanged (the common roll-back case)
             let mut n = match self.nmpc.take() {
                 Some(mut n) if n.settings().check_same_structure(&settings).is_ok() => {
@@ -582,6 +652,7 @@ impl Model for Controller {
             out,
             logged_status,
             measured_at_init,
+            time,
         };
         Ok(())
     }
@@ -610,12 +681,12 @@ mod tests {
         assert_eq!(b.save_state(), bytes);
 
         let mut older = bytes.clone();
-        older[..STATE_TAG.len()].copy_from_slice(b"arm_nmpc/5");
+        older[..STATE_TAG.len()].copy_from_slice(b"arm_nmpc/6");
         let FmuError::Error(why) = b.restore_state(&older).unwrap_err() else {
             panic!("not an error");
         };
         assert!(
-            why.contains("\"arm_nmpc/5\"") && why.contains("\"arm_nmpc/6\""),
+            why.contains("\"arm_nmpc/6\"") && why.contains("\"arm_nmpc/7\""),
             "{why}"
         );
     }

@@ -241,10 +241,15 @@ pub fn model_info() -> ModelInfo {
     }
 }
 
-/// The parameter rows: every declared row of [`FIELDS`], the obstacle slots and `obstacle_count`,
-/// Reals, then Integers, then Booleans, each in value-reference order.
+/// The rows of [`FIELDS`] that the FMU declares as inputs (tunable parameters in the Rust API): a
+/// master may stream them.
+pub const INPUT_FIELDS: [&str; 2] = ["target_theta1", "target_theta2"];
+
+/// The parameter rows: every declared row of [`FIELDS`] (those of [`INPUT_FIELDS`] as inputs), the
+/// obstacle inputs and `obstacle_count`, Reals, then Integers, then Booleans, each in
+/// value-reference order.
 fn parameters() -> Vec<Variable> {
-    use Variability::{Fixed, Tunable};
+    use Variability::{Continuous, Fixed, Tunable};
     let d = Settings::default();
     let start = d.fields();
     let mut v: Vec<Variable> = FIELDS
@@ -252,7 +257,12 @@ fn parameters() -> Vec<Variable> {
         .zip(start)
         .filter_map(|(f, start)| {
             let fmu = f.fmu.as_ref()?;
-            let variability = if fmu.tunable { Tunable } else { Fixed };
+            let input = INPUT_FIELDS.contains(&f.name);
+            let (causality, variability) = match (input, fmu.tunable) {
+                (true, _) => (Causality::Input, Continuous),
+                (false, true) => (Causality::Parameter, Tunable),
+                (false, false) => (Causality::Parameter, Fixed),
+            };
             let start = match Type::of(f.kind) {
                 Type::Integer => Start::Integer(Some(start as i32)),
                 Type::Boolean => Start::Boolean(Some(start != 0.0)),
@@ -261,7 +271,7 @@ fn parameters() -> Vec<Variable> {
             let mut var = Variable::new(
                 f.name,
                 fmu.vr,
-                Causality::Parameter,
+                causality,
                 variability,
                 start,
                 fmu.unit,
@@ -277,17 +287,37 @@ fn parameters() -> Vec<Variable> {
     let mut slots: Vec<Variable> = arm_model::obstacle::variables()
         .map(|(i, c, name, vr, what)| {
             let start = d.obstacles.get(i).map_or([0.0; 3], |o| o.slot())[c];
+            let what = format!(
+                "{what}, at the last change (input: {}; the plan predicts each obstacle at constant velocity)",
+                arm_model::obstacle::INPUT_SEMANTICS
+            );
             Variable::new(
                 name,
                 vr,
-                Causality::Parameter,
-                Tunable,
+                Causality::Input,
+                Continuous,
                 Start::Real(Some(start)),
                 "m",
                 what,
             )
         })
         .collect();
+    let (vmin, vmax) = arm_model::obstacle::VELOCITY;
+    slots.extend(
+        arm_model::obstacle::velocity_variables().map(|(_, _, name, vr, what)| {
+            let mut var = Variable::new(
+                name,
+                vr,
+                Causality::Input,
+                Continuous,
+                Start::Real(Some(0.0)),
+                "m/s",
+                what,
+            );
+            (var.min, var.max) = (Some(vmin), Some(vmax));
+            var
+        }),
+    );
     let names = arm_model::obstacle::NAMES;
     for (var, range) in slots
         .iter_mut()

@@ -390,6 +390,7 @@ impl Model for Plant {
             )));
         }
         let u = self.applied_input();
+        obstacle::retime(&mut self.params.obstacles, self.time, t);
         let (circles, velocities) = self.params.circles_at(t).map_err(FmuError::Error)?;
         let r = arm_model::integrate_interval_moving(
             &self.arm,

@@ -367,6 +367,15 @@ pub fn circles_at(
     Ok((circles, velocities))
 }
 
+/// A step starts at the master's `t`: the anchors set at the FMU's own clock `now` (the end of
+/// the last step, `t` up to rounding) move to `t`, so that a position streamed at `t` is exactly
+/// where the obstacle is at `t`.
+pub fn retime(tracks: &mut Tracks, now: f64, t: f64) {
+    for k in tracks.iter_mut().filter(|k| k.anchor_time == now) {
+        k.anchor_time = t;
+    }
+}
+
 /// Append every track's [`TRACK_VALUES`] values (the FMU-state form).
 pub fn encode_tracks(tracks: &Tracks, out: &mut Vec<f64>) {
     for t in tracks {
