@@ -181,6 +181,11 @@ def _ssd(scenario):
 def write_ssp(scenario=None, path=SSP_PATH, measurement_check=True):
     """Write the SSP of a scenario (name or dict; default: the default scenario); return its path."""
     sc = cosim._resolve(scenario)
+    scheduled = cosim.events(sc, sc["controller"]["dt"])
+    if scheduled:
+        raise ValueError(f"scenario {sc['name']!r} changes inputs during the run (waypoints or target changes), "
+                         "which an SSP, holding start values only, cannot express; an obstacle with a constant "
+                         "velocity can")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".ssp.tmp")

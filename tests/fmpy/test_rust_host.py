@@ -45,6 +45,8 @@ def _table_without_solve_times(text):
         ("A_N20_Q15", "jacobi", 10.0),  # one step late with delay compensation
         ("B_N15_eps0.1", "gauss-seidel", 3.0),  # infeasible start: slacks, fmi2Warning steps
         ("A_N20_Q15_relative", "gauss-seidel", 5.0),  # the other angle convention
+        ("task_moving_obstacle", "gauss-seidel", 8.0),  # waypoints set on both FMUs' inputs
+        ("task_target_change", "jacobi", 8.0),  # a target change set on the controller's input
     ],
 )
 def test_rust_host_reproduces_the_fmpy_harness_bit_for_bit(binary, scenario, ordering, stop_time):

@@ -202,6 +202,13 @@ pub const UNITS: &[Unit] = &[
         rad: 0,
     },
     Unit {
+        name: "m/s",
+        kg: 0,
+        m: 1,
+        s: -1,
+        rad: 0,
+    },
+    Unit {
         name: "m2",
         kg: 0,
         m: 2,
@@ -549,6 +556,9 @@ impl ModelInfo {
             };
             if matches!(v.start, Start::Real(_)) && v.unit.is_empty() {
                 p.push(format!("{}: a Real without a unit", v.name));
+            }
+            if !v.unit.is_empty() && !UNITS.iter().any(|u| u.name == v.unit) {
+                p.push(format!("{}: unit {:?} is not defined", v.name, v.unit));
             }
             if let (Some(min), Some(max)) = (v.min, v.max)
                 && min > max

@@ -409,10 +409,25 @@ pub fn simulate(
                 iterations: c.iterations,
             })
         };
+        let schedule = scenario
+            .events()
+            .map_err(|message| FmiError::InvalidArgument { message })?;
+        let apply = |lp: &mut Loop, k: usize| -> Result<(), FmiError> {
+            for (model, name, value) in schedule.get(&k).map(Vec::as_slice).unwrap_or_default() {
+                let inst = if *model == "arm_nmpc" {
+                    &mut lp.ctrl
+                } else {
+                    &mut lp.plant
+                };
+                inst.set(name, Value::Real(*value))?;
+            }
+            Ok(())
+        };
         match ordering {
             Ordering::GaussSeidel => {
                 for k in 0..=steps {
                     let t = k as f64 * dt;
+                    apply(&mut lp, k)?;
                     let y = lp.plant_outputs()?;
                     lp.measure(&y)?;
                     lp.ctrl.do_step(t, dt, true)?;
@@ -441,6 +456,7 @@ pub fn simulate(
                     if k == steps {
                         break;
                     }
+                    apply(&mut lp, k)?;
                     lp.ctrl.do_step(t, dt, true)?;
                     lp.plant.do_step(t, dt, true)?;
                     collect(&lp.ctrl, t, &mut log);
@@ -502,9 +518,9 @@ pub fn wrap(angle: f64) -> f64 {
 /// `x - x_target` with angles wrapped relative to the target.
 pub fn error(row: &Row, scenario: &Scenario) -> [f64; 4] {
     [
-        wrap(row.plant[0] - scenario.target[0]),
+        wrap(row.plant[0] - scenario.final_target()[0]),
         row.plant[1],
-        wrap(row.plant[2] - scenario.target[1]),
+        wrap(row.plant[2] - scenario.final_target()[1]),
         row.plant[3],
     ]
 }

@@ -20,7 +20,7 @@ pub const BUILTIN: &str = include_str!(concat!(env!("ARM_NMPC_ROOT"), "/scripts/
 pub const MODELS: [(&str, &str); 2] = [("arm_nmpc", "controller"), ("two_link_arm", "plant")];
 
 const FILE_KEYS: [&str; 3] = ["default", "common", "scenario"];
-const SCENARIO_KEYS: [&str; 12] = [
+const SCENARIO_KEYS: [&str; 14] = [
     "title",
     "figure",
     "paper_claim",
@@ -33,7 +33,10 @@ const SCENARIO_KEYS: [&str; 12] = [
     "controller",
     "expect",
     "set",
+    "motion",
+    "targets",
 ];
+const MOTION_KEYS: [&str; 3] = ["obstacle", "velocity", "waypoints"];
 const EXPECTATIONS: [&str; 7] = [
     "converged",
     "max_convergence_time",
@@ -66,8 +69,12 @@ pub struct Scenario {
     pub x0: [f64; 4],
     /// `[theta1, theta2]`.
     pub target: [f64; 2],
-    /// `[x, y, r]` circles.
+    /// `[x, y, r]` circles (their start positions).
     pub obstacles: Vec<[f64; 3]>,
+    /// `motion`: the moving obstacles.
+    pub motion: Vec<Motion>,
+    /// `targets`: `[t, theta1, theta2]` target changes.
+    pub targets: Vec<[f64; 3]>,
     /// `arm` table: L1, L2, M1, M2, g, convention (passed to both FMUs).
     pub arm: Vec<(String, Value)>,
     /// `controller` table: arm_nmpc parameter names as written.
@@ -78,6 +85,98 @@ pub struct Scenario {
     pub set: Vec<Override>,
     /// Controller communication step `controller.dt` \[s\].
     pub dt: f64,
+}
+
+/// One `motion` entry: obstacle `obstacle` (1-based) moves at `velocity`, or along `waypoints`
+/// `[t, x, y]` and at `velocity` after the last.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Motion {
+    pub obstacle: usize,
+    pub velocity: [f64; 2],
+    pub waypoints: Vec<[f64; 3]>,
+}
+
+/// What the harness sets at one communication point: (model, variable, value) in order.
+pub type Events = std::collections::BTreeMap<usize, Vec<(&'static str, String, f64)>>;
+
+/// An array of `[a, b, c]` number triples (`what` names it in the error).
+fn triples(v: Option<&toml::Value>, what: &str) -> Result<Vec<[f64; 3]>, String> {
+    let Some(v) = v else {
+        return Ok(Vec::new());
+    };
+    let arr = v
+        .as_array()
+        .ok_or_else(|| format!("{what} must be an array"))?;
+    arr.iter()
+        .map(|e| {
+            let a = e.as_array().map(Vec::as_slice).unwrap_or_default();
+            let c: Vec<f64> = a.iter().filter_map(number).collect();
+            if c.len() != a.len() {
+                return Err(format!("{what}: {e} is not 3 numbers"));
+            }
+            <[f64; 3]>::try_from(c.as_slice()).map_err(|_| format!("{what}: {e} is not 3 numbers"))
+        })
+        .collect()
+}
+
+/// Times strictly increasing and `> min` (or `>= 0` with `min` = None).
+fn increasing(times: &[f64], positive: bool) -> bool {
+    times.windows(2).all(|w| w[0] < w[1])
+        && times
+            .iter()
+            .all(|&t| if positive { t > 0.0 } else { t >= 0.0 })
+}
+
+fn parse_motion(sc: &toml::Table, name: &str, count: usize) -> Result<Vec<Motion>, String> {
+    let where_ = format!("scenario {name:?}: motion");
+    let Some(list) = sc.get("motion") else {
+        return Ok(Vec::new());
+    };
+    let list = list
+        .as_array()
+        .ok_or_else(|| format!("{where_} must be an array of tables"))?;
+    let mut out: Vec<Motion> = Vec::new();
+    for m in list {
+        let t = m
+            .as_table()
+            .ok_or_else(|| format!("{where_} must be an array of tables"))?;
+        known(t, &MOTION_KEYS, &where_)?;
+        let i = t
+            .get("obstacle")
+            .and_then(toml::Value::as_integer)
+            .and_then(|i| usize::try_from(i).ok())
+            .filter(|i| (1..=count).contains(i) && !out.iter().any(|m| m.obstacle == *i))
+            .ok_or_else(|| {
+                format!("{where_}: obstacle must name one of obstacles 1..{count} once")
+            })?;
+        let velocity = match t.get("velocity") {
+            None => [0.0; 2],
+            Some(v) => {
+                let c: Vec<f64> = v
+                    .as_array()
+                    .map(|a| a.iter().filter_map(number).collect())
+                    .unwrap_or_default();
+                <[f64; 2]>::try_from(c.as_slice())
+                    .map_err(|_| format!("{where_} of obstacle {i}: velocity needs 2 numbers"))?
+            }
+        };
+        let waypoints = triples(
+            t.get("waypoints"),
+            &format!("{where_} of obstacle {i}: waypoints"),
+        )?;
+        let times: Vec<f64> = waypoints.iter().map(|w| w[0]).collect();
+        if !increasing(&times, true) {
+            return Err(format!(
+                "{where_} of obstacle {i}: waypoint times must be > 0 and increasing"
+            ));
+        }
+        out.push(Motion {
+            obstacle: i,
+            velocity,
+            waypoints,
+        });
+    }
+    Ok(out)
 }
 
 /// A scenario file: its scenarios in file order and the default name.
@@ -431,6 +530,17 @@ impl Scenario {
                     .map_err(|_| format!("scenario {name:?}: obstacle {o} is not [x, y, r]"))
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let motion = parse_motion(sc, name, obstacles.len())?;
+        let targets = triples(
+            sc.get("targets"),
+            &format!("scenario {name:?}: targets ([t, theta1, theta2])"),
+        )?;
+        let times: Vec<f64> = targets.iter().map(|e| e[0]).collect();
+        if !increasing(&times, false) {
+            return Err(format!(
+                "scenario {name:?}: targets' times must be >= 0 and increasing"
+            ));
+        }
         let controller = table_values(sc, name, "controller")?;
         let dt = controller
             .iter()
@@ -463,6 +573,8 @@ impl Scenario {
             x0: [x0[0], x0[1], x0[2], x0[3]],
             target: [target[0], target[1]],
             obstacles,
+            motion,
+            targets,
             arm: table_values(sc, name, "arm")?,
             controller,
             expect,
@@ -480,7 +592,8 @@ impl Scenario {
             .ok_or_else(|| format!("scenario {:?}: controller.{key} is missing", self.name))
     }
 
-    /// `obstacle_count` and `obstacle_x/y/r`, `obstacle2_x/y/r`, ... (the same names in both FMUs).
+    /// `obstacle_count` and `obstacle_x/y/r`, `obstacle2_x/y/r`, ... (the same names in both FMUs),
+    /// and the start velocity `obstacle_vx/vy`, ... of each obstacle that `motion` moves.
     pub fn obstacle_parameters(&self) -> Vec<(String, Value)> {
         let count = i32::try_from(self.obstacles.len()).unwrap_or(i32::MAX);
         let mut out = vec![("obstacle_count".to_owned(), Value::Integer(count))];
@@ -489,7 +602,91 @@ impl Scenario {
                 out.push((arm_model::obstacle::name(i, axis), Value::Real(*v)));
             }
         }
+        for m in &self.motion {
+            let i = m.obstacle - 1;
+            let [_, _, _, vx, vy] = self.segments(i)[0];
+            out.push((arm_model::obstacle::name(i, "vx"), Value::Real(vx)));
+            out.push((arm_model::obstacle::name(i, "vy"), Value::Real(vy)));
+        }
         out
+    }
+
+    /// Obstacle `i`'s (0-based) motion as segments `[t, x, y, vx, vy]`, as `segments` of cosim.py:
+    /// straight to each waypoint in turn, then at `velocity`.
+    pub fn segments(&self, i: usize) -> Vec<[f64; 5]> {
+        let [x, y, _] = self.obstacles[i];
+        let none = Motion {
+            obstacle: i + 1,
+            velocity: [0.0; 2],
+            waypoints: Vec::new(),
+        };
+        let m = self
+            .motion
+            .iter()
+            .find(|m| m.obstacle == i + 1)
+            .unwrap_or(&none);
+        let mut points = vec![[0.0, x, y]];
+        points.extend(m.waypoints.iter().copied());
+        let mut out: Vec<[f64; 5]> = points
+            .windows(2)
+            .map(|w| {
+                let ([t0, x0, y0], [t1, x1, y1]) = (w[0], w[1]);
+                [t0, x0, y0, (x1 - x0) / (t1 - t0), (y1 - y0) / (t1 - t0)]
+            })
+            .collect();
+        let [t, x, y] = points[points.len() - 1];
+        out.push([t, x, y, m.velocity[0], m.velocity[1]]);
+        out
+    }
+
+    /// The target at the start: `targets`' entry at t = 0, else `target`.
+    pub fn initial_target(&self) -> [f64; 2] {
+        match self.targets.first() {
+            Some(&[t, a, b]) if t == 0.0 => [a, b],
+            _ => self.target,
+        }
+    }
+
+    /// The target convergence is measured to: the last of `targets`, else `target`.
+    pub fn final_target(&self) -> [f64; 2] {
+        self.targets.last().map_or(self.target, |&[_, a, b]| [a, b])
+    }
+
+    /// What the harness sets at each communication point before stepping, as `events` of
+    /// cosim.py: each obstacle's position and velocity at each waypoint (both FMUs), each target
+    /// change (the controller).
+    pub fn events(&self) -> Result<Events, String> {
+        let mut out = Events::new();
+        let dt = self.dt;
+        let step = |t: f64, what: &str| {
+            let k = (t / dt).round();
+            if (k * dt - t).abs() > 1e-9 * t.max(1.0) {
+                return Err(format!(
+                    "scenario {:?}: {what} at t = {t} s is not a multiple of dt = {dt}",
+                    self.name
+                ));
+            }
+            Ok(k as usize)
+        };
+        for i in 0..self.obstacles.len() {
+            for [t, x, y, vx, vy] in self.segments(i).into_iter().skip(1) {
+                let k = step(t, &format!("obstacle {}'s waypoint", i + 1))?;
+                for (model, _) in MODELS {
+                    let e = out.entry(k).or_default();
+                    for (c, v) in [("x", x), ("y", y), ("vx", vx), ("vy", vy)] {
+                        e.push((model, arm_model::obstacle::name(i, c), v));
+                    }
+                }
+            }
+        }
+        for &[t, a, b] in &self.targets {
+            if t > 0.0 {
+                let e = out.entry(step(t, "a target change")?).or_default();
+                e.push((MODELS[0].0, "target_theta1".into(), a));
+                e.push((MODELS[0].0, "target_theta2".into(), b));
+            }
+        }
+        Ok(out)
     }
 
     /// The controller's parameters (without its measurement inputs and `set`), as
@@ -499,8 +696,9 @@ impl Scenario {
         let mut out = self.controller.clone();
         out.extend(self.arm.iter().cloned());
         out.extend(self.obstacle_parameters());
-        out.push(("target_theta1".into(), Value::Real(self.target[0])));
-        out.push(("target_theta2".into(), Value::Real(self.target[1])));
+        let [a, b] = self.initial_target();
+        out.push(("target_theta1".into(), Value::Real(a)));
+        out.push(("target_theta2".into(), Value::Real(b)));
         out.push((
             "delay_compensation".into(),
             Value::Boolean(delay_compensation),
@@ -841,6 +1039,44 @@ expect = { converged = true }
         );
         assert!(ScenarioFile::parse("default = \"b\"\n[scenario.a]\n").is_err());
         assert!(ScenarioFile::parse("[common]\n").is_err());
+    }
+
+    #[test]
+    fn motion_and_targets_become_segments_start_values_and_events() {
+        let f = ScenarioFile::parse(
+            "[scenario.m]\nobstacles = [[0.75, 0.0, 0.4], [-1.0, 2.0, 0.2]]\n\
+             motion = [{ obstacle = 2, waypoints = [[1.0, -1.0, 1.0]], velocity = [0.5, 0.0] }]\n\
+             targets = [[0.0, 3.0, 3.0], [2.0, -1.5, -1.5]]\n",
+        )
+        .unwrap();
+        let sc = f.get(None).unwrap();
+        assert_eq!(
+            sc.segments(1),
+            vec![[0.0, -1.0, 2.0, 0.0, -1.0], [1.0, -1.0, 1.0, 0.5, 0.0]]
+        );
+        assert_eq!(sc.segments(0), vec![[0.0, 0.75, 0.0, 0.0, 0.0]]);
+        assert_eq!(
+            (sc.initial_target(), sc.final_target()),
+            ([3.0, 3.0], [-1.5, -1.5])
+        );
+        let p = sc.obstacle_parameters();
+        assert!(p.contains(&("obstacle2_vy".into(), Value::Real(-1.0))));
+        let e = sc.events().unwrap();
+        assert_eq!(e.keys().copied().collect::<Vec<_>>(), vec![10, 20]);
+        assert_eq!(e[&10].len(), 8);
+        assert_eq!(e[&10][2], ("arm_nmpc", "obstacle2_vx".to_string(), 0.5));
+        assert_eq!(
+            e[&20],
+            vec![
+                ("arm_nmpc", "target_theta1".to_string(), -1.5),
+                ("arm_nmpc", "target_theta2".to_string(), -1.5)
+            ]
+        );
+        let bad = ScenarioFile::parse("[scenario.m]\nmotion = [{ obstacle = 3 }]\n").unwrap_err();
+        assert!(
+            bad.contains("obstacle must name one of obstacles 1..1 once"),
+            "{bad}"
+        );
     }
 
     #[test]
