@@ -86,11 +86,17 @@ def test_riccati_qp_solver_alone_solves_approach_b():
 def test_bad_second_obstacle_is_named():
     with Slave("arm_nmpc") as c:
         c.fmu.setupExperiment(startTime=0.0)
-        c.set(obstacle_count=2, obstacle2_x=0.0, obstacle2_y=1.5, obstacle2_r=-0.2)
+        c.set(obstacle_count=2, obstacle2_x=0.0, obstacle2_y=1.5)
+        # outside its declared range: refused at the set (an input), the value kept
+        with pytest.raises(FMICallException):
+            c.set(obstacle2_r=-0.2)
+        assert "obstacle2_r must be in [0, 1000], was -0.2" in c.messages()
+        # in range but 0 for an active obstacle: refused when initialisation ends
+        c.set(obstacle2_r=0.0)
         c.fmu.enterInitializationMode()
         with pytest.raises(FMICallException):
             c.fmu.exitInitializationMode()
-        assert "obstacle2_r" in c.messages()
+        assert "obstacle2_r must be finite and > 0, was 0" in c.messages()
 
 
 def test_step_size_other_than_dt_is_refused():
