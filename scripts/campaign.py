@@ -25,6 +25,8 @@ A campaign file (``scripts/campaigns/*.toml``)::
     "x0.0" = { uniform = [-3.14, 3.14] }          # also normal = [mean, sd], integers = [lo, hi]
     "set.two_link_arm.M2" = { normal = [1.0, 0.1] }   # plant parameter error (choice = [...])
     obstacles = { count = [1, 2], distance = [0.5, 1.8], radius = [0.1, 0.4] }
+                                                  # optional speed = [lo, hi] [m/s]: each moves at a
+                                                  # random constant velocity (start values of the inputs)
     noise = { theta = 0.002, omega = 0.02 }       # measurement noise sd [rad, rad/s]
     fault = { probability = 0.1, gain = [0.0, 0.5], time = [0.0, 4.0] }   # actuator gain loss
     [accept]                    # resample a problem (same generator) until it passes
@@ -217,6 +219,7 @@ def scenario_for(c, base, params):
     """The scenario dict of one problem: the base with the problem's parameters and the budget."""
     sc = _copy(base)
     sc.setdefault("set", {})
+    sc.setdefault("motion", [])
     for path, value in params.items():
         if path.startswith(("noise.", "fault.")):
             continue
@@ -240,6 +243,12 @@ def sample(c, base, seed, k):
                     a = rng.uniform(-math.pi, math.pi)
                     obstacles.append([float(d * math.cos(a)), float(d * math.sin(a)), float(rng.uniform(*spec["radius"]))])
                 params["obstacles"] = obstacles
+                if "speed" in spec:
+                    motion = []
+                    for i in range(count):
+                        v, b = rng.uniform(*spec["speed"]), rng.uniform(-math.pi, math.pi)
+                        motion.append({"obstacle": i + 1, "velocity": [float(v * math.cos(b)), float(v * math.sin(b))]})
+                    params["motion"] = motion
             elif path == "noise":
                 params.update({f"noise.{n}": float(v) for n, v in spec.items()})
             elif path == "fault":

@@ -223,3 +223,20 @@ def test_report_lists_every_penetration_with_a_replay_command(tmp_path, capsys):
     assert campaign.main([str(path), "--replay", str(penetrating[0])]) == 0
     text = capsys.readouterr().out
     assert f"{rows[penetrating[0]]['min_clearance']:+.3f}" in text and "penetration at t =" in text
+
+
+def test_random_obstacle_speeds_move_the_obstacles_of_both_fmus():
+    c = campaign.load_campaign(cosim.ROOT / "scripts" / "campaigns" / "moving_random.toml")
+    base = campaign.base_scenario(c)
+    params, sc = campaign.build(c, base, c["seed"], 0)
+    assert [m["obstacle"] for m in params["motion"]] == list(range(1, len(params["obstacles"]) + 1))
+    assert all(0.0 <= math.hypot(*m["velocity"]) <= 0.3 for m in params["motion"])
+    assert params == campaign.build(c, base, c["seed"], 0)[0], "the same draw for the same problem"
+    res = cosim.simulate(sc, stop_time=2.0)
+    d = res.data
+    x = np.column_stack([d[n] for n in cosim.STATE])
+    circles = [[(*cosim.obstacle_at(sc, i, t), o[2]) for i, o in enumerate(sc["obstacles"])] for t in d["time"]]
+    at_end = np.array([campaign.obstacle.clearance(x[k], circles[k])[0] for k in range(len(d))])
+    # the plant's clearance is its minimum over the step ending at the row, to the moving circles
+    assert np.all(d["clearance"][1:] <= at_end[1:] + 1e-9)
+    assert json.loads(campaign._value(params["motion"])) == params["motion"]
