@@ -118,7 +118,7 @@ fn a_bad_obstacle_or_target_input_is_refused_by_name_and_changes_nothing() {
     assert_eq!(f.set_real(VR_TARGET_THETA1, -1.0), fmi2OK);
     assert_eq!(f.get_real(VR_TARGET_THETA1), -1.0);
     step(&f, 1, &mut x);
-    assert_eq!(f.get_integer(VR_STATUS) <= 2, true, "{}", f.log_text());
+    assert!(f.get_integer(VR_STATUS) <= 2, "{}", f.log_text());
 }
 
 #[test]

@@ -642,7 +642,7 @@ impl Scenario {
     /// The target at the start: `targets`' entry at t = 0, else `target`.
     pub fn initial_target(&self) -> [f64; 2] {
         match self.targets.first() {
-            Some(&[t, a, b]) if t == 0.0 => [a, b],
+            Some(&[0.0, a, b]) => [a, b],
             _ => self.target,
         }
     }
