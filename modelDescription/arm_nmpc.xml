@@ -50,6 +50,12 @@
         <Item name="Riccati" value="2" description="the Riccati interior-point solver alone"/>
       </Enumeration>
     </SimpleType>
+    <SimpleType name="InputCost" description="reference u_ref of the input cost (u - u_ref)' R (u - u_ref)">
+      <Enumeration>
+        <Item name="steady_state" value="0" description="u_ref = the generalised forces (or joint torques, by convention) that hold the target at rest against gravity"/>
+        <Item name="paper" value="1" description="u_ref = 0, the paper's u' R u"/>
+      </Enumeration>
+    </SimpleType>
   </TypeDefinitions>
   <LogCategories>
     <Category name="logEvents" description="initialisation and parameter changes"/>
@@ -79,13 +85,13 @@
     <ScalarVariable name="u2" valueReference="11" causality="output" variability="discrete" initial="calculated" description="command for theta2, held until the next step">
       <Real unit="N.m"/>
     </ScalarVariable>
-    <ScalarVariable name="status" valueReference="10" causality="output" variability="discrete" initial="calculated" description="0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied, 4 measurement rejected: a jump no arm within its limits can make">
+    <ScalarVariable name="status" valueReference="10" causality="output" variability="discrete" initial="calculated" description="0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied, 4 measurement rejected: a jump no arm within its limits can make, 5 target not reachable (the arm at rest there is within clearance_margin of or inside an obstacle, or holding it needs more than u_max; logged with the clearance or the torque): the controller drives to the nearest configuration that is clear and holdable; 5 outranks 0, 1, 2 and 4 (max_slack &gt; 0 still shows an infeasible OCP)">
       <Integer/>
     </ScalarVariable>
     <ScalarVariable name="iterations" valueReference="11" causality="output" variability="discrete" initial="calculated" description="SQP iterations of this step's solve">
       <Integer/>
     </ScalarVariable>
-    <ScalarVariable name="cost" valueReference="12" causality="output" variability="discrete" initial="calculated" description="J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k of the current OCP at its solution (e_k = x_k - x_target)">
+    <ScalarVariable name="cost" valueReference="12" causality="output" variability="discrete" initial="calculated" description="J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} (u_k - u_ref)' R (u_k - u_ref) of the current OCP at its solution (e_k = x_k - x_target, u_ref per input_cost)">
       <Real unit="1"/>
     </ScalarVariable>
     <ScalarVariable name="solve_time" valueReference="13" causality="output" variability="discrete" initial="calculated" description="wall time of this step's solve">
@@ -107,16 +113,16 @@
       <Real unit="1" min="0.0" max="100000000.0" start="0.1"/>
     </ScalarVariable>
     <ScalarVariable name="q1" valueReference="101" causality="parameter" variability="tunable" description="state weight Q[1,1]">
-      <Real unit="1/rad2" min="0.0" max="100000000.0" start="1.0"/>
+      <Real unit="1/rad2" min="0.0" max="100000000.0" start="15.0"/>
     </ScalarVariable>
     <ScalarVariable name="q2" valueReference="102" causality="parameter" variability="tunable" description="state weight Q[2,2]">
-      <Real unit="s2/rad2" min="0.0" max="100000000.0" start="0.0"/>
+      <Real unit="s2/rad2" min="0.0" max="100000000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="q3" valueReference="103" causality="parameter" variability="tunable" description="state weight Q[3,3]">
-      <Real unit="1/rad2" min="0.0" max="100000000.0" start="1.0"/>
+      <Real unit="1/rad2" min="0.0" max="100000000.0" start="15.0"/>
     </ScalarVariable>
     <ScalarVariable name="q4" valueReference="104" causality="parameter" variability="tunable" description="state weight Q[4,4]">
-      <Real unit="s2/rad2" min="0.0" max="100000000.0" start="0.0"/>
+      <Real unit="s2/rad2" min="0.0" max="100000000.0" start="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="r1" valueReference="105" causality="parameter" variability="tunable" description="input weight R[1,1]">
       <Real unit="1/(N.m)2" min="1e-8" max="100000000.0" start="2.0"/>
@@ -160,8 +166,8 @@
     <ScalarVariable name="g" valueReference="118" causality="parameter" variability="fixed" description="model: gravitational acceleration">
       <Real unit="m/s2" min="0.0" max="1000.0" start="9.81"/>
     </ScalarVariable>
-    <ScalarVariable name="time_limit" valueReference="119" causality="parameter" variability="tunable" description="wall-time limit of one solve (status 1 when hit)">
-      <Real unit="s" min="1e-6" max="1000000.0" start="1.0"/>
+    <ScalarVariable name="time_limit" valueReference="119" causality="parameter" variability="tunable" description="wall-time limit of one solve (status 1 when hit); 0 = off (the default): the budget is then the iteration limits alone and the results do not depend on the machine's load, which a limit that triggers makes them do (opt in for real-time use)">
+      <Real unit="s" min="0.0" max="1000000.0" start="0.0"/>
     </ScalarVariable>
     <ScalarVariable name="clearance_margin" valueReference="120" causality="parameter" variability="tunable" description="safety margin of the obstacle constraint: d - r &gt;= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)">
       <Real unit="m" min="0.0" max="1000.0" start="0.01"/>
@@ -242,10 +248,10 @@
       <Enumeration declaredType="Approach" start="0"/>
     </ScalarVariable>
     <ScalarVariable name="horizon" valueReference="2" causality="parameter" variability="fixed" description="prediction horizon N (minimum_time: its upper bound)">
-      <Integer min="1" max="1000" start="20"/>
+      <Integer min="1" max="1000" start="30"/>
     </ScalarVariable>
     <ScalarVariable name="integrator" valueReference="3" causality="parameter" variability="fixed" description="prediction model: forward Euler (paper) or RK4">
-      <Enumeration declaredType="Integrator" start="0"/>
+      <Enumeration declaredType="Integrator" start="1"/>
     </ScalarVariable>
     <ScalarVariable name="convention" valueReference="4" causality="parameter" variability="fixed" description="angle convention of theta2 and u">
       <Enumeration declaredType="Convention" start="0"/>
@@ -261,6 +267,9 @@
     </ScalarVariable>
     <ScalarVariable name="qp_solver" valueReference="8" causality="parameter" variability="fixed" description="QP solver of the SQP's subproblems">
       <Enumeration declaredType="QpSolver" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="input_cost" valueReference="9" causality="parameter" variability="tunable" description="input cost (u - u_ref)' R (u - u_ref): u_ref the input that holds the target at rest (steady_state), or 0 (paper: the paper's u' R u, the same for the hanging target)">
+      <Enumeration declaredType="InputCost" start="0"/>
     </ScalarVariable>
     <ScalarVariable name="delay_compensation" valueReference="1" causality="parameter" variability="fixed" description="plan from the state predicted one step ahead with the command in flight (for Jacobi masters)">
       <Boolean start="false"/>
@@ -289,16 +298,16 @@
       <Unknown index="14" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="5" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="6" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="7" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="8" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="9" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="10" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="11" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="12" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="13" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
-      <Unknown index="14" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71"/>
+      <Unknown index="5" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72"/>
+      <Unknown index="6" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72"/>
+      <Unknown index="7" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72"/>
+      <Unknown index="8" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72"/>
+      <Unknown index="9" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72"/>
+      <Unknown index="10" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72"/>
+      <Unknown index="11" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72"/>
+      <Unknown index="12" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72"/>
+      <Unknown index="13" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72"/>
+      <Unknown index="14" dependencies="1 2 3 4 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59 60 61 62 63 64 65 66 67 68 69 70 71 72"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -37,7 +37,7 @@ use crate::error::NmpcError;
 use crate::guess::{self, ConfigGrid, GuessProblem};
 use crate::min_time::MinTime;
 use crate::model;
-use crate::ocp::{Ocp, SlackInfo, Trajectory};
+use crate::ocp::{ConstraintFamily, Ocp, SlackInfo, Trajectory};
 use crate::qp::stage::StageQp;
 use crate::qp::{ClarabelQp, QpSolver, RiccatiQp, RiccatiWithFallback};
 use crate::settings::{Approach, Mode, QpBackend, Settings};
@@ -55,6 +55,18 @@ pub const PREDICTION_SUBSTEP: f64 = 1e-3;
 
 /// FMU `status` of a step whose measurement was rejected ([`StepReport::status_code`]).
 pub const STATUS_MEASUREMENT_REJECTED: i32 = 4;
+/// FMU `status` of every step while the target is not reachable ([`TargetCheck`]): the controller
+/// drives to its substitute instead.
+pub const STATUS_TARGET_UNREACHABLE: i32 = 5;
+/// Clearance [m] the substitute of an unreachable target keeps from every obstacle: the planner
+/// grid's margin plus what half a grid cell moves the tip, so that the planner's goal cell is free
+/// (else its path is the straight line through the obstacle) and the OCP can come to rest there.
+pub const SUBSTITUTE_CLEARANCE: f64 = 0.1;
+/// The substitute's holding input stays within this fraction of the torque limits, leaving room
+/// to regulate around it.
+pub const SUBSTITUTE_TORQUE_FRACTION: f64 = 0.9;
+/// Angle step [rad] of the search for the substitute (rings of this spacing around the target).
+const SUBSTITUTE_STEP: f64 = 0.005;
 /// Rejections in a row after which the next measurement is accepted whatever it is: a sensor
 /// whose readings never follow from each other would otherwise leave the loop open for good.
 pub const MAX_REJECTIONS: u32 = 3;
@@ -98,6 +110,114 @@ pub enum Fallback {
     ShiftedPlan { age: usize },
     /// Holding input minus `BRAKING_GAIN * omega`, clipped.
     Braking,
+}
+
+/// Why a target cannot be the controller's goal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TargetProblem {
+    /// At rest on the target some point of the arm is closer than `clearance_margin` to obstacle
+    /// `obstacle` (0-based), or inside it: `clearance` = d - r [m] there.
+    InObstacle { obstacle: usize, clearance: f64 },
+    /// Holding the target at rest needs `holding` [N m], beyond a torque limit.
+    NotHoldable { holding: Input },
+}
+
+/// The result of checking the target against the obstacles and the torque limits
+/// ([`check_target`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetCheck {
+    /// The target as set (theta1, theta2) [rad].
+    pub target: [f64; 2],
+    pub problem: TargetProblem,
+    /// The goal used instead: the configuration nearest the target (in the two angles) whose arm
+    /// keeps [`SUBSTITUTE_CLEARANCE`] from every obstacle and whose holding input is within
+    /// [`SUBSTITUTE_TORQUE_FRACTION`] of the limits; `None` when no configuration is.
+    pub substitute: Option<[f64; 2]>,
+}
+
+/// Clearance of the arm at rest at `q` to its closest obstacle: (its index, d - r).
+fn closest_obstacle(s: &Settings, q: [f64; 2]) -> Option<(usize, f64)> {
+    let x = State::new(q[0], 0.0, q[1], 0.0);
+    s.obstacles
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (i, arm_model::clearance(&s.arm, &x, std::slice::from_ref(c))))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// Is `q` clear by `margin` and holdable within `fraction` of the limits?
+fn acceptable_goal(s: &Settings, q: [f64; 2], margin: f64, fraction: f64) -> bool {
+    let hold = s.arm.holding_input(&State::new(q[0], 0.0, q[1], 0.0));
+    let holdable = (0..2).all(|i| hold[i].abs() <= fraction * s.u_max[i]);
+    let clear = !s.state_constraints || closest_obstacle(s, q).is_none_or(|(_, h)| h >= margin);
+    holdable && clear
+}
+
+/// Check the target of `s`: `None` when the arm at rest there keeps `clearance_margin` from every
+/// obstacle (with state constraints) and its holding input is within the torque limits.
+/// Otherwise the problem and the substitute goal, found on square rings of [`SUBSTITUTE_STEP`]
+/// around the target, nearest first (Euclidean in the two angles).
+pub fn check_target(s: &Settings) -> Option<TargetCheck> {
+    let target = s.target;
+    let hold = s
+        .arm
+        .holding_input(&State::new(target[0], 0.0, target[1], 0.0));
+    let problem = match closest_obstacle(s, target) {
+        Some((obstacle, clearance)) if s.state_constraints && clearance < s.clearance_margin => {
+            TargetProblem::InObstacle {
+                obstacle,
+                clearance,
+            }
+        }
+        _ if (0..2).any(|i| hold[i].abs() > s.u_max[i]) => {
+            TargetProblem::NotHoldable { holding: hold }
+        }
+        _ => return None,
+    };
+    let h = SUBSTITUTE_STEP;
+    let rings = (PI / h).ceil() as i64;
+    let mut best: Option<(f64, [f64; 2])> = None;
+    for k in 1..=rings {
+        // A point on ring k is at least k h away: nothing nearer than the best can follow.
+        if best.is_some_and(|(d, _)| d <= k as f64 * h) {
+            break;
+        }
+        for i in -k..=k {
+            for j in -k..=k {
+                if i.abs() != k && j.abs() != k {
+                    continue;
+                }
+                let (a, b) = (i as f64 * h, j as f64 * h);
+                let d = a.hypot(b);
+                if best.is_some_and(|(bd, _)| bd <= d) {
+                    continue;
+                }
+                let q = [target[0] + a, target[1] + b];
+                if acceptable_goal(s, q, SUBSTITUTE_CLEARANCE, SUBSTITUTE_TORQUE_FRACTION) {
+                    best = Some((d, q));
+                }
+            }
+        }
+    }
+    Some(TargetCheck {
+        target,
+        problem,
+        substitute: best.map(|(_, q)| q),
+    })
+}
+
+/// The goal for `s`: its target, or the substitute of an unreachable one (the target itself when
+/// there is none: the OCP's constraints still keep the arm out of the obstacles).
+fn goal_of(s: &Settings, check: &Option<TargetCheck>) -> [f64; 2] {
+    check.and_then(|c| c.substitute).unwrap_or(s.target)
+}
+
+/// `s` with its target replaced by `goal` (what the minimum-time search plans to).
+fn aimed_at(s: &Settings, goal: [f64; 2]) -> Settings {
+    Settings {
+        target: goal,
+        ..s.clone()
+    }
 }
 
 /// A measurement the check refused; the step planned from `expected` instead.
@@ -147,7 +267,8 @@ pub struct StepReport {
     pub solve_time: f64,
     /// Largest slack above the threshold, if any (which family, value, node).
     pub slack: Option<SlackInfo>,
-    /// Which fallback was applied (only on `Failed`).
+    /// Which fallback was applied: on `Failed`, and braking on a hopeless step whose plan cuts
+    /// into an obstacle.
     pub fallback: Option<Fallback>,
     /// The initial-guess planner supplied the warm start.
     pub cold_start: bool,
@@ -157,18 +278,26 @@ pub struct StepReport {
     pub planned_from: State,
     /// The measurement was rejected (the plan starts from the expected state).
     pub rejected: Option<Rejection>,
+    /// The target is not reachable; the step drove to its substitute.
+    pub target_check: Option<TargetCheck>,
     /// Horizon of the OCP whose plan is applied: `horizon`, or with the minimum-time approach
     /// the one it decided (0: its regulator).
     pub horizon: usize,
 }
 
 impl StepReport {
-    /// FMU `status`: the solve's code, except [`STATUS_MEASUREMENT_REJECTED`] when the measurement
-    /// was rejected and the solve did not fail (a fallback outranks it: that input is applied).
+    /// FMU `status`: the solve's code, except [`STATUS_TARGET_UNREACHABLE`] while the target is
+    /// not reachable, else [`STATUS_MEASUREMENT_REJECTED`] when the measurement was rejected, as
+    /// long as the solve did not fail (a fallback outranks both: that input is applied).
     pub fn status_code(&self) -> i32 {
-        match self.rejected {
-            Some(_) if self.status != SolveStatus::Failed => STATUS_MEASUREMENT_REJECTED,
-            _ => self.status.code(),
+        if self.status == SolveStatus::Failed {
+            self.status.code()
+        } else if self.target_check.is_some() {
+            STATUS_TARGET_UNREACHABLE
+        } else if self.rejected.is_some() {
+            STATUS_MEASUREMENT_REJECTED
+        } else {
+            self.status.code()
         }
     }
 }
@@ -218,6 +347,10 @@ pub struct Nmpc {
     /// The plan (last solution); the warm start is built from it in place.
     traj: Trajectory,
     plan_valid: bool,
+    /// The target checked against the obstacles and limits ([`check_target`]).
+    target_check: Option<TargetCheck>,
+    /// The target the OCP drives to: the settings' one, or its substitute when unreachable.
+    goal: [f64; 2],
     target_lift: [f64; 2],
     last_good: Vec<Input>,
     last_good_valid: bool,
@@ -360,9 +493,13 @@ fn build_grid(s: &Settings) -> Result<ConfigGrid, NmpcError> {
 
 /// Build the QP solver from a trajectory that depends on the settings only (resting at the target
 /// with the holding input), so that its internal scaling, and every later solve, is reproducible.
-fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
+fn build_qp(
+    ocp: &mut Ocp,
+    factory: QpFactory,
+    goal: [f64; 2],
+) -> Result<Box<dyn QpSolver + Send>, NmpcError> {
     let s = ocp.settings().clone();
-    let xt = State::new(s.target[0], 0.0, s.target[1], 0.0);
+    let xt = State::new(goal[0], 0.0, goal[1], 0.0);
     let uh = clip(&s.arm.holding_input(&xt), &s.u_max);
     let n = s.horizon;
     let traj = Trajectory {
@@ -385,7 +522,7 @@ fn build_qp(ocp: &mut Ocp, factory: QpFactory) -> Result<Box<dyn QpSolver + Send
 const QP_ACCURACY: f64 = 0.1;
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 10.0;
+const SNAPSHOT_VERSION: f64 = 11.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
@@ -415,10 +552,13 @@ impl Nmpc {
         grid: Option<ConfigGrid>,
     ) -> Result<Nmpc, NmpcError> {
         settings.validate()?;
+        let target_check = check_target(&settings);
+        let goal = goal_of(&settings, &target_check);
         let mut ocp = Ocp::new(&settings);
         let qp = build_qp(
             &mut ocp,
             factory.unwrap_or(factory_for(settings.solver.qp_solver)),
+            goal,
         )?;
         let ws = SqpWorkspace::new(&ocp);
         let grid = match grid {
@@ -426,7 +566,7 @@ impl Nmpc {
             None => build_grid(&settings)?,
         };
         let min_time = if settings.approach == Approach::MinTime {
-            Some(Box::new(MinTime::new(&settings, &grid)?))
+            Some(Box::new(MinTime::new(&aimed_at(&settings, goal), &grid)?))
         } else {
             None
         };
@@ -439,7 +579,9 @@ impl Nmpc {
             grid,
             traj: Trajectory::zeros(n),
             plan_valid: false,
-            target_lift: settings.target,
+            target_check,
+            goal,
+            target_lift: goal,
             last_good: vec![Input::zeros(); n],
             last_good_valid: false,
             last_good_age: 0,
@@ -480,6 +622,16 @@ impl Nmpc {
         &self.settings
     }
 
+    /// The target's problem and substitute, if it is not reachable ([`check_target`]).
+    pub fn target_check(&self) -> Option<&TargetCheck> {
+        self.target_check.as_ref()
+    }
+
+    /// The target the controller drives to (the settings' one or its substitute).
+    pub fn goal(&self) -> [f64; 2] {
+        self.goal
+    }
+
     /// The current plan (the last solution; meaningless before the first step or after a failure).
     pub fn plan(&self) -> &Trajectory {
         &self.traj
@@ -502,7 +654,7 @@ impl Nmpc {
         self.last_good_age = 0;
         self.steps = 0;
         self.last_u = Input::zeros();
-        self.target_lift = self.settings.target;
+        self.target_lift = self.goal;
         self.expected = None;
         self.expected_from_rejected = None;
         self.rejections = 0;
@@ -577,22 +729,26 @@ impl Nmpc {
         let geometry_changed = settings.arm != self.settings.arm
             || settings.obstacles != self.settings.obstacles
             || settings.clearance_margin != self.settings.clearance_margin;
+        let target_check = check_target(&settings);
+        let goal = goal_of(&settings, &target_check);
         let mut ocp = self.ocp.clone();
         ocp.set_settings(&settings);
         let factory = self
             .factory
             .unwrap_or(factory_for(settings.solver.qp_solver));
-        let qp = build_qp(&mut ocp, factory)?;
+        let qp = build_qp(&mut ocp, factory, goal)?;
         let grid = if geometry_changed {
             Some(build_grid(&settings)?)
         } else {
             None
         };
         if let Some(m) = self.min_time.as_mut() {
-            m.update_settings(&settings)?;
+            m.update_settings(&aimed_at(&settings, goal))?;
         }
         self.ocp = ocp;
         self.qp = qp;
+        self.target_check = target_check;
+        self.goal = goal;
         if let Some(g) = grid {
             self.grid = g;
         }
@@ -634,6 +790,7 @@ impl Nmpc {
             let mut report = m.step(&x_start);
             report.planned_from = x_start;
             report.rejected = rejected;
+            report.target_check = self.target_check;
             if self.settings.measurement_check {
                 self.predict_next_measurement(x, &x_start, u_in_flight, &report);
             }
@@ -670,6 +827,7 @@ impl Nmpc {
             // returned (A, N = 20, Q15: closed-loop cost 5872 with Clarabel, 6209 with Riccati,
             // against 5933 with both when Gauss-Newton).
             warm_hessian: !rti,
+            elastic_iterations: s.solver.elastic_iterations,
             start,
             time_limit: s.solver.time_limit,
         };
@@ -703,6 +861,7 @@ impl Nmpc {
             target: self.target_lift,
             planned_from: x_start,
             rejected,
+            target_check: self.target_check,
             horizon: n,
         };
         let plan_finite = self.traj.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
@@ -718,6 +877,18 @@ impl Nmpc {
                 SolveStatus::Inexact
             };
             report.u = clip(&self.traj.us[0], &u_max);
+            // A hopeless run whose best plan still cuts into an obstacle would steer the arm
+            // there: brake instead (the next step plans afresh).
+            let into_obstacle = report.slack.is_some_and(|w| {
+                matches!(
+                    w.family,
+                    ConstraintFamily::Obstacle | ConstraintFamily::SweptObstacle
+                )
+            });
+            if summary.stop == StopReason::Hopeless && into_obstacle {
+                report.u = braking_input(&self.settings.arm, x, &u_max);
+                report.fallback = Some(Fallback::Braking);
+            }
             report.cost = self.ocp.cost(&self.traj);
             report.constraint_violation = self
                 .ocp
@@ -801,7 +972,7 @@ impl Nmpc {
             arm: &s.arm,
             obstacles,
             x0: *x0,
-            target: s.target,
+            target: self.goal,
             omega_max: s.omega_max,
             u_max: s.u_max,
             dt: s.dt,
@@ -829,8 +1000,8 @@ impl Nmpc {
                 self.traj.xs[0] = *x0;
                 self.traj.us.fill(uh);
                 self.target_lift = [
-                    nearest_equivalent(s.target[0], x0[0]),
-                    nearest_equivalent(s.target[1], x0[2]),
+                    nearest_equivalent(self.goal[0], x0[0]),
+                    nearest_equivalent(self.goal[1], x0[2]),
                 ];
             }
         }
@@ -884,8 +1055,8 @@ impl Nmpc {
         self.ws.shift_duals(&self.ocp);
         let terminal = self.traj.xs[n];
         self.target_lift = [
-            nearest_equivalent(s.target[0], terminal[0]),
-            nearest_equivalent(s.target[1], terminal[2]),
+            nearest_equivalent(self.goal[0], terminal[0]),
+            nearest_equivalent(self.goal[1], terminal[2]),
         ];
     }
 

@@ -284,6 +284,7 @@ impl MinTime {
             target,
             planned_from: *x,
             rejected: None,
+            target_check: None,
             horizon: 0,
         }
     }
@@ -566,6 +567,7 @@ fn failed_report(x: &State) -> StepReport {
         target: [x[0], x[2]],
         planned_from: *x,
         rejected: None,
+        target_check: None,
         horizon: 0,
     }
 }

@@ -2,7 +2,7 @@
 //! which their validation with FMU variable names, their one codec and the FMU's parameters are
 //! derived, and which settings fix the problem structure (and so cannot change after construction).
 
-use arm_model::{ArmParams, Circle};
+use arm_model::{ArmParams, Circle, Input, State};
 use nalgebra::Vector2;
 
 use crate::error::{NmpcError, Value};
@@ -63,6 +63,35 @@ impl Integrator {
         match self {
             Integrator::Euler => 0,
             Integrator::Rk4 => 1,
+        }
+    }
+}
+
+/// What the input cost `(u - u_ref)' R (u - u_ref)` measures `u` against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum InputCost {
+    /// `u_ref = u_ss`, the input that holds the target at rest against gravity, so that every
+    /// holdable target is an equilibrium of zero cost (FMU `input_cost = 0`).
+    #[default]
+    SteadyState,
+    /// `u_ref = 0`, the paper's `u' R u` (FMU `input_cost = 1`); the same as the steady-state form
+    /// for the hanging target, whose holding input is zero.
+    Paper,
+}
+
+impl InputCost {
+    /// FMU integer encoding: 0 = steady state, 1 = paper.
+    pub fn from_index(i: i32) -> Option<InputCost> {
+        match i {
+            0 => Some(InputCost::SteadyState),
+            1 => Some(InputCost::Paper),
+            _ => None,
+        }
+    }
+    pub fn index(self) -> i32 {
+        match self {
+            InputCost::SteadyState => 0,
+            InputCost::Paper => 1,
         }
     }
 }
@@ -188,8 +217,13 @@ impl QpBackend {
 pub struct SolverOptions {
     /// SQP iteration (QP) limit per solve.
     pub max_iterations: usize,
-    /// Wall-time limit per solve [s]; generous so that it never triggers in normal runs.
+    /// Wall-time limit per solve [s], 0 = off (the default): a limit that triggers makes the
+    /// result depend on the machine's load, so the default budget is the iteration limits alone.
     pub time_limit: f64,
+    /// SQP iterations after which a run whose QPs all needed a positive slack so far stops
+    /// ([`crate::sqp::StopReason::Hopeless`]): such a problem is infeasible as posed, and more
+    /// iterations only spend the step's time (the controller reports it and replans).
+    pub elastic_iterations: usize,
     /// Stationarity and complementarity tolerance, relative to `max(1, |grad J|_inf, |z|_inf)`.
     pub kkt_tol: f64,
     /// Tolerance on the hard equalities (x_0 = measurement, dynamics), absolute, state units.
@@ -225,7 +259,8 @@ impl Default for SolverOptions {
     fn default() -> Self {
         SolverOptions {
             max_iterations: 100,
-            time_limit: 1.0,
+            time_limit: 0.0,
+            elastic_iterations: 10,
             kkt_tol: 1e-6,
             feasibility_tol: 1e-8,
             reduced_factor: 1e3,
@@ -264,6 +299,8 @@ pub struct Settings {
     pub omega_max: [f64; 2],
     /// Prediction model discretisation (structural).
     pub integrator: Integrator,
+    /// Reference of the input cost: the target's holding input or the paper's zero.
+    pub input_cost: InputCost,
     /// Target angles (theta1, theta2) [rad], any representative mod 2 pi.
     pub target: [f64; 2],
     /// Circular obstacles (their count is structural).
@@ -325,6 +362,7 @@ impl Default for Settings {
             u_max: [10.0, 10.0],
             omega_max: [5.0, 5.0],
             integrator: Integrator::Euler,
+            input_cost: InputCost::SteadyState,
             target: [-std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2],
             obstacles: vec![paper_obstacle()],
             obstacle_velocities: Vec::new(),
@@ -335,6 +373,24 @@ impl Default for Settings {
             clearance_margin: DEFAULT_CLEARANCE_MARGIN,
             swept_clearance: true,
             solver: SolverOptions::default(),
+        }
+    }
+}
+
+impl Settings {
+    /// The FMU's defaults: the paper's problem (arm, obstacle, target, limits, approach A), tuned
+    /// for any holdable target: Q = diag(15, 1, 15, 1) (with the paper's Q = diag(1, 0, 1, 0) the
+    /// arm never leaves the top, the swing costing more over the horizon than staying; the speed
+    /// weights damp the ring-down around the goal), R = diag(2, 1) on the deviation from the
+    /// holding input, N = 30 (with N = 20 a target below the obstacle stays unreached) and RK4
+    /// prediction (forward Euler mispredicts the swing and the hanging equilibrium). The paper's
+    /// values are [`Settings::default`] and its scenarios'.
+    pub fn fmu_default() -> Settings {
+        Settings {
+            horizon: 30,
+            q: [15.0, 1.0, 15.0, 1.0],
+            integrator: Integrator::Rk4,
+            ..Settings::default()
         }
     }
 }
@@ -416,8 +472,8 @@ pub mod limits {
     pub const WEIGHT: (f64, f64) = (0.0, 1e8);
     /// r1, r2 (> 0: the QP's input block must stay positive definite)
     pub const INPUT_WEIGHT: (f64, f64) = (1e-8, 1e8);
-    /// time_limit [s]
-    pub const TIME_LIMIT: (f64, f64) = (1e-6, 1e6);
+    /// time_limit [s] (0 = off)
+    pub const TIME_LIMIT: (f64, f64) = (0.0, 1e6);
     /// max_iterations
     pub const ITERATIONS: (usize, usize) = (1, 1_000_000);
 }
@@ -660,7 +716,8 @@ pub const FIELDS: &[Field] = {
         option("damping2", NonNegative, Some(DAMPING), real!(arm.damping2)),
         param("clearance_margin", NonNegative, Some(RADIUS), real!(clearance_margin), (VR_CLEARANCE_MARGIN, T, "m", "safety margin of the obstacle constraint: d - r >= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)")),
         param("max_iterations", Count, counts(ITERATIONS), whole!(solver.max_iterations), (VR_MAX_ITERATIONS, T, "", "SQP iteration limit per step (status 1 when hit)")),
-        param("time_limit", Positive, Some(TIME_LIMIT), real!(solver.time_limit), (VR_TIME_LIMIT, T, "s", "wall-time limit of one solve (status 1 when hit)")),
+        param("time_limit", NonNegative, Some(TIME_LIMIT), real!(solver.time_limit), (VR_TIME_LIMIT, T, "s", "wall-time limit of one solve (status 1 when hit); 0 = off (the default): the budget is then the iteration limits alone and the results do not depend on the machine's load, which a limit that triggers makes them do (opt in for real-time use)")),
+        option("elastic_iterations", Count, counts(ITERATIONS), whole!(solver.elastic_iterations)),
         option("kkt_tol", Positive, None, real!(solver.kkt_tol)),
         option("feasibility_tol", Positive, None, real!(solver.feasibility_tol)),
         option("reduced_factor", AtLeastOne, None, real!(solver.reduced_factor)),
@@ -673,6 +730,7 @@ pub const FIELDS: &[Field] = {
         enumerated("convention", "0 (absolute) or 1 (relative)", choice!(arm_model::Convention, arm.convention), (VR_CONVENTION, F, "angle convention of theta2 and u"), convention_type),
         enumerated("mode", "0 (SQP) or 1 (RTI)", choice!(Mode, mode), (VR_MODE, F, "how much optimisation each step does"), mode_type),
         enumerated("qp_solver", "0 (auto), 1 (Clarabel) or 2 (Riccati)", choice!(QpBackend, solver.qp_solver), (VR_QP_SOLVER, F, "QP solver of the SQP's subproblems"), qp_solver_type),
+        enumerated("input_cost", "0 (steady_state) or 1 (paper)", choice!(InputCost, input_cost), (VR_INPUT_COST, T, "input cost (u - u_ref)' R (u - u_ref): u_ref the input that holds the target at rest (steady_state), or 0 (paper: the paper's u' R u, the same for the hanging target)"), input_cost_type),
         option("hessian", Choice("0 (Gauss-Newton), 1 (exact) or 2 (exact, Riccati-convexified)"), None, choice!(Hessian, solver.hessian)),
         option("second_order_correction", Flag, None, flag!(solver.second_order_correction)),
         option("filter_line_search", Flag, None, flag!(solver.filter_line_search)),
@@ -761,6 +819,18 @@ impl Settings {
             arm_model::obstacle::validate_velocity(i, v)?;
         }
         Ok(())
+    }
+
+    /// The input `u_ref` of the input cost `(u - u_ref)' R (u - u_ref)` for the target angles
+    /// `target`: the holding input at rest there ([`InputCost::SteadyState`], generalised forces or
+    /// joint torques by the arm's convention), or zero ([`InputCost::Paper`]).
+    pub fn input_reference(&self, target: [f64; 2]) -> Input {
+        match self.input_cost {
+            InputCost::SteadyState => self
+                .arm
+                .holding_input(&State::new(target[0], 0.0, target[1], 0.0)),
+            InputCost::Paper => Input::zeros(),
+        }
     }
 
     /// Validate and return `self` (the validating constructor).

@@ -39,6 +39,9 @@ pub enum StopReason {
     IterationLimit,
     /// Wall-time limit.
     TimeLimit,
+    /// Every QP of the last `elastic_iterations` iterations needed a positive slack: the OCP is
+    /// infeasible as posed, so the run stops with its best plan instead of using up its budget.
+    Hopeless,
     /// No step length decreased the merit function enough.
     LineSearch,
     /// The QP solver failed.
@@ -248,7 +251,10 @@ pub struct SqpLimits {
     /// The first QP's Hessian is the Lagrangian's at the warm-start multipliers, where there are
     /// any (else Gauss-Newton, as after a cold start).
     pub warm_hessian: bool,
-    /// Start of the time budget and its length [s].
+    /// Consecutive iterations in elastic mode (a slack positive at the QP) after which the run
+    /// stops ([`StopReason::Hopeless`]).
+    pub elastic_iterations: usize,
+    /// Start of the time budget and its length [s] (0: no wall-time limit).
     pub start: Instant,
     pub time_limit: f64,
 }
@@ -318,6 +324,7 @@ pub fn solve(
     let mut nu = 0.0f64;
     let mut here_cache: Option<MeritParts> = None;
     let mut last_qp_reduced = false;
+    let mut elastic_run = 0usize;
     let filter_on = opts.filter_line_search;
     loop {
         if summary.iterations > 0 {
@@ -336,8 +343,12 @@ pub fn solve(
                     };
                 return summary;
             }
+            if elastic_run >= limits.elastic_iterations {
+                summary.stop = StopReason::Hopeless;
+                return summary;
+            }
         }
-        if limits.start.elapsed().as_secs_f64() > limits.time_limit {
+        if limits.time_limit > 0.0 && limits.start.elapsed().as_secs_f64() > limits.time_limit {
             summary.stop = StopReason::TimeLimit;
             return summary;
         }
@@ -363,6 +374,7 @@ pub fn solve(
         nu = nu.max(1.2 * y_eq);
         // Elastic mode: a slack positive at this QP.
         let elastic = ocp.slack_was_positive(&ws.y);
+        elastic_run = if elastic { elastic_run + 1 } else { 0 };
 
         let mut alpha = 1.0;
         if limits.full_step {

@@ -23,7 +23,9 @@ use arm_model::obstacle;
 use arm_model::{Input, State};
 use fmi2_cs::{FmuError, Log, LogStatus, Model, Phase, StateReader, StateWriter, ValueRef};
 
-use crate::controller::{Fallback, Nmpc, STATE_NAMES, SolveStatus, StepReport};
+use crate::controller::{
+    Fallback, Nmpc, STATE_NAMES, SolveStatus, StepReport, TargetCheck, TargetProblem,
+};
 use crate::error::NmpcError;
 use crate::ocp::ConstraintFamily;
 use crate::settings::{FIELD_COUNT, Settings};
@@ -31,7 +33,7 @@ use variables::*;
 
 /// Leading bytes of a saved controller state; a new layout gets a new tag, so that an older state is
 /// refused by name.
-const STATE_TAG: &[u8] = b"arm_nmpc/6";
+const STATE_TAG: &[u8] = b"arm_nmpc/7";
 
 /// Relative tolerance on `communicationStepSize == dt`.
 const STEP_TOLERANCE: f64 = 1e-9;
@@ -55,7 +57,7 @@ struct Parameters {
 
 impl Default for Parameters {
     fn default() -> Self {
-        let settings = Settings::default();
+        let settings = Settings::fmu_default();
         let mut obstacles = [[0.0; 3]; MAX_OBSTACLES];
         for (o, c) in obstacles.iter_mut().zip(&settings.obstacles) {
             *o = c.slot();
@@ -238,6 +240,8 @@ pub struct Controller {
     /// The measurement was set before the end of initialisation (the first step is checked
     /// against it).
     measured_at_init: bool,
+    /// The target check last logged (None: reachable).
+    logged_target: Option<TargetCheck>,
 }
 
 fn describe(t: f64, r: &StepReport) -> String {
@@ -287,6 +291,9 @@ fn describe(t: f64, r: &StepReport) -> String {
             s.value
         );
     }
+    if let Some(c) = &r.target_check {
+        m += &format!(", {}", describe_target(c));
+    }
     if let Some(f) = r.fallback {
         m += &match f {
             Fallback::ShiftedPlan { age } => {
@@ -298,7 +305,61 @@ fn describe(t: f64, r: &StepReport) -> String {
     m
 }
 
+/// Why the target is not reachable and what the controller does instead, in one sentence.
+fn describe_target(c: &TargetCheck) -> String {
+    let t = c.target;
+    let why = match c.problem {
+        TargetProblem::InObstacle {
+            obstacle: i,
+            clearance,
+        } => {
+            let name = obstacle::NAMES[i][0].trim_end_matches("_x");
+            if clearance < 0.0 {
+                format!(
+                    "puts the arm {:.3} m inside {name} (clearance {clearance:.3} m)",
+                    -clearance
+                )
+            } else {
+                format!("keeps only {clearance:.3} m from {name}, below clearance_margin")
+            }
+        }
+        TargetProblem::NotHoldable { holding } => format!(
+            "cannot be held: it needs u = ({:.3}, {:.3}) N m at rest, beyond u_max",
+            holding[0], holding[1]
+        ),
+    };
+    let instead = match c.substitute {
+        Some(q) => format!(
+            "driving to the nearest clear and holdable configuration ({:.4}, {:.4}) rad",
+            q[0], q[1]
+        ),
+        None => "no clear and holdable configuration exists: the OCP keeps the arm clear".into(),
+    };
+    format!(
+        "target (target_theta1, target_theta2) = ({:.4}, {:.4}) rad is not reachable (status 5): it {why}; {instead}",
+        t[0], t[1]
+    )
+}
+
 impl Controller {
+    /// Log the target check when it changed since the last line about it (at initialisation and
+    /// after a change of the target, the obstacles or the limits).
+    fn log_target(&mut self, log: &mut dyn Log) {
+        let check = self.nmpc.as_ref().and_then(|n| n.target_check().copied());
+        if check == self.logged_target {
+            return;
+        }
+        match &check {
+            Some(c) => log.log(LogStatus::Warning, LOG_NMPC_STATUS, &describe_target(c)),
+            None => log.log(
+                LogStatus::Ok,
+                LOG_NMPC_STATUS,
+                "the target is reachable again (clear of every obstacle and holdable)",
+            ),
+        }
+        self.logged_target = check;
+    }
+
     /// The value of the parameter of type `ty` behind `vr`.
     fn parameter(&self, ty: Type, vr: ValueRef) -> Result<f64, FmuError> {
         self.params.value(ty, vr).ok_or_else(|| unknown(ty, vr))
@@ -338,20 +399,21 @@ impl Controller {
             out: Outputs::NONE,
             logged_status: 0,
             measured_at_init: false,
+            logged_target: None,
         }
     }
 
     /// Solve from the current measurement and publish the outputs; log per the categories.
     fn solve(&mut self, t: f64, log: &mut dyn Log) -> Result<(), FmuError> {
-        let nmpc = self
-            .nmpc
-            .as_mut()
-            .ok_or_else(|| FmuError::Error("not initialised".into()))?;
+        let not_initialised = || FmuError::Error("not initialised".into());
         if self.retune {
             let settings = self.params.settings()?;
+            let nmpc = self.nmpc.as_mut().ok_or_else(not_initialised)?;
             nmpc.update_settings(settings)?;
             self.retune = false;
+            self.log_target(log);
         }
+        let nmpc = self.nmpc.as_mut().ok_or_else(not_initialised)?;
         let x = State::from(self.x);
         let u_in_flight = Input::from(self.out.u);
         let report = nmpc.step(&x, &u_in_flight)?;
@@ -489,6 +551,7 @@ impl Model for Controller {
         let nmpc = Nmpc::new(settings)?;
         self.nmpc = Some(nmpc);
         self.retune = false;
+        self.log_target(log);
         // Solve once so that u1, u2 are valid before the first step, then put the controller back
         // as it was: the first fmi2DoStep plans from scratch (DESIGN.md section 6).
         let before = self
@@ -582,6 +645,7 @@ impl Model for Controller {
             out,
             logged_status,
             measured_at_init,
+            logged_target: self.logged_target,
         };
         Ok(())
     }
@@ -610,12 +674,12 @@ mod tests {
         assert_eq!(b.save_state(), bytes);
 
         let mut older = bytes.clone();
-        older[..STATE_TAG.len()].copy_from_slice(b"arm_nmpc/5");
+        older[..STATE_TAG.len()].copy_from_slice(b"arm_nmpc/6");
         let FmuError::Error(why) = b.restore_state(&older).unwrap_err() else {
             panic!("not an error");
         };
         assert!(
-            why.contains("\"arm_nmpc/5\"") && why.contains("\"arm_nmpc/6\""),
+            why.contains("\"arm_nmpc/6\"") && why.contains("\"arm_nmpc/7\""),
             "{why}"
         );
     }

@@ -7,7 +7,7 @@ use arm_model::Convention;
 use fmi2_cs::description::{Causality, Enumeration, ModelInfo, Start, Variability, Variable};
 
 use crate::settings::{
-    Approach, Declared, FIELDS, Field, Integrator, Kind, Mode, QpBackend, Settings,
+    Approach, Declared, FIELDS, Field, InputCost, Integrator, Kind, Mode, QpBackend, Settings,
 };
 
 /// Start values of the measurement inputs: the paper's x0 (straight up, at rest).
@@ -91,6 +91,7 @@ pub const VR_OBSTACLE_COUNT: u32 = 5;
 pub const VR_MODE: u32 = 6;
 pub const VR_MAX_ITERATIONS: u32 = 7;
 pub const VR_QP_SOLVER: u32 = 8;
+pub const VR_INPUT_COST: u32 = 9;
 // Boolean value references
 pub const VR_DELAY_COMPENSATION: u32 = 1;
 pub const VR_STATE_CONSTRAINTS: u32 = 2;
@@ -135,8 +136,7 @@ pub(crate) fn parameter(ty: Type, vr: u32) -> Option<(usize, &'static Field, &'s
     })
 }
 
-/// The whole model description. Start values are `Settings::default()`: the paper's setup
-/// (approach A, N = 20).
+/// The whole model description. Start values are [`Settings::fmu_default`].
 pub fn model_info() -> ModelInfo {
     use Causality::{Input, Output};
     use Variability::{Continuous, Discrete};
@@ -179,7 +179,7 @@ pub fn model_info() -> ModelInfo {
             Discrete,
             Start::Integer(None),
             "",
-            "0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied, 4 measurement rejected: a jump no arm within its limits can make",
+            "0 solved, 1 solved inexactly or at a limit, 2 OCP infeasible (slacks active), 3 solver failure, fallback applied, 4 measurement rejected: a jump no arm within its limits can make, 5 target not reachable (the arm at rest there is within clearance_margin of or inside an obstacle, or holding it needs more than u_max; logged with the clearance or the torque): the controller drives to the nearest configuration that is clear and holdable; 5 outranks 0, 1, 2 and 4 (max_slack > 0 still shows an infeasible OCP)",
         ),
         Variable::new(
             "iterations",
@@ -194,7 +194,7 @@ pub fn model_info() -> ModelInfo {
             "cost",
             VR_COST,
             "1",
-            "J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k of the current OCP at its solution (e_k = x_k - x_target)",
+            "J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} (u_k - u_ref)' R (u_k - u_ref) of the current OCP at its solution (e_k = x_k - x_target, u_ref per input_cost)",
         ),
         out(
             "solve_time",
@@ -245,7 +245,7 @@ pub fn model_info() -> ModelInfo {
 /// Reals, then Integers, then Booleans, each in value-reference order.
 fn parameters() -> Vec<Variable> {
     use Variability::{Fixed, Tunable};
-    let d = Settings::default();
+    let d = Settings::fmu_default();
     let start = d.fields();
     let mut v: Vec<Variable> = FIELDS
         .iter()
@@ -405,6 +405,26 @@ pub(crate) fn qp_solver_type() -> Enumeration {
                 "Riccati",
                 QpBackend::Riccati.index(),
                 "the Riccati interior-point solver alone",
+            ),
+        ],
+    }
+}
+
+/// `InputCost` of the FMU: its items are [`InputCost::index`].
+pub(crate) fn input_cost_type() -> Enumeration {
+    Enumeration {
+        name: "InputCost",
+        description: "reference u_ref of the input cost (u - u_ref)' R (u - u_ref)",
+        items: vec![
+            (
+                "steady_state",
+                InputCost::SteadyState.index(),
+                "u_ref = the generalised forces (or joint torques, by convention) that hold the target at rest against gravity",
+            ),
+            (
+                "paper",
+                InputCost::Paper.index(),
+                "u_ref = 0, the paper's u' R u",
             ),
         ],
     }

@@ -46,7 +46,8 @@ impl Ocp {
             }
         }
         for u in &traj.us {
-            j += s.r[0] * u[0] * u[0] + s.r[1] * u[1] * u[1];
+            let du = u - self.u_ref;
+            j += s.r[0] * du[0] * du[0] + s.r[1] * du[1] * du[1];
         }
         j
     }
@@ -58,7 +59,7 @@ impl Ocp {
         let n = self.lay.horizon;
         let s = &self.s;
         let e = traj.xs[n] - self.x_target;
-        let u = traj.us[n - 1];
+        let u = traj.us[n - 1] - self.u_ref;
         let mut score = s.r[0] * u[0] * u[0] + s.r[1] * u[1] * u[1];
         for i in 0..4 {
             score += s.q[i] * e[i] * e[i];

@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! decision  w = (x_0..x_N, u_0..u_{N-1}),  e_k = x_k - x_target (equivalent target)
-//! J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} u_k' R u_k
+//! J = sum_{k=0..N} e_k' Q e_k + sum_{k=0..N-1} (u_k - u_ref)' R (u_k - u_ref)   (u_ref: input_cost)
 //! hard:     x_0 = x_meas,  x_{k+1} = F(x_k, u_k),  |u_k| <= u_max
 //! elastic:  |omega_k| <= omega_max + s,  d - r - margin + s >= 0 (each link, circle), k = 1..N,
 //!           swept (option, default on): min_tau d - r - m(tau) + s >= 0 on the path of interval
@@ -213,6 +213,8 @@ pub struct Ocp {
     grad_scratch: Vec<[f64; 2]>,
     pub(crate) x_meas: State,
     pub(crate) x_target: State,
+    /// The input cost's reference at `x_target` ([`Settings::input_reference`]).
+    pub(crate) u_ref: Input,
     sqrt_eps: f64,
     /// Gradient of J at the linearisation point (trajectory columns; `qp.q` may be shifted).
     grad: Vec<f64>,
@@ -272,6 +274,7 @@ impl Ocp {
             grad_scratch: vec![[0.0; 2]; 2 * settings.obstacles.len()],
             x_meas: State::zeros(),
             x_target: State::zeros(),
+            u_ref: Input::zeros(),
             sqrt_eps: settings.epsilon.sqrt(),
             grad: vec![0.0; lay.cols],
             blocks: vec![Matrix6::zeros(); n + 1],
@@ -288,6 +291,7 @@ impl Ocp {
     pub(crate) fn set_settings(&mut self, settings: &Settings) {
         self.s.clone_from(settings);
         self.sqrt_eps = settings.epsilon.sqrt();
+        self.u_ref = self.s.input_reference([self.x_target[0], self.x_target[2]]);
         // The margin (tunable) shapes the swept rows.
         self.sw_key.fill(None);
     }
@@ -314,6 +318,7 @@ impl Ocp {
     pub fn set_problem(&mut self, x_meas: State, x_target: State) {
         self.x_meas = x_meas;
         self.x_target = x_target;
+        self.u_ref = self.s.input_reference([x_target[0], x_target[2]]);
     }
 
     /// Fill P, q, A, b of the QP at `traj` (after [`Ocp::linearize`] at the same `traj`). `y` are
@@ -331,7 +336,7 @@ impl Ocp {
         }
         for k in 0..n {
             for j in 0..2 {
-                self.grad[l.cu(k, j)] = 2.0 * s.r[j] * traj.us[k][j];
+                self.grad[l.cu(k, j)] = 2.0 * s.r[j] * (traj.us[k][j] - self.u_ref[j]);
             }
         }
         self.fill_stage_rows(traj);
