@@ -74,7 +74,7 @@ TIMING = ("solve_time_median", "solve_time_max", "wall_time", "worker")
 COLLISION_TOL = 1e-4
 TIME_SLACK = 0.25
 PENETRATION = -1e-6
-DEFAULT_TIME_LIMIT = 1.0
+DEFAULT_TIME_LIMIT = 0.0  # the FMU's default: no wall-clock limit
 
 
 # ------------------------------------------------------------------------------------- campaign file
@@ -370,7 +370,7 @@ def step_assertions(data, sc):
             numbers = [float(r[n]) for n in ("cost", "terminal_error", "predicted_clearance", "max_slack")]
             if any(math.isnan(v) for v in numbers):
                 bad(f"NaN in a report of status {code}: {numbers}")
-        if math.isnan(r["solve_time"]) or r["solve_time"] > limit + TIME_SLACK:
+        if math.isnan(r["solve_time"]) or (limit > 0 and r["solve_time"] > limit + TIME_SLACK):
             bad(f"solve time {r['solve_time']:.3f} s (limit {limit})")
         if code == 0 and (r["max_slack"] > 1e-4 or r["predicted_clearance"] < -1e-3):
             bad(f"reported solved with slack {r['max_slack']:.2e}, predicted clearance {r['predicted_clearance']:.2e}")

@@ -88,6 +88,8 @@ DTYPE = np.dtype(
 
 STATUS_INFEASIBLE = 2
 STATUS_FALLBACK = 3
+#: the controller's status while its target is not reachable (in an obstacle, or not holdable)
+STATUS_TARGET_UNREACHABLE = 5
 
 
 # ---------------------------------------------------------------------------------------- scenarios
@@ -98,12 +100,20 @@ ALIASES = {**{m: m for m in MODELS}, **{i: m for m, i in MODELS.items()}}
 FILE_KEYS = ("default", "common", "scenario")
 SCENARIO_KEYS = (
     "title", "figure", "paper_claim", "note", "stop_time", "x0", "target", "obstacles", "arm",
-    "controller", "expect", "set",
+    "controller", "expect", "set", "tuning",
 )
 EXPECTATIONS = (
     "converged", "max_convergence_time", "max_final_error", "infeasible_at_start", "clearance_nonnegative",
-    "u_within_limits", "omega_within_limits",
+    "u_within_limits", "omega_within_limits", "target_reported",
 )
+#: ``tuning = "fmu"``: the scenario's controller starts from the FMU's own start values of these
+#: parameters (which the checks and the report read) instead of ``[common.controller]``, so that it
+#: runs on the FMU's default tuning except where its own ``controller`` table says otherwise
+TUNING_READ = (
+    "approach", "horizon", "epsilon", "q1", "q2", "q3", "q4", "r1", "r2", "u1_max", "u2_max",
+    "omega1_max", "omega2_max", "dt", "integrator", "state_constraints", "input_cost",
+)
+TUNINGS = ("scenario", "fmu")
 #: controller parameters the harness derives from scenario fields other than its `controller` table
 DERIVED_BY_HARNESS = ("target_theta1", "target_theta2", "delay_compensation")
 
@@ -218,7 +228,11 @@ def load_scenarios(path=SCENARIOS):
         if not isinstance(own, dict):
             raise ScenarioError(f"{where} must be a table")
         _known(own, SCENARIO_KEYS, where)
-        sc = _merge(common, own)
+        tuning = own.get("tuning", common.get("tuning", "scenario"))
+        if tuning not in TUNINGS:
+            raise ScenarioError(f"{where}: tuning must be one of {', '.join(map(repr, TUNINGS))}, was {tuning!r}")
+        base = {**common, "controller": fmu_tuning()} if tuning == "fmu" else common
+        sc = _merge(base, own)
         sc["name"] = name
         sc.setdefault("title", name)
         for key in ("figure", "paper_claim", "note"):
@@ -230,6 +244,13 @@ def load_scenarios(path=SCENARIOS):
     if default not in scenarios:
         raise ScenarioError(f"{path}: default scenario {default!r} is not defined{_close(str(default), scenarios)}")
     return scenarios, default
+
+
+def fmu_tuning():
+    """The controller's default tuning: the start values of :data:`TUNING_READ` in its model
+    description (what ``tuning = "fmu"`` scenarios run on)."""
+    variables = model_variables("arm_nmpc")
+    return {n: typed_value("arm_nmpc", n, variables[n].start) for n in TUNING_READ}
 
 
 def get_scenario(name=None, path=SCENARIOS):
@@ -754,7 +775,9 @@ def checks(result, scenario=None):
     steps of e'Qe + u'Ru, state at the step's start and the command held over it), ``solve_time_median``
     and ``solve_time_max`` [s], ``infeasible_steps`` (status 2), ``fallback_steps`` (status 3),
     ``inexact_steps`` (status 1), ``infeasible_at_start`` (the first solve has status 2),
-    ``first_feasible_time`` (first solve with status 0 or 1).
+    ``first_feasible_time`` (first solve with status 0 or 1), ``target_reported`` (status 5 on some
+    step and the controller's warning that the target is not reachable), ``target_unreachable_steps``
+    (status 5).
     """
     data = result.data if isinstance(result, Result) else result
     sc = scenario or result.scenario
@@ -780,6 +803,10 @@ def checks(result, scenario=None):
     cost = float(np.sum(e**2 @ q) + np.sum(u**2 @ r))
 
     status = data["status"]
+    log = result.log if isinstance(result, Result) else []
+    reported = bool(np.any(status == STATUS_TARGET_UNREACHABLE)) and any(
+        s == "WARNING" and "is not reachable (status 5)" in m for _, s, _, m in log
+    )
     solved = status >= 0
     solve_times = data["solve_time"][solved]
     feasible = np.flatnonzero((status == 0) | (status == 1))
@@ -804,6 +831,8 @@ def checks(result, scenario=None):
         "inexact_steps": int(np.sum(status == 1)),
         "infeasible_at_start": bool(first.size and status[first[0]] == STATUS_INFEASIBLE),
         "first_feasible_time": float(t[feasible[0]]) if feasible.size else None,
+        "target_reported": reported,
+        "target_unreachable_steps": int(np.sum(status == STATUS_TARGET_UNREACHABLE)),
     }
 
 
@@ -826,6 +855,7 @@ def mismatches(chk, scenario):
             "clearance_nonnegative": chk["min_clearance"] >= 0.0,
             "u_within_limits": chk["u_within_limits"],
             "omega_within_limits": chk["omega_within_limits"],
+            "target_reported": chk["target_reported"],
         }.get(key)
         if got is None:
             raise KeyError(f"scenario {scenario['name']!r}: unknown expectation {key!r}")

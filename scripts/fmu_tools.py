@@ -22,7 +22,7 @@ from fmpy.fmi2 import (
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = ROOT / "target" / "fmu"
 #: the controller's `status` output, by code (see its description in modelDescription/arm_nmpc.xml)
-STATUS_NAMES = ("solved", "inexact", "infeasible", "fallback", "rejected")
+STATUS_NAMES = ("solved", "inexact", "infeasible", "fallback", "rejected", "target_unreachable")
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
 

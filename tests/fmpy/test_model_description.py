@@ -124,7 +124,7 @@ REFUSED = {
         ("M1", 0.0),
         ("g", -9.81),
         ("target_theta1", 1e5),
-        ("time_limit", 0.0),
+        ("time_limit", -1.0),
         ("clearance_margin", -0.01),
         ("obstacle_x", -5e3),
         ("obstacle3_y", 2e3),

@@ -24,6 +24,36 @@ def test_default_scenario_is_the_papers_fig7_case():
     assert [sc["controller"][k] for k in ("q1", "q2", "q3", "q4", "r1", "r2")] == [15, 0, 15, 0, 2, 1]
 
 
+def test_the_paper_scenarios_name_the_papers_tuning_and_the_suite_runs_on_the_fmus():
+    defaults = cosim.fmu_tuning()
+    suite = [sc for sc in SCENARIOS.values() if sc.get("tuning") == "fmu"]
+    assert len(suite) >= 8
+    for sc in SCENARIOS.values():
+        ctl = sc["controller"]
+        if sc.get("tuning") == "fmu":
+            assert {k: ctl[k] for k in defaults} == defaults, sc["name"]
+        else:
+            # every other scenario runs the paper's input cost and R, whatever the FMU's defaults
+            assert set(cosim.TUNING_READ) <= set(ctl), sc["name"]
+            assert (ctl["input_cost"], ctl["r1"], ctl["r2"]) == (1, 2.0, 1.0), sc["name"]
+    # the FMU's defaults are not the paper's Q, with which approach A never leaves the top
+    assert [defaults[k] for k in ("q1", "q2", "q3", "q4")] != [1.0, 0.0, 1.0, 0.0]
+    assert (defaults["input_cost"], defaults["horizon"]) == (0, 30)
+
+
+def test_an_unreachable_target_is_reported_at_initialisation(run):
+    sc, res, chk = run
+    if not sc["expect"].get("target_reported"):
+        assert chk["target_unreachable_steps"] == 0, sc["name"]
+        return
+    first = [m for t, status, _, m in res.log if t == 0.0 and status == "WARNING"]
+    assert any("is not reachable (status 5)" in m for m in first), res.log[:3]
+    reason = "inside obstacle" if "in_obstacle" in sc["name"] else "cannot be held"
+    assert any(reason in m for m in first), first
+    # every step says so
+    assert chk["target_unreachable_steps"] == len(res.data), sc["name"]
+
+
 def test_every_scenario_states_claim_note_and_expectation():
     for name, sc in SCENARIOS.items():
         assert sc["paper_claim"].strip() and sc["note"].strip(), name
