@@ -100,3 +100,17 @@ def test_an_infeasible_start_is_logged_by_the_controller(run):
         return
     first = [m for t, status, _, m in res.log if t == 0.0 and status == "WARNING"]
     assert first and "status 2" in first[0], res.log[:3]
+
+
+@pytest.mark.parametrize("name", ["B_N10_eps0.01", "task_target_in_obstacle", "task_two_obstacles"])
+def test_two_runs_through_the_fmus_give_identical_outputs(name):
+    # The default budget counts iterations only, so infeasible and hopeless steps too take the same
+    # path whatever the machine's load; only the measured solve time may differ.
+    sc = SCENARIOS[name]
+    assert "time_limit" not in sc["controller"] and "time_limit" not in sc.get("set", {}).get("arm_nmpc", {})
+    a, b = (cosim.simulate(sc, stop_time=6.0) for _ in range(2))
+    fields = [f for f in a.data.dtype.names if f != "solve_time"]
+    assert "status" in fields and "u1" in fields and "clearance" in fields
+    for f in fields:
+        assert a.data[f].tobytes() == b.data[f].tobytes(), f"{name}: {f} differs"
+    assert [m for _, _, _, m in a.log] == [m for _, _, _, m in b.log]

@@ -1,0 +1,230 @@
+//! Target handling: the steady-state input cost, the target check (an obstacle at the target, a
+//! target the torque limits cannot hold) and its substitute goal, the bounded work of hopeless
+//! steps, and identical outputs from identical runs.
+
+use std::f64::consts::{FRAC_PI_2, PI};
+
+use arm_model::Circle;
+use arm_nmpc::closed_loop;
+use arm_nmpc::controller::{
+    STATUS_TARGET_UNREACHABLE, SUBSTITUTE_CLEARANCE, TargetProblem, check_target,
+};
+use arm_nmpc::ocp::{Ocp, Trajectory};
+use arm_nmpc::settings::InputCost;
+use arm_nmpc::{Approach, Input, Nmpc, Settings, SolveStatus, State, StopReason};
+use nalgebra::Vector2;
+
+fn circle(x: f64, y: f64, r: f64) -> Circle {
+    Circle {
+        center: Vector2::new(x, y),
+        r,
+    }
+}
+
+/// J of the trajectory resting at `target` with its holding input, under `cost`.
+fn resting_cost(target: [f64; 2], cost: InputCost) -> f64 {
+    let s = Settings {
+        target,
+        input_cost: cost,
+        ..Settings::fmu_default()
+    };
+    let xt = State::new(target[0], 0.0, target[1], 0.0);
+    let uh = s.arm.holding_input(&xt);
+    let mut ocp = Ocp::new(&s);
+    ocp.set_problem(xt, xt);
+    let traj = Trajectory {
+        xs: vec![xt; s.horizon + 1],
+        us: vec![uh; s.horizon],
+    };
+    ocp.cost(&traj)
+}
+
+#[test]
+fn steady_state_input_cost_makes_a_held_target_free() {
+    let target = [-FRAC_PI_2 - 0.5, -FRAC_PI_2];
+    assert_eq!(resting_cost(target, InputCost::SteadyState), 0.0);
+    // The paper's u'Ru charges the holding torque on every stage: r1 u1^2 N = 2 (9.406)^2 N.
+    let paper = resting_cost(target, InputCost::Paper);
+    let n = Settings::fmu_default().horizon as f64;
+    assert!(
+        (paper - 2.0 * 9.406f64.powi(2) * n).abs() < 0.01 * paper,
+        "{paper}"
+    );
+}
+
+#[test]
+fn both_input_costs_coincide_for_the_hanging_target() {
+    let target = [-FRAC_PI_2, -FRAC_PI_2];
+    let s = Settings::fmu_default();
+    let xt = State::new(target[0], 0.0, target[1], 0.0);
+    let traj = Trajectory {
+        xs: (0..=s.horizon)
+            .map(|k| State::new(k as f64 * 0.1, 0.3, -1.0, 0.2))
+            .collect(),
+        us: (0..s.horizon)
+            .map(|k| Input::new(3.0 - k as f64 * 0.2, -1.5))
+            .collect(),
+    };
+    let cost = |input_cost| {
+        let mut ocp = Ocp::new(&Settings {
+            input_cost,
+            ..s.clone()
+        });
+        ocp.set_problem(traj.xs[0], xt);
+        ocp.cost(&traj)
+    };
+    let (a, b) = (cost(InputCost::SteadyState), cost(InputCost::Paper));
+    assert!((a - b).abs() <= 1e-12 * a.abs(), "{a} vs {b}");
+}
+
+#[test]
+fn a_reachable_target_is_not_reported() {
+    assert_eq!(check_target(&Settings::fmu_default()), None);
+    let s = Settings {
+        target: [-FRAC_PI_2 - 0.5, -FRAC_PI_2],
+        ..Settings::fmu_default()
+    };
+    assert_eq!(check_target(&s), None);
+}
+
+#[test]
+fn a_target_inside_an_obstacle_is_reported_with_a_clear_holdable_substitute() {
+    let s = Settings {
+        obstacles: vec![circle(0.0, -1.2, 0.3)],
+        ..Settings::fmu_default()
+    };
+    let c = check_target(&s).expect("the elbow of the hanging arm is inside the circle");
+    match c.problem {
+        TargetProblem::InObstacle {
+            obstacle,
+            clearance,
+        } => {
+            assert_eq!(obstacle, 0);
+            assert!((clearance + 0.3).abs() < 1e-9, "{clearance}");
+        }
+        p => panic!("{p:?}"),
+    }
+    let q = c.substitute.expect("a clear configuration exists");
+    let x = State::new(q[0], 0.0, q[1], 0.0);
+    assert!(arm_model::clearance(&s.arm, &x, &s.obstacles) >= SUBSTITUTE_CLEARANCE);
+    let hold = s.arm.holding_input(&x);
+    assert!(hold[0].abs() <= s.u_max[0] && hold[1].abs() <= s.u_max[1]);
+    // Nearest: within a few tenths of a radian of the target, not somewhere else on the torus.
+    assert!(
+        (q[0] - s.target[0]).hypot(q[1] - s.target[1]) < 0.6,
+        "{q:?}"
+    );
+}
+
+#[test]
+fn a_target_beyond_the_torque_limits_is_reported_with_its_holding_torque() {
+    let s = Settings {
+        target: [PI, PI],
+        ..Settings::fmu_default()
+    };
+    let c = check_target(&s).expect("holding both links horizontal needs 19.62 N m");
+    match c.problem {
+        TargetProblem::NotHoldable { holding } => {
+            assert!((holding[0] + 19.62).abs() < 1e-9 && (holding[1] + 9.81).abs() < 1e-9);
+        }
+        p => panic!("{p:?}"),
+    }
+    let q = c.substitute.unwrap();
+    let hold = s.arm.holding_input(&State::new(q[0], 0.0, q[1], 0.0));
+    assert!(hold[0].abs() <= 0.9 * 10.0 + 1e-9 && hold[1].abs() <= 0.9 * 10.0 + 1e-9);
+    // Raising the limits makes the same target reachable.
+    let s = Settings {
+        u_max: [25.0, 15.0],
+        ..s
+    };
+    assert_eq!(check_target(&s), None);
+}
+
+#[test]
+fn a_changed_obstacle_is_checked_again() {
+    let mut nmpc = Nmpc::new(Settings::fmu_default()).unwrap();
+    assert!(nmpc.target_check().is_none());
+    let mut s = nmpc.settings().clone();
+    s.obstacles[0] = circle(0.0, -1.2, 0.3);
+    nmpc.update_settings(s.clone()).unwrap();
+    assert!(nmpc.target_check().is_some());
+    assert_ne!(nmpc.goal(), s.target);
+    s.obstacles[0] = circle(0.75, 0.0, 0.4);
+    nmpc.update_settings(s.clone()).unwrap();
+    assert!(nmpc.target_check().is_none());
+    assert_eq!(nmpc.goal(), s.target);
+}
+
+#[test]
+fn a_target_in_an_obstacle_is_reported_every_step_and_the_arm_stays_clear() {
+    let s = Settings {
+        obstacles: vec![circle(0.0, -1.2, 0.3)],
+        ..Settings::fmu_default()
+    };
+    let x0 = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
+    let run = closed_loop::run(&s, x0, 15.0).unwrap();
+    assert!(
+        run.records
+            .iter()
+            .all(|r| r.report.status_code() == STATUS_TARGET_UNREACHABLE)
+    );
+    let clearance = run.min_plant_clearance();
+    assert!(clearance >= 0.0, "{clearance}");
+    // Its plans to the substitute cut into the obstacle (the SQP's local infeasibility): it
+    // brakes on those steps instead of following them.
+    assert!(
+        run.records
+            .iter()
+            .filter(|r| r.report.stop == StopReason::Hopeless)
+            .all(|r| r.report.fallback.is_some())
+    );
+}
+
+#[test]
+fn a_hopeless_step_stops_after_elastic_iterations() {
+    // B, N = 10, eps = 0.01 from the top: the terminal set is out of reach in 1 s (DESIGN.md 2).
+    let s = Settings {
+        approach: Approach::B,
+        horizon: 10,
+        epsilon: 0.01,
+        ..Settings::default()
+    };
+    let mut nmpc = Nmpc::new(s.clone()).unwrap();
+    let x0 = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
+    let r = nmpc.step(&x0, &Input::zeros()).unwrap();
+    assert_eq!(r.status, SolveStatus::Infeasible);
+    assert_eq!(r.stop, StopReason::Hopeless);
+    assert!(r.iterations <= s.solver.elastic_iterations + 1, "{r:?}");
+    assert!(r.u.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn two_runs_give_identical_outputs() {
+    // The default budget has no wall-clock part: an infeasible start and a substituted target
+    // run the same way whatever the machine's load.
+    let cases = [
+        Settings {
+            approach: Approach::B,
+            horizon: 10,
+            epsilon: 0.01,
+            ..Settings::default()
+        },
+        Settings {
+            obstacles: vec![circle(0.0, -1.2, 0.3)],
+            ..Settings::fmu_default()
+        },
+    ];
+    assert_eq!(Settings::fmu_default().solver.time_limit, 0.0);
+    let x0 = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
+    for s in cases {
+        let a = closed_loop::run(&s, x0, 6.0).unwrap();
+        let b = closed_loop::run(&s, x0, 6.0).unwrap();
+        for (ra, rb) in a.records.iter().zip(&b.records) {
+            assert_eq!(ra.u, rb.u, "t = {}", ra.t);
+            assert_eq!(ra.x, rb.x, "t = {}", ra.t);
+            assert_eq!(ra.report.status_code(), rb.report.status_code());
+            assert_eq!(ra.report.iterations, rb.report.iterations);
+        }
+        assert_eq!(a.final_state, b.final_state);
+    }
+}
