@@ -263,7 +263,7 @@
       <Enumeration declaredType="Mode" start="0"/>
     </ScalarVariable>
     <ScalarVariable name="max_iterations" valueReference="7" causality="parameter" variability="tunable" description="SQP iteration limit per step (status 1 when hit)">
-      <Integer min="1" max="1000000" start="100"/>
+      <Integer min="1" max="1000000" start="30"/>
     </ScalarVariable>
     <ScalarVariable name="qp_solver" valueReference="8" causality="parameter" variability="fixed" description="QP solver of the SQP's subproblems">
       <Enumeration declaredType="QpSolver" start="0"/>

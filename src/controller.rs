@@ -67,6 +67,10 @@ pub const SUBSTITUTE_CLEARANCE: f64 = 0.1;
 pub const SUBSTITUTE_TORQUE_FRACTION: f64 = 0.9;
 /// Angle step [rad] of the search for the substitute (rings of this spacing around the target).
 const SUBSTITUTE_STEP: f64 = 0.005;
+/// Hopeless steps in a row (each braking against an obstacle slack) after which the controller
+/// gives up an unreachable target's substitute and holds the clear, holdable configuration
+/// nearest the arm instead: the substitute is then out of reach from where the arm is.
+pub const HOPELESS_STEPS_TO_HOLD: u32 = 3;
 /// Rejections in a row after which the next measurement is accepted whatever it is: a sensor
 /// whose readings never follow from each other would otherwise leave the loop open for good.
 pub const MAX_REJECTIONS: u32 = 3;
@@ -174,6 +178,17 @@ pub fn check_target(s: &Settings) -> Option<TargetCheck> {
         }
         _ => return None,
     };
+    Some(TargetCheck {
+        target,
+        problem,
+        substitute: nearest_acceptable(s, target),
+    })
+}
+
+/// The configuration nearest `center` (Euclidean in the two angles, on square rings of
+/// [`SUBSTITUTE_STEP`]) that keeps [`SUBSTITUTE_CLEARANCE`] from every obstacle and is holdable
+/// within [`SUBSTITUTE_TORQUE_FRACTION`] of the limits; `center` itself is not tried.
+fn nearest_acceptable(s: &Settings, center: [f64; 2]) -> Option<[f64; 2]> {
     let h = SUBSTITUTE_STEP;
     let rings = (PI / h).ceil() as i64;
     let mut best: Option<(f64, [f64; 2])> = None;
@@ -192,18 +207,14 @@ pub fn check_target(s: &Settings) -> Option<TargetCheck> {
                 if best.is_some_and(|(bd, _)| bd <= d) {
                     continue;
                 }
-                let q = [target[0] + a, target[1] + b];
+                let q = [center[0] + a, center[1] + b];
                 if acceptable_goal(s, q, SUBSTITUTE_CLEARANCE, SUBSTITUTE_TORQUE_FRACTION) {
                     best = Some((d, q));
                 }
             }
         }
     }
-    Some(TargetCheck {
-        target,
-        problem,
-        substitute: best.map(|(_, q)| q),
-    })
+    best.map(|(_, q)| q)
 }
 
 /// The goal for `s`: its target, or the substitute of an unreachable one (the target itself when
@@ -366,6 +377,8 @@ pub struct Nmpc {
     rejections: u32,
     /// The next step starts from the plan [`Nmpc::seed_plan`] put in, unshifted.
     seeded: bool,
+    /// Hopeless steps in a row that braked against an obstacle slack ([`HOPELESS_STEPS_TO_HOLD`]).
+    hopeless_steps: u32,
     /// The minimum-time search (approach `MinTime` only), which plans instead of this OCP.
     min_time: Option<Box<MinTime>>,
 }
@@ -591,6 +604,7 @@ impl Nmpc {
             expected_from_rejected: None,
             rejections: 0,
             seeded: false,
+            hopeless_steps: 0,
             min_time,
             settings,
         })
@@ -659,6 +673,7 @@ impl Nmpc {
         self.expected_from_rejected = None;
         self.rejections = 0;
         self.seeded = false;
+        self.hopeless_steps = 0;
         if let Some(m) = self.min_time.as_mut() {
             m.reset();
         }
@@ -888,6 +903,25 @@ impl Nmpc {
             if summary.stop == StopReason::Hopeless && into_obstacle {
                 report.u = braking_input(&self.settings.arm, x, &u_max);
                 report.fallback = Some(Fallback::Braking);
+                self.hopeless_steps += 1;
+            } else {
+                self.hopeless_steps = 0;
+            }
+            if self.target_check.is_some() && self.hopeless_steps >= HOPELESS_STEPS_TO_HOLD {
+                let here = [x_start[0], x_start[2]];
+                let ok = acceptable_goal(
+                    &self.settings,
+                    here,
+                    SUBSTITUTE_CLEARANCE,
+                    SUBSTITUTE_TORQUE_FRACTION,
+                );
+                if let Some(q) = ok
+                    .then_some(here)
+                    .or_else(|| nearest_acceptable(&self.settings, here))
+                {
+                    self.goal = q;
+                }
+                self.hopeless_steps = 0;
             }
             report.cost = self.ocp.cost(&self.traj);
             report.constraint_violation = self
@@ -1069,6 +1103,8 @@ impl Nmpc {
         v.extend_from_slice(&[SNAPSHOT_MAGIC, SNAPSHOT_VERSION]);
         s.encode(&mut v);
         v.push(f64::from(u8::from(self.plan_valid)));
+        v.extend_from_slice(&self.goal);
+        v.push(f64::from(self.hopeless_steps));
         v.extend_from_slice(&self.target_lift);
         for x in &self.traj.xs {
             v.extend_from_slice(x.as_slice());
@@ -1152,6 +1188,11 @@ impl Nmpc {
             })?;
         let n = s.horizon;
         let plan_valid = r.take()? != 0.0;
+        let mut goal = [0.0; 2];
+        r.fill(&mut goal)?;
+        let hopeless_steps = r.take_count()?;
+        let hopeless_steps = u32::try_from(hopeless_steps)
+            .map_err(|_| NmpcError::Snapshot(format!("{hopeless_steps} hopeless steps")))?;
         let mut target_lift = [0.0; 2];
         r.fill(&mut target_lift)?;
         let mut traj = Trajectory::zeros(n);
@@ -1206,6 +1247,8 @@ impl Nmpc {
         }
         self.update_settings(s)?;
         self.plan_valid = plan_valid;
+        self.goal = goal;
+        self.hopeless_steps = hopeless_steps;
         self.target_lift = target_lift;
         self.traj = traj;
         self.last_good_valid = last_good_valid;

@@ -383,15 +383,19 @@ impl Settings {
     /// arm never leaves the top, the swing costing more over the horizon than staying; the speed
     /// weights damp the ring-down around the goal), R = diag(2, 1) on the deviation from the
     /// holding input, N = 30 (with N = 20 a target below the obstacle stays unreached) and RK4
-    /// prediction (forward Euler mispredicts the swing and the hanging equilibrium). The paper's
-    /// values are [`Settings::default`] and its scenarios'.
+    /// prediction (forward Euler mispredicts the swing and the hanging equilibrium), and at most
+    /// 30 SQP iterations per step, a deterministic bound on the worst step (the task suite's
+    /// outcomes are those of 100). The paper's values are [`Settings::default`] and its
+    /// scenarios'.
     pub fn fmu_default() -> Settings {
-        Settings {
+        let mut s = Settings {
             horizon: 30,
             q: [15.0, 1.0, 15.0, 1.0],
             integrator: Integrator::Rk4,
             ..Settings::default()
-        }
+        };
+        s.solver.max_iterations = 30;
+        s
     }
 }
 

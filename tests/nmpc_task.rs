@@ -7,7 +7,8 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use arm_model::Circle;
 use arm_nmpc::closed_loop;
 use arm_nmpc::controller::{
-    STATUS_TARGET_UNREACHABLE, SUBSTITUTE_CLEARANCE, TargetProblem, check_target,
+    HOPELESS_STEPS_TO_HOLD, STATUS_TARGET_UNREACHABLE, SUBSTITUTE_CLEARANCE, TargetProblem,
+    check_target,
 };
 use arm_nmpc::ocp::{Ocp, Trajectory};
 use arm_nmpc::settings::InputCost;
@@ -177,6 +178,24 @@ fn a_target_in_an_obstacle_is_reported_every_step_and_the_arm_stays_clear() {
             .iter()
             .filter(|r| r.report.stop == StopReason::Hopeless)
             .all(|r| r.report.fallback.is_some())
+    );
+    // After HOPELESS_STEPS_TO_HOLD such steps it holds the clear, holdable configuration it is at
+    // (the top): every later step is solved, without slack, in a few iterations.
+    let later = &run.records[HOPELESS_STEPS_TO_HOLD as usize..];
+    assert!(
+        later
+            .iter()
+            .all(|r| r.report.status == SolveStatus::Solved && r.report.iterations <= 5),
+        "{:?}",
+        later
+            .iter()
+            .map(|r| (r.t, r.report.stop, r.report.iterations))
+            .collect::<Vec<_>>()
+    );
+    let end = run.final_state;
+    assert!(
+        (end[0] - FRAC_PI_2).abs() < 1e-3 && (end[2] - FRAC_PI_2).abs() < 1e-3,
+        "{end:?}"
     );
 }
 
