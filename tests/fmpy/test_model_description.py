@@ -221,7 +221,7 @@ def test_every_real_has_a_unit_and_descriptions_reference_only_the_fmu(model):
 def test_status_lists_its_codes():
     md = read_model_description(str(fmu_path("arm_nmpc")))
     status = next(v for v in md.modelVariables if v.name == "status")
-    for code in range(5):
+    for code in range(6):
         assert re.search(rf"\b{code} \w", status.description), (code, status.description)
 
 
