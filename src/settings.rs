@@ -384,9 +384,8 @@ impl Settings {
     /// weights damp the ring-down around the goal), R = diag(2, 1) on the deviation from the
     /// holding input, N = 30 (with N = 20 a target below the obstacle stays unreached) and RK4
     /// prediction (forward Euler mispredicts the swing and the hanging equilibrium), and at most
-    /// 30 SQP iterations per step, a deterministic bound on the worst step (the task suite's
-    /// outcomes are those of 100). The paper's values are [`Settings::default`] and its
-    /// scenarios'.
+    /// 30 SQP iterations per step, a deterministic bound on the worst step. The paper's values are
+    /// [`Settings::default`] and its scenarios'.
     pub fn fmu_default() -> Settings {
         let mut s = Settings {
             horizon: 30,
