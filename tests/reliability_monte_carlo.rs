@@ -24,7 +24,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use arm_nmpc::closed_loop::{self, ClosedLoopConfig, ClosedLoopRun};
 use arm_nmpc::monte_carlo::{Problem, TIME_LIMIT, problem};
-use arm_nmpc::{Nmpc, SolveStatus};
+use arm_nmpc::{Fallback, Nmpc, SolveStatus, StopReason};
 use reliability_support::{env_usize, write_result};
 
 /// Allowed overrun of the time limit: the limit is checked between SQP iterations, and the
@@ -107,7 +107,11 @@ fn check_run(p: &Problem, run: &ClosedLoopRun, tally: &mut Tally) {
                 rec.t
             ));
         };
-        if r.fallback.is_some() != (r.status == SolveStatus::Failed) {
+        // A fallback on a failed solve, and braking on a hopeless one whose plan cuts into an obstacle.
+        let hopeless_brake = r.stop == StopReason::Hopeless
+            && r.status == SolveStatus::Infeasible
+            && r.fallback == Some(Fallback::Braking);
+        if r.fallback.is_some() != (r.status == SolveStatus::Failed) && !hopeless_brake {
             bad(format!("status {code} with fallback {:?}", r.fallback));
         }
         if !(r.u.iter().all(|v| v.is_finite())

@@ -166,9 +166,11 @@ JACOBI_MIN_TIME_CONTACT = {"MT_three_obstacles"}
 def test_jacobi_with_delay_compensation_matches_gauss_seidel(name):
     gs = cosim.simulate(name)
     jac = cosim.simulate(name, ordering="jacobi")
-    if cosim.get_scenario(name)["controller"]["approach"] == 2:
-        # Minimum time plans from the one-step prediction pick other horizons, so the swings part;
-        # what must hold is the outcome: converged to the target and clear of every obstacle.
+    sc = cosim.get_scenario(name)
+    if sc["controller"]["approach"] == 2 or sc.get("tuning") == "fmu":
+        # Minimum time plans from the one-step prediction pick other horizons, and the task suite's
+        # steps that stop at the iteration limit pick other local plans, so the swings part; what
+        # must hold is the outcome: converged to the target and clear of every obstacle.
         for res in (gs, jac):
             chk = cosim.checks(res)
             assert chk["converged"] and chk["min_clearance"] >= 0.0, (name, chk["converged"], chk["min_clearance"])

@@ -122,11 +122,13 @@ def test_fmpys_bogus_first_measurement_is_rejected_and_planned_around(fmpy_run):
     assert "theta1 = 0.000000 rad" in first and "expected 1.570796" in first and "bound" in first
 
 
-def test_without_the_check_fmpys_zero_start_drives_the_arm_into_the_obstacle(tmp_path):
+def test_without_the_check_fmpys_zero_start_plans_from_inside_the_obstacle_and_brakes(tmp_path):
+    # The zero measurement puts link 1 inside the paper's circle: every plan from it needs obstacle
+    # slack, the SQP stops it as hopeless and the controller brakes instead of following it.
     path = ssp.write_ssp(None, path=tmp_path / "unchecked.ssp", measurement_check=False)
     _, data, sc, _ = ssp.simulate(path, stop_time=2.0)
     assert data["status"][0] == cosim.STATUS_INFEASIBLE
-    assert np.min(data["clearance"]) < -0.1
+    assert np.min(data["clearance"]) >= 0.0
 
 
 def test_libcosim_applies_every_parameter_of_the_ssp(default_ssp, libcosim_run):
