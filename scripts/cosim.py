@@ -100,20 +100,19 @@ ALIASES = {**{m: m for m in MODELS}, **{i: m for m, i in MODELS.items()}}
 FILE_KEYS = ("default", "common", "scenario")
 SCENARIO_KEYS = (
     "title", "figure", "paper_claim", "note", "stop_time", "x0", "target", "obstacles", "arm",
-    "controller", "expect", "set", "tuning",
+    "controller", "expect", "set",
 )
 EXPECTATIONS = (
     "converged", "max_convergence_time", "max_final_error", "infeasible_at_start", "clearance_nonnegative",
     "u_within_limits", "omega_within_limits", "target_reported",
 )
-#: ``tuning = "fmu"``: the scenario's controller starts from the FMU's own start values of these
-#: parameters (which the checks and the report read) instead of ``[common.controller]``, so that it
-#: runs on the FMU's default tuning except where its own ``controller`` table says otherwise
+#: the tuning of the controller: the task suite's scenarios (``task_*``) give these the FMU's own
+#: start values, the paper's scenarios the paper's (``[common.controller]``)
 TUNING_READ = (
     "approach", "horizon", "epsilon", "q1", "q2", "q3", "q4", "r1", "r2", "u1_max", "u2_max",
     "omega1_max", "omega2_max", "dt", "integrator", "state_constraints", "input_cost", "max_iterations",
 )
-TUNINGS = ("scenario", "fmu")
+
 #: controller parameters the harness derives from scenario fields other than its `controller` table
 DERIVED_BY_HARNESS = ("target_theta1", "target_theta2", "delay_compensation")
 
@@ -228,11 +227,7 @@ def load_scenarios(path=SCENARIOS):
         if not isinstance(own, dict):
             raise ScenarioError(f"{where} must be a table")
         _known(own, SCENARIO_KEYS, where)
-        tuning = own.get("tuning", common.get("tuning", "scenario"))
-        if tuning not in TUNINGS:
-            raise ScenarioError(f"{where}: tuning must be one of {', '.join(map(repr, TUNINGS))}, was {tuning!r}")
-        base = {**common, "controller": fmu_tuning()} if tuning == "fmu" else common
-        sc = _merge(base, own)
+        sc = _merge(common, own)
         sc["name"] = name
         sc.setdefault("title", name)
         for key in ("figure", "paper_claim", "note"):
@@ -248,7 +243,7 @@ def load_scenarios(path=SCENARIOS):
 
 def fmu_tuning():
     """The controller's default tuning: the start values of :data:`TUNING_READ` in its model
-    description (what ``tuning = "fmu"`` scenarios run on)."""
+    description (what the task suite's scenarios state)."""
     variables = model_variables("arm_nmpc")
     return {n: typed_value("arm_nmpc", n, variables[n].start) for n in TUNING_READ}
 

@@ -167,7 +167,7 @@ def test_jacobi_with_delay_compensation_matches_gauss_seidel(name):
     gs = cosim.simulate(name)
     jac = cosim.simulate(name, ordering="jacobi")
     sc = cosim.get_scenario(name)
-    if sc["controller"]["approach"] == 2 or sc.get("tuning") == "fmu":
+    if sc["controller"]["approach"] == 2 or name.startswith("task_"):
         # Minimum time plans from the one-step prediction pick other horizons, and the task suite's
         # steps that stop at the iteration limit pick other local plans, so the swings part; what
         # must hold is the outcome: converged to the target and clear of every obstacle.

@@ -26,11 +26,11 @@ def test_default_scenario_is_the_papers_fig7_case():
 
 def test_the_paper_scenarios_name_the_papers_tuning_and_the_suite_runs_on_the_fmus():
     defaults = cosim.fmu_tuning()
-    suite = [sc for sc in SCENARIOS.values() if sc.get("tuning") == "fmu"]
+    suite = [sc for name, sc in SCENARIOS.items() if name.startswith("task_")]
     assert len(suite) >= 8
     for sc in SCENARIOS.values():
         ctl = sc["controller"]
-        if sc.get("tuning") == "fmu":
+        if sc["name"].startswith("task_"):
             assert {k: ctl[k] for k in defaults} == defaults, sc["name"]
         else:
             # every other scenario runs the paper's input cost and R, whatever the FMU's defaults

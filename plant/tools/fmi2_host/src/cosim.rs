@@ -58,6 +58,8 @@ pub const CONTROLLER_INT: [&str; 2] = ["status", "iterations"];
 pub const LOG_CATEGORIES: [&str; 3] = ["logNmpcStatus", "logStatusWarning", "logStatusError"];
 
 pub const STATUS_INFEASIBLE: i32 = 2;
+/// The controller's `status` while its target is not reachable (in an obstacle, or not holdable).
+pub const STATUS_TARGET_UNREACHABLE: i32 = 5;
 pub const STATUS_FALLBACK: i32 = 3;
 
 /// Who steps first.
@@ -534,6 +536,8 @@ pub struct Checks {
     pub inexact_steps: usize,
     pub infeasible_at_start: bool,
     pub first_feasible_time: Option<f64>,
+    /// Some step reported the target as not reachable (status 5).
+    pub target_reported: bool,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -632,6 +636,7 @@ pub fn checks(run: &Run, scenario: &Scenario) -> Result<Checks, String> {
             .iter()
             .find(|r| r.status == 0 || r.status == 1)
             .map(|r| r.time),
+        target_reported: count(STATUS_TARGET_UNREACHABLE) > 0,
     })
 }
 
@@ -679,6 +684,7 @@ pub fn mismatches(chk: &Checks, scenario: &Scenario) -> Result<Vec<String>, Stri
             "clearance_nonnegative" => chk.min_clearance >= 0.0,
             "u_within_limits" => chk.u_within_limits,
             "omega_within_limits" => chk.omega_within_limits,
+            "target_reported" => chk.target_reported,
             other => {
                 return Err(format!(
                     "scenario {:?}: unknown expectation {other:?}",

@@ -34,7 +34,7 @@ const SCENARIO_KEYS: [&str; 12] = [
     "expect",
     "set",
 ];
-const EXPECTATIONS: [&str; 7] = [
+const EXPECTATIONS: [&str; 8] = [
     "converged",
     "max_convergence_time",
     "max_final_error",
@@ -42,6 +42,7 @@ const EXPECTATIONS: [&str; 7] = [
     "clearance_nonnegative",
     "u_within_limits",
     "omega_within_limits",
+    "target_reported",
 ];
 /// Controller parameters the harness derives from scenario fields other than `controller`.
 const DERIVED_BY_HARNESS: [&str; 3] = ["target_theta1", "target_theta2", "delay_compensation"];

@@ -276,7 +276,7 @@ fn every_bad_parameter_is_refused_naming_the_variable() {
         ("M1", Value::Real(0.0)),
         ("M2", Value::Real(nan)),
         ("g", Value::Real(-9.81)),
-        ("time_limit", Value::Real(0.0)),
+        ("time_limit", Value::Real(-1.0)),
     ];
     let fmu = controller();
     for (name, value) in cases {
