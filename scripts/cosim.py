@@ -88,6 +88,8 @@ DTYPE = np.dtype(
 
 STATUS_INFEASIBLE = 2
 STATUS_FALLBACK = 3
+#: the controller's status while its target is not reachable (in an obstacle, or not holdable)
+STATUS_TARGET_UNREACHABLE = 5
 
 
 # ---------------------------------------------------------------------------------------- scenarios
@@ -104,8 +106,15 @@ SCENARIO_KEYS = (
 MOTION_KEYS = ("obstacle", "velocity", "waypoints")
 EXPECTATIONS = (
     "converged", "max_convergence_time", "max_final_error", "infeasible_at_start", "clearance_nonnegative",
-    "u_within_limits", "omega_within_limits",
+    "u_within_limits", "omega_within_limits", "target_reported",
 )
+#: the tuning of the controller: the task suite's scenarios (``task_*``) give these the FMU's own
+#: start values, the paper's scenarios the paper's (``[common.controller]``)
+TUNING_READ = (
+    "approach", "horizon", "epsilon", "q1", "q2", "q3", "q4", "r1", "r2", "u1_max", "u2_max",
+    "omega1_max", "omega2_max", "dt", "integrator", "state_constraints", "input_cost", "max_iterations",
+)
+
 #: controller parameters the harness derives from scenario fields other than its `controller` table
 DERIVED_BY_HARNESS = ("target_theta1", "target_theta2", "delay_compensation")
 
@@ -329,6 +338,13 @@ def load_scenarios(path=SCENARIOS):
     if default not in scenarios:
         raise ScenarioError(f"{path}: default scenario {default!r} is not defined{_close(str(default), scenarios)}")
     return scenarios, default
+
+
+def fmu_tuning():
+    """The controller's default tuning: the start values of :data:`TUNING_READ` in its model
+    description (what the task suite's scenarios state)."""
+    variables = model_variables("arm_nmpc")
+    return {n: typed_value("arm_nmpc", n, variables[n].start) for n in TUNING_READ}
 
 
 def get_scenario(name=None, path=SCENARIOS):
@@ -868,7 +884,9 @@ def checks(result, scenario=None):
     steps of e'Qe + u'Ru, state at the step's start and the command held over it), ``solve_time_median``
     and ``solve_time_max`` [s], ``infeasible_steps`` (status 2), ``fallback_steps`` (status 3),
     ``inexact_steps`` (status 1), ``infeasible_at_start`` (the first solve has status 2),
-    ``first_feasible_time`` (first solve with status 0 or 1).
+    ``first_feasible_time`` (first solve with status 0 or 1), ``target_reported`` (status 5 on some
+    step and the controller's warning that the target is not reachable), ``target_unreachable_steps``
+    (status 5).
     """
     data = result.data if isinstance(result, Result) else result
     sc = scenario or result.scenario
@@ -894,6 +912,10 @@ def checks(result, scenario=None):
     cost = float(np.sum(e**2 @ q) + np.sum(u**2 @ r))
 
     status = data["status"]
+    log = result.log if isinstance(result, Result) else []
+    reported = bool(np.any(status == STATUS_TARGET_UNREACHABLE)) and any(
+        s == "WARNING" and "is not reachable (status 5)" in m for _, s, _, m in log
+    )
     solved = status >= 0
     solve_times = data["solve_time"][solved]
     feasible = np.flatnonzero((status == 0) | (status == 1))
@@ -918,6 +940,8 @@ def checks(result, scenario=None):
         "inexact_steps": int(np.sum(status == 1)),
         "infeasible_at_start": bool(first.size and status[first[0]] == STATUS_INFEASIBLE),
         "first_feasible_time": float(t[feasible[0]]) if feasible.size else None,
+        "target_reported": reported,
+        "target_unreachable_steps": int(np.sum(status == STATUS_TARGET_UNREACHABLE)),
     }
 
 
@@ -940,6 +964,7 @@ def mismatches(chk, scenario):
             "clearance_nonnegative": chk["min_clearance"] >= 0.0,
             "u_within_limits": chk["u_within_limits"],
             "omega_within_limits": chk["omega_within_limits"],
+            "target_reported": chk["target_reported"],
         }.get(key)
         if got is None:
             raise KeyError(f"scenario {scenario['name']!r}: unknown expectation {key!r}")
