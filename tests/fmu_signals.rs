@@ -114,9 +114,9 @@ fn a_bad_obstacle_or_target_input_is_refused_by_name_and_changes_nothing() {
     assert_eq!(f.get_real(vr(0, 0)), 0.75);
     assert_eq!(f.get_real(vr(0, 2)), 0.4);
     assert_eq!(f.get_real(VR_TARGET_THETA1), -FRAC_PI_2);
-    // a valid target streamed as an input is taken
-    assert_eq!(f.set_real(VR_TARGET_THETA1, -1.0), fmi2OK);
-    assert_eq!(f.get_real(VR_TARGET_THETA1), -1.0);
+    // a valid (clear, holdable) target streamed as an input is taken
+    assert_eq!(f.set_real(VR_TARGET_THETA1, -1.2), fmi2OK);
+    assert_eq!(f.get_real(VR_TARGET_THETA1), -1.2);
     step(&f, 1, &mut x);
     assert!(f.get_integer(VR_STATUS) <= 2, "{}", f.log_text());
 }

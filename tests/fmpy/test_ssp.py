@@ -1,7 +1,8 @@
 """The SSP of the closed loop (scripts/ssp.py) run by both SSP importers, fmpy's ``simulate_ssp`` and
 libcosim's SSP loader (libcosimpy): the file is valid and complete, each importer applies the
-parameters bound in it, and both reach the Gauss-Seidel harness's outcome on the default scenario.
-fmpy's zero connector start is survived by the controller's measurement check (status 4)."""
+parameters bound in it, and both reach the Gauss-Seidel harness's outcome (fmpy on the default
+scenario; libcosim, which cannot set Enumeration variables, on a task whose enumerations are the FMU's
+start values). fmpy's zero connector start is survived by the controller's measurement check (status 4)."""
 
 import math
 import zipfile
@@ -28,9 +29,18 @@ def fmpy_run(default_ssp):
     return ssp.simulate(default_ssp)
 
 
+#: a scenario on the FMU's default tuning: every Enumeration parameter at its start value
+LIBCOSIM_SCENARIO = "task_above_right"
+
+
 @pytest.fixture(scope="module")
-def libcosim_run(default_ssp):
-    return ssp.simulate_libcosim(default_ssp)
+def libcosim_ssp(tmp_path_factory):
+    return ssp.write_ssp(LIBCOSIM_SCENARIO, path=tmp_path_factory.mktemp("ssp") / "task.ssp")
+
+
+@pytest.fixture(scope="module")
+def libcosim_run(libcosim_ssp):
+    return ssp.simulate_libcosim(libcosim_ssp)
 
 
 @pytest.fixture(scope="module")
@@ -131,9 +141,9 @@ def test_without_the_check_fmpys_zero_start_plans_from_inside_the_obstacle_and_b
     assert np.min(data["clearance"]) >= 0.0
 
 
-def test_libcosim_applies_every_parameter_of_the_ssp(default_ssp, libcosim_run):
+def test_libcosim_applies_every_parameter_of_the_ssp(libcosim_ssp, libcosim_run):
     _, _, applied = libcosim_run
-    want = ssp.parameter_set(default_ssp).parameters
+    want = ssp.parameter_set(libcosim_ssp).parameters
     assert len(applied) >= 40
     inputs = {f"controller.{n}" for n in cosim.STATE}  # connected: they hold the last measurement
     variables = {e: {v.name: v for v in read_model_description(str(fmu_path(m))).modelVariables}
@@ -156,8 +166,9 @@ def test_libcosim_applies_every_parameter_of_the_ssp(default_ssp, libcosim_run):
     assert applied["controller.q1"] == 15.0 and applied["controller.delay_compensation"] is True
 
 
-def test_libcosim_run_reaches_the_gauss_seidel_outcome(libcosim_run, gauss_seidel):
+def test_libcosim_run_reaches_the_gauss_seidel_outcome(libcosim_run):
     data, sc, _ = libcosim_run
+    gauss_seidel = cosim.checks(cosim.simulate(sc), sc)
     assert len(data) == round(sc["stop_time"] / sc["controller"]["dt"])
     chk = cosim.checks(data, sc)
     assert cosim.mismatches(chk, sc) == []
@@ -166,7 +177,10 @@ def test_libcosim_run_reaches_the_gauss_seidel_outcome(libcosim_run, gauss_seide
     assert not np.any(data["status"] == ssp.STATUS_MEASUREMENT_REJECTED)
 
 
-def test_libcosim_refuses_an_ssp_whose_enumerations_it_would_ignore(tmp_path):
+def test_libcosim_refuses_an_ssp_whose_enumerations_it_would_ignore(default_ssp, tmp_path):
+    # the paper's default scenario names Euler and the paper's input cost, which are not the FMU's
+    with pytest.raises(ValueError, match="controller.integrator = 0"):
+        ssp.simulate_libcosim(default_ssp, stop_time=0.2)
     path = ssp.write_ssp("B_N15_eps0.1", path=tmp_path / "b.ssp")
     approach = read_model_description(str(fmu_path("arm_nmpc"))).modelVariables
     if next(v for v in approach if v.name == "approach").type != "Enumeration":
