@@ -121,6 +121,8 @@ fn candidate_settings(s: &Settings, n: usize) -> Settings {
     c.horizon = n;
     c.measurement_check = false;
     c.delay_compensation = false;
+    // A candidate's infeasibility is the search's answer, found within the step's iteration cap.
+    c.solver.elastic_iterations = 0;
     c
 }
 

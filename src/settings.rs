@@ -222,7 +222,8 @@ pub struct SolverOptions {
     pub time_limit: f64,
     /// SQP iterations after which a run whose QPs all needed a positive slack so far stops
     /// ([`crate::sqp::StopReason::Hopeless`]): such a problem is infeasible as posed, and more
-    /// iterations only spend the step's time (the controller reports it and replans).
+    /// iterations only spend the step's time (the controller reports it and replans). 0 = off
+    /// (the paper's setup, [`Settings::default`]); the FMU's default is 10.
     pub elastic_iterations: usize,
     /// Stationarity and complementarity tolerance, relative to `max(1, |grad J|_inf, |z|_inf)`.
     pub kkt_tol: f64,
@@ -260,7 +261,7 @@ impl Default for SolverOptions {
         SolverOptions {
             max_iterations: 100,
             time_limit: 0.0,
-            elastic_iterations: 10,
+            elastic_iterations: 0,
             kkt_tol: 1e-6,
             feasibility_tol: 1e-8,
             reduced_factor: 1e3,
@@ -362,7 +363,7 @@ impl Default for Settings {
             u_max: [10.0, 10.0],
             omega_max: [5.0, 5.0],
             integrator: Integrator::Euler,
-            input_cost: InputCost::SteadyState,
+            input_cost: InputCost::Paper,
             target: [-std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2],
             obstacles: vec![paper_obstacle()],
             obstacle_velocities: Vec::new(),
@@ -379,12 +380,13 @@ impl Default for Settings {
 
 impl Settings {
     /// The FMU's defaults: the paper's problem (arm, obstacle, target, limits, approach A), tuned
-    /// for any holdable target: Q = diag(15, 1, 15, 1) (with the paper's Q = diag(1, 0, 1, 0) the
+    /// for any holdable target: the input cost on the deviation from the holding input, Q = diag(15, 1, 15, 1) (with the paper's Q = diag(1, 0, 1, 0) the
     /// arm never leaves the top, the swing costing more over the horizon than staying; the speed
     /// weights damp the ring-down around the goal), R = diag(2, 1) on the deviation from the
     /// holding input, N = 30 (with N = 20 a target below the obstacle stays unreached) and RK4
     /// prediction (forward Euler mispredicts the swing and the hanging equilibrium), and at most
-    /// 30 SQP iterations per step, a deterministic bound on the worst step. The paper's values are
+    /// 30 SQP iterations per step, of which at most 10 in a row on positive slacks (a hopeless
+    /// step), a deterministic bound on the worst step. The paper's values are
     /// [`Settings::default`] and its scenarios'.
     pub fn fmu_default() -> Settings {
         let mut s = Settings {
@@ -393,7 +395,9 @@ impl Settings {
             integrator: Integrator::Rk4,
             ..Settings::default()
         };
+        s.input_cost = InputCost::SteadyState;
         s.solver.max_iterations = 30;
+        s.solver.elastic_iterations = 10;
         s
     }
 }
@@ -720,7 +724,7 @@ pub const FIELDS: &[Field] = {
         param("clearance_margin", NonNegative, Some(RADIUS), real!(clearance_margin), (VR_CLEARANCE_MARGIN, T, "m", "safety margin of the obstacle constraint: d - r >= clearance_margin at the nodes (covers the motion between nodes; 0 is the paper's exact node constraint)")),
         param("max_iterations", Count, counts(ITERATIONS), whole!(solver.max_iterations), (VR_MAX_ITERATIONS, T, "", "SQP iteration limit per step (status 1 when hit)")),
         param("time_limit", NonNegative, Some(TIME_LIMIT), real!(solver.time_limit), (VR_TIME_LIMIT, T, "s", "wall-time limit of one solve (status 1 when hit); 0 = off (the default): the budget is then the iteration limits alone and the results do not depend on the machine's load, which a limit that triggers makes them do (opt in for real-time use)")),
-        option("elastic_iterations", Count, counts(ITERATIONS), whole!(solver.elastic_iterations)),
+        option("elastic_iterations", Count, counts((0, ITERATIONS.1)), whole!(solver.elastic_iterations)),
         option("kkt_tol", Positive, None, real!(solver.kkt_tol)),
         option("feasibility_tol", Positive, None, real!(solver.feasibility_tol)),
         option("reduced_factor", AtLeastOne, None, real!(solver.reduced_factor)),

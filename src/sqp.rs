@@ -406,7 +406,7 @@ fn run(
                     };
                 return summary;
             }
-            if elastic_run >= limits.elastic_iterations {
+            if limits.elastic_iterations > 0 && elastic_run >= limits.elastic_iterations {
                 summary.stop = StopReason::Hopeless;
                 return summary;
             }

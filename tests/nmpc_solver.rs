@@ -5,6 +5,7 @@
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use arm_model::obstacle::NONE;
+use arm_nmpc::controller::TargetProblem;
 use arm_nmpc::controller::wrapped_error;
 use arm_nmpc::qp::{ClarabelQp, Cone, Csc, QpData, QpSolver, QpStatus};
 use arm_nmpc::{
@@ -409,11 +410,11 @@ fn approach_b_short_horizon_small_epsilon_is_infeasible_at_t0() {
     assert!(r.predicted_clearance > -1e-6, "{r:?}");
 }
 
-/// Approach B with the terminal region inside the obstacle (link 1 pointing at its centre): the
-/// terminal constraint can only be met by cutting through the circle. Obstacle slacks are priced
-/// far above the terminal slack, so the plan keeps clear and the terminal constraint gives way.
+/// Approach B with the target inside the obstacle (link 1 pointing at its centre): the target
+/// check reports it (status 5, the obstacle and its clearance named) and the plan heads for the
+/// clear, holdable substitute instead of cutting through the circle.
 #[test]
-fn terminal_region_inside_the_obstacle_gives_way_to_the_obstacle() {
+fn a_target_inside_the_obstacle_is_reported_and_the_plan_keeps_clear() {
     let s = Settings {
         approach: Approach::B,
         horizon: 30,
@@ -424,11 +425,23 @@ fn terminal_region_inside_the_obstacle_gives_way_to_the_obstacle() {
     };
     let mut c = Nmpc::new(s.clone()).unwrap();
     let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
-    assert_eq!(r.status, SolveStatus::Infeasible, "{r:?}");
-    let slack = r.slack.expect("the terminal slack");
-    assert_eq!(slack.family, ConstraintFamily::Terminal, "{slack:?}");
-    // Link 1 cannot come closer than 32 deg to the obstacle's centre line: |e_N| >= 0.56.
-    assert!(slack.value > 0.4, "{slack:?}");
+    assert_eq!(r.status_code(), 5, "{r:?}");
+    let check = r.target_check.expect("the target check");
+    let TargetProblem::InObstacle {
+        obstacle,
+        clearance,
+    } = check.problem
+    else {
+        panic!("{check:?}");
+    };
+    assert_eq!(obstacle, 0);
+    assert!(clearance < 0.0, "{check:?}");
+    let goal = check.substitute.expect("a clear, holdable substitute");
+    let at_goal = State::new(goal[0], 0.0, goal[1], 0.0);
+    assert!(
+        arm_model::clearance(&s.arm, &at_goal, &s.obstacles) > 0.05,
+        "{goal:?}"
+    );
     assert!(r.predicted_clearance > -1e-6, "{r:?}");
     for x in &c.plan().xs[1..] {
         assert!(

@@ -202,12 +202,13 @@ fn a_target_in_an_obstacle_is_reported_every_step_and_the_arm_stays_clear() {
 #[test]
 fn a_hopeless_step_stops_after_elastic_iterations() {
     // B, N = 10, eps = 0.01 from the top: the terminal set is out of reach in 1 s (DESIGN.md 2).
-    let s = Settings {
+    let mut s = Settings {
         approach: Approach::B,
         horizon: 10,
         epsilon: 0.01,
         ..Settings::default()
     };
+    s.solver.elastic_iterations = Settings::fmu_default().solver.elastic_iterations;
     let mut nmpc = Nmpc::new(s.clone()).unwrap();
     let x0 = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
     let r = nmpc.step(&x0, &Input::zeros()).unwrap();

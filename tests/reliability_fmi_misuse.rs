@@ -51,8 +51,8 @@ fn bounded(var: &Variable, v: Value) -> Value {
 fn check_after_step(f: &Fmu, vars: &[Variable]) -> Result<(), String> {
     outputs_not_nan(f, vars)?;
     let status = f.get_integer(VR_STATUS);
-    if !(0..=4).contains(&status) {
-        return Err(format!("status {status} is not 0..=4"));
+    if !(0..=5).contains(&status) {
+        return Err(format!("status {status} is not 0..=5"));
     }
     let iterations = f.get_integer(VR_ITERATIONS);
     if iterations < 0 {
