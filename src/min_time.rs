@@ -114,6 +114,9 @@ impl std::fmt::Debug for MinTime {
     }
 }
 
+/// Fraction of `omega_max` the candidates' speed rows keep free.
+const SPEED_MARGIN: f64 = 0.005;
+
 /// The settings of the candidate solver of horizon `n`.
 fn candidate_settings(s: &Settings, n: usize) -> Settings {
     let mut c = s.clone();
@@ -123,6 +126,9 @@ fn candidate_settings(s: &Settings, n: usize) -> Settings {
     c.delay_compensation = false;
     // A candidate's infeasibility is the search's answer, found within the step's iteration cap.
     c.solver.elastic_iterations = 0;
+    // A shortest plan rides the speed limit at its nodes; the margin keeps the plant, whose speed
+    // peaks between them, within it.
+    c.omega_max = s.omega_max.map(|w| w * (1.0 - SPEED_MARGIN));
     c
 }
 
