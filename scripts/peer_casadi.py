@@ -403,6 +403,18 @@ def unpack(setup, w):
     return xs, us
 
 
+def first_solve(setup):
+    """IPOPT's cold solve of the OCP from the default start and the interpolation guess: (return
+    status, objective, xs, us)."""
+    x0 = default_x0(setup["convention"])
+    xs, us = interpolation_guess(setup, x0)
+    x_ref = equivalent_target(setup["target"], xs[-1])
+    solver = setup["solver_cold"]
+    sol = solver(x0=pack(setup, xs, us), p=np.r_[x0, x_ref], lbx=setup["lbx"], ubx=setup["ubx"],
+                 lbg=setup["lbg"], ubg=setup["ubg"])
+    return (solver.stats()["return_status"], float(sol["f"]), *unpack(setup, sol["x"]))
+
+
 def pack(setup, xs, us):
     """Inverse of unpack."""
     N = setup["N"]

@@ -15,19 +15,8 @@ import peer_casadi as pc
 
 
 def _first_solve(setup):
-    x0 = pc.default_x0(setup["convention"])
-    xs, us = pc.interpolation_guess(setup, x0)
-    x_ref = pc.equivalent_target(setup["target"], xs[-1])
-    solver = setup["solver_cold"]
-    sol = solver(
-        x0=pc.pack(setup, xs, us),
-        p=np.r_[x0, x_ref],
-        lbx=setup["lbx"],
-        ubx=setup["ubx"],
-        lbg=setup["lbg"],
-        ubg=setup["ubg"],
-    )
-    return solver.stats()["return_status"], pc.unpack(setup, sol["x"])
+    status, _, xs, us = pc.first_solve(setup)
+    return status, (xs, us)
 
 
 @pytest.mark.parametrize("convention", ["absolute", "relative"])

@@ -19,20 +19,9 @@ COST_RTOL = 1e-6
 
 
 def _ipopt_first_solve(setup):
-    x0 = pc.default_x0(setup["convention"])
-    xs, us = pc.interpolation_guess(setup, x0)
-    x_ref = pc.equivalent_target(setup["target"], xs[-1])
-    solver = setup["solver_cold"]
-    sol = solver(
-        x0=pc.pack(setup, xs, us),
-        p=np.r_[x0, x_ref],
-        lbx=setup["lbx"],
-        ubx=setup["ubx"],
-        lbg=setup["lbg"],
-        ubg=setup["ubg"],
-    )
-    assert solver.stats()["return_status"] == "Solve_Succeeded"
-    return float(sol["f"]), *pc.unpack(setup, sol["x"])
+    status, cost, xs, us = pc.first_solve(setup)
+    assert status == "Solve_Succeeded"
+    return cost, xs, us
 
 
 @pytest.fixture(scope="module")

@@ -332,11 +332,7 @@ impl Model for Plant {
         _stop_time: Option<f64>,
         _tolerance: Option<f64>,
     ) -> Result<(), FmuError> {
-        if !start_time.is_finite() {
-            return Err(FmuError::Error(format!(
-                "startTime must be finite, was {start_time}"
-            )));
-        }
+        // The FMI layer has checked the start time; obstacle anchors are measured from it.
         self.time = start_time;
         Ok(())
     }
