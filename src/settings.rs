@@ -790,35 +790,26 @@ impl Settings {
         let mut s = Settings::default()
             .with_fields(values)
             .map_err(|e| NmpcError::Snapshot(e.to_string()))?;
-        let n = v
-            .get(FIELD_COUNT)
-            .copied()
-            .and_then(count)
-            .ok_or_else(short)?;
-        let circles = v
-            .get(FIELD_COUNT + 1..)
-            .filter(|rest| n <= rest.len() / 3)
-            .ok_or_else(short)?;
+        // A count, then that many rows of `width` values, from `at`: the rows and where they end.
+        let rows = |at: usize, width: usize| -> Result<(&[f64], usize), NmpcError> {
+            let n = v.get(at).copied().and_then(count).ok_or_else(short)?;
+            let end = at + 1 + width * n;
+            Ok((v.get(at + 1..end).ok_or_else(short)?, end))
+        };
+        let (circles, at) = rows(FIELD_COUNT, 3)?;
         s.obstacles = circles
             .chunks_exact(3)
-            .take(n)
             .map(|c| Circle {
                 center: Vector2::new(c[0], c[1]),
                 r: c[2],
             })
             .collect();
-        let at = FIELD_COUNT + 1 + 3 * n;
-        let m = v.get(at).copied().and_then(count).ok_or_else(short)?;
-        let velocities = v
-            .get(at + 1..)
-            .filter(|rest| m <= rest.len() / 2)
-            .ok_or_else(short)?;
+        let (velocities, end) = rows(at, 2)?;
         s.obstacle_velocities = velocities
             .chunks_exact(2)
-            .take(m)
             .map(|w| Vector2::new(w[0], w[1]))
             .collect();
-        Ok((s, at + 1 + 2 * m))
+        Ok((s, end))
     }
 }
 
@@ -1050,13 +1041,16 @@ mod tests {
             center: Vector2::new(-0.5, 1.25),
             r: 0.2,
         });
+        s.obstacle_velocities = vec![Vector2::zeros(), Vector2::new(0.3, -0.1)];
         let mut v = Vec::new();
         s.encode(&mut v);
         v.push(42.0);
         let (back, used) = Settings::decode(&v).unwrap();
         assert_eq!(back, s);
         assert_eq!(used, v.len() - 1);
-        assert!(Settings::decode(&v[..used - 1]).is_err());
+        for cut in 0..used {
+            assert!(Settings::decode(&v[..cut]).is_err(), "{cut} values");
+        }
     }
 
     #[test]
