@@ -73,14 +73,7 @@ impl Ocp {
         let cost = self.cost(traj);
         let mut eq_l1 = (traj.xs[0] - self.x_meas).abs().sum();
         for k in 0..n {
-            let f = model::step(
-                &self.s.arm,
-                self.s.integrator,
-                &traj.xs[k],
-                &traj.us[k],
-                self.s.dt,
-            );
-            eq_l1 += (f - traj.xs[k + 1]).abs().sum();
+            eq_l1 += self.defect(traj, k).abs().sum();
         }
         let penalty = self.penalty_sum(traj);
         MeritParts {
@@ -183,14 +176,7 @@ impl Ocp {
     pub fn hard_violation(&self, traj: &Trajectory) -> f64 {
         let mut v = (traj.xs[0] - self.x_meas).amax();
         for k in 0..self.lay.horizon {
-            let f = model::step(
-                &self.s.arm,
-                self.s.integrator,
-                &traj.xs[k],
-                &traj.us[k],
-                self.s.dt,
-            );
-            v = v.max((f - traj.xs[k + 1]).amax());
+            v = v.max(self.defect(traj, k).amax());
             for j in 0..2 {
                 v = v.max(traj.us[k][j].abs() - self.s.u_max[j]);
             }

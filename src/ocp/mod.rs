@@ -399,17 +399,22 @@ impl Ocp {
     /// as it was): near convergence the step leaves defects of the order of the linearisation
     /// error, which the rollout closes for free. The move bound keeps it from drifting where
     /// the dynamics amplify the defects.
+    /// The dynamics defect of stage `k`: `F(x_k, u_k) - x_{k+1}`.
+    fn defect(&self, traj: &Trajectory, k: usize) -> State {
+        let s = &self.s;
+        model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt) - traj.xs[k + 1]
+    }
+
     pub(crate) fn close_defects(&mut self, traj: &mut Trajectory, max_defect: f64) -> bool {
         let n = self.lay.horizon;
-        let s = &self.s;
         let mut worst = (traj.xs[0] - self.x_meas).abs().max();
         for k in 0..n {
-            let f = model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt);
-            worst = worst.max((f - traj.xs[k + 1]).abs().max());
+            worst = worst.max(self.defect(traj, k).abs().max());
         }
         if worst.is_nan() || worst > max_defect || worst == 0.0 {
             return false;
         }
+        let s = &self.s;
         let mut x = self.x_meas;
         let mut moved = (x - traj.xs[0]).abs().max();
         for k in 0..n {
