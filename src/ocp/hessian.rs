@@ -29,6 +29,10 @@ pub(crate) enum Curvature {
     ActiveRows,
     /// As `ActiveRows`, plus mirrored indefinite input blocks.
     Mirrored,
+    /// As `ActiveRows`, plus the terminal cone's curvature ([`Ocp::add_cone_curvature`]).
+    TerminalCone,
+    /// As `Mirrored`, plus the terminal cone's curvature.
+    MirroredCone,
 }
 
 impl Curvature {
@@ -37,10 +41,17 @@ impl Curvature {
     pub(crate) fn convexified(self) -> bool {
         matches!(
             self,
-            Curvature::Exact | Curvature::ActiveRows | Curvature::Mirrored
+            Curvature::Exact
+                | Curvature::ActiveRows
+                | Curvature::Mirrored
+                | Curvature::TerminalCone
+                | Curvature::MirroredCone
         )
     }
 }
+
+/// Fractions of the terminal cone's curvature tried in turn ([`Ocp::add_cone_curvature`]).
+pub(super) const CONE_FRACTIONS: [f64; 5] = [0.125, 0.5, 1.0, 4.0, 16.0];
 
 /// Smallest eigenvalue of a symmetric 2 x 2 matrix.
 pub(super) fn min_eigenvalue(m: &Matrix2<f64>) -> f64 {
@@ -267,36 +278,48 @@ impl Ocp {
     /// 1. the exact blocks ([`Curvature::Exact`]);
     /// 2. plus the curvature along the last QP's active rows ([`Ocp::augment_active`],
     ///    [`Curvature::ActiveRows`]), which the swing's saturated torques and speed limits need;
-    /// 3. plus, where an input block is still indefinite by less than `MIRROR_LIMIT` times the
-    ///    input weight, that block with its eigenvalues mirrored (`|lambda|`, at least the floor:
-    ///    [`Curvature::Mirrored`]), a change of this stage's model only, as in acados' `MIRROR`
-    ///    regularisation applied to the reduced Hessian;
-    /// 4. else [`Curvature::GaussNewton`] for this QP (the caller then replaces the blocks).
+    /// 3. plus the terminal cone's curvature ([`Ocp::sweep_with_cone`],
+    ///    [`Curvature::TerminalCone`]), which approach B's plans pressed against their terminal
+    ///    region need;
+    /// 4. without it, but where an input block is still indefinite by less than `MIRROR_LIMIT`
+    ///    times the input weight, that block with its eigenvalues mirrored (`|lambda|`, at least
+    ///    the floor: [`Curvature::Mirrored`]), a change of this stage's model only, as in acados'
+    ///    `MIRROR` regularisation applied to the reduced Hessian; then mirrored with the cone's
+    ///    curvature ([`Curvature::MirroredCone`]);
+    /// 5. else [`Curvature::GaussNewton`] for this QP (the caller then replaces the blocks).
     ///
-    /// On success `qp.q` gains the convexification's linear terms. The active rows' proximal
-    /// curvature stays out of `blocks`, the model of the predicted reduction: on a row that stays
-    /// active it is constant.
+    /// In elastic mode (a slack positive at the last QP) only 1 and 3 (with the active rows'
+    /// curvature) are tried: there the multipliers sit at the penalties and the active set moves
+    /// from one QP to the next, where the active rows' curvature alone and the mirrored blocks
+    /// mislead the SQP.
+    ///
+    /// On success `qp.q` gains the convexification's linear terms. The active rows' and the
+    /// cone's proximal curvature stays out of `blocks`, the model of the predicted reduction: on
+    /// a row that stays active it is constant.
     pub(super) fn convexify(&mut self, traj: &Trajectory, y: &[f64]) -> Curvature {
         let n = self.lay.horizon;
         let floor = RICCATI_FLOOR * (2.0 * self.s.r[0]).min(2.0 * self.s.r[1]);
         let mirror_limit = MIRROR_LIMIT * (2.0 * self.s.r[0]).max(2.0 * self.s.r[1]);
         self.aug.iter_mut().for_each(|a| *a = Matrix6::zeros());
-        let mut curvature = Curvature::Exact;
-        if !self.riccati_sweep(floor, None) {
-            if self.slack_was_positive(y) {
-                // Elastic mode (a constraint needed slack in the last QP): its multipliers sit at
-                // the penalties and the active set moves from one QP to the next, where the
-                // active rows' curvature and the mirrored blocks mislead the SQP.
+        let curvature = if self.riccati_sweep(floor, None) {
+            Curvature::Exact
+        } else {
+            let active = self.augment_active(y);
+            let elastic = self.slack_was_positive(y);
+            if !elastic && active && self.riccati_sweep(floor, None) {
+                Curvature::ActiveRows
+            } else if self.sweep_with_cone(traj, y, floor, None) {
+                Curvature::TerminalCone
+            } else if elastic {
+                return Curvature::GaussNewton;
+            } else if self.riccati_sweep(floor, Some(mirror_limit)) {
+                Curvature::Mirrored
+            } else if self.sweep_with_cone(traj, y, floor, Some(mirror_limit)) {
+                Curvature::MirroredCone
+            } else {
                 return Curvature::GaussNewton;
             }
-            curvature = Curvature::ActiveRows;
-            if !self.augment_active(y) || !self.riccati_sweep(floor, None) {
-                curvature = Curvature::Mirrored;
-                if !self.riccati_sweep(floor, Some(mirror_limit)) {
-                    return Curvature::GaussNewton;
-                }
-            }
-        }
+        };
         for k in 0..n {
             let mut g = Matrix4x6::<f64>::zeros();
             g.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.fx[k]);
@@ -311,6 +334,81 @@ impl Ocp {
             }
         }
         curvature
+    }
+
+    /// The stage blocks as [`Ocp::fill_qp`] first wrote them (exact, regularised).
+    fn restore_exact_blocks(&mut self) {
+        let n = self.lay.horizon;
+        let reg = self.s.solver.regularization;
+        for k in 0..=n {
+            let m = if k < n { 6 } else { 4 };
+            let mut h = self.exact_blocks[k];
+            for a in 0..m {
+                h[(a, a)] += reg;
+            }
+            self.blocks[k] = h;
+        }
+    }
+
+    /// Add the terminal cone's curvature `mu / |e_N| (I - n n')` (`n = e_N / |e_N|`, `mu` its
+    /// multiplier at the last QP) to the terminal stage's proximal block `aug[N]`: the cone is
+    /// kept exactly in the QP, but where the dynamics' curvature (weighted by the large
+    /// multipliers of a plan pressed against the terminal region) makes the reduced Hessian
+    /// indefinite, the cone's convexity is what makes the Lagrangian's positive along it. The
+    /// term vanishes with the step, so the SQP's fixed points stay the OCP's KKT points. Returns
+    /// whether there was any.
+    pub(super) fn add_cone_curvature(
+        &mut self,
+        traj: &Trajectory,
+        y: &[f64],
+        fraction: f64,
+    ) -> bool {
+        let n = self.lay.horizon;
+        let Some(soc) = self.flat.layout.row_soc else {
+            return false;
+        };
+        let mu = y[soc];
+        let e = traj.xs[n] - self.x_target;
+        let r = e.norm();
+        if !(mu > 0.0 && r > 0.0 && mu.is_finite()) {
+            return false;
+        }
+        let dir = e / r;
+        let c = (Matrix4::<f64>::identity() - dir * dir.transpose()) * (fraction * mu / r);
+        let mut block = self.aug[n].fixed_view_mut::<4, 4>(0, 0);
+        block += c;
+        true
+    }
+
+    /// [`Ocp::riccati_sweep`] with the terminal cone's curvature added to `aug[N]`, by the first
+    /// of [`CONE_FRACTIONS`] that succeeds (a smaller fraction converges faster: the QP holds the
+    /// cone exactly, so its curvature in the Hessian is counted twice). Each try starts from the
+    /// exact blocks (a failed sweep may have mirrored some); on failure `aug[N]` is as before.
+    fn sweep_with_cone(
+        &mut self,
+        traj: &Trajectory,
+        y: &[f64],
+        floor: f64,
+        mirror: Option<f64>,
+    ) -> bool {
+        let n = self.lay.horizon;
+        if self.flat.layout.row_soc.is_none() {
+            return false;
+        }
+        let aug_n = self.aug[n];
+        for fraction in CONE_FRACTIONS {
+            self.restore_exact_blocks();
+            self.aug[n] = aug_n;
+            if !self.add_cone_curvature(traj, y, fraction) {
+                return false;
+            }
+            if self.riccati_sweep(floor, mirror) {
+                return true;
+            }
+        }
+        self.restore_exact_blocks();
+        self.aug[n] = aug_n;
+        false
     }
 
     /// The backward sweep on the blocks `blocks + aug`:
@@ -388,7 +486,13 @@ impl Ocp {
             return;
         }
         let l = &self.lay;
-        if matches!(self.curvature, Curvature::ActiveRows | Curvature::Mirrored) {
+        if matches!(
+            self.curvature,
+            Curvature::ActiveRows
+                | Curvature::Mirrored
+                | Curvature::TerminalCone
+                | Curvature::MirroredCone
+        ) {
             // The proximal terms' gradients `gamma a (a' d)` back onto their rows, where these are
             // still active (on a row the step left, the original QP's multiplier is 0).
             for &(row, k, g, a) in &self.aug_rows[..self.n_aug] {

@@ -229,6 +229,8 @@ pub struct Ocp {
     ric: Vec<Matrix4<f64>>,
     /// The convexified stage blocks (what P holds with `ExactRiccati`).
     cblocks: Vec<Matrix6<f64>>,
+    /// The exact stage blocks (cost plus constraint curvature) before any convexification.
+    exact_blocks: Vec<Matrix6<f64>>,
     /// Curvature along the rows active at the last QP ([`Ocp::augment_active`]), per stage, and
     /// those rows, (row, stage, gamma, a), in the first `n_aug` entries (a fixed length, so that
     /// a clone keeps the room and stepping never allocates).
@@ -288,6 +290,7 @@ impl Ocp {
             blocks: vec![Matrix6::zeros(); n + 1],
             ric: vec![Matrix4::zeros(); n + 1],
             cblocks: vec![Matrix6::zeros(); n + 1],
+            exact_blocks: vec![Matrix6::zeros(); n + 1],
             aug: vec![Matrix6::zeros(); n + 1],
             aug_rows: vec![(0, 0, 0.0, Vector6::zeros()); lay.rows],
             n_aug: 0,
@@ -368,6 +371,7 @@ impl Ocp {
                     }
                 }
             }
+            self.exact_blocks[k] = h;
             for a in 0..m {
                 h[(a, a)] += reg;
             }
