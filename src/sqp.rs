@@ -371,6 +371,10 @@ fn run(
         s.equality = k.equality;
         s.scale = k.scale;
     };
+    // After a cold start the elastic QPs stay Gauss-Newton: from the planner's path that finds
+    // the feasible plans (approach B, N = 20: IPOPT's), the cone's curvature nearer infeasible
+    // local solutions.
+    ocp.elastic_cone = ws.duals_valid;
     if !ocp.linearize(traj) {
         summary.stop = StopReason::NonFinite;
         return summary;

@@ -288,10 +288,10 @@ impl Ocp {
     ///    curvature ([`Curvature::MirroredCone`]);
     /// 5. else [`Curvature::GaussNewton`] for this QP (the caller then replaces the blocks).
     ///
-    /// In elastic mode (a slack positive at the last QP) only 1 and 3 (with the active rows'
-    /// curvature) are tried: there the multipliers sit at the penalties and the active set moves
-    /// from one QP to the next, where the active rows' curvature alone and the mirrored blocks
-    /// mislead the SQP.
+    /// In elastic mode (a slack positive at the last QP) only 1 and, where `elastic_cone`, 3
+    /// (with the active rows' curvature) are tried: there the multipliers sit at the penalties
+    /// and the active set moves from one QP to the next, where the active rows' curvature alone
+    /// and the mirrored blocks mislead the SQP.
     ///
     /// On success `qp.q` gains the convexification's linear terms. The active rows' and the
     /// cone's proximal curvature stays out of `blocks`, the model of the predicted reduction: on
@@ -308,7 +308,8 @@ impl Ocp {
             let elastic = self.slack_was_positive(y);
             if !elastic && active && self.riccati_sweep(floor, None) {
                 Curvature::ActiveRows
-            } else if self.sweep_with_cone(traj, y, floor, None) {
+            } else if (!elastic || self.elastic_cone) && self.sweep_with_cone(traj, y, floor, None)
+            {
                 Curvature::TerminalCone
             } else if elastic {
                 return Curvature::GaussNewton;

@@ -239,6 +239,8 @@ pub struct Ocp {
     n_aug: usize,
     /// How the last [`Ocp::fill_qp`] made the step's Hessian positive definite.
     pub(crate) curvature: Curvature,
+    /// Elastic QPs may take the terminal cone's curvature (`Ocp::convexify`); set per SQP run.
+    pub(crate) elastic_cone: bool,
 }
 
 const EMPTY_CONSTRAINT: ClearanceConstraint = ClearanceConstraint::EMPTY;
@@ -295,6 +297,7 @@ impl Ocp {
             aug_rows: vec![(0, 0, 0.0, Vector6::zeros()); lay.rows],
             n_aug: 0,
             curvature: Curvature::GaussNewton,
+            elastic_cone: true,
         }
     }
 
