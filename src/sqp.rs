@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! phi(w) = J(w) + nu |c_eq(w)|_1 + sum_j rho_j max(0, -c_j(w))   (elastic constraints, slacks eliminated)
-//! nu     = max(nu, 1.2 |y_eq|_inf)          (per solve; in elastic mode max(nu / 2, 1.2 |y_eq|_inf))
+//! nu     = max(nu, 1.2 |y_eq|_inf)                                 (per solve, never decreases)
 //! accept alpha in {1, 1/2, ...} once phi(w + alpha d) <= phi(w) - 1e-4 alpha pred(d)
 //!        or (outside elastic mode) once the run's filter of (|c_eq|_1, J + penalties) accepts it
 //! pred   = -(grad J' d + 1/2 d' H d) + nu |c_eq|_1 + sum_j rho_j (viol_j(w) - viol_linearised_j(w, d))
@@ -440,16 +440,9 @@ fn run(
             return summary;
         }
         let y_eq = ws.y[..n_eq].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        nu = nu.max(1.2 * y_eq);
         // Elastic mode: a slack positive at this QP.
         let elastic = ocp.slack_was_positive(&ws.y);
-        // In elastic mode the penalty may halve per iteration (to 1.2 |y_eq| at least): the
-        // first elastic QP's multipliers, at the slack penalties, would keep every later step
-        // short.
-        nu = if elastic {
-            (0.5 * nu).max(1.2 * y_eq)
-        } else {
-            nu.max(1.2 * y_eq)
-        };
         summary.profile.elastic_iterations += u32::from(elastic);
         elastic_run = if elastic { elastic_run + 1 } else { 0 };
 
