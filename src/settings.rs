@@ -142,8 +142,9 @@ pub enum Hessian {
     /// is moved into the stage before it, so that every stage block is positive semi-definite
     /// whenever the reduced Hessian is positive definite (the Riccati recursion's input blocks
     /// `R + B' P B` are). Where it is not, curvature along the last QP's active rows is added,
-    /// then the input blocks still indefinite are mirrored; only beyond that, or with a slack
-    /// positive at the last QP, that QP uses the Gauss-Newton Hessian (`crate::ocp::Curvature`).
+    /// then (approach B) the terminal cone's, then the input blocks still indefinite are
+    /// mirrored; only beyond that, or with a slack positive at the last QP and no cone curvature
+    /// that helps, that QP uses the Gauss-Newton Hessian (`crate::ocp::Curvature`).
     /// The default: Newton steps near a solution, Gauss-Newton's robustness away from one.
     #[default]
     ExactRiccati,

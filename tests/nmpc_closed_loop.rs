@@ -328,6 +328,17 @@ fn approach_b_n20_eps001_converges_like_the_ipopt_peer() {
         let infeasible = steps_with(&run, SolveStatus::Infeasible);
         // IPOPT: 4 and 1 infeasible steps.
         assert!(infeasible <= 8, "{infeasible} infeasible steps");
+        if q == Q15 {
+            // The terminal cone's curvature convexifies the Lagrangian's Hessian on the plans
+            // pressed against the terminal region and in warm elastic steps: no warm step
+            // converges slowly or runs to the iteration limit.
+            let warm = run.records[1..].iter().map(|r| r.report.iterations);
+            let (most, total) = (warm.clone().max(), warm.sum::<usize>());
+            assert!(
+                most.is_some_and(|m| m <= 60) && total <= 600,
+                "warm steps: at most {most:?}, {total} SQP iterations"
+            );
+        }
     }
 }
 

@@ -383,3 +383,51 @@ fn pattern_keeps_every_jacobian_entry() {
     assert_eq!(ocp.qp().a.nnz(), 4 + 56 + 8 + 16 + 12 + 28 + 13 + 5);
     assert!(ocp.qp().check_dimensions().is_ok());
 }
+
+/// The terminal cone's curvature (`add_cone_curvature`) is `fraction mu / |e_N|` along every
+/// direction tangent to the cone's sphere and zero along `e_N`, on top of what `aug[N]` held;
+/// without a cone multiplier or without a cone there is none.
+#[test]
+fn cone_curvature_is_tangential_and_scaled_by_the_multiplier() {
+    let n = 5;
+    let s = Settings {
+        horizon: n,
+        approach: Approach::B,
+        epsilon: 0.01,
+        ..Settings::default()
+    };
+    let mut ocp = Ocp::new(&s);
+    let xt = State::new(4.712, 0.0, 4.712, 0.0);
+    ocp.set_problem(State::new(1.5, 0.0, 1.5, 0.0), xt);
+    let mut traj = Trajectory::zeros(n);
+    let e = State::new(0.3, -0.4, 0.0, 1.2);
+    traj.xs[n] = xt + e;
+    let soc = ocp.flat_layout().row_soc.expect("approach B has the cone");
+    let mut y = vec![0.0; ocp.lay.rows];
+    assert!(!ocp.add_cone_curvature(&traj, &y, 1.0), "no multiplier");
+    let (mu, fraction) = (260.0, 0.5);
+    y[soc] = mu;
+    let before = Matrix6::<f64>::identity() * 3.0;
+    ocp.aug[n] = before;
+    assert!(ocp.add_cone_curvature(&traj, &y, fraction));
+    let c: Matrix4<f64> = (ocp.aug[n] - before).fixed_view::<4, 4>(0, 0).into_owned();
+    let r = e.norm();
+    assert!((c * e).norm() < 1e-12 * mu, "radial: {}", c * e);
+    let tangent = State::new(0.4, 0.3, 0.0, 0.0);
+    assert!(tangent.dot(&e).abs() < 1e-12);
+    let expected = fraction * mu / r;
+    assert!((c * tangent - tangent * expected).norm() < 1e-9 * expected);
+    assert_eq!(
+        ocp.aug[n].fixed_view::<2, 2>(4, 4),
+        before.fixed_view::<2, 2>(4, 4)
+    );
+    let mut a = Ocp::new(&Settings {
+        horizon: n,
+        ..Settings::default()
+    });
+    let y = vec![mu; a.lay.rows];
+    assert!(
+        !a.add_cone_curvature(&traj, &y, 1.0),
+        "approach A has no cone"
+    );
+}
