@@ -633,6 +633,12 @@ impl Nmpc {
         self.ocp.set_predicted_swept_margin(fraction);
     }
 
+    /// Whether the SQP may convexify with the terminal cone's curvature
+    /// ([`Ocp::set_cone_curvature`]; on unless set).
+    pub(crate) fn set_cone_curvature(&mut self, on: bool) {
+        self.ocp.set_cone_curvature(on);
+    }
+
     /// Change the SQP iteration limit (not a structural setting; the OCP and QP are unchanged).
     pub(crate) fn set_iteration_limit(&mut self, max_iterations: usize) {
         self.settings.solver.max_iterations = max_iterations.max(1);

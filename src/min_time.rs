@@ -180,6 +180,9 @@ impl MinTime {
             .map(|n| {
                 let mut c = Nmpc::with_grid(candidate_settings(settings, n), grid.clone())?;
                 c.set_predicted_swept_margin(PREDICTED_SWEPT_MARGIN);
+                // Its capped candidate solves end within the cap without the cone's curvature
+                // (three_obstacles at 1.2 s: 20 iterations and still a swept slack with it).
+                c.set_cone_curvature(false);
                 Ok(c)
             })
             .collect::<Result<Vec<_>, NmpcError>>()?;

@@ -393,7 +393,7 @@ impl Ocp {
         mirror: Option<f64>,
     ) -> bool {
         let n = self.lay.horizon;
-        if self.flat.layout.row_soc.is_none() {
+        if self.flat.layout.row_soc.is_none() || !self.cone_curvature {
             return false;
         }
         let aug_n = self.aug[n];

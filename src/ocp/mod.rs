@@ -241,6 +241,8 @@ pub struct Ocp {
     pub(crate) curvature: Curvature,
     /// Elastic QPs may take the terminal cone's curvature (`Ocp::convexify`); set per SQP run.
     pub(crate) elastic_cone: bool,
+    /// Any QP may take it ([`Ocp::set_cone_curvature`]).
+    cone_curvature: bool,
 }
 
 const EMPTY_CONSTRAINT: ClearanceConstraint = ClearanceConstraint::EMPTY;
@@ -298,6 +300,7 @@ impl Ocp {
             n_aug: 0,
             curvature: Curvature::GaussNewton,
             elastic_cone: true,
+            cone_curvature: true,
         }
     }
 
@@ -308,6 +311,12 @@ impl Ocp {
         self.u_ref = self.s.input_reference([self.x_target[0], self.x_target[2]]);
         // The margin (tunable) shapes the swept rows.
         self.sw_key.fill(None);
+    }
+
+    /// Whether the convexification may use the terminal cone's curvature (default true): the
+    /// minimum-time search's capped candidate solves keep the iterates they were tuned on.
+    pub(crate) fn set_cone_curvature(&mut self, on: bool) {
+        self.cone_curvature = on;
     }
 
     pub fn settings(&self) -> &Settings {
