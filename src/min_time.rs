@@ -180,8 +180,8 @@ impl MinTime {
             .map(|n| {
                 let mut c = Nmpc::with_grid(candidate_settings(settings, n), grid.clone())?;
                 c.set_predicted_swept_margin(PREDICTED_SWEPT_MARGIN);
-                // Its capped candidate solves end within the cap without the cone's curvature
-                // (three_obstacles at 1.2 s: 20 iterations and still a swept slack with it).
+                // The cone's curvature reshapes the capped candidate solves' iterates, which can
+                // then end the cap with a slack where the search needs a feasible answer.
                 c.set_cone_curvature(false);
                 Ok(c)
             })

@@ -371,9 +371,8 @@ fn run(
         s.equality = k.equality;
         s.scale = k.scale;
     };
-    // After a cold start the elastic QPs stay Gauss-Newton: from the planner's path that finds
-    // the feasible plans (approach B, N = 20: IPOPT's), the cone's curvature nearer infeasible
-    // local solutions.
+    // After a cold start the elastic QPs stay Gauss-Newton: from the planner's path it reaches
+    // the feasible plans, where the cone's curvature can stop at an infeasible local solution.
     ocp.elastic_cone = ws.duals_valid;
     if !ocp.linearize(traj) {
         summary.stop = StopReason::NonFinite;
