@@ -180,6 +180,9 @@ impl MinTime {
             .map(|n| {
                 let mut c = Nmpc::with_grid(candidate_settings(settings, n), grid.clone())?;
                 c.set_predicted_swept_margin(PREDICTED_SWEPT_MARGIN);
+                // The cone's curvature reshapes the capped candidate solves' iterates, which can
+                // then end the cap with a slack where the search needs a feasible answer.
+                c.set_cone_curvature(false);
                 Ok(c)
             })
             .collect::<Result<Vec<_>, NmpcError>>()?;

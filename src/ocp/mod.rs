@@ -229,6 +229,8 @@ pub struct Ocp {
     ric: Vec<Matrix4<f64>>,
     /// The convexified stage blocks (what P holds with `ExactRiccati`).
     cblocks: Vec<Matrix6<f64>>,
+    /// The exact stage blocks (cost plus constraint curvature) before any convexification.
+    exact_blocks: Vec<Matrix6<f64>>,
     /// Curvature along the rows active at the last QP ([`Ocp::augment_active`]), per stage, and
     /// those rows, (row, stage, gamma, a), in the first `n_aug` entries (a fixed length, so that
     /// a clone keeps the room and stepping never allocates).
@@ -237,6 +239,10 @@ pub struct Ocp {
     n_aug: usize,
     /// How the last [`Ocp::fill_qp`] made the step's Hessian positive definite.
     pub(crate) curvature: Curvature,
+    /// Elastic QPs may take the terminal cone's curvature (`Ocp::convexify`); set per SQP run.
+    pub(crate) elastic_cone: bool,
+    /// Any QP may take it ([`Ocp::set_cone_curvature`]).
+    cone_curvature: bool,
 }
 
 const EMPTY_CONSTRAINT: ClearanceConstraint = ClearanceConstraint::EMPTY;
@@ -288,10 +294,13 @@ impl Ocp {
             blocks: vec![Matrix6::zeros(); n + 1],
             ric: vec![Matrix4::zeros(); n + 1],
             cblocks: vec![Matrix6::zeros(); n + 1],
+            exact_blocks: vec![Matrix6::zeros(); n + 1],
             aug: vec![Matrix6::zeros(); n + 1],
             aug_rows: vec![(0, 0, 0.0, Vector6::zeros()); lay.rows],
             n_aug: 0,
             curvature: Curvature::GaussNewton,
+            elastic_cone: true,
+            cone_curvature: true,
         }
     }
 
@@ -302,6 +311,12 @@ impl Ocp {
         self.u_ref = self.s.input_reference([self.x_target[0], self.x_target[2]]);
         // The margin (tunable) shapes the swept rows.
         self.sw_key.fill(None);
+    }
+
+    /// Whether the convexification may use the terminal cone's curvature (default true): the
+    /// minimum-time search's capped candidate solves keep the iterates they were tuned on.
+    pub(crate) fn set_cone_curvature(&mut self, on: bool) {
+        self.cone_curvature = on;
     }
 
     pub fn settings(&self) -> &Settings {
@@ -368,6 +383,7 @@ impl Ocp {
                     }
                 }
             }
+            self.exact_blocks[k] = h;
             for a in 0..m {
                 h[(a, a)] += reg;
             }
