@@ -783,6 +783,14 @@ impl Nmpc {
         if let Some(m) = self.min_time.as_mut() {
             m.update_settings(&aimed_at(&settings, goal))?;
         }
+        // A new target re-plans globally (the guess planner from the arm, around the obstacles
+        // where they are now): the shifted plan and its lift belong to the old target and can
+        // lead the wrong way round an obstacle into a local minimum.
+        if settings.target != self.settings.target {
+            self.plan_valid = false;
+            self.seeded = false;
+            self.hopeless_steps = 0;
+        }
         self.ocp = ocp;
         self.qp = qp;
         self.target_check = target_check;

@@ -248,3 +248,75 @@ fn two_runs_give_identical_outputs() {
         assert_eq!(a.final_state, b.final_state);
     }
 }
+
+/// Above left (clear, holdable), then below right, under the paper's obstacle (the suite's
+/// `task_target_change_below_right`).
+const ABOVE_LEFT: [f64; 2] = [FRAC_PI_2 + 0.4, FRAC_PI_2 + 1.0];
+const BELOW_RIGHT: [f64; 2] = [-FRAC_PI_2 + 0.45, -FRAC_PI_2 + 0.8];
+
+#[test]
+fn a_target_change_drops_the_plan_and_re_plans_from_the_guess_planner() {
+    let s = Settings {
+        target: ABOVE_LEFT,
+        ..Settings::fmu_default()
+    };
+    let mut nmpc = Nmpc::new(s.clone()).unwrap();
+    let x0 = State::new(ABOVE_LEFT[0], 0.0, ABOVE_LEFT[1], 0.0);
+    let first = nmpc.step(&x0, &Input::zeros()).unwrap();
+    assert!(first.cold_start);
+    nmpc.step(&x0, &Input::zeros()).unwrap();
+    assert!(nmpc.has_plan());
+    // A change of anything but the target keeps the plan (and warm starts from it).
+    let mut retuned = s.clone();
+    retuned.q[0] = 14.0;
+    nmpc.update_settings(retuned.clone()).unwrap();
+    assert!(nmpc.has_plan());
+    assert!(!nmpc.step(&x0, &Input::zeros()).unwrap().cold_start);
+    // A new target drops it: the next step plans from the guess planner, whose path fixes the
+    // target's lift (counter-clockwise past the obstacle: theta1 = 2 pi - 1.12).
+    let moved = Settings {
+        target: BELOW_RIGHT,
+        ..retuned
+    };
+    nmpc.update_settings(moved).unwrap();
+    assert!(!nmpc.has_plan());
+    let r = nmpc.step(&x0, &Input::zeros()).unwrap();
+    assert!(r.cold_start);
+    assert!(
+        (r.target[0] - (BELOW_RIGHT[0] + 2.0 * PI)).abs() < 1e-12,
+        "{:?}",
+        r.target
+    );
+}
+
+#[test]
+fn a_target_change_from_above_left_to_below_right_converges_clear() {
+    let s = Settings {
+        target: ABOVE_LEFT,
+        ..Settings::fmu_default()
+    };
+    let mut nmpc = Nmpc::new(s.clone()).unwrap();
+    let top = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
+    let first = closed_loop::run_with(
+        &mut nmpc,
+        top,
+        &closed_loop::ClosedLoopConfig::matching(&s, 6.0),
+    )
+    .unwrap();
+    assert!(first.converged_since(0.05).is_some());
+    let changed = Settings {
+        target: BELOW_RIGHT,
+        ..s
+    };
+    nmpc.update_settings(changed.clone()).unwrap();
+    let second = closed_loop::run_with(
+        &mut nmpc,
+        first.final_state,
+        &closed_loop::ClosedLoopConfig::matching(&changed, 24.0),
+    )
+    .unwrap();
+    let since = second.converged_since(0.05);
+    assert!(since.is_some_and(|t| t <= 20.0), "{since:?} {:?}", second.final_state);
+    let clearance = first.min_plant_clearance().min(second.min_plant_clearance());
+    assert!(clearance >= 0.0, "{clearance}");
+}
