@@ -223,6 +223,30 @@ fn goal_of(s: &Settings, check: &Option<TargetCheck>) -> [f64; 2] {
     check.and_then(|c| c.substitute).unwrap_or(s.target)
 }
 
+/// The settings the OCP plans with: `s` with each moving obstacle's radius grown by
+/// `|v| * obstacle_lead_time(s)`, the distance it covers between the obstacle position the plan
+/// starts from and the end of the command the plan commits, so that a change of its velocity by up
+/// to its speed (a stop or a turn), which the constant-velocity prediction cannot foresee, stays
+/// outside the circle the arm keeps clear of until the next plan can answer it.
+fn ocp_settings(s: &Settings) -> Settings {
+    let mut o = s.clone();
+    let lead = obstacle_lead_time(s);
+    for (c, v) in o.obstacles.iter_mut().zip(&s.obstacle_velocities) {
+        c.r += v.norm() * lead;
+    }
+    o
+}
+
+/// Time [s] from the obstacle positions a plan starts from to the end of its first command: one
+/// `dt`, and one more with delay compensation, whose command reaches the plant a step late.
+pub fn obstacle_lead_time(s: &Settings) -> f64 {
+    if s.delay_compensation {
+        2.0 * s.dt
+    } else {
+        s.dt
+    }
+}
+
 /// `s` with its target replaced by `goal` (what the minimum-time search plans to).
 fn aimed_at(s: &Settings, goal: [f64; 2]) -> Settings {
     Settings {
@@ -578,7 +602,7 @@ impl Nmpc {
         settings.validate()?;
         let target_check = check_target(&settings);
         let goal = goal_of(&settings, &target_check);
-        let mut ocp = Ocp::new(&settings);
+        let mut ocp = Ocp::new(&ocp_settings(&settings));
         let qp = build_qp(
             &mut ocp,
             factory.unwrap_or(factory_for(settings.solver.qp_solver)),
@@ -770,7 +794,7 @@ impl Nmpc {
         let target_check = check_target(&settings);
         let goal = goal_of(&settings, &target_check);
         let mut ocp = self.ocp.clone();
-        ocp.set_settings(&settings);
+        ocp.set_settings(&ocp_settings(&settings));
         let factory = self
             .factory
             .unwrap_or(factory_for(settings.solver.qp_solver));

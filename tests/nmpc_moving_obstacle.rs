@@ -5,6 +5,7 @@
 use std::f64::consts::FRAC_PI_2;
 
 use arm_model::{Circle, Obstacle, clearance};
+use arm_nmpc::controller::obstacle_lead_time;
 use arm_nmpc::{Input, Nmpc, Settings, SolveStatus, State};
 use nalgebra::Vector2;
 
@@ -71,6 +72,39 @@ fn the_plan_keeps_clear_of_where_a_moving_circle_will_be() {
         blind < -0.02,
         "the fixed-circle plan clears the moving one: {blind}"
     );
+}
+
+/// The plan keeps the margin plus what the circle covers in the lead time (one `dt`, two with
+/// delay compensation) from where it will be: room for a turn the plan cannot foresee.
+#[test]
+fn a_moving_circle_is_kept_clear_by_what_it_covers_in_the_lead_time() {
+    let x0 = State::new(FRAC_PI_2 + 0.1, 0.0, FRAC_PI_2 + 0.1, 0.0);
+    let speed = falling().1.norm();
+    for (delay, lead) in [(false, 0.1), (true, 0.2)] {
+        let mut s = settings(true, false);
+        s.delay_compensation = delay;
+        assert_eq!(obstacle_lead_time(&s), lead);
+        let mut c = Nmpc::new(s.clone()).unwrap();
+        let r = c.step(&x0, &Input::zeros()).unwrap();
+        assert!(
+            matches!(r.status, SolveStatus::Solved | SolveStatus::Inexact),
+            "{r:?}"
+        );
+        let moved = clearance_to_moved(&s, &c);
+        let kept = s.clearance_margin + speed * lead;
+        // the grown circle is what bounds the plan: it touches it
+        assert!(
+            moved >= kept - 1e-6 && moved < kept + 0.01,
+            "{delay}: {moved} vs {kept}"
+        );
+    }
+    // A circle at rest is not grown.
+    let mut s = settings(false, false);
+    s.delay_compensation = true;
+    let mut c = Nmpc::new(s.clone()).unwrap();
+    let r = c.step(&x0, &Input::zeros()).unwrap();
+    assert!(r.predicted_clearance >= s.clearance_margin - 1e-6);
+    assert!(r.predicted_clearance < s.clearance_margin + 0.01, "{r:?}");
 }
 
 #[test]

@@ -316,7 +316,13 @@ fn a_target_change_from_above_left_to_below_right_converges_clear() {
     )
     .unwrap();
     let since = second.converged_since(0.05);
-    assert!(since.is_some_and(|t| t <= 20.0), "{since:?} {:?}", second.final_state);
-    let clearance = first.min_plant_clearance().min(second.min_plant_clearance());
+    assert!(
+        since.is_some_and(|t| t <= 20.0),
+        "{since:?} {:?}",
+        second.final_state
+    );
+    let clearance = first
+        .min_plant_clearance()
+        .min(second.min_plant_clearance());
     assert!(clearance >= 0.0, "{clearance}");
 }

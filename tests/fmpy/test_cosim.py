@@ -141,12 +141,6 @@ def test_jacobi_applies_the_init_time_command_first_and_each_solve_one_step_late
 #: strict xfail until the NMPC's local-solution sensitivity is fixed (issue 3).
 DIVERGING_LOCAL_SOLUTION = {"A_N30_Q15"}
 
-#: Known: on the moving-obstacle task a Jacobi master applies each command one step late, and the
-#: obstacle's turn at its 1 s waypoint (unpredictable: the plan assumes constant velocity) leaves the
-#: arm no escape at t = 1.1 s: status 2 announced, the plant touches the circle (-42 mm). Gauss-Seidel
-#: keeps clear (6 mm). Kept as a strict xfail until the controller plans for an obstacle that may turn.
-JACOBI_MOVING_CONTACT = {"task_moving_obstacle"}
-
 
 @pytest.mark.parametrize(
     "name",
@@ -156,11 +150,6 @@ JACOBI_MOVING_CONTACT = {"task_moving_obstacle"}
             marks=pytest.mark.xfail(strict=True, reason="A N=30: another local SQP solution at t = 1.3 s"),
         )
         if n in DIVERGING_LOCAL_SOLUTION
-        else pytest.param(
-            n,
-            marks=pytest.mark.xfail(strict=True, reason="moving obstacle, Jacobi: the plant touches it after its turn"),
-        )
-        if n in JACOBI_MOVING_CONTACT
         else n
         for n in CONVERGING
     ],
