@@ -106,7 +106,7 @@ SCENARIO_KEYS = (
 MOTION_KEYS = ("obstacle", "velocity", "waypoints")
 EXPECTATIONS = (
     "converged", "max_convergence_time", "max_final_error", "infeasible_at_start", "clearance_nonnegative",
-    "u_within_limits", "omega_within_limits", "target_reported",
+    "u_within_limits", "omega_within_limits", "target_reported", "settled",
 )
 #: the tuning of the controller: the task suite's scenarios (``task_*``) give these the FMU's own
 #: start values, the paper's scenarios the paper's (``[common.controller]``)
@@ -886,7 +886,8 @@ def checks(result, scenario=None):
     ``inexact_steps`` (status 1), ``infeasible_at_start`` (the first solve has status 2),
     ``first_feasible_time`` (first solve with status 0 or 1), ``target_reported`` (status 5 on some
     step and the controller's warning that the target is not reachable), ``target_unreachable_steps``
-    (status 5).
+    (status 5), ``settled`` (at rest where it ends: |x - x_end| < tol, speeds in it, for the last
+    second; what a reported target's substitute must come to).
     """
     data = result.data if isinstance(result, Result) else result
     sc = scenario or result.scenario
@@ -897,6 +898,10 @@ def checks(result, scenario=None):
     outside = np.flatnonzero(~inside)
     first_in = 0 if outside.size == 0 else outside[-1] + 1
     converged = first_in < len(t) and t[-1] - t[first_in] >= CONVERGENCE_HOLD - 1e-9
+    end = np.column_stack([wrap(data["theta1"] - data["theta1"][-1]), data["omega1"],
+                           wrap(data["theta2"] - data["theta2"][-1]), data["omega2"]])
+    last = t >= t[-1] - CONVERGENCE_HOLD - 1e-9
+    settled = t[-1] - t[0] >= CONVERGENCE_HOLD - 1e-9 and bool(np.all(np.linalg.norm(end[last], axis=1) < CONVERGENCE_TOL))
     clearance = data["clearance"]
     negative = [(float(t[i]), float(clearance[i])) for i in np.flatnonzero(clearance < 0)]
 
@@ -942,6 +947,7 @@ def checks(result, scenario=None):
         "first_feasible_time": float(t[feasible[0]]) if feasible.size else None,
         "target_reported": reported,
         "target_unreachable_steps": int(np.sum(status == STATUS_TARGET_UNREACHABLE)),
+        "settled": settled,
     }
 
 
@@ -965,6 +971,7 @@ def mismatches(chk, scenario):
             "u_within_limits": chk["u_within_limits"],
             "omega_within_limits": chk["omega_within_limits"],
             "target_reported": chk["target_reported"],
+            "settled": chk["settled"],
         }.get(key)
         if got is None:
             raise KeyError(f"scenario {scenario['name']!r}: unknown expectation {key!r}")

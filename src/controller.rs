@@ -135,7 +135,9 @@ pub struct TargetCheck {
     pub problem: TargetProblem,
     /// The goal used instead: the configuration nearest the target (in the two angles) whose arm
     /// keeps [`SUBSTITUTE_CLEARANCE`] from every obstacle and whose holding input is within
-    /// [`SUBSTITUTE_TORQUE_FRACTION`] of the limits; `None` when no configuration is.
+    /// [`SUBSTITUTE_TORQUE_FRACTION`] of the limits; `None` when no configuration is. After
+    /// [`HOPELESS_STEPS_TO_HOLD`] hopeless steps towards it, the one the controller turns to
+    /// instead (in link 1's holdable band, or where the arm is: [`reachable_substitute`]).
     pub substitute: Option<[f64; 2]>,
 }
 
@@ -215,6 +217,77 @@ fn nearest_acceptable(s: &Settings, center: [f64; 2]) -> Option<[f64; 2]> {
         }
     }
     best.map(|(_, q)| q)
+}
+
+/// The interval of link 1's angle around `theta1` (that lift) in which the arm at rest, with
+/// link 2 at `theta2`, holds link 1 within [`SUBSTITUTE_TORQUE_FRACTION`] of its torque limit
+/// (in steps of [`SUBSTITUTE_STEP`], at most one turn); `None` when `theta1` itself is not.
+fn link1_band(s: &Settings, theta1: f64, theta2: f64) -> Option<[f64; 2]> {
+    let holds = |a: f64| {
+        let u = s.arm.holding_input(&State::new(a, 0.0, theta2, 0.0));
+        u[0].abs() <= SUBSTITUTE_TORQUE_FRACTION * s.u_max[0]
+    };
+    if !holds(theta1) {
+        return None;
+    }
+    let steps = (PI / SUBSTITUTE_STEP).ceil() as i64;
+    let edge = |dir: f64| {
+        let mut k = 0;
+        while k < steps && holds(theta1 + dir * (k + 1) as f64 * SUBSTITUTE_STEP) {
+            k += 1;
+        }
+        theta1 + dir * k as f64 * SUBSTITUTE_STEP
+    };
+    Some([edge(-1.0), edge(1.0)])
+}
+
+/// The configuration nearest `center` (Euclidean in the two angles, wrapped) whose link 1 angle
+/// lies in `band` (on its grid of [`SUBSTITUTE_STEP`]) and that is clear and holdable as in
+/// [`nearest_acceptable`].
+fn nearest_acceptable_in(s: &Settings, center: [f64; 2], band: [f64; 2]) -> Option<[f64; 2]> {
+    let h = SUBSTITUTE_STEP;
+    let n1 = ((band[1] - band[0]) / h).round() as i64;
+    let n2 = (PI / h).ceil() as i64;
+    let mut best: Option<(f64, [f64; 2])> = None;
+    for i in 0..=n1 {
+        let a = band[0] + i as f64 * h;
+        let d1 = wrap_angle(a - center[0]).abs();
+        for j in 0..=n2 {
+            let db = j as f64 * h;
+            let d = d1.hypot(db);
+            // further from the target along link 2 only gets further: the next link 1 angle
+            if best.is_some_and(|(bd, _)| bd <= d) {
+                break;
+            }
+            let found = [center[1] + db, center[1] - db]
+                .into_iter()
+                .take(if j == 0 { 1 } else { 2 })
+                .map(|b| [a, b])
+                .find(|&q| acceptable_goal(s, q, SUBSTITUTE_CLEARANCE, SUBSTITUTE_TORQUE_FRACTION));
+            if let Some(q) = found {
+                best = Some((d, q));
+                break;
+            }
+        }
+    }
+    best.map(|(_, q)| q)
+}
+
+/// The goal after [`HOPELESS_STEPS_TO_HOLD`] hopeless steps towards `goal` from `x`: the
+/// configuration nearest the target that is clear, holdable and in the holdable band of link 1
+/// the arm is in ([`link1_band`], [`nearest_acceptable_in`]), i.e. one it reaches without letting
+/// link 1 fall through angles where its torque cannot hold it; when that is `goal` itself, or
+/// there is none, the clear holdable configuration nearest the arm (it stays).
+fn reachable_substitute(s: &Settings, goal: [f64; 2], x: &State) -> [f64; 2] {
+    let here = [x[0], x[2]];
+    let in_band = link1_band(s, here[0], here[1])
+        .and_then(|band| nearest_acceptable_in(s, s.target, band))
+        .filter(|q| wrap_angle(q[0] - goal[0]).hypot(wrap_angle(q[1] - goal[1])) > SUBSTITUTE_STEP);
+    let stay = || {
+        let ok = acceptable_goal(s, here, SUBSTITUTE_CLEARANCE, SUBSTITUTE_TORQUE_FRACTION);
+        ok.then_some(here).or_else(|| nearest_acceptable(s, here))
+    };
+    in_band.or_else(stay).unwrap_or(goal)
 }
 
 /// The goal for `s`: its target, or the substitute of an unreachable one (the target itself when
@@ -967,19 +1040,9 @@ impl Nmpc {
                 self.hopeless_steps = 0;
             }
             if self.target_check.is_some() && self.hopeless_steps >= HOPELESS_STEPS_TO_HOLD {
-                let here = [x_start[0], x_start[2]];
-                let ok = acceptable_goal(
-                    &self.settings,
-                    here,
-                    SUBSTITUTE_CLEARANCE,
-                    SUBSTITUTE_TORQUE_FRACTION,
-                );
-                if let Some(q) = ok
-                    .then_some(here)
-                    .or_else(|| nearest_acceptable(&self.settings, here))
-                {
-                    self.goal = q;
-                }
+                let goal = reachable_substitute(&self.settings, self.goal, &x_start);
+                self.set_substitute(goal);
+                report.target_check = self.target_check;
                 self.hopeless_steps = 0;
             }
             report.cost = self.ocp.cost(&self.traj);
@@ -1051,6 +1114,18 @@ impl Nmpc {
             predict(x)
         };
         self.expected_from_rejected = report.rejected.and_then(|r| predict(&r.measured));
+    }
+
+    /// Make `goal` the goal, and the substitute the target check reports when it has one.
+    fn set_substitute(&mut self, goal: [f64; 2]) {
+        self.goal = goal;
+        if let Some(c) = self
+            .target_check
+            .as_mut()
+            .filter(|c| c.substitute.is_some())
+        {
+            c.substitute = Some(goal);
+        }
     }
 
     /// Warm start from the planner (allocates: only on cold starts).
@@ -1306,7 +1381,7 @@ impl Nmpc {
         }
         self.update_settings(s)?;
         self.plan_valid = plan_valid;
-        self.goal = goal;
+        self.set_substitute(goal);
         self.hopeless_steps = hopeless_steps;
         self.target_lift = target_lift;
         self.traj = traj;

@@ -163,7 +163,14 @@ fn a_target_in_an_obstacle_is_reported_every_step_and_the_arm_stays_clear() {
         ..Settings::fmu_default()
     };
     let x0 = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
-    let run = closed_loop::run(&s, x0, 15.0).unwrap();
+    let mut nmpc = Nmpc::new(s.clone()).unwrap();
+    let first_goal = nmpc.goal();
+    let run = closed_loop::run_with(
+        &mut nmpc,
+        x0,
+        &closed_loop::ClosedLoopConfig::matching(&s, 15.0),
+    )
+    .unwrap();
     assert!(
         run.records
             .iter()
@@ -171,31 +178,35 @@ fn a_target_in_an_obstacle_is_reported_every_step_and_the_arm_stays_clear() {
     );
     let clearance = run.min_plant_clearance();
     assert!(clearance >= 0.0, "{clearance}");
-    // Its plans to the substitute cut into the obstacle (the SQP's local infeasibility): it
-    // brakes on those steps instead of following them.
+    // Its plans to the first substitute, below left of the circle, cut into the obstacle (link 1
+    // falls through the angles its torque cannot hold): it brakes on those steps instead of
+    // following them.
+    let hopeless: Vec<_> = run
+        .records
+        .iter()
+        .filter(|r| r.report.stop == StopReason::Hopeless)
+        .collect();
+    assert_eq!(hopeless.len(), HOPELESS_STEPS_TO_HOLD as usize);
+    assert!(hopeless.iter().all(|r| r.report.fallback.is_some()));
+    // Then it heads for the configuration nearest the target within link 1's holdable band at
+    // the top (|cos theta1| <= 0.9 u1_max / ((M1 + M2) g L1)), link 2 hanging, and comes to rest
+    // there, clear.
+    let goal = nmpc.goal();
+    assert_ne!(goal, first_goal);
+    let edge = (0.9 * s.u_max[0] / (2.0 * 9.81)).acos();
+    let from_target = arm_model::wrap_angle(goal[0] - s.target[0]).abs();
+    assert!((from_target - (FRAC_PI_2 + edge)).abs() < 0.006, "{goal:?}");
     assert!(
-        run.records
-            .iter()
-            .filter(|r| r.report.stop == StopReason::Hopeless)
-            .all(|r| r.report.fallback.is_some())
+        arm_model::wrap_angle(goal[1] - s.target[1]).abs() < 0.006,
+        "{goal:?}"
     );
-    // After HOPELESS_STEPS_TO_HOLD such steps it holds the clear, holdable configuration it is at
-    // (the top): every later step is solved, without slack, in a few iterations.
-    let later = &run.records[HOPELESS_STEPS_TO_HOLD as usize..];
+    let hold = s.arm.holding_input(&State::new(goal[0], 0.0, goal[1], 0.0));
+    assert!(hold[0].abs() <= 0.9 * s.u_max[0] + 1e-9, "{hold:?}");
+    let at_goal = arm_nmpc::controller::wrapped_error(&run.final_state, goal);
+    assert!(at_goal < 0.05, "{at_goal} {:?}", run.final_state);
     assert!(
-        later
-            .iter()
-            .all(|r| r.report.status == SolveStatus::Solved && r.report.iterations <= 5),
-        "{:?}",
-        later
-            .iter()
-            .map(|r| (r.t, r.report.stop, r.report.iterations))
-            .collect::<Vec<_>>()
-    );
-    let end = run.final_state;
-    assert!(
-        (end[0] - FRAC_PI_2).abs() < 1e-3 && (end[2] - FRAC_PI_2).abs() < 1e-3,
-        "{end:?}"
+        arm_nmpc::controller::wrapped_error(&run.records[100].x, goal) < 0.05,
+        "at rest there by 10 s"
     );
 }
 

@@ -494,6 +494,8 @@ impl Controller {
             }
             self.logged_status = status;
         }
+        // the controller may turn to another substitute after hopeless steps: say so
+        self.log_target(log);
         Ok(())
     }
 }

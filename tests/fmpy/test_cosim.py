@@ -69,6 +69,16 @@ def test_checks_need_the_ball_held_to_the_end_for_a_second(sc):
     assert chk["converged"] and chk["convergence_time"] == pytest.approx(5.1)
 
 
+def test_checks_settled_needs_rest_anywhere_for_the_last_second(sc):
+    theta = np.concatenate([np.linspace(math.pi / 2, 2.0, 5), np.full(11, 2.0)])  # at rest from 0.4 s
+    chk = cosim.checks(trajectory(theta), sc)
+    assert chk["settled"] is True and chk["converged"] is False  # at rest, not at the target
+    assert cosim.checks(trajectory(theta[:-2]), sc)["settled"] is False  # at rest for 0.9 s only
+    assert cosim.checks(trajectory(theta, omega=0.04), sc)["settled"] is False  # still moving
+    assert cosim.checks(trajectory(np.full(20, GOAL)), sc)["settled"] is True
+    assert cosim.mismatches(chk, dict(sc, expect={"settled": True, "converged": False})) == []
+
+
 def test_checks_speed_counts_in_the_error(sc):
     chk = cosim.checks(trajectory(np.full(50, GOAL), omega=0.04), sc)  # |e| = 0.04 sqrt 2 > 0.05
     assert chk["converged"] is False
