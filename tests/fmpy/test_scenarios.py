@@ -85,12 +85,14 @@ def test_clearance_nonnegative_unless_constraints_removed(run):
 def test_converged_runs_end_at_the_reachable_goal(run):
     sc, res, chk = run
     paper = SCENARIOS[DEFAULT]
-    paper_task = sc["target"] == paper["target"] and sc["x0"] == paper["x0"]
+    # the target the run ends at: the last of a target sequence
+    target = list(cosim.final_target(sc))
+    paper_task = target == list(paper["target"]) and sc["x0"] == paper["x0"]
     if not chk["converged"] or not paper_task:
         return
     d = res.data[-1]
     # the paper's task: counter-clockwise through pi: theta1 ends at target + 2 pi k with k != 0 (DESIGN.md section 2)
-    k = (d["theta1"] - sc["target"][0]) / (2 * math.pi)
+    k = (d["theta1"] - target[0]) / (2 * math.pi)
     assert abs(k - round(k)) < 0.01 and round(k) != 0, f"{sc['name']}: theta1 ended at {d['theta1']}"
 
 
