@@ -560,6 +560,8 @@ pub struct Checks {
     pub first_feasible_time: Option<f64>,
     /// Some step reported the target as not reachable (status 5).
     pub target_reported: bool,
+    /// At rest where the run ends (|x - x_end| < tol, angles wrapped) for the last second.
+    pub settled: bool,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -596,6 +598,20 @@ pub fn checks(run: &Run, scenario: &Scenario) -> Result<Checks, String> {
     let last_t = rows[rows.len() - 1].time;
     let converged =
         first_in < rows.len() && last_t - rows[first_in].time >= CONVERGENCE_HOLD - 1e-9;
+    let end = &rows[rows.len() - 1].plant;
+    let settled = last_t - rows[0].time >= CONVERGENCE_HOLD - 1e-9
+        && rows
+            .iter()
+            .filter(|r| r.time >= last_t - CONVERGENCE_HOLD - 1e-9)
+            .all(|r| {
+                let e = [
+                    wrap(r.plant[0] - end[0]),
+                    r.plant[1],
+                    wrap(r.plant[2] - end[2]),
+                    r.plant[3],
+                ];
+                (((e[0] * e[0] + e[1] * e[1]) + e[2] * e[2]) + e[3] * e[3]).sqrt() < CONVERGENCE_TOL
+            });
     let clearance: Vec<f64> = rows.iter().map(|r| r.column("clearance")).collect();
     let negative_clearance = rows
         .iter()
@@ -659,6 +675,7 @@ pub fn checks(run: &Run, scenario: &Scenario) -> Result<Checks, String> {
             .find(|r| r.status == 0 || r.status == 1)
             .map(|r| r.time),
         target_reported: count(STATUS_TARGET_UNREACHABLE) > 0,
+        settled,
     })
 }
 
@@ -707,6 +724,7 @@ pub fn mismatches(chk: &Checks, scenario: &Scenario) -> Result<Vec<String>, Stri
             "u_within_limits" => chk.u_within_limits,
             "omega_within_limits" => chk.omega_within_limits,
             "target_reported" => chk.target_reported,
+            "settled" => chk.settled,
             other => {
                 return Err(format!(
                     "scenario {:?}: unknown expectation {other:?}",

@@ -37,7 +37,7 @@ const SCENARIO_KEYS: [&str; 14] = [
     "targets",
 ];
 const MOTION_KEYS: [&str; 3] = ["obstacle", "velocity", "waypoints"];
-const EXPECTATIONS: [&str; 8] = [
+const EXPECTATIONS: [&str; 9] = [
     "converged",
     "max_convergence_time",
     "max_final_error",
@@ -46,6 +46,7 @@ const EXPECTATIONS: [&str; 8] = [
     "u_within_limits",
     "omega_within_limits",
     "target_reported",
+    "settled",
 ];
 /// Controller parameters the harness derives from scenario fields other than `controller`.
 const DERIVED_BY_HARNESS: [&str; 3] = ["target_theta1", "target_theta2", "delay_compensation"];
