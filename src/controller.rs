@@ -50,6 +50,9 @@ pub const BRAKING_GAIN: f64 = 2.0;
 /// the feasible optimum from rest at the top for N = 20, 25, 30 and Q = diag(1|15, 0, 1|15, 0)
 /// where 0.6, 0.7 and 1.0 each missed one.
 pub const ARRIVAL_FRACTION: f64 = 0.8;
+/// Time [s] along the horizon over which a moving obstacle's circle keeps growing with its speed
+/// ([`obstacle_growth`]): the time the arm needs to turn away from a circle that turned.
+pub const OBSTACLE_TUBE_TIME: f64 = 0.2;
 /// Substep of the delay-compensation prediction [s].
 pub const PREDICTION_SUBSTEP: f64 = 1e-3;
 
@@ -296,20 +299,6 @@ fn goal_of(s: &Settings, check: &Option<TargetCheck>) -> [f64; 2] {
     check.and_then(|c| c.substitute).unwrap_or(s.target)
 }
 
-/// The settings the OCP plans with: `s` with each moving obstacle's radius grown by
-/// `|v| * obstacle_lead_time(s)`, the distance it covers between the obstacle position the plan
-/// starts from and the end of the command the plan commits, so that a change of its velocity by up
-/// to its speed (a stop or a turn), which the constant-velocity prediction cannot foresee, stays
-/// outside the circle the arm keeps clear of until the next plan can answer it.
-fn ocp_settings(s: &Settings) -> Settings {
-    let mut o = s.clone();
-    let lead = obstacle_lead_time(s);
-    for (c, v) in o.obstacles.iter_mut().zip(&s.obstacle_velocities) {
-        c.r += v.norm() * lead;
-    }
-    o
-}
-
 /// Time [s] from the obstacle positions a plan starts from to the end of its first command: one
 /// `dt`, and one more with delay compensation, whose command reaches the plant a step late.
 pub fn obstacle_lead_time(s: &Settings) -> f64 {
@@ -318,6 +307,15 @@ pub fn obstacle_lead_time(s: &Settings) -> f64 {
     } else {
         s.dt
     }
+}
+
+/// How much [m] the plan grows the circle of an obstacle moving at `speed` [m/s] at a node `t`
+/// [s] into the horizon: by what it covers in the lead time ([`obstacle_lead_time`]) and, along the
+/// horizon, in up to [`OBSTACLE_TUBE_TIME`] more, so that a change of its velocity by up to its
+/// speed (a stop or a turn), which the constant-velocity prediction cannot foresee, stays outside
+/// the circle the arm keeps clear of while the command is on its way and the next plans turn it.
+pub fn obstacle_growth(s: &Settings, speed: f64, t: f64) -> f64 {
+    speed * (obstacle_lead_time(s) + t.clamp(0.0, OBSTACLE_TUBE_TIME))
 }
 
 /// `s` with its target replaced by `goal` (what the minimum-time search plans to).
@@ -675,7 +673,7 @@ impl Nmpc {
         settings.validate()?;
         let target_check = check_target(&settings);
         let goal = goal_of(&settings, &target_check);
-        let mut ocp = Ocp::new(&ocp_settings(&settings));
+        let mut ocp = Ocp::new(&settings);
         let qp = build_qp(
             &mut ocp,
             factory.unwrap_or(factory_for(settings.solver.qp_solver)),
@@ -867,7 +865,7 @@ impl Nmpc {
         let target_check = check_target(&settings);
         let goal = goal_of(&settings, &target_check);
         let mut ocp = self.ocp.clone();
-        ocp.set_settings(&ocp_settings(&settings));
+        ocp.set_settings(&settings);
         let factory = self
             .factory
             .unwrap_or(factory_for(settings.solver.qp_solver));

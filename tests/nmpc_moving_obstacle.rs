@@ -5,7 +5,7 @@
 use std::f64::consts::FRAC_PI_2;
 
 use arm_model::{Circle, Obstacle, clearance};
-use arm_nmpc::controller::obstacle_lead_time;
+use arm_nmpc::controller::{OBSTACLE_TUBE_TIME, obstacle_growth, obstacle_lead_time};
 use arm_nmpc::{Input, Nmpc, Settings, SolveStatus, State};
 use nalgebra::Vector2;
 
@@ -74,28 +74,44 @@ fn the_plan_keeps_clear_of_where_a_moving_circle_will_be() {
     );
 }
 
-/// The plan keeps the margin plus what the circle covers in the lead time (one `dt`, two with
-/// delay compensation) from where it will be: room for a turn the plan cannot foresee.
+/// The plan keeps the margin plus the circle's growth from where it will be: what it covers in
+/// the lead time (one `dt`, two with delay compensation) and, along the horizon, in up to
+/// `OBSTACLE_TUBE_TIME` more: room for a turn the plan cannot foresee.
 #[test]
-fn a_moving_circle_is_kept_clear_by_what_it_covers_in_the_lead_time() {
+fn a_moving_circle_is_kept_clear_by_its_growth() {
     let x0 = State::new(FRAC_PI_2 + 0.1, 0.0, FRAC_PI_2 + 0.1, 0.0);
-    let speed = falling().1.norm();
+    // slower than `falling`: its plan stays feasible with the grown circle
+    let (circle, v) = (falling().0, 0.4 * falling().1);
+    let speed = v.norm();
     for (delay, lead) in [(false, 0.1), (true, 0.2)] {
         let mut s = settings(true, false);
+        s.obstacle_velocities[1] = v;
         s.delay_compensation = delay;
         assert_eq!(obstacle_lead_time(&s), lead);
+        let t_far = 10.0 * s.dt;
+        let grown = obstacle_growth(&s, speed, t_far);
+        assert!((grown - speed * (lead + OBSTACLE_TUBE_TIME)).abs() < 1e-12);
+        assert!((obstacle_growth(&s, speed, 0.0) - speed * lead).abs() < 1e-12);
         let mut c = Nmpc::new(s.clone()).unwrap();
         let r = c.step(&x0, &Input::zeros()).unwrap();
         assert!(
             matches!(r.status, SolveStatus::Solved | SolveStatus::Inexact),
             "{r:?}"
         );
-        let moved = clearance_to_moved(&s, &c);
-        let kept = s.clearance_margin + speed * lead;
-        // the grown circle is what bounds the plan: it touches it
+        // every node keeps the margin from the grown circle, and the plan's reported clearance
+        // is to the grown one
+        let (mut spare, mut lowest) = (f64::INFINITY, f64::INFINITY);
+        for (i, x) in c.plan().xs[1..].iter().enumerate() {
+            let t = (i + 1) as f64 * s.dt;
+            let h = clearance(&s.arm, x, &[circle.translated(&(v * t))]);
+            let fixed = clearance(&s.arm, x, &s.obstacles[..1]);
+            spare = spare.min(h - s.clearance_margin - obstacle_growth(&s, speed, t));
+            lowest = lowest.min(fixed).min(h - obstacle_growth(&s, speed, t));
+        }
+        assert!(spare >= -1e-6, "{delay}: {spare}");
         assert!(
-            moved >= kept - 1e-6 && moved < kept + 0.01,
-            "{delay}: {moved} vs {kept}"
+            (r.predicted_clearance - lowest).abs() < 1e-9,
+            "{delay}: {r:?} {lowest}"
         );
     }
     // A circle at rest is not grown.

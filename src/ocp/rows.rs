@@ -6,10 +6,18 @@ use super::*;
 
 /// The obstacle constraints of one node in the optimiser's form `h = d - r - margin >= 0` [m], each
 /// (link, obstacle) pair with its gradient, into `out` (cleared first; link 1 first, as arm_model),
-/// at node `k`: each obstacle where its velocity takes it by then.
+/// at node `k`: each obstacle where its velocity takes it by then, a moving one's circle grown by
+/// [`crate::controller::obstacle_growth`].
 pub(super) fn obstacle_rows(s: &Settings, k: usize, x: &State, out: &mut Vec<ClearanceConstraint>) {
     let (v, t) = (&s.obstacle_velocities, k as f64 * s.dt);
     clearance_constraints_at(&s.arm, x, &s.obstacles, v, t, s.clearance_margin, out);
+    for c in out.iter_mut() {
+        if let Some(vi) = v.get(c.obstacle) {
+            let grown = crate::controller::obstacle_growth(s, vi.norm(), t);
+            c.value -= grown;
+            c.clearance -= grown;
+        }
+    }
 }
 
 /// The margin ramp (m(0), m(1)) of interval k's swept rows ([`crate::swept`]): on the applied
