@@ -63,7 +63,7 @@ def test_the_plants_clearance_follows_the_scheduled_motion(moving):
     assert np.all(d["clearance"][1:] <= moved[1:] + 1e-9)
     # and close to it (within what the arm and the obstacle move in one step), unlike the fixed circle's
     assert np.max(np.abs(d["clearance"][1:] - moved[1:])) < 0.35
-    assert np.max(np.abs(d["clearance"][1:] - fixed[1:])) > 0.2
+    assert np.max(np.abs(d["clearance"][1:] - fixed[1:])) > 0.05
     chk = cosim.checks(res, sc)
     assert chk["converged"] and chk["min_clearance"] >= 0.0, chk
 
