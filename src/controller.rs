@@ -862,8 +862,15 @@ impl Nmpc {
         let geometry_changed = settings.arm != self.settings.arm
             || settings.obstacles != self.settings.obstacles
             || settings.clearance_margin != self.settings.clearance_margin;
-        let target_check = check_target(&settings);
-        let goal = goal_of(&settings, &target_check);
+        let mut target_check = check_target(&settings);
+        let mut goal = goal_of(&settings, &target_check);
+        if let Some(c) = target_check
+            .as_mut()
+            .filter(|_| self.keeps_turned_substitute(&settings))
+        {
+            goal = self.goal;
+            c.substitute = Some(goal);
+        }
         let mut ocp = self.ocp.clone();
         ocp.set_settings(&settings);
         let factory = self
@@ -1112,6 +1119,25 @@ impl Nmpc {
             predict(x)
         };
         self.expected_from_rejected = report.rejected.and_then(|r| predict(&r.measured));
+    }
+
+    /// Whether the goal stays through a change to `settings`: it is a substitute the controller
+    /// turned to after hopeless steps ([`reachable_substitute`]), the target is the same and
+    /// still reported, and the goal is still clear and holdable (a moving obstacle changes the
+    /// settings every step; the first substitute would bring back the hopeless steps).
+    fn keeps_turned_substitute(&self, settings: &Settings) -> bool {
+        let Some(old) = self.target_check.filter(|c| c.substitute.is_some()) else {
+            return false;
+        };
+        let first = nearest_acceptable(&self.settings, old.target);
+        settings.target == self.settings.target
+            && first.is_some_and(|q| q != self.goal)
+            && acceptable_goal(
+                settings,
+                self.goal,
+                SUBSTITUTE_CLEARANCE,
+                SUBSTITUTE_TORQUE_FRACTION,
+            )
     }
 
     /// Make `goal` the goal, and the substitute the target check reports when it has one.

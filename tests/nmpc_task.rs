@@ -211,6 +211,37 @@ fn a_target_in_an_obstacle_is_reported_every_step_and_the_arm_stays_clear() {
 }
 
 #[test]
+fn the_substitute_turned_to_stays_while_an_obstacle_moves() {
+    // A small circle drifting far out of reach: the settings change every step.
+    let mut s = Settings {
+        obstacles: vec![circle(0.0, -1.2, 0.3), circle(2.5, 2.5, 0.1)],
+        ..Settings::fmu_default()
+    };
+    s.obstacle_velocities = vec![Vector2::zeros(), Vector2::new(0.0, 0.01)];
+    let x0 = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
+    let mut nmpc = Nmpc::new(s.clone()).unwrap();
+    let first_goal = nmpc.goal();
+    let run = closed_loop::run_with(
+        &mut nmpc,
+        x0,
+        &closed_loop::ClosedLoopConfig::matching(&s, 12.0),
+    )
+    .unwrap();
+    let goal = nmpc.goal();
+    assert_ne!(goal, first_goal);
+    assert_eq!(nmpc.target_check().and_then(|c| c.substitute), Some(goal));
+    let hopeless = run
+        .records
+        .iter()
+        .filter(|r| r.report.stop == StopReason::Hopeless)
+        .count();
+    assert_eq!(hopeless, HOPELESS_STEPS_TO_HOLD as usize);
+    assert!(run.min_plant_clearance() >= 0.0);
+    let at_goal = arm_nmpc::controller::wrapped_error(&run.final_state, goal);
+    assert!(at_goal < 0.05, "{at_goal} {:?}", run.final_state);
+}
+
+#[test]
 fn a_hopeless_step_stops_after_elastic_iterations() {
     // B, N = 10, eps = 0.01 from the top: the terminal set is out of reach in 1 s (DESIGN.md 2).
     let mut s = Settings {
