@@ -163,7 +163,14 @@ fn a_target_in_an_obstacle_is_reported_every_step_and_the_arm_stays_clear() {
         ..Settings::fmu_default()
     };
     let x0 = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
-    let run = closed_loop::run(&s, x0, 15.0).unwrap();
+    let mut nmpc = Nmpc::new(s.clone()).unwrap();
+    let first_goal = nmpc.goal();
+    let run = closed_loop::run_with(
+        &mut nmpc,
+        x0,
+        &closed_loop::ClosedLoopConfig::matching(&s, 15.0),
+    )
+    .unwrap();
     assert!(
         run.records
             .iter()
@@ -171,32 +178,67 @@ fn a_target_in_an_obstacle_is_reported_every_step_and_the_arm_stays_clear() {
     );
     let clearance = run.min_plant_clearance();
     assert!(clearance >= 0.0, "{clearance}");
-    // Its plans to the substitute cut into the obstacle (the SQP's local infeasibility): it
-    // brakes on those steps instead of following them.
+    // Its plans to the first substitute, below left of the circle, cut into the obstacle (link 1
+    // falls through the angles its torque cannot hold): it brakes on those steps instead of
+    // following them.
+    let hopeless: Vec<_> = run
+        .records
+        .iter()
+        .filter(|r| r.report.stop == StopReason::Hopeless)
+        .collect();
+    assert_eq!(hopeless.len(), HOPELESS_STEPS_TO_HOLD as usize);
+    assert!(hopeless.iter().all(|r| r.report.fallback.is_some()));
+    // Then it heads for the configuration nearest the target within link 1's holdable band at
+    // the top (|cos theta1| <= 0.9 u1_max / ((M1 + M2) g L1)), link 2 hanging, and comes to rest
+    // there, clear.
+    let goal = nmpc.goal();
+    assert_ne!(goal, first_goal);
+    let edge = (0.9 * s.u_max[0] / (2.0 * 9.81)).acos();
+    let from_target = arm_model::wrap_angle(goal[0] - s.target[0]).abs();
+    assert!((from_target - (FRAC_PI_2 + edge)).abs() < 0.006, "{goal:?}");
     assert!(
-        run.records
-            .iter()
-            .filter(|r| r.report.stop == StopReason::Hopeless)
-            .all(|r| r.report.fallback.is_some())
+        arm_model::wrap_angle(goal[1] - s.target[1]).abs() < 0.006,
+        "{goal:?}"
     );
-    // After HOPELESS_STEPS_TO_HOLD such steps it holds the clear, holdable configuration it is at
-    // (the top): every later step is solved, without slack, in a few iterations.
-    let later = &run.records[HOPELESS_STEPS_TO_HOLD as usize..];
+    let hold = s.arm.holding_input(&State::new(goal[0], 0.0, goal[1], 0.0));
+    assert!(hold[0].abs() <= 0.9 * s.u_max[0] + 1e-9, "{hold:?}");
+    let at_goal = arm_nmpc::controller::wrapped_error(&run.final_state, goal);
+    assert!(at_goal < 0.05, "{at_goal} {:?}", run.final_state);
     assert!(
-        later
-            .iter()
-            .all(|r| r.report.status == SolveStatus::Solved && r.report.iterations <= 5),
-        "{:?}",
-        later
-            .iter()
-            .map(|r| (r.t, r.report.stop, r.report.iterations))
-            .collect::<Vec<_>>()
+        arm_nmpc::controller::wrapped_error(&run.records[100].x, goal) < 0.05,
+        "at rest there by 10 s"
     );
-    let end = run.final_state;
-    assert!(
-        (end[0] - FRAC_PI_2).abs() < 1e-3 && (end[2] - FRAC_PI_2).abs() < 1e-3,
-        "{end:?}"
-    );
+}
+
+#[test]
+fn the_substitute_turned_to_stays_while_an_obstacle_moves() {
+    // A small circle drifting far out of reach: the settings change every step.
+    let mut s = Settings {
+        obstacles: vec![circle(0.0, -1.2, 0.3), circle(2.5, 2.5, 0.1)],
+        ..Settings::fmu_default()
+    };
+    s.obstacle_velocities = vec![Vector2::zeros(), Vector2::new(0.0, 0.01)];
+    let x0 = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
+    let mut nmpc = Nmpc::new(s.clone()).unwrap();
+    let first_goal = nmpc.goal();
+    let run = closed_loop::run_with(
+        &mut nmpc,
+        x0,
+        &closed_loop::ClosedLoopConfig::matching(&s, 12.0),
+    )
+    .unwrap();
+    let goal = nmpc.goal();
+    assert_ne!(goal, first_goal);
+    assert_eq!(nmpc.target_check().and_then(|c| c.substitute), Some(goal));
+    let hopeless = run
+        .records
+        .iter()
+        .filter(|r| r.report.stop == StopReason::Hopeless)
+        .count();
+    assert_eq!(hopeless, HOPELESS_STEPS_TO_HOLD as usize);
+    assert!(run.min_plant_clearance() >= 0.0);
+    let at_goal = arm_nmpc::controller::wrapped_error(&run.final_state, goal);
+    assert!(at_goal < 0.05, "{at_goal} {:?}", run.final_state);
 }
 
 #[test]
@@ -247,4 +289,82 @@ fn two_runs_give_identical_outputs() {
         }
         assert_eq!(a.final_state, b.final_state);
     }
+}
+
+/// Above left (clear, holdable), then below right, under the paper's obstacle (the suite's
+/// `task_target_change_below_right`).
+const ABOVE_LEFT: [f64; 2] = [FRAC_PI_2 + 0.4, FRAC_PI_2 + 1.0];
+const BELOW_RIGHT: [f64; 2] = [-FRAC_PI_2 + 0.45, -FRAC_PI_2 + 0.8];
+
+#[test]
+fn a_target_change_drops_the_plan_and_re_plans_from_the_guess_planner() {
+    let s = Settings {
+        target: ABOVE_LEFT,
+        ..Settings::fmu_default()
+    };
+    let mut nmpc = Nmpc::new(s.clone()).unwrap();
+    let x0 = State::new(ABOVE_LEFT[0], 0.0, ABOVE_LEFT[1], 0.0);
+    let first = nmpc.step(&x0, &Input::zeros()).unwrap();
+    assert!(first.cold_start);
+    nmpc.step(&x0, &Input::zeros()).unwrap();
+    assert!(nmpc.has_plan());
+    // A change of anything but the target keeps the plan (and warm starts from it).
+    let mut retuned = s.clone();
+    retuned.q[0] = 14.0;
+    nmpc.update_settings(retuned.clone()).unwrap();
+    assert!(nmpc.has_plan());
+    assert!(!nmpc.step(&x0, &Input::zeros()).unwrap().cold_start);
+    // A new target drops it: the next step plans from the guess planner, whose path fixes the
+    // target's lift (counter-clockwise past the obstacle: theta1 = 2 pi - 1.12).
+    let moved = Settings {
+        target: BELOW_RIGHT,
+        ..retuned
+    };
+    nmpc.update_settings(moved).unwrap();
+    assert!(!nmpc.has_plan());
+    let r = nmpc.step(&x0, &Input::zeros()).unwrap();
+    assert!(r.cold_start);
+    assert!(
+        (r.target[0] - (BELOW_RIGHT[0] + 2.0 * PI)).abs() < 1e-12,
+        "{:?}",
+        r.target
+    );
+}
+
+#[test]
+fn a_target_change_from_above_left_to_below_right_converges_clear() {
+    let s = Settings {
+        target: ABOVE_LEFT,
+        ..Settings::fmu_default()
+    };
+    let mut nmpc = Nmpc::new(s.clone()).unwrap();
+    let top = State::new(FRAC_PI_2, 0.0, FRAC_PI_2, 0.0);
+    let first = closed_loop::run_with(
+        &mut nmpc,
+        top,
+        &closed_loop::ClosedLoopConfig::matching(&s, 6.0),
+    )
+    .unwrap();
+    assert!(first.converged_since(0.05).is_some());
+    let changed = Settings {
+        target: BELOW_RIGHT,
+        ..s
+    };
+    nmpc.update_settings(changed.clone()).unwrap();
+    let second = closed_loop::run_with(
+        &mut nmpc,
+        first.final_state,
+        &closed_loop::ClosedLoopConfig::matching(&changed, 24.0),
+    )
+    .unwrap();
+    let since = second.converged_since(0.05);
+    assert!(
+        since.is_some_and(|t| t <= 20.0),
+        "{since:?} {:?}",
+        second.final_state
+    );
+    let clearance = first
+        .min_plant_clearance()
+        .min(second.min_plant_clearance());
+    assert!(clearance >= 0.0, "{clearance}");
 }

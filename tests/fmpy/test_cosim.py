@@ -69,6 +69,16 @@ def test_checks_need_the_ball_held_to_the_end_for_a_second(sc):
     assert chk["converged"] and chk["convergence_time"] == pytest.approx(5.1)
 
 
+def test_checks_settled_needs_rest_anywhere_for_the_last_second(sc):
+    theta = np.concatenate([np.linspace(math.pi / 2, 2.0, 5), np.full(11, 2.0)])  # at rest from 0.4 s
+    chk = cosim.checks(trajectory(theta), sc)
+    assert chk["settled"] is True and chk["converged"] is False  # at rest, not at the target
+    assert cosim.checks(trajectory(theta[:-2]), sc)["settled"] is False  # at rest for 0.9 s only
+    assert cosim.checks(trajectory(theta, omega=0.04), sc)["settled"] is False  # still moving
+    assert cosim.checks(trajectory(np.full(20, GOAL)), sc)["settled"] is True
+    assert cosim.mismatches(chk, dict(sc, expect={"settled": True, "converged": False})) == []
+
+
 def test_checks_speed_counts_in_the_error(sc):
     chk = cosim.checks(trajectory(np.full(50, GOAL), omega=0.04), sc)  # |e| = 0.04 sqrt 2 > 0.05
     assert chk["converged"] is False
@@ -141,12 +151,6 @@ def test_jacobi_applies_the_init_time_command_first_and_each_solve_one_step_late
 #: strict xfail until the NMPC's local-solution sensitivity is fixed (issue 3).
 DIVERGING_LOCAL_SOLUTION = {"A_N30_Q15"}
 
-#: Known: on the moving-obstacle task a Jacobi master applies each command one step late, and the
-#: obstacle's turn at its 1 s waypoint (unpredictable: the plan assumes constant velocity) leaves the
-#: arm no escape at t = 1.1 s: status 2 announced, the plant touches the circle (-42 mm). Gauss-Seidel
-#: keeps clear (6 mm). Kept as a strict xfail until the controller plans for an obstacle that may turn.
-JACOBI_MOVING_CONTACT = {"task_moving_obstacle"}
-
 
 @pytest.mark.parametrize(
     "name",
@@ -156,11 +160,6 @@ JACOBI_MOVING_CONTACT = {"task_moving_obstacle"}
             marks=pytest.mark.xfail(strict=True, reason="A N=30: another local SQP solution at t = 1.3 s"),
         )
         if n in DIVERGING_LOCAL_SOLUTION
-        else pytest.param(
-            n,
-            marks=pytest.mark.xfail(strict=True, reason="moving obstacle, Jacobi: the plant touches it after its turn"),
-        )
-        if n in JACOBI_MOVING_CONTACT
         else n
         for n in CONVERGING
     ],
