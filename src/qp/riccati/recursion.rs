@@ -45,6 +45,40 @@ pub(super) fn add_gpg(
     }
 }
 
+/// [`add_gpg`] for sizes known at compile time: P G in registers, the same sums in the same
+/// order (so the same numbers).
+#[inline(always)]
+pub(super) fn add_gpg_fixed<const NX1: usize, const NXD: usize>(
+    nz: usize,
+    pm: &[f64],
+    g: &[f64],
+    h: &mut [f64],
+) {
+    let pm = &pm[..NX1 * NX1];
+    let g = &g[..NX1 * NXD];
+    let mut pg = [[0.0f64; NX1]; NXD];
+    for (pgc, gc) in pg.iter_mut().zip(g.chunks_exact(NX1)) {
+        for (pmc, &gt) in pm.chunks_exact(NX1).zip(gc) {
+            for (o, &pv) in pgc.iter_mut().zip(pmc) {
+                *o += pv * gt;
+            }
+        }
+    }
+    for (b, pgc) in pg.iter().enumerate() {
+        for a in 0..=b {
+            let gc = &g[a * NX1..(a + 1) * NX1];
+            let mut acc = 0.0;
+            for (&x, &y) in gc.iter().zip(pgc) {
+                acc += x * y;
+            }
+            h[a + b * nz] += acc;
+            if a != b {
+                h[b + a * nz] += acc;
+            }
+        }
+    }
+}
+
 /// Cholesky of M_vv (in `h`, nz = nx + nv) into `l` (lower), then Y = L^-1 M_vx and
 /// P_k = M_xx - Y'Y; false on a non-finite number. Inlined so that constant sizes unroll.
 #[inline(always)]
@@ -393,8 +427,15 @@ impl RiccatiQp {
                 let next = &tail[0];
                 let nxd = nx + st.nd;
                 let nz = nx + nv;
-                if st.nx1 == 4 {
-                    // The arm's stages: the constant size lets the products unroll.
+                if (st.nx1, nxd) == (4, 6) {
+                    // The arm's stages: the constant sizes let the products unroll.
+                    add_gpg_fixed::<4, 6>(
+                        nz,
+                        next.pm.as_slice(),
+                        st.g.as_slice(),
+                        st.h.as_mut_slice(),
+                    );
+                } else if st.nx1 == 4 {
                     add_gpg(
                         4,
                         nxd,
