@@ -52,10 +52,6 @@ pub(super) fn min_eigenvalue(m: &Matrix2<f64>) -> f64 {
 /// rows' curvature).
 pub(super) const FD_STEP: f64 = 1e-5;
 
-/// Relative step of the forward differences of the dynamics' analytic Jacobians (the dynamics'
-/// curvature): near sqrt(machine epsilon) times the derivatives' scale.
-pub(super) const FD_FORWARD_STEP: f64 = 1e-7;
-
 /// Nearest positive semi-definite matrix (eigenvalues clipped at 0) of the leading m x m block.
 pub(super) fn project_psd(h: &Matrix6<f64>, m: usize) -> Matrix6<f64> {
     if m == 6 {
@@ -85,9 +81,9 @@ pub(super) fn project_psd(h: &Matrix6<f64>, m: usize) -> Matrix6<f64> {
 
 impl Ocp {
     /// Second derivatives of the constraint terms of the Lagrangian `J + y' g(w)` in stage k's
-    /// block (x_k, u_k): `-sum_i y_i d2 F_i` of the dynamics row block k, and `-mu_j d2 c_j` of the
-    /// obstacle rows at node k, by forward (dynamics; from the Jacobians `linearize` left at the
-    /// same `traj`) and central (obstacle rows) differences of the analytic first derivatives.
+    /// block (x_k, u_k): `-sum_i y_i d2 F_i` of the dynamics row block k, analytic
+    /// ([`model::step_hessian`]), and `-mu_j d2 c_j` of the obstacle rows at node k, by central
+    /// differences of their analytic first derivatives.
     pub(super) fn lagrangian_curvature(
         &mut self,
         traj: &Trajectory,
@@ -103,34 +99,8 @@ impl Ocp {
             let r = self.flat.layout.dyn_row(k, 0);
             let yk = nalgebra::Vector4::from_column_slice(&y[r..r + 4]);
             if yk.iter().any(|v| *v != 0.0) {
-                let u = traj.us[k];
-                // y_k' [F_x F_u], the gradient whose differences give the curvature.
-                let lagr = |fx: &Matrix4<f64>, fu: &Matrix4x2<f64>| -> Vector6<f64> {
-                    let gx = fx.transpose() * yk;
-                    let gu = fu.transpose() * yk;
-                    Vector6::new(gx[0], gx[1], gx[2], gx[3], gu[0], gu[1])
-                };
-                let grad = |x: &State, u: &Input| {
-                    let (_, fx, fu) = model::step_jacobian(&s.arm, s.integrator, x, u, s.dt);
-                    lagr(&fx, &fu)
-                };
-                // Forward differences from the Jacobians of `linearize` at the same point (central
-                // ones took twice the evaluations for the same SQP iterates on the closed loops).
-                let g0 = lagr(&self.fx[k], &self.fu[k]);
-                for j in 0..6 {
-                    let (mut xp, mut up) = (x, u);
-                    let step;
-                    if j < 4 {
-                        step = FD_FORWARD_STEP * x[j].abs().max(1.0);
-                        xp[j] += step;
-                    } else {
-                        step = FD_FORWARD_STEP * u[j - 4].abs().max(1.0);
-                        up[j - 4] += step;
-                    }
-                    let col = (grad(&xp, &up) - g0) / step;
-                    // g = x_(k+1) - F: the dynamics enter with a minus sign.
-                    h.set_column(j, &(-col));
-                }
+                // g = x_(k+1) - F: the dynamics enter with a minus sign.
+                h -= model::step_hessian(&s.arm, s.integrator, &x, &traj.us[k], s.dt, &yk);
             }
         }
         if l.sc && k >= 1 && l.n_ob > 0 {

@@ -14,7 +14,7 @@
 //!          b sin q2 w1^2 + M2 g L2 cos(q1+q2) ]
 //! ```
 
-use nalgebra::{Matrix2, Matrix2x4, Matrix4, Matrix4x2, Vector2};
+use nalgebra::{Matrix2, Matrix2x4, Matrix4, Matrix4x2, Matrix6, Vector2};
 
 use crate::{ArmParams, Convention, Input, State};
 
@@ -178,6 +178,114 @@ impl ArmParams {
         (f, a, bm)
     }
 
+    /// Hessian of `mu' qdd(x, u)` in `z = (x, u)` (6 x 6, symmetric), analytic, from the output
+    /// `(f, fx, fu)` of [`ArmParams::dynamics_jacobian`] at `x` (qdd and its first derivatives).
+    ///
+    /// ```text
+    /// qdd = M^-1 r,  r = u - h - D qd,  lambda = M^-1 mu:
+    /// d2 (mu' qdd) / dz_a dz_b = lambda' (r_ab - M_ab qdd) - lambda' M_a qdd_b - lambda' M_b qdd_a
+    /// ```
+    /// (`r_ab = -h_ab`: u and the damping enter linearly; M depends on the angles only).
+    pub fn dynamics_hessian(
+        &self,
+        x: &State,
+        f: &State,
+        fx: &Matrix4<f64>,
+        fu: &Matrix4x2<f64>,
+        mu: &Vector2<f64>,
+    ) -> Matrix6<f64> {
+        let (_, b, _) = self.coefficients();
+        let g1 = (self.m1 + self.m2) * self.g * self.l1;
+        let g2 = self.m2 * self.g * self.l2;
+        let (q1, w1, q2, w2) = (x[0], x[1], x[2], x[3]);
+        let m = self.mass_only(x);
+        let lam = solve2(&m, mu);
+        let qdd = Vector2::new(f[1], f[3]);
+        // dqdd/dz, columns in z order.
+        let mut dq = [Vector2::zeros(); 6];
+        for j in 0..4 {
+            dq[j] = Vector2::new(fx[(1, j)], fx[(3, j)]);
+        }
+        for j in 0..2 {
+            dq[4 + j] = Vector2::new(fu[(1, j)], fu[(3, j)]);
+        }
+        // h_ab of both rows (upper triangles of the 4 x 4 state blocks), dM/dq_a and d2M/dq_a dq_b
+        // (indices 0 and 2 of z).
+        let mut hh = [Matrix4::<f64>::zeros(); 2];
+        let dm: [Matrix2<f64>; 2];
+        let ddm: [[Matrix2<f64>; 2]; 2];
+        match self.convention {
+            Convention::Absolute => {
+                let (s12, c12) = (q1 - q2).sin_cos();
+                let (c1, c2) = (q1.cos(), q2.cos());
+                let h1 = &mut hh[0];
+                h1[(0, 0)] = -b * s12 * w2 * w2 - g1 * c1;
+                h1[(0, 2)] = b * s12 * w2 * w2;
+                h1[(2, 2)] = -b * s12 * w2 * w2;
+                h1[(0, 3)] = 2.0 * b * c12 * w2;
+                h1[(2, 3)] = -2.0 * b * c12 * w2;
+                h1[(3, 3)] = 2.0 * b * s12;
+                let h2 = &mut hh[1];
+                h2[(0, 0)] = b * s12 * w1 * w1;
+                h2[(0, 2)] = -b * s12 * w1 * w1;
+                h2[(2, 2)] = b * s12 * w1 * w1 - g2 * c2;
+                h2[(0, 1)] = -2.0 * b * c12 * w1;
+                h2[(1, 2)] = 2.0 * b * c12 * w1;
+                h2[(1, 1)] = -2.0 * b * s12;
+                let d1 = Matrix2::new(0.0, -b * s12, -b * s12, 0.0);
+                let n = Matrix2::new(0.0, -b * c12, -b * c12, 0.0);
+                dm = [d1, -d1];
+                ddm = [[n, -n], [-n, n]];
+            }
+            Convention::Relative => {
+                let (s2, c2) = q2.sin_cos();
+                let c1 = q1.cos();
+                let c12 = (q1 + q2).cos();
+                let v = 2.0 * w1 * w2 + w2 * w2;
+                let h1 = &mut hh[0];
+                h1[(0, 0)] = -g1 * c1 - g2 * c12;
+                h1[(0, 2)] = -g2 * c12;
+                h1[(2, 2)] = b * s2 * v - g2 * c12;
+                h1[(1, 2)] = -2.0 * b * c2 * w2;
+                h1[(2, 3)] = -2.0 * b * c2 * (w1 + w2);
+                h1[(1, 3)] = -2.0 * b * s2;
+                h1[(3, 3)] = -2.0 * b * s2;
+                let h2 = &mut hh[1];
+                h2[(0, 0)] = -g2 * c12;
+                h2[(0, 2)] = -g2 * c12;
+                h2[(2, 2)] = -b * s2 * w1 * w1 - g2 * c12;
+                h2[(1, 2)] = 2.0 * b * c2 * w1;
+                h2[(1, 1)] = 2.0 * b * s2;
+                let d2 = Matrix2::new(-2.0 * b * s2, -b * s2, -b * s2, 0.0);
+                let n = Matrix2::new(-2.0 * b * c2, -b * c2, -b * c2, 0.0);
+                dm = [Matrix2::zeros(), d2];
+                ddm = [[Matrix2::zeros(), Matrix2::zeros()], [Matrix2::zeros(), n]];
+            }
+        }
+        let mut out = Matrix6::zeros();
+        // lambda' r_ab = -lambda' h_ab on the state block.
+        for a in 0..4 {
+            for c in a..4 {
+                let v = -(lam[0] * hh[0][(a, c)] + lam[1] * hh[1][(a, c)]);
+                out[(a, c)] = v;
+                out[(c, a)] = v;
+            }
+        }
+        // The mass matrix's terms on the angles (z indices 0 and 2).
+        let ma = [dm[0] * lam, dm[1] * lam];
+        for (ia, &a) in [0usize, 2].iter().enumerate() {
+            for (ib, &c) in [0usize, 2].iter().enumerate() {
+                out[(a, c)] -= lam.dot(&(ddm[ia][ib] * qdd));
+            }
+            for c in 0..6 {
+                let t = ma[ia].dot(&dq[c]);
+                out[(a, c)] -= t;
+                out[(c, a)] -= t;
+            }
+        }
+        out
+    }
+
     /// Inverse dynamics: the input that gives accelerations `qdd` at state `x`.
     pub fn inverse_dynamics(&self, x: &State, qdd: &Vector2<f64>) -> Input {
         self.mass_only(x) * qdd + self.bias(x) + self.damping_force(x)
@@ -306,6 +414,49 @@ mod tests {
                         assert!(err <= 1e-6 * (1.0 + fd[i].abs()), "{conv:?} df{i}/du{j}");
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn hessian_matches_differences_of_the_jacobian() {
+        let u = Input::new(1.7, -0.6);
+        let mu = Vector2::new(0.8, -1.3);
+        // mu' qdd's gradient in z = (x, u), from the analytic Jacobian.
+        let grad = |p: &ArmParams, z: &[f64; 6]| -> [f64; 6] {
+            let x = State::new(z[0], z[1], z[2], z[3]);
+            let (_, a, b) = p.dynamics_jacobian(&x, &Input::new(z[4], z[5]));
+            let mut g = [0.0; 6];
+            for j in 0..4 {
+                g[j] = mu[0] * a[(1, j)] + mu[1] * a[(3, j)];
+            }
+            for j in 0..2 {
+                g[4 + j] = mu[0] * b[(1, j)] + mu[1] * b[(3, j)];
+            }
+            g
+        };
+        for conv in BOTH {
+            let p = params(conv);
+            for x in states() {
+                let (f, a, b) = p.dynamics_jacobian(&x, &u);
+                let h = p.dynamics_hessian(&x, &f, &a, &b, &mu);
+                let z = [x[0], x[1], x[2], x[3], u[0], u[1]];
+                let eps = 1e-6;
+                for j in 0..6 {
+                    let (mut zp, mut zm) = (z, z);
+                    zp[j] += eps;
+                    zm[j] -= eps;
+                    let (gp, gm) = (grad(&p, &zp), grad(&p, &zm));
+                    for i in 0..6 {
+                        let fd = (gp[i] - gm[i]) / (2.0 * eps);
+                        assert!(
+                            (h[(i, j)] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                            "{conv:?} x={x:?} H[{i},{j}]: analytic {} fd {fd}",
+                            h[(i, j)]
+                        );
+                    }
+                }
+                assert!((h - h.transpose()).norm() <= 1e-12 * (1.0 + h.norm()));
             }
         }
     }
