@@ -1,5 +1,6 @@
 //! The prediction model `x_{k+1} = F(x_k, u_k)` over one `dt` (forward Euler, the paper's, or one
-//! classical RK4 step) and its exact Jacobians, by the chain rule from the analytic continuous ones.
+//! classical RK4 step), its exact Jacobians, by the chain rule from the analytic continuous ones,
+//! and the exact Hessian of `y' F` ([`step_hessian`]).
 //!
 //! ```text
 //! Euler:  F = x + h f(x, u)                       F_x = I + h f_x          F_u = h f_u

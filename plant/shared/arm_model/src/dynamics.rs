@@ -1,6 +1,6 @@
 //! Equations of motion of the two point-mass arm in both angle conventions, derived from the
-//! Lagrangian (paper eqs 1-7, not its (8)-(9), which have errata), with analytic Jacobians, inverse
-//! dynamics and energy.
+//! Lagrangian (paper eqs 1-7, not its (8)-(9), which have errata), with analytic Jacobians and
+//! Hessians, inverse dynamics and energy.
 //!
 //! ```text
 //! M(q) qdd + h(q, qd) = u - D qd          h = Coriolis/centrifugal + gravity, D = diag(damping)
