@@ -2,6 +2,8 @@
 //! the PSD cone per stage, or convexified by a Riccati sweep (with curvature along active rows
 //! and mirrored input blocks), and the original QP's multipliers from the convexified one's.
 
+use arm_model::{Link, Obstacle, circle_clearance_hessian};
+
 use super::*;
 
 /// Floor of the Riccati input block's eigenvalues in the convexification, relative to 2 min(r).
@@ -81,9 +83,9 @@ pub(super) fn project_psd(h: &Matrix6<f64>, m: usize) -> Matrix6<f64> {
 
 impl Ocp {
     /// Second derivatives of the constraint terms of the Lagrangian `J + y' g(w)` in stage k's
-    /// block (x_k, u_k): `-sum_i y_i d2 F_i` of the dynamics row block k, analytic
-    /// ([`model::step_hessian`]), and `-mu_j d2 c_j` of the obstacle rows at node k, by central
-    /// differences of their analytic first derivatives.
+    /// block (x_k, u_k): `-sum_i y_i d2 F_i` of the dynamics row block k ([`model::step_hessian`])
+    /// and `-mu_j d2 c_j` of the obstacle rows at node k ([`circle_clearance_hessian`]), analytic
+    /// (central differences of the rows' gradients where a link touches a core).
     pub(super) fn lagrangian_curvature(
         &mut self,
         traj: &Trajectory,
@@ -105,7 +107,41 @@ impl Ocp {
         }
         if l.sc && k >= 1 && l.n_ob > 0 {
             let base = self.flat.layout.fam_row(OBSTACLE, k, 0);
-            if y[base..base + l.n_ob].iter().any(|v| *v != 0.0) {
+            // Row j's clearance Hessian in (theta1, theta2): link 1 to each circle, then link 2,
+            // the circles where they are at node k.
+            let t = k as f64 * s.dt;
+            let nc = s.obstacles.len();
+            let pair_hessian = |j: usize| {
+                let (i, link) = if j < nc {
+                    (j, Link::Link1)
+                } else {
+                    (j - nc, Link::Link2)
+                };
+                let c = &s.obstacles[i];
+                let moved = s.obstacle_velocities.get(i).map(|v| c.translated(&(v * t)));
+                circle_clearance_hessian(&s.arm, &x, moved.as_ref().unwrap_or(c), link)
+            };
+            let mut kinked = false;
+            for j in 0..l.n_ob {
+                let mu = y[base + j];
+                if mu == 0.0 {
+                    continue;
+                }
+                // g = -c - s: the rows enter with -mu.
+                match pair_hessian(j) {
+                    Some(hc) => {
+                        for (a, ia) in [0usize, 2].into_iter().enumerate() {
+                            for (b, ib) in [0usize, 2].into_iter().enumerate() {
+                                h[(ia, ib)] -= mu * hc[(a, b)];
+                            }
+                        }
+                    }
+                    None => kinked = true,
+                }
+            }
+            // A link through a core (the gradient's kink): central differences of the analytic
+            // gradients for those rows.
+            if kinked {
                 for ia in [0usize, 2] {
                     let step = FD_STEP * x[ia].abs().max(1.0);
                     let mut xp = x;
@@ -118,7 +154,10 @@ impl Ocp {
                     }
                     obstacle_rows(s, k, &xm, &mut self.scratch);
                     for (j, (gp, c)) in self.grad_scratch.iter().zip(&self.scratch).enumerate() {
-                        // Column ia of d2 c_j (rows theta1, theta2); g = -c - s: enters with -mu.
+                        if pair_hessian(j).is_some() {
+                            continue;
+                        }
+                        // Column ia of d2 c_j (rows theta1, theta2).
                         let mu = y[base + j];
                         h[(0, ia)] -= mu * (gp[0] - c.gradient[0]) / (2.0 * step);
                         h[(2, ia)] -= mu * (gp[1] - c.gradient[2]) / (2.0 * step);

@@ -11,9 +11,9 @@
 //! and dh/dtheta = d(d^2)/dtheta / (2 d), taken at d >= MIN_DISTANCE.
 //! ```
 
-use nalgebra::{Vector2, Vector4};
+use nalgebra::{Matrix2, Vector2, Vector4};
 
-use crate::obstacle::{MIN_DISTANCE, Obstacle, segment_clearance};
+use crate::obstacle::{Circle, MIN_DISTANCE, Obstacle, segment_clearance};
 use crate::{ArmParams, Convention, State};
 
 /// Which link a clearance value belongs to.
@@ -174,6 +174,62 @@ pub fn clearance_constraints_at<O: Obstacle>(
     }
 }
 
+/// Hessian in (theta1, theta2) of the clearance `d - r` of `link` to `circle` (at its position
+/// of the moment), analytic; `None` within [`MIN_DISTANCE`] of the core (the gradient's kink).
+///
+/// ```text
+/// X(phi, s) = P + s e   link point, absolute link angles phi,  w = X(s*) - K,  d = |w|
+/// J = dX/dphi, T_ab = w . d2X/dphi_a dphi_b (at fixed s),  sigma_a = e . X_a + w . de/dphi_a
+/// H_phi = (J'J + T - (J'w)(J'w)' / d^2 - [0 < s* < L] sigma sigma') / d
+/// ```
+/// (the last term: s* moves with phi inside the link, d2 min_s = d2_phiphi - d2_phis d2_sphi / d2_ss
+/// with d2_ss = 1 / d), then `H = M' H_phi M` with `phi = M theta` of the convention.
+pub fn circle_clearance_hessian(
+    params: &ArmParams,
+    x: &State,
+    circle: &Circle,
+    link: Link,
+) -> Option<Matrix2<f64>> {
+    let [(origin, e1, l1), (elbow, e2, l2)] = params.segments(x);
+    let (n1, n2) = (perp(&e1), perp(&e2));
+    let zero = Vector2::zeros();
+    // X_a, the diagonal d2X/dphi_a^2 (the mixed one is 0) and de/dphi_a, once s is known.
+    let (p, e, len) = match link {
+        Link::Link1 => (origin, e1, l1),
+        Link::Link2 => (elbow, e2, l2),
+    };
+    let (s, w) = circle.closest(&p, &e, len);
+    let d = w.norm_squared().sqrt();
+    if d < MIN_DISTANCE {
+        return None;
+    }
+    let (xa, xaa, ea) = match link {
+        Link::Link1 => ([n1 * s, zero], [-e1 * s, zero], [n1, zero]),
+        Link::Link2 => ([n1 * l1, n2 * s], [-e1 * l1, -e2 * s], [zero, n2]),
+    };
+    let interior = s > 0.0 && s < len;
+    let jw = [w.dot(&xa[0]), w.dot(&xa[1])];
+    let sigma = [e.dot(&xa[0]) + w.dot(&ea[0]), e.dot(&xa[1]) + w.dot(&ea[1])];
+    let mut hp = Matrix2::zeros();
+    for a in 0..2 {
+        for b in 0..2 {
+            let mut v = xa[a].dot(&xa[b]) - jw[a] * jw[b] / (d * d);
+            if a == b {
+                v += w.dot(&xaa[a]);
+            }
+            if interior {
+                v -= sigma[a] * sigma[b];
+            }
+            hp[(a, b)] = v / d;
+        }
+    }
+    let m = match params.convention {
+        Convention::Absolute => Matrix2::identity(),
+        Convention::Relative => Matrix2::new(1.0, 0.0, 1.0, 1.0),
+    };
+    Some(m.transpose() * hp * m)
+}
+
 /// The constraint from the offset `w` and the gradient of `d^2` in (theta1, theta2).
 fn constraint(
     link: Link,
@@ -221,6 +277,57 @@ mod tests {
 
     fn paper_obstacle() -> Circle {
         circle(0.75, 0.0, 0.4)
+    }
+
+    #[test]
+    fn circle_clearance_hessian_matches_differences_of_the_gradient() {
+        let circles = [
+            circle(0.75, 0.0, 0.4),
+            circle(-0.6, 1.1, 0.3),
+            circle(1.6, 0.9, 0.2),
+        ];
+        let states = [
+            State::new(0.3, 0.0, 1.9, 0.0),
+            State::new(-0.4, 0.0, 0.2, 0.0),
+            State::new(2.2, 0.0, -1.0, 0.0),
+            State::new(1.2, 0.0, 2.8, 0.0),
+        ];
+        let (mut out, mut outp, mut outm) = (Vec::new(), Vec::new(), Vec::new());
+        let mut interior = 0;
+        for conv in [Convention::Absolute, Convention::Relative] {
+            let p = ArmParams {
+                convention: conv,
+                ..ArmParams::default()
+            };
+            for x in states {
+                clearance_constraints(&p, &x, &circles, 0.0, &mut out);
+                for (j, c) in out.iter().enumerate() {
+                    let (link, i) = (c.link, c.obstacle);
+                    let h = circle_clearance_hessian(&p, &x, &circles[i], link).unwrap();
+                    let (pt, e, len) = p.segments(&x)[link as usize];
+                    let (s, _) = circles[i].closest(&pt, &e, len);
+                    interior += usize::from(s > 0.0 && s < len);
+                    for (col, ia) in [0usize, 2].iter().enumerate() {
+                        let eps = 1e-6;
+                        let (mut xp, mut xm) = (x, x);
+                        xp[*ia] += eps;
+                        xm[*ia] -= eps;
+                        clearance_constraints(&p, &xp, &circles, 0.0, &mut outp);
+                        clearance_constraints(&p, &xm, &circles, 0.0, &mut outm);
+                        for (row, ib) in [0usize, 2].iter().enumerate() {
+                            let fd = (outp[j].gradient[*ib] - outm[j].gradient[*ib]) / (2.0 * eps);
+                            assert!(
+                                (h[(row, col)] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                                "{conv:?} x={x:?} pair {j}: H[{row},{col}] {} against {fd}",
+                                h[(row, col)]
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        // Both cases of the closest point: inside a link and at one of its ends.
+        assert!(interior > 0 && interior < 2 * 2 * states.len() * circles.len());
     }
 
     #[test]

@@ -22,8 +22,8 @@ use nalgebra::{Vector2, Vector4};
 
 pub use angles::{nearest_equivalent, wrap_angle};
 pub use geometry::{
-    ClearanceConstraint, Link, clearance, clearance_constraints, clearance_constraints_at,
-    link_clearance,
+    ClearanceConstraint, Link, circle_clearance_hessian, clearance, clearance_constraints,
+    clearance_constraints_at, link_clearance,
 };
 pub use integrate::{
     IntervalResult, euler_step, integrate_interval, integrate_interval_moving, rk4_step,
