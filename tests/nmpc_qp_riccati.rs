@@ -282,9 +282,9 @@ fn check(name: &str, a: &Agreement, slack_active: bool) {
     // (and the multipliers) free to ~1e-5. Since the first QP of each step has the
     // Lagrangian's Hessian at the shifted multipliers there are more of them: the relative
     // loop below parks near the top (the plan postpones its swing), each step takes 10 SQP
-    // iterations instead of 4, and 30 of its 557 QPs part by more than 1e-6 (at most 3.6e-5).
+    // iterations instead of 4, and 22 of its 557 QPs part by more than 1e-6 (at most 5.1e-5).
     assert!(a.primal <= 1e-4, "{name}: {a:?}");
-    assert!(a.primal_over * 15 <= a.qps, "{name}: {a:?}");
+    assert!(a.primal_over * 20 <= a.qps, "{name}: {a:?}");
     // The swept row of interval k at tau = 1 and the node row of k + 1 are nearly dependent
     // (with Euler they differ by the margin and the 1/2 dt^2 qdd term): where both are active
     // the split of their multipliers is ill-determined (2.4e-3 relative on 2 of 821 QPs).
