@@ -26,12 +26,14 @@ A campaign file (``scripts/campaigns/*.toml``)::
     "set.two_link_arm.M2" = { normal = [1.0, 0.1] }   # plant parameter error (choice = [...])
     obstacles = { count = [1, 2], distance = [0.5, 1.8], radius = [0.1, 0.4] }
                                                   # optional speed = [lo, hi] [m/s]: each moves at a
-                                                  # random constant velocity (start values of the inputs)
+                                                  # random constant velocity (start values of the inputs),
+                                                  # with moving = p only with probability p (else at rest)
     noise = { theta = 0.002, omega = 0.02 }       # measurement noise sd [rad, rad/s]
     fault = { probability = 0.1, gain = [0.0, 0.5], time = [0.0, 4.0] }   # actuator gain loss
     [accept]                    # resample a problem (same generator) until it passes
     min_clearance = 0.05        # start and goal clear of every obstacle
     path = true                 # the goal reachable without collision (path_exists)
+    holdable = 0.9              # the goal held at rest within this fraction of u_max (|u_ss_i| <= 0.9 u_i_max)
 
 Paths: ``controller.NAME`` / ``arm.NAME`` (both FMUs' model), ``x0.I``, ``target.I``,
 ``obstacles.I.J``, ``set.arm_nmpc.NAME`` / ``set.two_link_arm.NAME`` (one FMU only), ``stop_time``.
@@ -71,7 +73,8 @@ from fmu_tools import FMU_DIR, ROOT, STATUS_NAMES  # noqa: E402
 
 MODELS = ("arm_nmpc", "two_link_arm")
 #: columns that depend on the machine's load, not on the problem
-TIMING = ("solve_time_median", "solve_time_max", "wall_time", "worker")
+TIMING = ("solve_time_median", "solve_time_max", "steps_over_dt", "worst_step_iterations", "worst_step_qp_iterations",
+          "worst_step_status", "wall_time", "worker")
 #: the Rust Monte Carlo's tolerances (tests/reliability_monte_carlo.rs)
 COLLISION_TOL = 1e-4
 TIME_SLACK = 0.25
@@ -192,6 +195,25 @@ def path_exists(sc, n=PATH_GRID):
     return bool(start and goal and find(start) == find(goal))
 
 
+def holding_input(sc, target):
+    """The input that holds the scenario's arm at rest at ``target`` (theta1, theta2) in its
+    convention: the gravity terms of the model (DESIGN.md section 1)."""
+    arm = sc["arm"]
+    g1 = (arm["M1"] + arm["M2"]) * arm["g"] * arm["L1"]
+    g2 = arm["M2"] * arm["g"] * arm["L2"]
+    if int(arm["convention"]) == 0:
+        return g1 * math.cos(target[0]), g2 * math.cos(target[1])
+    c12 = math.cos(target[0] + target[1])
+    return g1 * math.cos(target[0]) + g2 * c12, g2 * c12
+
+
+def holdable(sc, target, fraction=1.0):
+    """Whether holding ``target`` at rest needs at most ``fraction`` of each torque limit."""
+    ctl = sc["controller"]
+    u = holding_input(sc, target)
+    return abs(u[0]) <= fraction * ctl["u1_max"] and abs(u[1]) <= fraction * ctl["u2_max"]
+
+
 def _assign(sc, path, value):
     parts = path.split(".")
     node = sc
@@ -246,6 +268,8 @@ def sample(c, base, seed, k):
                 if "speed" in spec:
                     motion = []
                     for i in range(count):
+                        if "moving" in spec and not rng.uniform() < spec["moving"]:
+                            continue
                         v, b = rng.uniform(*spec["speed"]), rng.uniform(-math.pi, math.pi)
                         motion.append({"obstacle": i + 1, "velocity": [float(v * math.cos(b)), float(v * math.sin(b))]})
                     params["motion"] = motion
@@ -259,10 +283,13 @@ def sample(c, base, seed, k):
             else:
                 params[path] = _draw(rng, spec, path)
         need, path = c["accept"].get("min_clearance"), c["accept"].get("path", False)
-        if need is None and not path:
+        hold = c["accept"].get("holdable")
+        if need is None and not path and hold is None:
             return params
         sc = scenario_for(c, base, params)
         goal = [sc["target"][0], 0.0, sc["target"][1], 0.0]
+        if hold is not None and not holdable(sc, sc["target"], hold):
+            continue
         if need is not None and (arm_clearance(sc, sc["x0"]) < need or arm_clearance(sc, goal) < need):
             continue
         if path and not path_exists(sc):
@@ -407,7 +434,12 @@ def row_of(k, seed, params, sc, res, path=None):
     status = data["status"][:-1]  # the solves whose command was applied
     violations, silent, inexact = step_assertions(data, sc)
     clearance = data["clearance"]
+    solved = data[:-1]
+    worst = int(np.argmax(solved["solve_time"])) if solved.size else 0
     row = {"problem_id": k, "seed": seed, **{f"p.{n}": _value(v) for n, v in params.items()}}
+    # the problem whole (what scripts/min_time.py classify reads), also where it was drawn per index
+    for key in ("x0", "target", "obstacles", "motion"):
+        row.setdefault(f"p.{key}", _value(sc.get(key, [])))
     row.update({
         "error": "",
         "path_exists": path_exists(sc) if path is None else path,
@@ -430,6 +462,12 @@ def row_of(k, seed, params, sc, res, path=None):
         "findings": "\n".join((violations + silent + inexact)[:5]),
         "solve_time_median": chk["solve_time_median"],
         "solve_time_max": chk["solve_time_max"],
+        "steps_over_dt": int(np.sum(solved["solve_time"] > sc["controller"]["dt"])),
+        "iterations_max": int(np.max(solved["iterations"])) if solved.size else 0,
+        "qp_iterations_max": int(np.max(solved["qp_iterations"])) if solved.size else 0,
+        "worst_step_iterations": int(solved["iterations"][worst]) if solved.size else 0,
+        "worst_step_qp_iterations": int(solved["qp_iterations"][worst]) if solved.size else 0,
+        "worst_step_status": int(solved["status"][worst]) if solved.size else -1,
         "wall_time": res.wall_time,
     })
     return row

@@ -75,7 +75,7 @@ CONTROLLER_REAL = (
     "kkt_residual",
     "max_slack",
 )
-CONTROLLER_INT = ("status", "iterations", "horizon_used")
+CONTROLLER_INT = ("status", "iterations", "horizon_used", "qp_iterations")
 CONTROLLER_OUTPUTS = CONTROLLER_REAL + CONTROLLER_INT
 #: controller log categories the harness switches on and keeps
 LOG_CATEGORIES = ("logNmpcStatus", "logStatusWarning", "logStatusError")
@@ -665,7 +665,7 @@ def _controller_row(ctrl):
     return values
 
 
-NO_SOLVE = {**{n: math.nan for n in CONTROLLER_REAL}, "u1": 0.0, "u2": 0.0, "status": -1, "iterations": 0, "horizon_used": 0}
+NO_SOLVE = {**{n: math.nan for n in CONTROLLER_REAL}, "u1": 0.0, "u2": 0.0, "status": -1, "iterations": 0, "horizon_used": 0, "qp_iterations": 0}
 
 
 class Loop:

@@ -869,6 +869,7 @@ impl Nmpc {
             // against 5933 with both when Gauss-Newton).
             warm_hessian: !rti,
             elastic_iterations: s.solver.elastic_iterations,
+            max_qp_iterations: u32::try_from(s.solver.max_qp_iterations).unwrap_or(u32::MAX),
             start,
             time_limit: s.solver.time_limit,
         };

@@ -225,6 +225,12 @@ pub struct SolverOptions {
     /// iterations only spend the step's time (the controller reports it and replans). 0 = off
     /// (the paper's setup, [`Settings::default`]); the FMU's default is 10.
     pub elastic_iterations: usize,
+    /// Interior-point iterations per controller step, summed over its SQP iterations' QPs, after
+    /// which the SQP starts no further QP and returns its best iterate
+    /// ([`crate::sqp::StopReason::WorkBudget`], status 1, or 2 with a slack): a deterministic
+    /// bound on the worst step's work, hopeless ones included. 0 = off (the paper's setup,
+    /// [`Settings::default`]); the FMU's default is [`FMU_QP_ITERATIONS`].
+    pub max_qp_iterations: usize,
     /// Stationarity and complementarity tolerance, relative to `max(1, |grad J|_inf, |z|_inf)`.
     pub kkt_tol: f64,
     /// Tolerance on the hard equalities (x_0 = measurement, dynamics), absolute, state units.
@@ -262,6 +268,7 @@ impl Default for SolverOptions {
             max_iterations: 100,
             time_limit: 0.0,
             elastic_iterations: 0,
+            max_qp_iterations: 0,
             kkt_tol: 1e-6,
             feasibility_tol: 1e-8,
             reduced_factor: 1e3,
@@ -333,6 +340,10 @@ pub struct Settings {
     pub solver: SolverOptions,
 }
 
+/// The FMU's default [`SolverOptions::max_qp_iterations`]: chosen from the worst steps of the
+/// task suite and the user's-task Monte Carlo so that a step stays within dt on the reference machine.
+pub const FMU_QP_ITERATIONS: usize = 600;
+
 /// Default [`Settings::clearance_margin`] [m].
 pub const DEFAULT_CLEARANCE_MARGIN: f64 = 0.01;
 
@@ -398,6 +409,7 @@ impl Settings {
         s.input_cost = InputCost::SteadyState;
         s.solver.max_iterations = 30;
         s.solver.elastic_iterations = 10;
+        s.solver.max_qp_iterations = FMU_QP_ITERATIONS;
         s
     }
 }
@@ -725,6 +737,7 @@ pub const FIELDS: &[Field] = {
         param("max_iterations", Count, counts(ITERATIONS), whole!(solver.max_iterations), (VR_MAX_ITERATIONS, T, "", "SQP iteration limit per step (status 1 when hit)")),
         param("time_limit", NonNegative, Some(TIME_LIMIT), real!(solver.time_limit), (VR_TIME_LIMIT, T, "s", "wall-time limit of one solve (status 1 when hit); 0 = off (the default): the budget is then the iteration limits alone and the results do not depend on the machine's load, which a limit that triggers makes them do (opt in for real-time use)")),
         option("elastic_iterations", Count, counts((0, ITERATIONS.1)), whole!(solver.elastic_iterations)),
+        param("max_qp_iterations", Count, counts((0, ITERATIONS.1)), whole!(solver.max_qp_iterations), (VR_MAX_QP_ITERATIONS, T, "", "interior-point iterations per step, summed over the SQP iterations' QPs, after which no further QP starts and the best iterate is applied (status 1, or 2 with a slack): a deterministic bound on the step's work, counted, never timed; 0 = off")),
         option("kkt_tol", Positive, None, real!(solver.kkt_tol)),
         option("feasibility_tol", Positive, None, real!(solver.feasibility_tol)),
         option("reduced_factor", AtLeastOne, None, real!(solver.reduced_factor)),

@@ -39,6 +39,9 @@ pub enum StopReason {
     IterationLimit,
     /// Wall-time limit.
     TimeLimit,
+    /// The step's interior-point iteration budget ([`SqpLimits::max_qp_iterations`]) is spent:
+    /// the run returns its last accepted iterate, the best by the merit function.
+    WorkBudget,
     /// Every QP of the last `elastic_iterations` iterations needed a positive slack: the OCP is
     /// infeasible as posed, so the run stops with its best plan instead of using up its budget.
     Hopeless,
@@ -286,9 +289,20 @@ pub struct SqpLimits {
     /// Consecutive iterations in elastic mode (a slack positive at the QP) after which the run
     /// stops ([`StopReason::Hopeless`]).
     pub elastic_iterations: usize,
+    /// Interior-point iterations, summed over the run's QPs (second-order corrections included),
+    /// after which no further QP is started ([`StopReason::WorkBudget`]; 0: no budget). A
+    /// deterministic bound on a step's work: the run ends within this plus one QP's own limit.
+    pub max_qp_iterations: u32,
     /// Start of the time budget and its length [s] (0: no wall-time limit).
     pub start: Instant,
     pub time_limit: f64,
+}
+
+impl SqpLimits {
+    /// The interior-point iterations `spent` so far leave no room for another QP.
+    fn budget_spent(&self, spent: u32) -> bool {
+        self.max_qp_iterations > 0 && spent >= self.max_qp_iterations
+    }
 }
 
 const ARMIJO: f64 = 1e-4;
@@ -410,6 +424,15 @@ fn run(
                 summary.stop = StopReason::Hopeless;
                 return summary;
             }
+            if limits.budget_spent(summary.qp_iterations) {
+                summary.stop =
+                    if converged(&k, tol * opts.reduced_factor, feas * opts.reduced_factor) {
+                        StopReason::ReducedAccuracy
+                    } else {
+                        StopReason::WorkBudget
+                    };
+                return summary;
+            }
         }
         if limits.time_limit > 0.0 && limits.start.elapsed().as_secs_f64() > limits.time_limit {
             summary.stop = StopReason::TimeLimit;
@@ -480,7 +503,11 @@ fn run(
                         break p;
                     }
                 }
-                if alpha == 1.0 && !corrected && opts.second_order_correction {
+                if alpha == 1.0
+                    && !corrected
+                    && opts.second_order_correction
+                    && !limits.budget_spent(summary.qp_iterations)
+                {
                     // Second-order correction: the full step is re-solved with the constraint
                     // values at the trial point, which bends it back onto curved constraints.
                     corrected = true;

@@ -472,6 +472,55 @@ fn an_active_slack_at_the_iteration_limit_is_infeasible() {
     assert!(r.fallback.is_none());
 }
 
+/// The step's interior-point budget counts, never times: the run stops at the first QP that
+/// brings its sum to the budget (the same run capped one SQP iteration earlier stays below it),
+/// returns that iterate with an honest status, and the same inputs stop at the same count.
+#[test]
+fn the_work_budget_stops_the_step_at_its_interior_point_count() {
+    let mut s = Settings {
+        target: [-1.1207963267948966, -0.7707963267948966],
+        ..Settings::fmu_default()
+    };
+    assert_eq!(
+        s.solver.max_qp_iterations,
+        arm_nmpc::settings::FMU_QP_ITERATIONS
+    );
+    s.solver.max_qp_iterations = 0;
+    let free = Nmpc::new(s.clone())
+        .unwrap()
+        .step(&paper_x0(), &Input::zeros())
+        .unwrap();
+    let budget = free.qp_iterations / 3;
+    assert!(free.iterations > 3 && budget > 0, "{free:?}");
+    s.solver.max_qp_iterations = budget as usize;
+    let step = |s: &Settings| {
+        Nmpc::new(s.clone())
+            .unwrap()
+            .step(&paper_x0(), &Input::zeros())
+            .unwrap()
+    };
+    let r = step(&s);
+    assert_eq!(r.stop, StopReason::WorkBudget, "{r:?}");
+    assert!(r.qp_iterations >= budget, "{r:?}");
+    assert!(r.iterations < free.iterations, "{r:?} against {free:?}");
+    assert_ne!(r.status, SolveStatus::Solved, "{r:?}");
+    assert!(
+        r.u.iter().all(|v| v.is_finite()) && r.fallback.is_none(),
+        "{r:?}"
+    );
+    let mut earlier = s.clone();
+    earlier.solver.max_qp_iterations = 0;
+    earlier.solver.max_iterations = r.iterations - 1;
+    let before = step(&earlier);
+    assert_eq!(before.iterations, r.iterations - 1);
+    assert!(before.qp_iterations < budget, "{before:?}");
+    let again = step(&s);
+    assert_eq!(
+        (again.iterations, again.qp_iterations, again.u),
+        (r.iterations, r.qp_iterations, r.u)
+    );
+}
+
 /// Approach B, eps = 0.01, from rest at the top: CasADi + IPOPT (scripts/peer_casadi.py, the same
 /// OCP) finds a feasible optimum for N = 20 (J = 7032.748, after a counter-swing of link 2) and
 /// N = 25 (J = 6256.647). With the planner's guess cut off at the horizon (the planned swing takes

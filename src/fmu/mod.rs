@@ -177,6 +177,7 @@ struct Outputs {
     u: [f64; 2],
     status: i32,
     iterations: i32,
+    qp_iterations: i32,
     horizon_used: i32,
     cost: f64,
     solve_time: f64,
@@ -191,6 +192,7 @@ impl Outputs {
         u: [0.0; 2],
         status: 0,
         iterations: 0,
+        qp_iterations: 0,
         horizon_used: 0,
         cost: 0.0,
         solve_time: 0.0,
@@ -208,6 +210,7 @@ impl Outputs {
             u: [r.u[0], r.u[1]],
             status: r.status_code(),
             iterations: r.iterations as i32,
+            qp_iterations: i32::try_from(r.qp_iterations).unwrap_or(i32::MAX),
             horizon_used: r.horizon as i32,
             cost: finite(r.cost),
             solve_time: r.solve_time,
@@ -222,6 +225,7 @@ impl Outputs {
         w.put_f64_slice(&self.u)
             .put_i32(self.status)
             .put_i32(self.iterations)
+            .put_i32(self.qp_iterations)
             .put_i32(self.horizon_used);
         w.put_f64_slice(&[
             self.cost,
@@ -238,6 +242,7 @@ impl Outputs {
         r.get_f64_into(&mut o.u)?;
         o.status = r.get_i32()?;
         o.iterations = r.get_i32()?;
+        o.qp_iterations = r.get_i32()?;
         o.horizon_used = r.get_i32()?;
         let mut v = [0.0; 6];
         r.get_f64_into(&mut v)?;
@@ -540,6 +545,7 @@ impl Model for Controller {
         match vr {
             VR_STATUS => Ok(self.out.status),
             VR_ITERATIONS => Ok(self.out.iterations),
+            VR_QP_ITERATIONS => Ok(self.out.qp_iterations),
             VR_HORIZON_USED => Ok(self.out.horizon_used),
             // set from an i32, so the cast is exact
             _ => Ok(self.parameter(Type::Integer, vr)? as i32),
@@ -577,7 +583,10 @@ impl Model for Controller {
     }
 
     fn set_integer(&mut self, vr: ValueRef, value: i32, phase: Phase) -> Result<(), FmuError> {
-        if vr == VR_STATUS || vr == VR_ITERATIONS || vr == VR_HORIZON_USED {
+        if matches!(
+            vr,
+            VR_STATUS | VR_ITERATIONS | VR_QP_ITERATIONS | VR_HORIZON_USED
+        ) {
             return Err(output_error(vr));
         }
         self.set_parameter(Type::Integer, vr, f64::from(value), phase)

@@ -93,6 +93,8 @@ pub const VR_MODE: u32 = 6;
 pub const VR_MAX_ITERATIONS: u32 = 7;
 pub const VR_QP_SOLVER: u32 = 8;
 pub const VR_INPUT_COST: u32 = 9;
+pub const VR_MAX_QP_ITERATIONS: u32 = 13;
+pub const VR_QP_ITERATIONS: u32 = 14;
 // Boolean value references
 pub const VR_DELAY_COMPENSATION: u32 = 1;
 pub const VR_STATE_CONSTRAINTS: u32 = 2;
@@ -190,6 +192,15 @@ pub fn model_info() -> ModelInfo {
             Start::Integer(None),
             "",
             "SQP iterations of this step's solve",
+        ),
+        Variable::new(
+            "qp_iterations",
+            VR_QP_ITERATIONS,
+            Output,
+            Discrete,
+            Start::Integer(None),
+            "",
+            "interior-point iterations of this step's solve, summed over its QPs (bounded by max_qp_iterations plus one QP's own limit)",
         ),
         Variable::new(
             "horizon_used",

@@ -9,6 +9,7 @@ import pytest
 
 import campaign
 import cosim
+from fmu_tools import Slave
 
 TIMING = set(campaign.TIMING)
 
@@ -240,3 +241,37 @@ def test_random_obstacle_speeds_move_the_obstacles_of_both_fmus():
     # the plant's clearance is its minimum over the step ending at the row, to the moving circles
     assert np.all(d["clearance"][1:] <= at_end[1:] + 1e-9)
     assert json.loads(campaign._value(params["motion"])) == params["motion"]
+
+
+def test_user_task_sampler_draws_holdable_clear_targets_reproducibly():
+    c = campaign.load_campaign(cosim.ROOT / "scripts" / "campaigns" / "user_task.toml")
+    base = campaign.base_scenario(c)
+    # the FMU's defaults: the campaign sets nothing of the controller
+    assert c["budget"] == {} and all(not k.startswith("controller.") for k in c["random"])
+    problems = [campaign.build(c, base, c["seed"], k) for k in range(12)]
+    assert [p for p, _ in problems] == [campaign.build(c, base, c["seed"], k)[0] for k in range(12)]
+    assert problems[0][0] != campaign.build(c, base, c["seed"] + 1, 0)[0]
+    counts, moving, resting = set(), 0, 0
+    for params, sc in problems:
+        u = campaign.holding_input(sc, sc["target"])
+        assert abs(u[0]) <= 0.9 * sc["controller"]["u1_max"] and abs(u[1]) <= 0.9 * sc["controller"]["u2_max"]
+        goal = [sc["target"][0], 0.0, sc["target"][1], 0.0]
+        assert campaign.arm_clearance(sc, sc["x0"]) >= 0.1 and campaign.arm_clearance(sc, goal) >= 0.1
+        assert campaign.path_exists(sc)
+        counts.add(len(sc["obstacles"]))
+        moving += len(sc["motion"])
+        resting += len(sc["obstacles"]) - len(sc["motion"])
+        assert all(0.05 <= math.hypot(*m["velocity"]) <= 0.3 for m in sc["motion"])
+    assert counts == {1, 2, 3} and moving and resting
+    # Holdable in the plant itself: at rest at the target under the computed input, it stays there.
+    for _, sc in problems[:4]:
+        u = campaign.holding_input(sc, sc["target"])
+        with Slave("two_link_arm") as p:
+            p.initialize(theta1_0=sc["target"][0], omega1_0=0.0, theta2_0=sc["target"][1], omega2_0=0.0)
+            for k in range(20):
+                p.set(u1=u[0], u2=u[1])
+                p.fmu.doStep(currentCommunicationPoint=0.1 * k, communicationStepSize=0.1)
+            x = p.get("theta1", "omega1", "theta2", "omega2")
+        assert np.allclose(x, [sc["target"][0], 0.0, sc["target"][1], 0.0], atol=1e-6), (x, sc["target"])
+    # the check refuses a target beyond the limits (link 1 horizontal needs 19.62 N m)
+    assert not campaign.holdable(base, [0.0, -math.pi / 2], 0.9)

@@ -53,7 +53,7 @@ pub const CONTROLLER_REAL: [&str; 8] = [
     "kkt_residual",
     "max_slack",
 ];
-pub const CONTROLLER_INT: [&str; 3] = ["status", "iterations", "horizon_used"];
+pub const CONTROLLER_INT: [&str; 4] = ["status", "iterations", "horizon_used", "qp_iterations"];
 /// Controller log categories the harness switches on and keeps.
 pub const LOG_CATEGORIES: [&str; 3] = ["logNmpcStatus", "logStatusWarning", "logStatusError"];
 
@@ -125,6 +125,7 @@ pub struct Row {
     pub status: i32,
     pub iterations: i32,
     pub horizon_used: i32,
+    pub qp_iterations: i32,
 }
 
 impl Row {
@@ -143,6 +144,7 @@ impl Row {
             "status" => Some(f64::from(self.status)),
             "iterations" => Some(f64::from(self.iterations)),
             "horizon_used" => Some(f64::from(self.horizon_used)),
+            "qp_iterations" => Some(f64::from(self.qp_iterations)),
             _ => None,
         }
     }
@@ -159,6 +161,7 @@ pub struct ControllerOutputs {
     pub status: i32,
     pub iterations: i32,
     pub horizon_used: i32,
+    pub qp_iterations: i32,
 }
 
 const NO_SOLVE: ControllerOutputs = ControllerOutputs {
@@ -175,6 +178,7 @@ const NO_SOLVE: ControllerOutputs = ControllerOutputs {
     status: -1,
     iterations: 0,
     horizon_used: 0,
+    qp_iterations: 0,
 };
 
 /// A closed-loop run.
@@ -265,7 +269,7 @@ impl Loop {
 
     fn controller_outputs(&mut self) -> Result<ControllerOutputs, FmiError> {
         let mut real = [0.0; 8];
-        let mut int = [0; 3];
+        let mut int = [0; 4];
         self.ctrl.get_real(&self.ctrl_real_vrs, &mut real)?;
         self.ctrl.get_integer(&self.ctrl_int_vrs, &mut int)?;
         Ok(ControllerOutputs {
@@ -273,6 +277,7 @@ impl Loop {
             status: int[0],
             iterations: int[1],
             horizon_used: int[2],
+            qp_iterations: int[3],
         })
     }
 
@@ -415,6 +420,7 @@ pub fn simulate(
                 status: c.status,
                 iterations: c.iterations,
                 horizon_used: c.horizon_used,
+                qp_iterations: c.qp_iterations,
             })
         };
         let schedule = scenario
@@ -864,7 +870,11 @@ pub fn csv(run: &Run) -> String {
             out.push(',');
             out.push_str(&format_g17(*v));
         }
-        let _ = writeln!(out, ",{},{},{}", r.status, r.iterations, r.horizon_used);
+        let _ = writeln!(
+            out,
+            ",{},{},{},{}",
+            r.status, r.iterations, r.horizon_used, r.qp_iterations
+        );
     }
     out
 }
