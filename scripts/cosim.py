@@ -113,6 +113,7 @@ EXPECTATIONS = (
 TUNING_READ = (
     "approach", "horizon", "epsilon", "q1", "q2", "q3", "q4", "r1", "r2", "u1_max", "u2_max",
     "omega1_max", "omega2_max", "dt", "integrator", "state_constraints", "input_cost", "max_iterations",
+    "max_qp_iterations",
 )
 
 #: controller parameters the harness derives from scenario fields other than its `controller` table

@@ -33,7 +33,7 @@ use variables::*;
 
 /// Leading bytes of a saved controller state; a new layout gets a new tag, so that an older state is
 /// refused by name.
-const STATE_TAG: &[u8] = b"arm_nmpc/8";
+const STATE_TAG: &[u8] = b"arm_nmpc/9";
 
 /// Relative tolerance on `communicationStepSize == dt`.
 const STEP_TOLERANCE: f64 = 1e-9;
@@ -757,12 +757,12 @@ mod tests {
         assert_eq!(b.save_state(), bytes);
 
         let mut older = bytes.clone();
-        older[..STATE_TAG.len()].copy_from_slice(b"arm_nmpc/7");
+        older[..STATE_TAG.len()].copy_from_slice(b"arm_nmpc/8");
         let FmuError::Error(why) = b.restore_state(&older).unwrap_err() else {
             panic!("not an error");
         };
         assert!(
-            why.contains("\"arm_nmpc/7\"") && why.contains("\"arm_nmpc/8\""),
+            why.contains("\"arm_nmpc/8\"") && why.contains("\"arm_nmpc/9\""),
             "{why}"
         );
     }

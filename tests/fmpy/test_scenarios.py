@@ -35,10 +35,12 @@ def test_the_paper_scenarios_name_the_papers_tuning_and_the_suite_runs_on_the_fm
         else:
             # every other scenario runs the paper's input cost and R, whatever the FMU's defaults
             assert set(cosim.TUNING_READ) <= set(ctl), sc["name"]
-            assert (ctl["input_cost"], ctl["r1"], ctl["r2"], ctl["max_iterations"]) == (1, 2.0, 1.0, 100), sc["name"]
+            assert (ctl["input_cost"], ctl["r1"], ctl["r2"], ctl["max_iterations"], ctl["max_qp_iterations"]) == (
+                1, 2.0, 1.0, 100, 0), sc["name"]
     # the FMU's defaults are not the paper's Q, with which approach A never leaves the top
     assert [defaults[k] for k in ("q1", "q2", "q3", "q4")] != [1.0, 0.0, 1.0, 0.0]
     assert (defaults["input_cost"], defaults["horizon"], defaults["max_iterations"]) == (0, 30, 30)
+    assert defaults["max_qp_iterations"] > 0, "the FMU bounds a step's interior-point iterations by default"
 
 
 def test_an_unreachable_target_is_reported_at_initialisation(run):
