@@ -2,7 +2,9 @@
 //! or two obstacles, convention, approach, horizon, weights, integrator) that the initial-guess
 //! planner can solve. `tests/reliability_monte_carlo.rs` runs them through the Rust closed loop and
 //! emits them (`RELIABILITY_MC_EMIT`) for `scripts/campaign.py`, which runs them through the FMUs:
-//! one sampler, one seed, the same problems.
+//! one sampler, one seed, the same problems. It tests the solver over its tunings; the user's task on
+//! the FMU's defaults (random holdable targets, moving obstacles) is the campaign
+//! `scripts/campaigns/user_task.toml`.
 
 use arm_model::{Circle, Convention, Rng, State, clearance};
 use nalgebra::Vector2;
