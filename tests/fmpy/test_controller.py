@@ -231,3 +231,25 @@ def test_closed_loop_with_the_plant_converges_without_touching_the_obstacle():
     assert rows[-1, 5] == 0
     # counter-clockwise: theta1 ends on the lift 3 pi / 2
     assert rows[-1, 0] == pytest.approx(1.5 * math.pi, abs=0.05)
+
+
+def test_the_interior_point_budget_bounds_the_steps_iterations_by_count():
+    import cosim
+
+    def run(budget):
+        sc = cosim.get_scenario("task_below_right")
+        sc.setdefault("set", {}).setdefault("arm_nmpc", {})["max_qp_iterations"] = budget
+        return cosim.simulate(sc, stop_time=1.0).data
+
+    free, bounded, again = run(0), run(40), run(40)
+    assert free["qp_iterations"].max() > 80, "the unbounded steps need more than the budget"
+    # no QP starts once 40 are spent: the step ends within the budget plus its last QP
+    assert np.all(bounded["qp_iterations"] <= free["qp_iterations"].max())
+    capped = bounded["qp_iterations"] >= 40
+    assert capped.any() and np.all(bounded["iterations"][capped] <= free["iterations"].max())
+    assert bounded["qp_iterations"].sum() < free["qp_iterations"].sum()
+    # the step that the budget cuts short reports it (status 1 or 2, not 0)
+    first = int(np.argmax(free["qp_iterations"] > 40))
+    assert bounded["status"][first] != 0
+    for name in ("qp_iterations", "iterations", "status", "u1", "u2"):
+        assert np.array_equal(bounded[name], again[name]), name
