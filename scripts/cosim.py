@@ -75,7 +75,7 @@ CONTROLLER_REAL = (
     "kkt_residual",
     "max_slack",
 )
-CONTROLLER_INT = ("status", "iterations", "horizon_used")
+CONTROLLER_INT = ("status", "iterations", "horizon_used", "qp_iterations")
 CONTROLLER_OUTPUTS = CONTROLLER_REAL + CONTROLLER_INT
 #: controller log categories the harness switches on and keeps
 LOG_CATEGORIES = ("logNmpcStatus", "logStatusWarning", "logStatusError")
@@ -113,6 +113,7 @@ EXPECTATIONS = (
 TUNING_READ = (
     "approach", "horizon", "epsilon", "q1", "q2", "q3", "q4", "r1", "r2", "u1_max", "u2_max",
     "omega1_max", "omega2_max", "dt", "integrator", "state_constraints", "input_cost", "max_iterations",
+    "max_qp_iterations",
 )
 
 #: controller parameters the harness derives from scenario fields other than its `controller` table
@@ -665,7 +666,7 @@ def _controller_row(ctrl):
     return values
 
 
-NO_SOLVE = {**{n: math.nan for n in CONTROLLER_REAL}, "u1": 0.0, "u2": 0.0, "status": -1, "iterations": 0, "horizon_used": 0}
+NO_SOLVE = {**{n: math.nan for n in CONTROLLER_REAL}, "u1": 0.0, "u2": 0.0, "status": -1, "iterations": 0, "horizon_used": 0, "qp_iterations": 0}
 
 
 class Loop:
