@@ -70,6 +70,9 @@ pub const SUBSTITUTE_CLEARANCE: f64 = 0.1;
 pub const SUBSTITUTE_TORQUE_FRACTION: f64 = 0.9;
 /// Angle step [rad] of the search for the substitute (rings of this spacing around the target).
 const SUBSTITUTE_STEP: f64 = 0.005;
+/// Angle step [rad] of the substitute search's first, whole-torus pass: its count of
+/// configurations, not the fine step's 1.6 million, bounds the work of a target check.
+const SUBSTITUTE_COARSE_STEP: f64 = 10.0 * SUBSTITUTE_STEP;
 /// Hopeless steps in a row (each braking against an obstacle slack) after which the controller
 /// gives up an unreachable target's substitute and holds the clear, holdable configuration
 /// nearest the arm instead: the substitute is then out of reach from where the arm is.
@@ -190,11 +193,13 @@ pub fn check_target(s: &Settings) -> Option<TargetCheck> {
     })
 }
 
-/// The configuration nearest `center` (Euclidean in the two angles, on square rings of
-/// [`SUBSTITUTE_STEP`]) that keeps [`SUBSTITUTE_CLEARANCE`] from every obstacle and is holdable
-/// within [`SUBSTITUTE_TORQUE_FRACTION`] of the limits; `center` itself is not tried.
+/// The configuration nearest `center` (Euclidean in the two angles) that keeps
+/// [`SUBSTITUTE_CLEARANCE`] from every obstacle and is holdable within
+/// [`SUBSTITUTE_TORQUE_FRACTION`] of the limits; `center` itself is not tried. Found on square
+/// rings of [`SUBSTITUTE_COARSE_STEP`], then refined on [`SUBSTITUTE_STEP`] around that one.
 fn nearest_acceptable(s: &Settings, center: [f64; 2]) -> Option<[f64; 2]> {
-    let h = SUBSTITUTE_STEP;
+    let accept = |q| acceptable_goal(s, q, SUBSTITUTE_CLEARANCE, SUBSTITUTE_TORQUE_FRACTION);
+    let h = SUBSTITUTE_COARSE_STEP;
     let rings = (PI / h).ceil() as i64;
     let mut best: Option<(f64, [f64; 2])> = None;
     for k in 1..=rings {
@@ -213,13 +218,32 @@ fn nearest_acceptable(s: &Settings, center: [f64; 2]) -> Option<[f64; 2]> {
                     continue;
                 }
                 let q = [center[0] + a, center[1] + b];
-                if acceptable_goal(s, q, SUBSTITUTE_CLEARANCE, SUBSTITUTE_TORQUE_FRACTION) {
+                if accept(q) {
                     best = Some((d, q));
                 }
             }
         }
     }
-    best.map(|(_, q)| q)
+    best.map(|(_, q)| refine(center, q, |q| q != center && accept(q)))
+}
+
+/// The configuration nearest `center` among those within one [`SUBSTITUTE_COARSE_STEP`] of
+/// the acceptable `found` (on [`SUBSTITUTE_STEP`]) that `accept` takes; `found` if none nearer.
+fn refine(center: [f64; 2], found: [f64; 2], accept: impl Fn([f64; 2]) -> bool) -> [f64; 2] {
+    let h = SUBSTITUTE_STEP;
+    let r = (SUBSTITUTE_COARSE_STEP / h).round() as i64;
+    let dist = |q: [f64; 2]| wrap_angle(q[0] - center[0]).hypot(wrap_angle(q[1] - center[1]));
+    let mut best = (dist(found), found);
+    for i in -r..=r {
+        for j in -r..=r {
+            let q = [found[0] + i as f64 * h, found[1] + j as f64 * h];
+            let d = dist(q);
+            if d < best.0 && accept(q) {
+                best = (d, q);
+            }
+        }
+    }
+    best.1
 }
 
 /// The interval of link 1's angle around `theta1` (that lift) in which the arm at rest, with
@@ -245,11 +269,15 @@ fn link1_band(s: &Settings, theta1: f64, theta2: f64) -> Option<[f64; 2]> {
 }
 
 /// The configuration nearest `center` (Euclidean in the two angles, wrapped) whose link 1 angle
-/// lies in `band` (on its grid of [`SUBSTITUTE_STEP`]) and that is clear and holdable as in
-/// [`nearest_acceptable`].
+/// lies in `band` and that is clear and holdable as in [`nearest_acceptable`]: on a grid of
+/// [`SUBSTITUTE_COARSE_STEP`] from the band's lower edge, refined on [`SUBSTITUTE_STEP`].
 fn nearest_acceptable_in(s: &Settings, center: [f64; 2], band: [f64; 2]) -> Option<[f64; 2]> {
-    let h = SUBSTITUTE_STEP;
-    let n1 = ((band[1] - band[0]) / h).round() as i64;
+    let accept = |q: [f64; 2]| {
+        (band[0]..=band[1]).contains(&q[0])
+            && acceptable_goal(s, q, SUBSTITUTE_CLEARANCE, SUBSTITUTE_TORQUE_FRACTION)
+    };
+    let h = SUBSTITUTE_COARSE_STEP;
+    let n1 = ((band[1] - band[0]) / h).floor() as i64;
     let n2 = (PI / h).ceil() as i64;
     let mut best: Option<(f64, [f64; 2])> = None;
     for i in 0..=n1 {
@@ -266,14 +294,14 @@ fn nearest_acceptable_in(s: &Settings, center: [f64; 2], band: [f64; 2]) -> Opti
                 .into_iter()
                 .take(if j == 0 { 1 } else { 2 })
                 .map(|b| [a, b])
-                .find(|&q| acceptable_goal(s, q, SUBSTITUTE_CLEARANCE, SUBSTITUTE_TORQUE_FRACTION));
+                .find(|&q| accept(q));
             if let Some(q) = found {
                 best = Some((d, q));
                 break;
             }
         }
     }
-    best.map(|(_, q)| q)
+    best.map(|(_, q)| refine(center, q, accept))
 }
 
 /// The goal after [`HOPELESS_STEPS_TO_HOLD`] hopeless steps towards `goal` from `x`: the
@@ -459,6 +487,9 @@ pub struct Nmpc {
     qp: Box<dyn QpSolver + Send>,
     ws: SqpWorkspace,
     grid: ConfigGrid,
+    /// The obstacles or the arm changed since `grid` was built: it is rebuilt when the planner
+    /// next runs, so that an obstacle moving every step costs no grid per step.
+    grid_stale: bool,
     /// The plan (last solution); the warm start is built from it in place.
     traj: Trajectory,
     plan_valid: bool,
@@ -696,6 +727,7 @@ impl Nmpc {
             qp,
             ws,
             grid,
+            grid_stale: false,
             traj: Trajectory::zeros(n),
             plan_valid: false,
             target_check,
@@ -883,11 +915,6 @@ impl Nmpc {
             .factory
             .unwrap_or(factory_for(settings.solver.qp_solver));
         let qp = build_qp(&mut ocp, factory, goal)?;
-        let grid = if geometry_changed {
-            Some(build_grid(&settings)?)
-        } else {
-            None
-        };
         if let Some(m) = self.min_time.as_mut() {
             m.update_settings(&aimed_at(&settings, goal))?;
         }
@@ -903,9 +930,7 @@ impl Nmpc {
         self.qp = qp;
         self.target_check = target_check;
         self.goal = goal;
-        if let Some(g) = grid {
-            self.grid = g;
-        }
+        self.grid_stale |= geometry_changed;
         self.settings = settings;
         Ok(())
     }
@@ -1161,6 +1186,14 @@ impl Nmpc {
 
     /// Warm start from the planner (allocates: only on cold starts).
     fn cold_guess(&mut self, x0: &State) {
+        if self.grid_stale {
+            // Validated settings build a grid; on an error the old grid's plan is still checked
+            // by the OCP.
+            if let Ok(g) = build_grid(&self.settings) {
+                self.grid = g;
+                self.grid_stale = false;
+            }
+        }
         let s = &self.settings;
         let obstacles: &[arm_model::Circle] = if s.state_constraints {
             &s.obstacles

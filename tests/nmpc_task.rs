@@ -117,6 +117,58 @@ fn a_target_inside_an_obstacle_is_reported_with_a_clear_holdable_substitute() {
     );
 }
 
+/// The clear holdable configuration nearest `target` on the substitute search's fine grid (0.005
+/// rad, offsets from the target), by brute force within `radius`.
+fn nearest_by_brute_force(s: &Settings, radius: f64) -> f64 {
+    let h = 0.005;
+    let k = (radius / h).ceil() as i64;
+    let mut best = f64::INFINITY;
+    for i in -k..=k {
+        for j in -k..=k {
+            let (a, b) = (i as f64 * h, j as f64 * h);
+            let d = a.hypot(b);
+            if d >= best || (i, j) == (0, 0) {
+                continue;
+            }
+            let x = State::new(s.target[0] + a, 0.0, s.target[1] + b, 0.0);
+            let hold = s.arm.holding_input(&x);
+            let holdable = (0..2).all(|m| hold[m].abs() <= 0.9 * s.u_max[m]);
+            if holdable && arm_model::clearance(&s.arm, &x, &s.obstacles) >= SUBSTITUTE_CLEARANCE {
+                best = d;
+            }
+        }
+    }
+    best
+}
+
+#[test]
+fn the_substitute_search_finds_the_fine_grids_nearest_and_ends_when_nothing_is_clear() {
+    for s in [
+        Settings {
+            obstacles: vec![circle(0.0, -1.2, 0.3)],
+            ..Settings::fmu_default()
+        },
+        Settings {
+            target: [PI, PI],
+            ..Settings::fmu_default()
+        },
+    ] {
+        let q = check_target(&s).unwrap().substitute.unwrap();
+        let d = (q[0] - s.target[0]).hypot(q[1] - s.target[1]);
+        let brute = nearest_by_brute_force(&s, d + 0.01);
+        assert!((d - brute).abs() < 1e-9, "search {d}, brute force {brute}");
+    }
+    // A circle over the shoulder leaves no configuration clear: the check says so (its search
+    // covers the torus on the coarse grid only).
+    let s = Settings {
+        obstacles: vec![circle(0.0, 0.0, 0.3)],
+        ..Settings::fmu_default()
+    };
+    let c = check_target(&s).expect("every configuration touches the circle");
+    assert!(matches!(c.problem, TargetProblem::InObstacle { .. }));
+    assert_eq!(c.substitute, None);
+}
+
 #[test]
 fn a_target_beyond_the_torque_limits_is_reported_with_its_holding_torque() {
     let s = Settings {
