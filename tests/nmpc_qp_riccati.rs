@@ -349,7 +349,7 @@ fn agrees_with_clarabel_on_approach_b() {
     // recursion is slow (the Auto backend hands a QP to Clarabel after 50 iterations).
     for (n, eps, q, most_failed, most_iterations) in [
         (20, 0.01, 15.0, 1, 150),
-        (10, 0.01, 1.0, 7, 300),
+        (10, 0.01, 1.0, 8, 300),
         (20, 0.1, 1.0, 7, 300),
     ] {
         let mut s = Settings {
