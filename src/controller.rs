@@ -40,6 +40,7 @@ use crate::model;
 use crate::ocp::{ConstraintFamily, Ocp, SlackInfo, Trajectory};
 use crate::qp::stage::StageQp;
 use crate::qp::{ClarabelQp, QpSolver, RiccatiQp, RiccatiWithFallback};
+use crate::safety::{self, SafePlan};
 use crate::settings::{Approach, Mode, QpBackend, Settings};
 use crate::sqp::{self, SqpLimits, SqpProfile, SqpWorkspace, StopReason};
 
@@ -114,6 +115,12 @@ pub enum Fallback {
     ShiftedPlan { age: usize },
     /// Holding input minus `BRAKING_GAIN * omega`, clipped.
     Braking,
+    /// The solve's plan was not safe ([`crate::safety`]): the first input of the last safe plan,
+    /// made `age` steps ago, shifted and rolled out from this step's state.
+    SafePlan { age: usize },
+    /// The solve's plan was not safe and no safe plan was left: the first input of the safety
+    /// solve's plan ([`crate::safety`]), found in `iterations` SQP iterations.
+    SafetySolve { iterations: usize },
 }
 
 /// Why a target cannot be the controller's goal.
@@ -278,8 +285,8 @@ pub struct StepReport {
     pub solve_time: f64,
     /// Largest slack above the threshold, if any (which family, value, node).
     pub slack: Option<SlackInfo>,
-    /// Which fallback was applied: on `Failed`, and braking on a hopeless step whose plan cuts
-    /// into an obstacle.
+    /// Which fallback was applied: on `Failed`, braking on a hopeless step whose plan cuts into
+    /// an obstacle, and the last safe plan on a step whose plan is not safe.
     pub fallback: Option<Fallback>,
     /// The initial-guess planner supplied the warm start.
     pub cold_start: bool,
@@ -388,6 +395,11 @@ pub struct Nmpc {
     seeded: bool,
     /// Hopeless steps in a row that braked against an obstacle slack ([`HOPELESS_STEPS_TO_HOLD`]).
     hopeless_steps: u32,
+    /// The last safe plan, applied while a later solve's plan is not ([`crate::safety`]).
+    safe: SafePlan,
+    /// The safety solve's multipliers (apart from the tracking solve's, which warm-start the
+    /// next step).
+    safety_ws: SqpWorkspace,
     /// The minimum-time search (approach `MinTime` only), which plans instead of this OCP.
     min_time: Option<Box<MinTime>>,
     /// The last step's profile.
@@ -412,7 +424,7 @@ fn clip(u: &Input, u_max: &[f64; 2]) -> Input {
 }
 
 /// The holding input at `x` minus `BRAKING_GAIN * omega`, clipped to the limits.
-fn braking_input(arm: &ArmParams, x: &State, u_max: &[f64; 2]) -> Input {
+pub(crate) fn braking_input(arm: &ArmParams, x: &State, u_max: &[f64; 2]) -> Input {
     let hold = arm.holding_input(x);
     clip(&(hold - Input::new(x[1], x[3]) * BRAKING_GAIN), u_max)
 }
@@ -546,7 +558,7 @@ fn build_qp(
 const QP_ACCURACY: f64 = 0.1;
 
 const SNAPSHOT_MAGIC: f64 = 1_313_689_667.0; // "NMPC"
-const SNAPSHOT_VERSION: f64 = 12.0;
+const SNAPSHOT_VERSION: f64 = 13.0;
 
 impl Nmpc {
     /// Validate `settings` and allocate the OCP, the QP solver, the planner grid and all buffers.
@@ -585,6 +597,7 @@ impl Nmpc {
             goal,
         )?;
         let ws = SqpWorkspace::new(&ocp);
+        let safety_ws = SqpWorkspace::new(&ocp);
         let grid = match grid {
             Some(g) => g,
             None => build_grid(&settings)?,
@@ -616,6 +629,8 @@ impl Nmpc {
             rejections: 0,
             seeded: false,
             hopeless_steps: 0,
+            safe: SafePlan::new(n),
+            safety_ws,
             min_time,
             profile: StepProfile::default(),
             settings,
@@ -697,6 +712,7 @@ impl Nmpc {
         self.rejections = 0;
         self.seeded = false;
         self.hopeless_steps = 0;
+        self.safe.forget();
         if let Some(m) = self.min_time.as_mut() {
             m.reset();
         }
@@ -934,6 +950,22 @@ impl Nmpc {
             } else {
                 self.hopeless_steps = 0;
             }
+            let contact = self.keep_safe(&x_start);
+            if contact.is_none() && report.fallback == Some(Fallback::Braking) {
+                // The hopeless run's plan is clear once rolled out (its slack is within the
+                // margin): it is a better answer than braking.
+                report.u = clip(&self.traj.us[0], &u_max);
+                report.fallback = None;
+            }
+            if let Some(contact) = contact {
+                if let Some(age) = self.safe_step(&x_start) {
+                    report.u = clip(&self.safe.plan().us[0], &u_max);
+                    report.fallback = Some(Fallback::SafePlan { age });
+                } else if let Some((u, iterations)) = self.safety_solve(&x_start, contact) {
+                    report.u = clip(&u, &u_max);
+                    report.fallback = Some(Fallback::SafetySolve { iterations });
+                }
+            }
             if self.target_check.is_some() && self.hopeless_steps >= HOPELESS_STEPS_TO_HOLD {
                 let here = [x_start[0], x_start[2]];
                 let ok = acceptable_goal(
@@ -973,6 +1005,7 @@ impl Nmpc {
         } else {
             report.status = SolveStatus::Failed;
             self.plan_valid = false;
+            self.safe.forget();
             self.last_good_age += 1;
             if self.last_good_valid && self.last_good_age < n {
                 report.u = clip(&self.last_good[self.last_good_age], &u_max);
@@ -1019,6 +1052,93 @@ impl Nmpc {
             predict(x)
         };
         self.expected_from_rejected = report.rejected.and_then(|r| predict(&r.measured));
+    }
+
+    /// Keep this step's plan as the safe plan if its inputs, rolled out from `x0`, are safe;
+    /// else the node of the rollout's first unsafe row (N + 1 on non-finite numbers: nothing
+    /// is known to be better).
+    fn keep_safe(&mut self, x0: &State) -> Option<usize> {
+        let n = self.settings.horizon;
+        let unsafe_row = safety::unsafe_row(&self.settings);
+        let contact = match self.safe.propose(&self.settings, x0, &self.traj) {
+            Some(c) => self.ocp.first_violation(c, unsafe_row),
+            None => Some(n + 1),
+        };
+        if contact.is_none() {
+            self.safe.accept(true);
+        }
+        contact
+    }
+
+    /// Shift the last safe plan to this step (planned from `x0`) if the part of it that was
+    /// checked when it was solved for is still safe from here: its age, else None (and it is
+    /// dropped). The stages its shifts appended are not asked to be safe: the plan is used up
+    /// after `horizon` steps.
+    fn safe_step(&mut self, x0: &State) -> Option<usize> {
+        let s = &self.settings;
+        let (arm, u_max) = (s.arm, s.u_max);
+        let checked = s.horizon.saturating_sub(self.safe.age() + 1);
+        let unsafe_row = safety::unsafe_row(s);
+        let safe = match self.safe.shifted(s, x0, |x| braking_input(&arm, x, &u_max)) {
+            Some(c) if checked > 0 => self
+                .ocp
+                .first_violation(c, unsafe_row)
+                .is_none_or(|k| k > checked),
+            _ => false,
+        };
+        if safe {
+            Some(self.safe.accept(false))
+        } else {
+            self.safe.forget();
+            None
+        }
+    }
+
+    /// The safety solve: the OCP with the arm's rest at `x0`'s angles as its target, from the
+    /// braking rollout, at most [`safety::SAFETY_ITERATIONS`] SQP iterations. Its inputs are
+    /// rolled out from `x0`: safe, the plan is kept as the safe plan; else it is still applied
+    /// when its first unsafe row comes later than `contact`, the tracking plan's. Returns the
+    /// input to apply and the iterations, or None. The tracking problem is set again afterwards.
+    fn safety_solve(&mut self, x0: &State, contact: usize) -> Option<(Input, usize)> {
+        let s = &self.settings;
+        let (arm, u_max) = (s.arm, s.u_max);
+        self.safe
+            .braking(s, x0, |x| braking_input(&arm, x, &u_max))?;
+        let xt = State::new(self.target_lift[0], 0.0, self.target_lift[1], 0.0);
+        self.ocp
+            .set_problem(*x0, State::new(x0[0], 0.0, x0[2], 0.0));
+        self.safety_ws.forget_duals();
+        let limits = SqpLimits {
+            max_iterations: safety::SAFETY_ITERATIONS,
+            full_step: false,
+            warm_hessian: false,
+            elastic_iterations: 0,
+            start: Instant::now(),
+            time_limit: 0.0,
+        };
+        let summary = sqp::solve(
+            &mut self.ocp,
+            self.qp.as_mut(),
+            &mut self.safety_ws,
+            self.safe.candidate_mut(),
+            &limits,
+        );
+        self.ocp.set_problem(*x0, xt);
+        if !summary.stop.usable() {
+            return None;
+        }
+        let unsafe_row = safety::unsafe_row(&self.settings);
+        let c = self.safe.reroll(&self.settings, x0)?;
+        let u = c.us[0];
+        let solved_contact = self.ocp.first_violation(c, unsafe_row);
+        match solved_contact {
+            None => {
+                self.safe.accept(true);
+                Some((u, summary.iterations))
+            }
+            Some(k) if k > contact => Some((u, summary.iterations)),
+            Some(_) => None,
+        }
     }
 
     /// Warm start from the planner (allocates: only on cold starts).
@@ -1151,6 +1271,7 @@ impl Nmpc {
             v.extend_from_slice(e.unwrap_or_else(State::zeros).as_slice());
         }
         v.push(f64::from(self.rejections));
+        self.safe.snapshot_into(&mut v);
         // The multipliers the next step starts from (each of the QP's row count).
         match self.ws.duals() {
             Some((y, qp_y)) => {
@@ -1248,6 +1369,15 @@ impl Nmpc {
         let rejections = r.take_count()?;
         let rejections = u32::try_from(rejections)
             .map_err(|_| NmpcError::Snapshot(format!("{rejections} rejections")))?;
+        let safe_valid = r.take()? != 0.0;
+        let safe_age = r.take_count()?;
+        let mut safe_plan = Trajectory::zeros(n);
+        for x in safe_plan.xs.iter_mut() {
+            r.fill(x.as_mut_slice())?;
+        }
+        for u in safe_plan.us.iter_mut() {
+            r.fill(u.as_mut_slice())?;
+        }
         let duals = if r.take()? != 0.0 {
             let mut y = vec![0.0; self.ocp.lay.rows];
             let mut qp_y = vec![0.0; self.ocp.lay.rows];
@@ -1285,6 +1415,7 @@ impl Nmpc {
         self.last_u = last_u;
         [self.expected, self.expected_from_rejected] = expectations;
         self.rejections = rejections;
+        self.safe.restore(safe_valid, safe_age, safe_plan);
         self.ws.set_duals(
             duals
                 .as_ref()

@@ -20,6 +20,7 @@ pub mod model;
 pub mod monte_carlo;
 pub mod ocp;
 pub mod qp;
+pub mod safety;
 pub mod settings;
 pub mod sqp;
 pub mod swept;

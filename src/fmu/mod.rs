@@ -331,6 +331,12 @@ fn describe(t: f64, r: &StepReport) -> String {
                 format!(", fallback: input {age} of the last good plan")
             }
             Fallback::Braking => ", fallback: braking input".to_string(),
+            Fallback::SafePlan { age } => {
+                format!(", applied instead: the last safe plan (made {age} steps ago), shifted")
+            }
+            Fallback::SafetySolve { iterations } => format!(
+                ", applied instead: the safety solve's plan (rest where the arm is, {iterations} SQP iterations)"
+            ),
         };
     }
     m

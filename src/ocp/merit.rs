@@ -128,6 +128,27 @@ impl Ocp {
         best
     }
 
+    /// The first node (1..N) at which `exceeds(family, violation)` holds for an elastic row of
+    /// `traj` (an interval's swept rows count at its end node, the terminal cone at N).
+    pub fn first_violation(
+        &mut self,
+        traj: &Trajectory,
+        exceeds: impl Fn(ConstraintFamily, f64) -> bool,
+    ) -> Option<usize> {
+        let mut first: Option<usize> = None;
+        self.for_each_violation(traj, |family, node, value| {
+            let at = if family == ConstraintFamily::SweptObstacle {
+                node + 1
+            } else {
+                node
+            };
+            if exceeds(family, value) && first.is_none_or(|f| at < f) {
+                first = Some(at);
+            }
+        });
+        first
+    }
+
     pub(super) fn for_each_violation(
         &mut self,
         traj: &Trajectory,
