@@ -400,6 +400,9 @@ pub struct Nmpc {
     /// The safety solve's multipliers (apart from the tracking solve's, which warm-start the
     /// next step).
     safety_ws: SqpWorkspace,
+    /// Whether a step whose plan is not safe applies the safe answer (off for the minimum-time
+    /// search's candidates, whose plans the search judges itself).
+    safe_answer: bool,
     /// The minimum-time search (approach `MinTime` only), which plans instead of this OCP.
     min_time: Option<Box<MinTime>>,
     /// The last step's profile.
@@ -631,6 +634,7 @@ impl Nmpc {
             hopeless_steps: 0,
             safe: SafePlan::new(n),
             safety_ws,
+            safe_answer: true,
             min_time,
             profile: StepProfile::default(),
             settings,
@@ -646,6 +650,11 @@ impl Nmpc {
     /// ([`Ocp::set_predicted_swept_margin`]; 0 unless set).
     pub(crate) fn set_predicted_swept_margin(&mut self, fraction: f64) {
         self.ocp.set_predicted_swept_margin(fraction);
+    }
+
+    /// Turn the safe answer of steps whose plan is not safe off or on ([`crate::safety`]).
+    pub(crate) fn set_safe_answer(&mut self, on: bool) {
+        self.safe_answer = on;
     }
 
     /// Change the SQP iteration limit (not a structural setting; the OCP and QP are unchanged).
@@ -950,21 +959,8 @@ impl Nmpc {
             } else {
                 self.hopeless_steps = 0;
             }
-            let contact = self.keep_safe(&x_start);
-            if contact.is_none() && report.fallback == Some(Fallback::Braking) {
-                // The hopeless run's plan is clear once rolled out (its slack is within the
-                // margin): it is a better answer than braking.
-                report.u = clip(&self.traj.us[0], &u_max);
-                report.fallback = None;
-            }
-            if let Some(contact) = contact {
-                if let Some(age) = self.safe_step(&x_start) {
-                    report.u = clip(&self.safe.plan().us[0], &u_max);
-                    report.fallback = Some(Fallback::SafePlan { age });
-                } else if let Some((u, iterations)) = self.safety_solve(&x_start, contact) {
-                    report.u = clip(&u, &u_max);
-                    report.fallback = Some(Fallback::SafetySolve { iterations });
-                }
+            if self.safe_answer {
+                self.apply_safe_answer(&x_start, &mut report);
             }
             if self.target_check.is_some() && self.hopeless_steps >= HOPELESS_STEPS_TO_HOLD {
                 let here = [x_start[0], x_start[2]];
@@ -1052,6 +1048,32 @@ impl Nmpc {
             predict(x)
         };
         self.expected_from_rejected = report.rejected.and_then(|r| predict(&r.measured));
+    }
+
+    /// The safe answer of a step with a usable plan ([`crate::safety`]): keep the plan as the
+    /// safe plan if it is safe (and apply it in place of a hopeless run's braking); else apply
+    /// the last safe plan shifted, else the safety solve's plan, where one of them is better.
+    fn apply_safe_answer(&mut self, x_start: &State, report: &mut StepReport) {
+        let u_max = self.settings.u_max;
+        match self.keep_safe(x_start) {
+            None => {
+                if report.fallback == Some(Fallback::Braking) {
+                    // The hopeless run's plan is clear once rolled out (its slack is within
+                    // the margin): a better answer than braking.
+                    report.u = clip(&self.traj.us[0], &u_max);
+                    report.fallback = None;
+                }
+            }
+            Some(contact) => {
+                if let Some(age) = self.safe_step(x_start) {
+                    report.u = clip(&self.safe.plan().us[0], &u_max);
+                    report.fallback = Some(Fallback::SafePlan { age });
+                } else if let Some((u, iterations)) = self.safety_solve(x_start, contact) {
+                    report.u = clip(&u, &u_max);
+                    report.fallback = Some(Fallback::SafetySolve { iterations });
+                }
+            }
+        }
     }
 
     /// Keep this step's plan as the safe plan if its inputs, rolled out from `x0`, are safe;

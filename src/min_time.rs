@@ -180,6 +180,7 @@ impl MinTime {
             .map(|n| {
                 let mut c = Nmpc::with_grid(candidate_settings(settings, n), grid.clone())?;
                 c.set_predicted_swept_margin(PREDICTED_SWEPT_MARGIN);
+                c.set_safe_answer(false);
                 Ok(c)
             })
             .collect::<Result<Vec<_>, NmpcError>>()?;
