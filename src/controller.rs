@@ -403,8 +403,6 @@ pub struct Nmpc {
     /// Whether a step whose plan is not safe applies the safe answer (off for the minimum-time
     /// search's candidates, whose plans the search judges itself).
     safe_answer: bool,
-    /// The settings of the safety solve ([`safety::safety_settings`]).
-    safety_settings: Settings,
     /// The minimum-time search (approach `MinTime` only), which plans instead of this OCP.
     min_time: Option<Box<MinTime>>,
     /// The last step's profile.
@@ -637,7 +635,6 @@ impl Nmpc {
             safe: SafePlan::new(n),
             safety_ws,
             safe_answer: true,
-            safety_settings: safety::safety_settings(&settings),
             min_time,
             profile: StepProfile::default(),
             settings,
@@ -813,7 +810,7 @@ impl Nmpc {
         }
         self.ocp = ocp;
         self.qp = qp;
-        self.safety_settings = safety::safety_settings(&settings);
+
         self.target_check = target_check;
         self.goal = goal;
         if let Some(g) = grid {
@@ -963,7 +960,8 @@ impl Nmpc {
             } else {
                 self.hopeless_steps = 0;
             }
-            if self.safe_answer {
+            // Real-time iterations keep their one QP a step and improve their own plan.
+            if self.safe_answer && self.settings.mode == Mode::Sqp {
                 self.apply_safe_answer(&x_start, &mut report);
             }
             if self.target_check.is_some() && self.hopeless_steps >= HOPELESS_STEPS_TO_HOLD {
@@ -1133,7 +1131,7 @@ impl Nmpc {
         let xt = State::new(self.target_lift[0], 0.0, self.target_lift[1], 0.0);
         self.ocp
             .set_problem(*x0, State::new(x0[0], 0.0, x0[2], 0.0));
-        self.ocp.set_settings(&self.safety_settings);
+        self.ocp.set_state_weights(safety::SAFETY_Q);
         self.safety_ws.forget_duals();
         let limits = SqpLimits {
             max_iterations: safety::SAFETY_ITERATIONS,
@@ -1150,7 +1148,7 @@ impl Nmpc {
             self.safe.candidate_mut(),
             &limits,
         );
-        self.ocp.set_settings(&self.settings);
+        self.ocp.set_state_weights(self.settings.q);
         self.ocp.set_problem(*x0, xt);
         if !summary.stop.usable() {
             return None;

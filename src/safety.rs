@@ -23,16 +23,8 @@ use crate::settings::Settings;
 /// rollout), which runs when neither the step's plan nor the shifted safe plan is safe.
 pub const SAFETY_ITERATIONS: usize = 10;
 
-/// The safety solve's settings: `s` with the cost on the speeds only, so that it brings the arm
-/// to rest wherever the rows let it (its target, the arm's pose, only anchors the terminal cone).
-pub fn safety_settings(s: &Settings) -> Settings {
-    Settings {
-        q: SAFETY_Q,
-        ..s.clone()
-    }
-}
-
-/// The safety solve's state weights: the speeds only.
+/// The safety solve's state weights: the speeds only, so that it brings the arm to rest wherever
+/// the rows let it (its target, the arm's pose, only anchors the terminal cone).
 pub const SAFETY_Q: [f64; 4] = [0.0, 1.0, 0.0, 1.0];
 
 /// Whether a row's violation (of [`crate::ocp::Ocp::first_violation`]) makes a plan unsafe:
