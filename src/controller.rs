@@ -1131,7 +1131,6 @@ impl Nmpc {
         let xt = State::new(self.target_lift[0], 0.0, self.target_lift[1], 0.0);
         self.ocp
             .set_problem(*x0, State::new(x0[0], 0.0, x0[2], 0.0));
-        self.ocp.set_state_weights(safety::SAFETY_Q);
         self.safety_ws.forget_duals();
         let limits = SqpLimits {
             max_iterations: safety::SAFETY_ITERATIONS,
@@ -1148,7 +1147,6 @@ impl Nmpc {
             self.safe.candidate_mut(),
             &limits,
         );
-        self.ocp.set_state_weights(self.settings.q);
         self.ocp.set_problem(*x0, xt);
         if !summary.stop.usable() {
             return None;

@@ -1,17 +1,29 @@
-//! The safe answer of a step whose solve ends unsafe: the last safe plan, shifted.
+//! The safe answer of a step whose solve does not return a safe plan (SQP mode).
 //!
-//! A plan is safe when it predicts no contact and no speed beyond the limits: every node keeps
-//! `d - r >= 0` (the node rows' `clearance_margin` may be used up), every swept row and every
-//! speed row holds, each within `slack_threshold`; the terminal constraint is a goal, not a
-//! safety row, and is not asked for. The controller keeps the last safe plan. When a later
-//! solve returns a plan that is not safe, the kept plan is shifted by one stage (its new last
-//! input brakes at its old terminal state), rolled out with the prediction model from the state
-//! the step plans from, and checked again with the same rows: still safe, its first input is
-//! applied in place of the unsafe plan's (the status stays the solve's own, the report names
-//! the fallback). A plan that follows the model stays feasible while the plant follows it too
-//! (recursive feasibility of the shifted plan), so the arm is kept on a clear path while the
-//! solves look for a way on; the shifted plan is dropped as soon as its check fails. The work
-//! is one model rollout and one evaluation of the rows per such step.
+//! A plan is safe when its inputs, rolled out with the prediction model from the state the step
+//! plans from, predict no contact and no speed beyond the limits: every node keeps `d - r >= 0`
+//! (the node rows' `clearance_margin` may be used up), every swept row holds likewise, every
+//! speed row within `slack_threshold`; the terminal constraint is a goal, not a safety row. The
+//! rollout, not the plan's own states, is judged: a plan the SQP left with dynamics defects can
+//! look clear while its inputs lead into an obstacle.
+//!
+//! Each step: a safe plan is kept (and applied, also where a hopeless run would have braked).
+//! Otherwise, in this order:
+//! 1. The kept plan, shifted by one stage (its new last input brakes at its old terminal state)
+//!    and rolled out from this step's state, if the stages that were checked when it was solved
+//!    for are still safe: its first input is applied. A plan that follows the model stays
+//!    feasible while the plant follows it (recursive feasibility of the shifted plan), so the arm
+//!    stays on a clear path while later solves look for a way on; it is used up after `horizon`
+//!    steps, and dropped as soon as its check fails.
+//! 2. The safety solve: the same OCP aimed at rest where the arm is, warm-started from the braking
+//!    rollout, at most [`SAFETY_ITERATIONS`] SQP iterations. Its rollout safe, it is applied and
+//!    kept; else it is applied only when its first unsafe node comes later than the tracking
+//!    plan's (more time before contact for the next solves).
+//! 3. Otherwise the step's own answer as before.
+//!
+//! The status stays the solve's own (the report's `fallback` names what was applied). The work
+//! is bounded: one rollout and one evaluation of the rows, at most two more rollouts and one
+//! safety solve of a fixed iteration count per step; deterministic, no clock.
 
 use arm_model::{Input, State};
 
@@ -22,10 +34,6 @@ use crate::settings::Settings;
 /// SQP iterations of the safety solve (the OCP aimed at rest where the arm is, from the braking
 /// rollout), which runs when neither the step's plan nor the shifted safe plan is safe.
 pub const SAFETY_ITERATIONS: usize = 10;
-
-/// The safety solve's state weights: the speeds only, so that it brings the arm to rest wherever
-/// the rows let it (its target, the arm's pose, only anchors the terminal cone).
-pub const SAFETY_Q: [f64; 4] = [0.0, 1.0, 0.0, 1.0];
 
 /// Whether a row's violation (of [`crate::ocp::Ocp::first_violation`]) makes a plan unsafe:
 /// contact (the obstacle rows beyond their margin) or a speed beyond its limit.

@@ -308,11 +308,6 @@ impl Ocp {
         &self.s
     }
 
-    /// Replace the state weights Q only (the safety solve's; nothing cached depends on them).
-    pub(crate) fn set_state_weights(&mut self, q: [f64; 4]) {
-        self.s.q = q;
-    }
-
     /// Swept-row evaluations (cache misses) since construction and their wall time [s].
     pub fn swept_stats(&self) -> (u64, f64) {
         (self.sw_evaluations, self.sw_seconds)
