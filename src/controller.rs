@@ -962,7 +962,7 @@ impl Nmpc {
             }
             // Real-time iterations keep their one QP a step and improve their own plan.
             if self.safe_answer && self.settings.mode == Mode::Sqp {
-                self.apply_safe_answer(&x_start, &mut report);
+                self.apply_safe_answer(&x_start, start, &mut report);
             }
             if self.target_check.is_some() && self.hopeless_steps >= HOPELESS_STEPS_TO_HOLD {
                 let here = [x_start[0], x_start[2]];
@@ -1055,7 +1055,7 @@ impl Nmpc {
     /// The safe answer of a step with a usable plan ([`crate::safety`]): keep the plan as the
     /// safe plan if it is safe (and apply it in place of a hopeless run's braking); else apply
     /// the last safe plan shifted, else the safety solve's plan, where one of them is better.
-    fn apply_safe_answer(&mut self, x_start: &State, report: &mut StepReport) {
+    fn apply_safe_answer(&mut self, x_start: &State, start: Instant, report: &mut StepReport) {
         let u_max = self.settings.u_max;
         match self.keep_safe(x_start) {
             None => {
@@ -1070,7 +1070,7 @@ impl Nmpc {
                 if let Some(age) = self.safe_step(x_start) {
                     report.u = clip(&self.safe.plan().us[0], &u_max);
                     report.fallback = Some(Fallback::SafePlan { age });
-                } else if let Some((u, iterations)) = self.safety_solve(x_start, contact) {
+                } else if let Some((u, iterations)) = self.safety_solve(x_start, contact, start) {
                     report.u = clip(&u, &u_max);
                     report.fallback = Some(Fallback::SafetySolve { iterations });
                 }
@@ -1123,7 +1123,14 @@ impl Nmpc {
     /// rolled out from `x0`: safe, the plan is kept as the safe plan; else it is still applied
     /// when its first unsafe row comes later than `contact`, the tracking plan's. Returns the
     /// input to apply and the iterations, or None. The tracking problem is set again afterwards.
-    fn safety_solve(&mut self, x0: &State, contact: usize) -> Option<(Input, usize)> {
+    /// A wall-clock `time_limit` (opt-in) bounds it with the rest of the step's budget from
+    /// `start`.
+    fn safety_solve(
+        &mut self,
+        x0: &State,
+        contact: usize,
+        start: Instant,
+    ) -> Option<(Input, usize)> {
         let s = &self.settings;
         let (arm, u_max) = (s.arm, s.u_max);
         self.safe
@@ -1137,8 +1144,8 @@ impl Nmpc {
             full_step: false,
             warm_hessian: false,
             elastic_iterations: 0,
-            start: Instant::now(),
-            time_limit: 0.0,
+            start,
+            time_limit: self.settings.solver.time_limit,
         };
         let summary = sqp::solve(
             &mut self.ocp,

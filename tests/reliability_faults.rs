@@ -102,11 +102,19 @@ fn run(s: &Settings, f: &Fault) -> Outcome {
             .step(&measured, &in_flight)
             .expect("finite measurement");
         let code = r.status.code();
-        // A fallback on a failed solve, and braking on a hopeless one whose plan cuts into an obstacle.
+        // A fallback on a failed solve, braking on a hopeless one whose plan cuts into an obstacle,
+        // and the safe answer (arm_nmpc::safety) on a solve that did not converge to a safe plan.
         let hopeless_brake = r.stop == StopReason::Hopeless
             && r.status == SolveStatus::Infeasible
             && r.fallback == Some(Fallback::Braking);
-        if r.fallback.is_some() != (r.status == SolveStatus::Failed) && !hopeless_brake {
+        let safe_answer = matches!(
+            r.fallback,
+            Some(Fallback::SafePlan { .. } | Fallback::SafetySolve { .. })
+        ) && matches!(r.status, SolveStatus::Infeasible | SolveStatus::Inexact);
+        if r.fallback.is_some() != (r.status == SolveStatus::Failed)
+            && !hopeless_brake
+            && !safe_answer
+        {
             invalid.push(format!(
                 "step {k}: status {code} with fallback {:?}",
                 r.fallback
