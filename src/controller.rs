@@ -652,8 +652,9 @@ impl Nmpc {
         self.ocp.set_predicted_swept_margin(fraction);
     }
 
-    /// Turn the safe answer of steps whose plan is not safe off or on ([`crate::safety`]).
-    pub(crate) fn set_safe_answer(&mut self, on: bool) {
+    /// Turn the safe answer of steps whose plan is not safe off or on ([`crate::safety`]; on by
+    /// default): off, every step applies its own solve's answer.
+    pub fn set_safe_answer(&mut self, on: bool) {
         self.safe_answer = on;
     }
 

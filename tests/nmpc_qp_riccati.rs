@@ -237,6 +237,8 @@ fn compare_closed_loop(s: &Settings, x0: State, duration: f64) -> Agreement {
     AGREEMENT.with(|a| *a.borrow_mut() = Agreement::default());
     LAYOUT.with(|l| *l.borrow_mut() = Some(Ocp::new(s).flat_layout().clone()));
     let mut nmpc = Nmpc::with_qp_factory(s.clone(), both).unwrap();
+    // The tracking solves' QPs are compared; the safety solves' would add their own.
+    nmpc.set_safe_answer(false);
     let config = closed_loop::ClosedLoopConfig::matching(s, duration);
     closed_loop::run_with(&mut nmpc, x0, &config).unwrap();
     AGREEMENT.with(|a| a.borrow().clone())
