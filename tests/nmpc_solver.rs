@@ -463,6 +463,8 @@ fn an_active_slack_at_the_iteration_limit_is_infeasible() {
     };
     s.solver.max_iterations = 2;
     let mut c = Nmpc::new(s).unwrap();
+    // The solve's own report is checked: its plan, not the safe answer's, is applied.
+    c.set_safe_answer(false);
     let r = c.step(&paper_x0(), &Input::zeros()).unwrap();
     assert_eq!(r.stop, StopReason::IterationLimit, "{r:?}");
     let slack = r.slack.expect("an active slack");
