@@ -183,6 +183,7 @@ impl MinTime {
                 // The cone's curvature reshapes the capped candidate solves' iterates, which can
                 // then end the cap with a slack where the search needs a feasible answer.
                 c.set_cone_curvature(false);
+                c.set_safe_answer(false);
                 Ok(c)
             })
             .collect::<Result<Vec<_>, NmpcError>>()?;
