@@ -28,11 +28,14 @@ import cosim  # noqa: E402
 
 
 def scenario_class(name):
-    """The class of a scenario of scripts/scenarios.toml: paper A / paper B / minimum time / task suite."""
+    """The class of a scenario of scripts/scenarios.toml: paper A / paper B / minimum time / task suite
+    / the safe answer's replayed Monte Carlo problems."""
     if name.startswith("task_"):
         return "task suite"
     if name.startswith("MT_"):
         return "minimum time"
+    if name.startswith("safe_answer_"):
+        return "safe answer"
     return f"paper {name[0]}"
 
 
