@@ -610,9 +610,15 @@ def _campaign_rows(path):
     return rows
 
 
+def _moves(row):
+    """Does any obstacle of a campaign row move (a velocity or waypoints in ``p.motion``)?"""
+    motion = json.loads(row.get("p.motion") or "[]")
+    return any(any(v != 0 for v in m.get("velocity", (0, 0))) or m.get("waypoints") for m in motion)
+
+
 def classify(path, horizon=AVOID_HORIZON, verbose=False, known=()):
     """Label every problem of a campaign result whose plant entered an obstacle (``min_clearance <
-    PENETRATION``). The arm and limits come from the campaign's base scenario (``campaign.json`` beside the
+    PENETRATION``); one among moving obstacles is labelled ``moving`` (not classified). The arm and limits come from the campaign's base scenario (``campaign.json`` beside the
     results, else the built-in [common]). ``known``: entries of an earlier run, reused by id (a
     campaign still running can be classified part by part)."""
     known = {e["problem_id"]: e for e in known if e.get("horizon", horizon) == horizon}
@@ -630,6 +636,10 @@ def classify(path, horizon=AVOID_HORIZON, verbose=False, known=()):
         if row["problem_id"] in known:
             out.append(known[row["problem_id"]])
             continue
+        if _moves(row):
+            # The offline OCP holds the circles at rest: its verdict would not be about this problem.
+            out.append({"problem_id": row["problem_id"], "label": "moving", "min_clearance": row["min_clearance"]})
+            continue
         task = task_from_scenario(sc, f"problem {row['problem_id']}")
         started = time.perf_counter()
         label, details = avoidable(task.x0, task.obstacles, task.arm, task.limits, task.target, horizon)
@@ -642,7 +652,8 @@ def classify(path, horizon=AVOID_HORIZON, verbose=False, known=()):
             print(f"problem {row['problem_id']:4d}: {label:12s} (plant {row['min_clearance']:+.3f} m, "
                   f"{entry['seconds']:.1f} s)", file=sys.stderr, flush=True)
     return {"problems": len(rows), "collisions": len(out),
-            "counts": {k: sum(e["label"] == k for e in out) for k in ("avoidable", "inevitable", "undetermined")},
+            "counts": {k: sum(e["label"] == k for e in out)
+                       for k in ("avoidable", "inevitable", "undetermined", "moving")},
             "horizon": horizon, "clear_horizon": CLEAR_HORIZON, "entries": out}
 
 

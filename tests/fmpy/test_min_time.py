@@ -126,13 +126,18 @@ def test_classify_reads_a_campaign_result(tmp_path):
         {"problem_id": 1, "error": "", "min_clearance": -0.3, "p.arm.convention": 1, "p.x0": json.dumps(up)},
         # a failed run has no outcome to classify
         {"problem_id": 2, "error": "boom", "min_clearance": -0.1, "p.arm.convention": 0, "p.x0": json.dumps(up)},
+        # among moving circles the offline OCP (circles at rest) has no verdict
+        {"problem_id": 3, "error": "", "min_clearance": -0.1, "p.arm.convention": 0, "p.x0": json.dumps(up),
+         "p.motion": json.dumps([{"obstacle": 1, "velocity": [0.1, 0.0]}])},
     ]
-    for r, obstacle in zip(rows, ([0.75, 0.0, 0.4], [0.0, 0.5, 0.2], [0.75, 0.0, 0.4])):
+    for r, obstacle in zip(rows, ([0.75, 0.0, 0.4], [0.0, 0.5, 0.2], [0.75, 0.0, 0.4], [0.75, 0.0, 0.4])):
         r.update({"p.target": json.dumps([-math.pi / 2, 0.0]), "p.obstacles": json.dumps([obstacle])})
+        r.setdefault("p.motion", "[]")
     (tmp_path / "parts").mkdir()
     pq.write_table(pa.Table.from_pylist(rows), tmp_path / "parts" / "part-000000.parquet")
     out = mt.classify(tmp_path)
-    assert out["problems"] == 3 and out["collisions"] == 1
-    assert out["counts"] == {"avoidable": 0, "inevitable": 1, "undetermined": 0}
-    (entry,) = out["entries"]
+    assert out["problems"] == 4 and out["collisions"] == 2
+    assert out["counts"] == {"avoidable": 0, "inevitable": 1, "undetermined": 0, "moving": 1}
+    entry, moving = out["entries"]
+    assert moving == {"problem_id": 3, "label": "moving", "min_clearance": -0.1}
     assert entry["problem_id"] == 1 and entry["convention"] == 1 and entry["start_clearance"] < 0
