@@ -450,6 +450,23 @@ impl StepReport {
             self.status.code()
         }
     }
+
+    /// Whether the step applied a fallback only where the controller's contract allows one: on a
+    /// failed solve (always), braking on a hopeless infeasible one, or the safe answer
+    /// ([`crate::safety`]) on an infeasible or inexact one.
+    pub fn fallback_is_consistent(&self) -> bool {
+        let hopeless_brake = self.stop == StopReason::Hopeless
+            && self.status == SolveStatus::Infeasible
+            && self.fallback == Some(Fallback::Braking);
+        let safe_answer =
+            matches!(
+                self.fallback,
+                Some(Fallback::SafePlan { .. } | Fallback::SafetySolve { .. })
+            ) && matches!(self.status, SolveStatus::Infeasible | SolveStatus::Inexact);
+        self.fallback.is_some() == (self.status == SolveStatus::Failed)
+            || hopeless_brake
+            || safe_answer
+    }
 }
 
 /// Builds the QP solver for a stage-wise QP (called at construction and when tunable settings

@@ -16,7 +16,7 @@
 use arm_model::{ArmParams, Input, State, integrate_interval};
 use arm_nmpc::closed_loop::CONVERGENCE_TOL;
 use arm_nmpc::controller::wrapped_error;
-use arm_nmpc::{Approach, Fallback, Nmpc, Settings, SolveStatus, StepReport, StopReason};
+use arm_nmpc::{Approach, Nmpc, Settings, SolveStatus, StepReport};
 use reliability_support::{Rng, write_result};
 
 const COLLISION_TOL: f64 = 0.02;
@@ -102,19 +102,7 @@ fn run(s: &Settings, f: &Fault) -> Outcome {
             .step(&measured, &in_flight)
             .expect("finite measurement");
         let code = r.status.code();
-        // A fallback on a failed solve, braking on a hopeless one whose plan cuts into an obstacle,
-        // and the safe answer (arm_nmpc::safety) on a solve that did not converge to a safe plan.
-        let hopeless_brake = r.stop == StopReason::Hopeless
-            && r.status == SolveStatus::Infeasible
-            && r.fallback == Some(Fallback::Braking);
-        let safe_answer = matches!(
-            r.fallback,
-            Some(Fallback::SafePlan { .. } | Fallback::SafetySolve { .. })
-        ) && matches!(r.status, SolveStatus::Infeasible | SolveStatus::Inexact);
-        if r.fallback.is_some() != (r.status == SolveStatus::Failed)
-            && !hopeless_brake
-            && !safe_answer
-        {
+        if !r.fallback_is_consistent() {
             invalid.push(format!(
                 "step {k}: status {code} with fallback {:?}",
                 r.fallback

@@ -24,7 +24,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use arm_nmpc::closed_loop::{self, ClosedLoopConfig, ClosedLoopRun};
 use arm_nmpc::monte_carlo::{Problem, TIME_LIMIT, problem};
-use arm_nmpc::{Fallback, Nmpc, SolveStatus, StopReason};
+use arm_nmpc::{Nmpc, SolveStatus};
 use reliability_support::{env_usize, write_result};
 
 /// Allowed overrun of the time limit: the limit is checked between SQP iterations, and the
@@ -107,19 +107,7 @@ fn check_run(p: &Problem, run: &ClosedLoopRun, tally: &mut Tally) {
                 rec.t
             ));
         };
-        // A fallback on a failed solve, braking on a hopeless one whose plan cuts into an obstacle,
-        // and the safe answer (arm_nmpc::safety) on a solve that did not converge to a safe plan.
-        let hopeless_brake = r.stop == StopReason::Hopeless
-            && r.status == SolveStatus::Infeasible
-            && r.fallback == Some(Fallback::Braking);
-        let safe_answer = matches!(
-            r.fallback,
-            Some(Fallback::SafePlan { .. } | Fallback::SafetySolve { .. })
-        ) && matches!(r.status, SolveStatus::Infeasible | SolveStatus::Inexact);
-        if r.fallback.is_some() != (r.status == SolveStatus::Failed)
-            && !hopeless_brake
-            && !safe_answer
-        {
+        if !r.fallback_is_consistent() {
             bad(format!("status {code} with fallback {:?}", r.fallback));
         }
         if !(r.u.iter().all(|v| v.is_finite())
