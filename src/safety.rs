@@ -23,7 +23,8 @@
 //!
 //! The status stays the solve's own (the report's `fallback` names what was applied). The work
 //! is bounded: one rollout and one evaluation of the rows, at most two more rollouts and one
-//! safety solve of a fixed iteration count per step; deterministic, no clock.
+//! safety solve of a fixed iteration count per step, within what is left of the step's
+//! interior-point budget (`max_qp_iterations`); deterministic, no clock.
 
 use arm_model::{Input, State};
 
