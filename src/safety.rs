@@ -120,8 +120,7 @@ impl SafePlan {
             c.us[k] = brake(&c.xs[k]);
             c.xs[k + 1] = model::step(&s.arm, s.integrator, &c.xs[k], &c.us[k], s.dt);
         }
-        let finite = c.xs.iter().all(|x| x.iter().all(|v| v.is_finite()));
-        finite.then_some(&self.candidate)
+        self.finite_candidate()
     }
 
     /// The candidate, for a solve to improve in place.
@@ -135,13 +134,16 @@ impl SafePlan {
     }
 
     fn roll_out(&mut self, s: &Settings, x0: &State) -> Option<&Trajectory> {
-        let c = &mut self.candidate;
-        c.xs[0] = *x0;
-        for k in 0..c.us.len() {
-            c.xs[k + 1] = model::step(&s.arm, s.integrator, &c.xs[k], &c.us[k], s.dt);
-        }
-        let finite = c.xs.iter().all(|x| x.iter().all(|v| v.is_finite()));
-        finite.then_some(&self.candidate)
+        self.candidate.roll_out(s, x0);
+        self.finite_candidate()
+    }
+
+    /// The candidate, if its states are all finite.
+    fn finite_candidate(&self) -> Option<&Trajectory> {
+        let c = &self.candidate;
+        c.xs.iter()
+            .all(|x| x.iter().all(|v| v.is_finite()))
+            .then_some(c)
     }
 
     /// Keep the candidate of [`SafePlan::propose`] (`fresh`) or [`SafePlan::shifted`]; the

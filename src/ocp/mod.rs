@@ -83,6 +83,14 @@ impl Trajectory {
         self.xs.copy_from_slice(&other.xs);
         self.us.copy_from_slice(&other.us);
     }
+
+    /// Replace the states by the prediction model's rollout of the inputs from `x0`.
+    pub fn roll_out(&mut self, s: &Settings, x0: &State) {
+        self.xs[0] = *x0;
+        for k in 0..self.us.len() {
+            self.xs[k + 1] = model::step(&s.arm, s.integrator, &self.xs[k], &self.us[k], s.dt);
+        }
+    }
 }
 
 /// Which family of elastic constraints a slack belongs to.
@@ -409,18 +417,18 @@ impl Ocp {
         self.flat.fill(&self.sqp);
     }
 
-    /// Replace the states by the model's rollout of the inputs from the measurement when every
-    /// defect (`x_0 - x_meas`, `F(x_k, u_k) - x_(k+1)`, max norm) is at most `max_defect` and
-    /// the rollout moves no state by more than `ROLLOUT_MOVE * max_defect` (else `traj` is left
-    /// as it was): near convergence the step leaves defects of the order of the linearisation
-    /// error, which the rollout closes for free. The move bound keeps it from drifting where
-    /// the dynamics amplify the defects.
     /// The dynamics defect of stage `k`: `F(x_k, u_k) - x_{k+1}`.
     fn defect(&self, traj: &Trajectory, k: usize) -> State {
         let s = &self.s;
         model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt) - traj.xs[k + 1]
     }
 
+    /// Replace the states by the model's rollout of the inputs from the measurement when every
+    /// defect (`x_0 - x_meas`, `F(x_k, u_k) - x_(k+1)`, max norm) is at most `max_defect` and
+    /// the rollout moves no state by more than `ROLLOUT_MOVE * max_defect` (else `traj` is left
+    /// as it was): near convergence the step leaves defects of the order of the linearisation
+    /// error, which the rollout closes for free. The move bound keeps it from drifting where
+    /// the dynamics amplify the defects.
     pub(crate) fn close_defects(&mut self, traj: &mut Trajectory, max_defect: f64) -> bool {
         let n = self.lay.horizon;
         let mut worst = (traj.xs[0] - self.x_meas).abs().max();
@@ -440,10 +448,7 @@ impl Ocp {
         if moved.is_nan() || moved > ROLLOUT_MOVE * max_defect {
             return false;
         }
-        traj.xs[0] = self.x_meas;
-        for k in 0..n {
-            traj.xs[k + 1] = model::step(&s.arm, s.integrator, &traj.xs[k], &traj.us[k], s.dt);
-        }
+        traj.roll_out(s, &self.x_meas);
         true
     }
 
