@@ -414,13 +414,16 @@ fn run(
                 summary.stop = converged_stop(last_qp_reduced);
                 return summary;
             }
+            // A limit that ends the run within the reduced tolerances ends it at reduced accuracy.
+            let at_limit = |reason| {
+                if converged(&k, tol * opts.reduced_factor, feas * opts.reduced_factor) {
+                    StopReason::ReducedAccuracy
+                } else {
+                    reason
+                }
+            };
             if summary.iterations >= limits.max_iterations {
-                summary.stop =
-                    if converged(&k, tol * opts.reduced_factor, feas * opts.reduced_factor) {
-                        StopReason::ReducedAccuracy
-                    } else {
-                        StopReason::IterationLimit
-                    };
+                summary.stop = at_limit(StopReason::IterationLimit);
                 return summary;
             }
             if limits.elastic_iterations > 0 && elastic_run >= limits.elastic_iterations {
@@ -428,12 +431,7 @@ fn run(
                 return summary;
             }
             if limits.budget_spent(summary.qp_iterations) {
-                summary.stop =
-                    if converged(&k, tol * opts.reduced_factor, feas * opts.reduced_factor) {
-                        StopReason::ReducedAccuracy
-                    } else {
-                        StopReason::WorkBudget
-                    };
+                summary.stop = at_limit(StopReason::WorkBudget);
                 return summary;
             }
         }
